@@ -131,10 +131,7 @@ impl Lockstep {
                 nodes.len()
             )));
         }
-        loop {
-            let Some(next) = nodes.iter().filter_map(|n| n.poll_timeout()).min() else {
-                break;
-            };
+        while let Some(next) = nodes.iter().filter_map(|n| n.poll_timeout()).min() {
             if next > until {
                 break;
             }
