@@ -1,0 +1,105 @@
+//! Single-process runs of the whole system in virtual time.
+//!
+//! A [`ScriptedDriver`] node plays the DRIVER of the DBC (the role of the python-can
+//! script on a real bus), and [`run_scenario`] steps it with a TCU and a plant over
+//! the in-process bus in lockstep, handing every frame to a sink (a candump log, a
+//! test). The frames are the same as on vcan0; only the transport and the clock differ.
+#![forbid(unsafe_code)]
+
+use dct_bus::run::Lockstep;
+use dct_bus::{BusError, Frame, Node, Timestamp};
+use dct_dbc::e2e::{self, AliveCounter};
+use dct_dbc::DrvInputs;
+use std::collections::VecDeque;
+use std::time::Duration;
+
+/// A timeline of driver inputs: selector, throttle and brake from given instants.
+#[derive(Debug, Clone)]
+pub struct DriverScript {
+    /// (from, selector raw value as in the DBC, throttle %, brake %), sorted by time.
+    pub steps: Vec<(Duration, u8, f64, f64)>,
+}
+
+impl DriverScript {
+    /// The paper's manoeuvre: P, then D at 0.5 s, then `throttle` % from 1.0 s.
+    pub fn upshift(throttle_pct: f64) -> Self {
+        DriverScript {
+            steps: vec![
+                (Duration::ZERO, 0, 0.0, 0.0),
+                (Duration::from_millis(500), 3, 0.0, 0.0),
+                (Duration::from_millis(1000), 3, throttle_pct, 0.0),
+            ],
+        }
+    }
+
+    fn at(&self, t: Duration) -> (u8, f64, f64) {
+        let mut cur = (0, 0.0, 0.0);
+        for (from, sel, thr, brk) in &self.steps {
+            if *from <= t {
+                cur = (*sel, *thr, *brk);
+            }
+        }
+        cur
+    }
+}
+
+/// The DRIVER node: sends `DRV_Inputs` at its DBC cycle time.
+pub struct ScriptedDriver {
+    script: DriverScript,
+    next: Timestamp,
+    counter: AliveCounter,
+    tx: VecDeque<Frame>,
+}
+
+impl ScriptedDriver {
+    pub fn new(script: DriverScript) -> Self {
+        ScriptedDriver {
+            script,
+            next: Timestamp::ZERO,
+            counter: AliveCounter::default(),
+            tx: VecDeque::new(),
+        }
+    }
+}
+
+impl Node for ScriptedDriver {
+    fn handle_frame(&mut self, _now: Timestamp, _frame: &Frame) {}
+
+    fn handle_timeout(&mut self, now: Timestamp) {
+        if now < self.next {
+            return;
+        }
+        while self.next <= now {
+            self.next += DrvInputs::CYCLE;
+        }
+        let (sel, thr, brk) = self.script.at(now);
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_selector_raw_val(sel);
+        // Scripts are checked against the DBC ranges when they are built; saturate anyway.
+        let _ = m.set_drv_throttle_pedal_saturating(thr);
+        let _ = m.set_drv_brake_pedal_saturating(brk);
+        e2e::protect(&mut m, self.counter.next_value());
+        self.tx.push_back(Frame::from_frame(&m));
+    }
+
+    fn poll_transmit(&mut self) -> Option<Frame> {
+        self.tx.pop_front()
+    }
+
+    fn poll_timeout(&self) -> Option<Timestamp> {
+        Some(self.next)
+    }
+}
+
+/// Runs driver, TCU and plant (in that order) in lockstep until `duration`.
+pub fn run_scenario<P: Node>(
+    script: DriverScript,
+    tcu: &mut dct_tcu::Tcu,
+    plant: &mut P,
+    duration: Duration,
+    sink: impl FnMut(Timestamp, &Frame),
+) -> Result<(), BusError> {
+    let mut driver = ScriptedDriver::new(script);
+    let mut ls = Lockstep::new(3);
+    ls.run_until(&mut [&mut driver, tcu, plant], duration, sink)
+}

@@ -1,0 +1,214 @@
+//! The TCU core: a deterministic state machine fed with time and frames.
+//!
+//! [`Tcu`] implements [`dct_bus::Node`]: it decodes `DRV_Inputs` and the plant's
+//! status frames into [`strategy::Inputs`], runs the [`strategy::Strategy`] once per
+//! `TCU_ClutchCmd` cycle, and encodes the commands and its status into the frames of
+//! the DBC at their DBC cycle times. No sockets, threads or clocks: the `tcu` binary
+//! (src/main.rs) owns those.
+#![forbid(unsafe_code)]
+
+pub mod strategy;
+
+use dct_bus::{Frame, Node, Timestamp};
+use dct_dbc::e2e::{self, AliveCounter};
+use dct_dbc::*;
+use std::collections::VecDeque;
+use strategy::{Calibration, ClutchCmd, Inputs, Selector, Strategy};
+
+/// Counters of what the TCU received, for logs and tests.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct RxStats {
+    pub frames: u64,
+    /// Frames of IDs that are not in the DBC, or that the TCU does not read.
+    pub ignored: u64,
+    /// Frames with a known ID but a payload that does not decode (wrong DLC).
+    pub malformed: u64,
+}
+
+/// The TCU node.
+pub struct Tcu {
+    strategy: Strategy,
+    inputs: Inputs,
+    next_control: Timestamp,
+    next_gear_cmd: Timestamp,
+    clutch_counter: AliveCounter,
+    gear_counter: AliveCounter,
+    tx: VecDeque<Frame>,
+    rx: RxStats,
+}
+
+impl Tcu {
+    pub fn new(cal: Calibration) -> Self {
+        Tcu {
+            strategy: Strategy::new(cal),
+            inputs: Inputs::default(),
+            next_control: Timestamp::ZERO,
+            next_gear_cmd: Timestamp::ZERO,
+            clutch_counter: AliveCounter::default(),
+            gear_counter: AliveCounter::default(),
+            tx: VecDeque::new(),
+            rx: RxStats::default(),
+        }
+    }
+
+    /// What the TCU currently believes about the driver and the plant.
+    pub fn inputs(&self) -> &Inputs {
+        &self.inputs
+    }
+
+    pub fn strategy(&self) -> &Strategy {
+        &self.strategy
+    }
+
+    pub fn rx_stats(&self) -> RxStats {
+        self.rx
+    }
+
+    fn read(&mut self, msg: Messages) {
+        let i = &mut self.inputs;
+        match msg {
+            Messages::DrvInputs(m) => {
+                i.selector = match m.drv_selector() {
+                    DrvInputsDrvSelector::P => Selector::P,
+                    DrvInputsDrvSelector::R => Selector::R,
+                    DrvInputsDrvSelector::N => Selector::N,
+                    DrvInputsDrvSelector::D => Selector::D,
+                    DrvInputsDrvSelector::M => Selector::M,
+                    // An invalid lever position is treated as N: no drive, clutches open.
+                    DrvInputsDrvSelector::_Other(_) => Selector::N,
+                };
+                i.throttle_pct = f64::from(m.drv_throttle_pedal());
+                i.brake_pct = f64::from(m.drv_brake_pedal());
+            }
+            Messages::EngStatus(m) => {
+                i.engine_rpm = f64::from(m.eng_speed());
+                i.engine_torque_nm = f64::from(m.eng_torque());
+                i.plant_seen = true;
+            }
+            Messages::DctStatus(m) => {
+                i.input_rpm = [
+                    f64::from(m.dct_input_speed1()),
+                    f64::from(m.dct_input_speed2()),
+                ];
+                i.vehicle_kmh = f64::from(m.dct_vehicle_speed());
+                i.engaged = [
+                    m.dct_odd_gear_engaged_raw_val(),
+                    m.dct_even_gear_engaged_raw_val(),
+                ];
+            }
+            Messages::Act1Status(m) => {
+                i.motor_angle_rad[0] = f64::from(m.act1_motor_angle());
+                i.normal_force_n[0] = f64::from(m.act1_normal_force());
+            }
+            Messages::Act2Status(m) => {
+                i.motor_angle_rad[1] = f64::from(m.act2_motor_angle());
+                i.normal_force_n[1] = f64::from(m.act2_normal_force());
+            }
+            _ => self.rx.ignored += 1,
+        }
+    }
+
+    fn send_control(&mut self, now: Timestamp) {
+        let out = self.strategy.step(now, &self.inputs);
+        let mut cmd = TcuClutchCmd::zeroed();
+        for (k, c) in out.clutch.iter().enumerate() {
+            let (mode, force, pos) = match *c {
+                ClutchCmd::Open => (0u8, 0.0, 0.0),
+                ClutchCmd::Position(a) => (1, 0.0, a),
+                ClutchCmd::Force(f) => (2, f, 0.0),
+            };
+            // The strategy's values are already clamped to the DBC ranges; saturating
+            // keeps an out-of-range calibration from turning into a missing frame.
+            let ok = if k == 0 {
+                cmd.set_tcu_c1_mode_raw_val(mode);
+                cmd.set_tcu_c1_force_target_saturating(force).is_ok()
+                    && cmd.set_tcu_c1_position_target_saturating(pos).is_ok()
+            } else {
+                cmd.set_tcu_c2_mode_raw_val(mode);
+                cmd.set_tcu_c2_force_target_saturating(force).is_ok()
+                    && cmd.set_tcu_c2_position_target_saturating(pos).is_ok()
+            };
+            if !ok {
+                tracing::warn!(
+                    "clutch {} command {c:?} is not a number; sending Open",
+                    k + 1
+                );
+                if k == 0 {
+                    cmd.set_tcu_c1_mode_raw_val(0);
+                } else {
+                    cmd.set_tcu_c2_mode_raw_val(0);
+                }
+            }
+        }
+        e2e::protect(&mut cmd, self.clutch_counter.next_value());
+        self.tx.push_back(Frame::from_frame(&cmd));
+
+        let mut st = TcuStatus::zeroed();
+        st.set_tcu_gear_actual_raw_val(out.gear_actual);
+        st.set_tcu_gear_target_raw_val(out.gear_target);
+        st.set_tcu_shift_phase_raw_val(out.phase.raw());
+        st.set_tcu_fault_active_raw_val(0);
+        st.set_tcu_active_dtc_raw_val(0);
+        // No torque reduction yet: report the "no limit" value of the DBC.
+        let _ = st.set_tcu_engine_torque_limit_nearest(400.0);
+        self.tx.push_back(Frame::from_frame(&st));
+    }
+
+    fn send_gear_cmd(&mut self) {
+        let out = self.strategy.outputs();
+        let mut g = TcuGearCmd::zeroed();
+        g.set_tcu_odd_gear_target_raw_val(out.preselect[0]);
+        g.set_tcu_even_gear_target_raw_val(out.preselect[1]);
+        e2e::protect(&mut g, self.gear_counter.next_value());
+        self.tx.push_back(Frame::from_frame(&g));
+    }
+}
+
+impl Default for Tcu {
+    fn default() -> Self {
+        Tcu::new(Calibration::default())
+    }
+}
+
+impl Node for Tcu {
+    fn handle_frame(&mut self, _now: Timestamp, frame: &Frame) {
+        self.rx.frames += 1;
+        if embedded_can::Frame::is_remote_frame(frame) {
+            self.rx.ignored += 1;
+            return;
+        }
+        match decode(
+            embedded_can::Frame::id(frame),
+            embedded_can::Frame::data(frame),
+        ) {
+            Ok(m) => self.read(m),
+            Err(CanError::UnknownMessageId(_)) => self.rx.ignored += 1,
+            Err(_) => self.rx.malformed += 1,
+        }
+    }
+
+    fn handle_timeout(&mut self, now: Timestamp) {
+        // One control step per TcuClutchCmd cycle; the gear command at its own cycle.
+        // Deadlines advance by whole cycles so the mean period is exact.
+        if now >= self.next_control {
+            self.send_control(now);
+            while self.next_control <= now {
+                self.next_control += TcuClutchCmd::CYCLE;
+            }
+        }
+        if now >= self.next_gear_cmd {
+            self.send_gear_cmd();
+            while self.next_gear_cmd <= now {
+                self.next_gear_cmd += TcuGearCmd::CYCLE;
+            }
+        }
+    }
+
+    fn poll_transmit(&mut self) -> Option<Frame> {
+        self.tx.pop_front()
+    }
+
+    fn poll_timeout(&self) -> Option<Timestamp> {
+        Some(self.next_control.min(self.next_gear_cmd))
+    }
+}

@@ -1,0 +1,430 @@
+//! The shift strategy as a pure function of what the TCU knows: no frames, no time source.
+//!
+//! Clutch 1 drives the odd gears, clutch 2 the even gears and reverse. A shift hands
+//! the torque from the off-going to the on-coming clutch in four phases, as in the
+//! paper (Liu et al. 2017, section "Clutch-to-clutch upshift control strategy"):
+//! - **Fill**: the on-coming actuator is driven in position mode to the kiss point;
+//! - **Torque**: the on-coming force ramps up to carry the engine torque while the
+//!   off-going force ramps to zero: torque moves from one gear to the other;
+//! - **Inertia**: the on-coming clutch slips the engine down to the new gear's speed
+//!   along a planned slip trajectory;
+//! - **End**: the on-coming clutch is clamped to its holding force; the off-going
+//!   shaft is free to preselect the next gear.
+use std::time::Duration;
+
+/// A gear as the TCU counts it: 0 is neutral, 1..=6 forward, 7 reverse (the DBC's values).
+pub type Gear = u8;
+pub const NEUTRAL: Gear = 0;
+pub const REVERSE: Gear = 7;
+
+/// Which clutch (and input shaft) carries a gear.
+pub fn clutch_of(gear: Gear) -> Option<usize> {
+    match gear {
+        1 | 3 | 5 => Some(0),
+        2 | 4 | 6 | REVERSE => Some(1),
+        _ => None,
+    }
+}
+
+/// Selector lever position (DBC `DRV_Selector`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Selector {
+    #[default]
+    P,
+    R,
+    N,
+    D,
+    M,
+}
+
+/// Shift phase (DBC `TCU_ShiftPhase`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Phase {
+    #[default]
+    Idle,
+    Fill,
+    Torque,
+    Inertia,
+    End,
+}
+
+impl Phase {
+    pub fn raw(self) -> u8 {
+        match self {
+            Phase::Idle => 0,
+            Phase::Fill => 1,
+            Phase::Torque => 2,
+            Phase::Inertia => 3,
+            Phase::End => 4,
+        }
+    }
+}
+
+/// Actuator controller command for one clutch (DBC `TCU_Cn_Mode` and targets).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum ClutchCmd {
+    #[default]
+    Open,
+    /// Motor angle target [rad].
+    Position(f64),
+    /// Normal force target [N].
+    Force(f64),
+}
+
+/// Calibration of the strategy. Every value: unit, and why.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// Clutch torque per newton of normal force [Nm/N]: mu * R_eff * z = 0.30 * 0.13 m * 2
+    /// surfaces (friction 0.30 and radius 130 mm from the Simscape DCT example; one
+    /// plate per clutch, two surfaces).
+    pub torque_per_newton: f64,
+    /// Motor angle at which the plates touch [rad]: the plant's actuator kiss point.
+    pub kiss_angle_rad: f64,
+    /// Normal force that holds a closed clutch [N]: the paper's full-engagement force.
+    pub hold_force_n: f64,
+    /// Engine plus primary flywheel inertia [kg m^2] (Simscape DCT example), used to
+    /// plan the inertia phase's extra clutch torque.
+    pub engine_inertia: f64,
+    /// Durations the paper reports for the 1 -> 2 upshift at 25 % throttle.
+    pub fill_time: Duration,
+    pub torque_time: Duration,
+    pub inertia_time: Duration,
+    pub end_time: Duration,
+    /// Longest the fill may wait for the kiss point before the torque phase starts anyway.
+    pub fill_timeout: Duration,
+    /// Slip below which a clutch counts as synchronised [rpm].
+    pub sync_slip_rpm: f64,
+    /// Slip controller gain in the inertia phase and at launch [Nm per rpm].
+    pub slip_gain: f64,
+    /// Upshift vehicle speed at 0 % and at 100 % throttle for each gear n -> n+1 [km/h].
+    pub upshift_kmh: [(f64, f64); 5],
+    /// Downshift vehicle speed n -> n-1, below the upshift lines for hysteresis [km/h].
+    pub downshift_kmh: [f64; 5],
+    /// Engine speed the launch aims for at 0 and 100 % throttle [rpm].
+    pub launch_rpm: (f64, f64),
+    /// Clutch torque that makes the car creep with the brake released [Nm].
+    pub creep_torque_nm: f64,
+    /// Engine speed below which the clutch opens to avoid a stall [rpm].
+    pub stall_guard_rpm: f64,
+}
+
+impl Default for Calibration {
+    fn default() -> Self {
+        Calibration {
+            torque_per_newton: 0.30 * 0.13 * 2.0,
+            kiss_angle_rad: 8.0,
+            hold_force_n: 3000.0,
+            engine_inertia: 0.2,
+            fill_time: Duration::from_millis(100),
+            torque_time: Duration::from_millis(200),
+            inertia_time: Duration::from_millis(600),
+            end_time: Duration::from_millis(100),
+            fill_timeout: Duration::from_millis(150),
+            sync_slip_rpm: 40.0,
+            slip_gain: 0.3,
+            // Lines chosen for a 1600 kg car with a 250 Nm engine: shift near 2600 rpm
+            // at light throttle and near 5500 rpm at full throttle.
+            upshift_kmh: [
+                (10.0, 45.0),
+                (25.0, 75.0),
+                (42.0, 110.0),
+                (60.0, 140.0),
+                (80.0, 170.0),
+            ],
+            downshift_kmh: [8.0, 18.0, 30.0, 45.0, 60.0],
+            launch_rpm: (1100.0, 3500.0),
+            creep_torque_nm: 15.0,
+            stall_guard_rpm: 700.0,
+        }
+    }
+}
+
+/// What the TCU knows of the driver and the plant (latest decoded values).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Inputs {
+    pub selector: Selector,
+    pub throttle_pct: f64,
+    pub brake_pct: f64,
+    pub engine_rpm: f64,
+    pub engine_torque_nm: f64,
+    /// Input shaft speeds [rpm], shaft 1 odd, shaft 2 even.
+    pub input_rpm: [f64; 2],
+    pub vehicle_kmh: f64,
+    /// Gears the synchronisers have engaged (0 = none) on the odd and the even shaft.
+    pub engaged: [Gear; 2],
+    pub motor_angle_rad: [f64; 2],
+    pub normal_force_n: [f64; 2],
+    /// False until the plant's status has been heard once.
+    pub plant_seen: bool,
+}
+
+/// What the strategy commands.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Outputs {
+    pub clutch: [ClutchCmd; 2],
+    /// Preselection per shaft (odd, even); 0 = none.
+    pub preselect: [Gear; 2],
+    pub gear_actual: Gear,
+    pub gear_target: Gear,
+    pub phase: Phase,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Shift {
+    from: Gear,
+    to: Gear,
+    phase: Phase,
+    phase_start: Duration,
+    /// Off-going force at the start of the torque phase [N].
+    off_force0: f64,
+    /// Slip at the start of the inertia phase [rpm].
+    slip0: f64,
+}
+
+/// The strategy's state.
+#[derive(Debug, Clone, Default)]
+pub struct Strategy {
+    cal: Calibration,
+    /// Gear whose clutch carries (or is about to carry) the torque.
+    gear: Gear,
+    /// True once the launch clutch is locked (no more slip control).
+    locked: bool,
+    shift: Option<Shift>,
+    out: Outputs,
+}
+
+fn rpm_to_torque_ramp(t: Duration, total: Duration) -> f64 {
+    if total.is_zero() {
+        1.0
+    } else {
+        (t.as_secs_f64() / total.as_secs_f64()).clamp(0.0, 1.0)
+    }
+}
+
+impl Strategy {
+    pub fn new(cal: Calibration) -> Self {
+        Strategy {
+            cal,
+            ..Default::default()
+        }
+    }
+
+    pub fn calibration(&self) -> &Calibration {
+        &self.cal
+    }
+
+    pub fn outputs(&self) -> &Outputs {
+        &self.out
+    }
+
+    fn force_for(&self, torque_nm: f64) -> f64 {
+        (torque_nm / self.cal.torque_per_newton).clamp(0.0, self.cal.hold_force_n)
+    }
+
+    /// One control step at `now` (called every TCU cycle).
+    pub fn step(&mut self, now: Duration, i: &Inputs) -> Outputs {
+        let frac = (i.throttle_pct / 100.0).clamp(0.0, 1.0);
+        match i.selector {
+            Selector::P | Selector::N => {
+                self.shift = None;
+                self.gear = NEUTRAL;
+                self.locked = false;
+                self.out = Outputs {
+                    preselect: [1, 2],
+                    ..Outputs::default()
+                };
+                if i.selector == Selector::P {
+                    self.out.preselect = [0, 0];
+                }
+                return self.out;
+            }
+            Selector::R => {
+                if self.gear != REVERSE {
+                    self.shift = None;
+                    self.gear = REVERSE;
+                    self.locked = false;
+                }
+            }
+            Selector::D | Selector::M => {
+                if self.gear == NEUTRAL || self.gear == REVERSE {
+                    self.gear = 1;
+                    self.locked = false;
+                    self.shift = None;
+                }
+            }
+        }
+        if !i.plant_seen {
+            self.out.clutch = [ClutchCmd::Open; 2];
+            return self.out;
+        }
+
+        if let Some(s) = self.shift {
+            self.step_shift(now, i, s);
+        } else {
+            self.step_drive(now, i, frac);
+        }
+        self.out.gear_actual = self.shift.map_or(self.gear, |s| s.from);
+        self.out.gear_target = self.shift.map_or(self.gear, |s| s.to);
+        self.out.phase = self.shift.map_or(Phase::Idle, |s| s.phase);
+        self.out
+    }
+
+    /// No shift in progress: launch, creep, hold, and decide on the next shift.
+    fn step_drive(&mut self, now: Duration, i: &Inputs, frac: f64) {
+        let Some(k) = clutch_of(self.gear) else {
+            return;
+        };
+        let other = 1 - k;
+        let mut pre = self.out.preselect;
+        pre[k] = self.gear;
+        // The idle shaft holds the next gear up, or reverse's neighbour, ready.
+        pre[other] = match self.gear {
+            REVERSE => 1,
+            1 => 2,
+            g if g < 6 => g + 1,
+            g => g - 1,
+        };
+        self.out.preselect = pre;
+        self.out.clutch[other] = ClutchCmd::Open;
+
+        let engaged = i.engaged[k] == self.gear;
+        let slip = i.engine_rpm - i.input_rpm[k];
+        if !engaged {
+            self.out.clutch[k] = ClutchCmd::Open;
+            self.locked = false;
+            return;
+        }
+        if i.engine_rpm < self.cal.stall_guard_rpm && frac < 0.01 {
+            // Rolling to a stop: open before the engine stalls.
+            self.out.clutch[k] = ClutchCmd::Open;
+            self.locked = false;
+            return;
+        }
+        if self.locked {
+            if i.engine_rpm < self.cal.stall_guard_rpm + 150.0 && self.gear == 1 && frac < 0.01 {
+                self.locked = false;
+            } else {
+                self.out.clutch[k] = ClutchCmd::Force(self.cal.hold_force_n);
+                self.plan_shift(now, i, frac);
+                return;
+            }
+        }
+        // Launch or creep: hold the engine at a target speed by slipping the clutch.
+        let target_rpm =
+            self.cal.launch_rpm.0 + frac * (self.cal.launch_rpm.1 - self.cal.launch_rpm.0);
+        let torque = if frac < 0.01 {
+            if i.brake_pct > 1.0 {
+                0.0
+            } else {
+                self.cal.creep_torque_nm
+            }
+        } else {
+            (i.engine_torque_nm + self.cal.slip_gain * (i.engine_rpm - target_rpm)).max(0.0)
+        };
+        if frac >= 0.01 && slip.abs() < self.cal.sync_slip_rpm && i.vehicle_kmh > 2.0 {
+            self.locked = true;
+            self.out.clutch[k] = ClutchCmd::Force(self.cal.hold_force_n);
+        } else {
+            self.out.clutch[k] = ClutchCmd::Force(self.force_for(torque));
+        }
+    }
+
+    fn plan_shift(&mut self, now: Duration, i: &Inputs, frac: f64) {
+        let g = self.gear;
+        if !(1..=6).contains(&g) {
+            return;
+        }
+        let idx = usize::from(g - 1);
+        let to = if g < 6 {
+            let (lo, hi) = self.cal.upshift_kmh[idx];
+            if i.vehicle_kmh > lo + frac * (hi - lo) {
+                Some(g + 1)
+            } else {
+                None
+            }
+        } else {
+            None
+        };
+        let to = to
+            .or_else(|| (g > 1 && i.vehicle_kmh < self.cal.downshift_kmh[idx - 1]).then(|| g - 1));
+        let Some(to) = to else { return };
+        let Some(kn) = clutch_of(to) else { return };
+        if i.engaged[kn] != to {
+            return; // wait for the synchroniser
+        }
+        let k = clutch_of(g).unwrap_or(0);
+        self.shift = Some(Shift {
+            from: g,
+            to,
+            phase: Phase::Fill,
+            phase_start: now,
+            off_force0: i.normal_force_n[k].max(self.force_for(i.engine_torque_nm)),
+            slip0: 0.0,
+        });
+    }
+
+    fn step_shift(&mut self, now: Duration, i: &Inputs, mut s: Shift) {
+        let (Some(off), Some(on)) = (clutch_of(s.from), clutch_of(s.to)) else {
+            self.shift = None;
+            return;
+        };
+        let t = now.saturating_sub(s.phase_start);
+        let carry = self.force_for(i.engine_torque_nm.max(0.0));
+        let mut next = None;
+        match s.phase {
+            Phase::Fill => {
+                // Off-going clutch: hold just above what the engine needs, so it can let go.
+                self.out.clutch[off] = ClutchCmd::Force((carry * 1.2).min(s.off_force0));
+                self.out.clutch[on] = ClutchCmd::Position(self.cal.kiss_angle_rad);
+                let at_kiss = i.motor_angle_rad[on] >= self.cal.kiss_angle_rad - 0.3;
+                if (at_kiss && t >= self.cal.fill_time) || t >= self.cal.fill_timeout {
+                    s.off_force0 = (carry * 1.2).min(s.off_force0);
+                    next = Some(Phase::Torque);
+                }
+            }
+            Phase::Torque => {
+                let r = rpm_to_torque_ramp(t, self.cal.torque_time);
+                self.out.clutch[on] = ClutchCmd::Force(carry * r);
+                self.out.clutch[off] = ClutchCmd::Force(s.off_force0 * (1.0 - r));
+                if t >= self.cal.torque_time {
+                    next = Some(Phase::Inertia);
+                    s.slip0 = i.engine_rpm - i.input_rpm[on];
+                }
+            }
+            Phase::Inertia => {
+                self.out.clutch[off] = ClutchCmd::Open;
+                let slip = i.engine_rpm - i.input_rpm[on];
+                let r = rpm_to_torque_ramp(t, self.cal.inertia_time);
+                let slip_ref = s.slip0 * (1.0 - r);
+                // Torque to change the engine speed by slip0 over the phase, plus feedback.
+                let dw = s.slip0 * std::f64::consts::PI / 30.0;
+                let inertia_torque =
+                    self.cal.engine_inertia * dw / self.cal.inertia_time.as_secs_f64();
+                let torque =
+                    i.engine_torque_nm + inertia_torque + self.cal.slip_gain * (slip - slip_ref);
+                self.out.clutch[on] = ClutchCmd::Force(self.force_for(torque.max(0.0)));
+                if slip.abs() < self.cal.sync_slip_rpm || t >= self.cal.inertia_time * 2 {
+                    next = Some(Phase::End);
+                }
+            }
+            Phase::End => {
+                self.out.clutch[off] = ClutchCmd::Open;
+                let r = rpm_to_torque_ramp(t, self.cal.end_time);
+                let f = carry + (self.cal.hold_force_n - carry) * r;
+                self.out.clutch[on] = ClutchCmd::Force(f);
+                if t >= self.cal.end_time {
+                    self.gear = s.to;
+                    self.locked = true;
+                    self.shift = None;
+                    return;
+                }
+            }
+            Phase::Idle => {}
+        }
+        if let Some(p) = next {
+            s.phase = p;
+            s.phase_start = now;
+        }
+        self.shift = Some(s);
+    }
+}

@@ -1,0 +1,242 @@
+"""DRIVER node: replays a simple driver (selector, pedals, paddles) onto the CAN bus.
+
+Why a deadline loop and not python-can's ``send_periodic``: on socketcan that
+uses the kernel broadcast manager, whose period drifts about 4 % long in our
+VM, which the TCU's timeout monitoring and the period checks would flag.  We
+sleep to absolute ``time.monotonic()`` deadlines instead, so lateness never
+accumulates, and report how late we woke.
+
+Timeline (t = 0 at the first frame):
+  * t < selector-delay: selector P, throttle 0 (the TCU needs to see P first).
+  * from selector-delay: the chosen selector.
+  * from selector-delay + throttle-delay: the chosen throttle.
+  * brake: the chosen brake the whole run.
+  * paddles: each ``--paddle up@T`` holds ShiftRequest=Up for --paddle-hold s.
+On the end of --duration, SIGINT or SIGTERM a final frame with throttle 0 is sent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+from . import dbc_path, e2e, load_db_or_exit
+
+MESSAGE = "DRV_Inputs"
+SELECTORS = ("P", "R", "N", "D", "M")
+
+
+@dataclass(frozen=True)
+class Paddle:
+    request: str  # "Up" or "Down" (DBC choice names)
+    at: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the driver does, as a pure function of time (testable without a bus)."""
+
+    selector: str = "D"
+    throttle: float = 25.0
+    brake: float = 0.0
+    selector_delay: float = 0.5
+    throttle_delay: float = 0.5
+    paddles: tuple[Paddle, ...] = ()
+    paddle_hold: float = 0.1
+
+    def signals(self, t: float) -> dict[str, Any]:
+        moved = t >= self.selector_delay
+        throttle_on = t >= self.selector_delay + self.throttle_delay
+        request = "None"
+        for p in self.paddles:
+            if p.at <= t < p.at + self.paddle_hold:
+                request = p.request
+        return {
+            "DRV_Selector": self.selector if moved else "P",
+            "DRV_ThrottlePedal": self.throttle if throttle_on else 0.0,
+            "DRV_BrakePedal": self.brake,
+            "DRV_ShiftRequest": request,
+        }
+
+
+def _paddle(text: str) -> Paddle:
+    direction, sep, at = text.partition("@")
+    names = {"up": "Up", "down": "Down"}
+    if not sep or direction.lower() not in names:
+        raise argparse.ArgumentTypeError(f"expected up@SECONDS or down@SECONDS, got {text!r}")
+    try:
+        return Paddle(names[direction.lower()], float(at))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad time in {text!r}") from None
+
+
+def _percent(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value <= 100.0:
+        raise argparse.ArgumentTypeError(f"{value} outside 0..100 %")
+    return value
+
+
+def _nonneg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="dct-drive",
+        description=f"Send {MESSAGE} (E2E protected, at its DBC cycle time) as the DRIVER node.",
+        epilog="Exit status: 0 ok, 1 send errors occurred, 2 bad arguments or the bus could not be opened.",
+    )
+    p.add_argument("--interface", default="socketcan", help="python-can interface (default: %(default)s; 'virtual' for a dry run)")
+    p.add_argument("--channel", default="vcan0", help="python-can channel (default: %(default)s)")
+    p.add_argument("--dbc", default=None, help=f"CAN matrix (default: $DCT_DBC, else {dbc_path(None)})")
+    p.add_argument("--selector", choices=SELECTORS, default="D", help="selector position after --selector-delay (default: %(default)s)")
+    p.add_argument("--throttle", type=_percent, default=25.0, metavar="PCT", help="accelerator pedal %% once it starts (default: %(default)s)")
+    p.add_argument("--brake", type=_percent, default=0.0, metavar="PCT", help="brake pedal %%, held the whole run (default: %(default)s)")
+    p.add_argument("--duration", type=_nonneg, default=8.0, metavar="S", help="seconds to run before stopping (default: %(default)s)")
+    p.add_argument("--selector-delay", type=_nonneg, default=0.5, metavar="S", help="seconds in P before moving to --selector (default: %(default)s)")
+    p.add_argument(
+        "--throttle-delay", type=_nonneg, default=0.5, metavar="S",
+        help="seconds after the selector move before the throttle is applied (default: %(default)s)",
+    )
+    p.add_argument(
+        "--paddle", type=_paddle, action="append", default=[], metavar="up@S|down@S",
+        help="paddle request at S seconds from start (repeatable; the TCU honours it in M only)",
+    )
+    p.add_argument("--paddle-hold", type=_nonneg, default=0.1, metavar="S", help="how long each paddle request is held (default: %(default)s)")
+    p.add_argument(
+        "--late-ms", type=float, default=2.0, metavar="MS",
+        help="a frame sent more than this after its deadline counts as late (default: %(default)s)",
+    )
+    p.add_argument("-v", "--verbose", action="store_true", help="print every state change of the driver inputs")
+    return p
+
+
+@dataclass
+class Stats:
+    sent: int = 0
+    late: int = 0
+    skipped: int = 0  # deadlines dropped because we woke more than a period late
+    send_errors: int = 0
+    max_late: float = 0.0
+    last_error: str = ""
+
+    def summary(self, period: float) -> str:
+        return (
+            f"dct-drive: {self.sent} frames sent, {self.late} late deadlines, "
+            f"max lateness {self.max_late * 1e3:.2f} ms, {self.skipped} skipped, "
+            f"{self.send_errors} send errors (period {period * 1e3:.0f} ms)"
+            + (f"; last error: {self.last_error}" if self.last_error else "")
+        )
+
+
+class _Stop:
+    """Set by SIGINT/SIGTERM; the loop polls it, so the final frame is always sent."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.signame = ""
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        self.requested = True
+        self.signame = signal.Signals(signum).name
+
+
+def run(bus: Any, db: Any, plan: Plan, duration: float, late_s: float, verbose: bool = False,
+        stop: _Stop | None = None, clock=time.monotonic, sleep=time.sleep) -> Stats:
+    """Send DRV_Inputs until ``duration`` or ``stop``; returns the timing statistics."""
+    import can  # local: lets the plan be tested without python-can
+
+    msg = db.get_message_by_name(MESSAGE)
+    period = msg.cycle_time / 1000.0
+    stop = stop or _Stop()
+    stats = Stats()
+    counter = 0
+    last_state: dict[str, Any] | None = None
+    t0 = clock()
+    k = 0
+
+    def send(values: dict[str, Any]) -> None:
+        nonlocal counter
+        data = e2e.encode_protected(db, MESSAGE, values, counter)
+        counter = e2e.next_counter(counter)
+        try:
+            bus.send(can.Message(arbitration_id=msg.frame_id, is_extended_id=msg.is_extended_frame, data=data))
+            stats.sent += 1
+        except (can.CanError, OSError) as exc:
+            stats.send_errors += 1
+            stats.last_error = str(exc)
+
+    while not stop.requested:
+        deadline = t0 + k * period
+        if deadline - t0 >= duration:
+            break
+        now = clock()
+        if deadline > now:
+            sleep(deadline - now)
+            now = clock()
+        lateness = now - deadline
+        if lateness > period:
+            # Woke more than a whole period late: drop the missed slots rather
+            # than sending a burst that would break the minimum frame spacing.
+            missed = int(lateness // period)
+            stats.skipped += missed
+            k += missed
+            deadline = t0 + k * period
+            lateness = now - deadline
+        if lateness > late_s:
+            stats.late += 1
+        stats.max_late = max(stats.max_late, lateness)
+        values = plan.signals(deadline - t0)
+        if verbose and values != last_state:
+            print(f"t={deadline - t0:7.3f}s {values}", flush=True)
+        last_state = values
+        send(values)
+        k += 1
+    final = plan.signals(clock() - t0)
+    final["DRV_ThrottlePedal"] = 0.0
+    final["DRV_ShiftRequest"] = "None"
+    send(final)
+    return stats
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    db = load_db_or_exit(args.dbc, "dct-drive")
+    import can
+
+    plan = Plan(args.selector, args.throttle, args.brake, args.selector_delay, args.throttle_delay,
+                tuple(args.paddle), args.paddle_hold)
+    try:
+        bus = can.Bus(interface=args.interface, channel=args.channel)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+        print(f"dct-drive: cannot open {args.interface} channel {args.channel}: {exc}", file=sys.stderr)
+        return 2
+    stop = _Stop()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        stats = run(bus, db, plan, args.duration, args.late_ms / 1000.0, args.verbose, stop)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        bus.shutdown()
+    period = db.get_message_by_name(MESSAGE).cycle_time / 1000.0
+    print(stats.summary(period) + (f" (stopped by {stop.signame})" if stop.signame else ""))
+    return 1 if stats.send_errors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

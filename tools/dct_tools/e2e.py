@@ -1,0 +1,128 @@
+"""AUTOSAR E2E profile 1 style protection, parameterised entirely by the DBC.
+
+Why this exists: the TCU rejects frames whose checksum or alive counter is
+wrong, so every Python sender (the driver node, test generators) must protect
+its frames exactly like the Rust side (``crc`` crate, ``CRC_8_SAE_J1850``).
+
+Layout (see the DBC comments): a message is protected when it carries the
+``E2E_DataID`` attribute.  Byte 0 is ``<Msg>_Checksum`` = CRC-8 SAE J1850 over
+``[data_id & 0xFF, data_id >> 8] + payload[1:DLC]``; ``<Msg>_AliveCounter``
+(low nibble of byte 1) counts 0..14 and wraps 14 -> 0.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+__all__ = [
+    "COUNTER_MAX",
+    "crc8_sae_j1850",
+    "data_id",
+    "is_protected",
+    "protected_messages",
+    "next_counter",
+    "encode_protected",
+    "compute_checksum",
+    "check",
+]
+
+#: Highest alive counter value; profile 1 reserves 15, so the counter wraps 14 -> 0.
+COUNTER_MAX = 14
+
+_POLY = 0x1D
+
+
+def _make_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ _POLY) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return table
+
+
+_TABLE = _make_table()
+
+
+def crc8_sae_j1850(data: bytes | bytearray | list[int]) -> int:
+    """CRC-8 SAE J1850: poly 0x1D, init 0xFF, xor-out 0xFF, not reflected (check 0x4B)."""
+    crc = 0xFF
+    for byte in data:
+        crc = _TABLE[crc ^ byte]
+    return crc ^ 0xFF
+
+
+def _message(db: Any, msg_name: str) -> Any:
+    return db.get_message_by_name(msg_name)
+
+
+def data_id(msg: Any) -> int | None:
+    """The message's ``E2E_DataID`` from the DBC, or None when it is not protected."""
+    attrs = msg.dbc.attributes if msg.dbc is not None else {}
+    attr = attrs.get("E2E_DataID")
+    return None if attr is None else int(attr.value)
+
+
+def is_protected(msg: Any) -> bool:
+    """True when the DBC sets ``E2E_DataID`` explicitly on this message."""
+    return data_id(msg) is not None
+
+
+def protected_messages(db: Any) -> list[Any]:
+    """All E2E-protected messages of the database, in DBC order."""
+    return [m for m in db.messages if is_protected(m)]
+
+
+def next_counter(counter: int) -> int:
+    """The alive counter after ``counter`` (14 wraps to 0)."""
+    return (counter + 1) % (COUNTER_MAX + 1)
+
+
+def _signal_names(msg: Any) -> tuple[str, str]:
+    crc_name = f"{msg.name}_Checksum"
+    ctr_name = f"{msg.name}_AliveCounter"
+    crc_sig = msg.get_signal_by_name(crc_name)
+    # The CRC is computed over bytes 1.., so it must sit alone in byte 0.
+    if crc_sig.start != 0 or crc_sig.length != 8 or crc_sig.byte_order != "little_endian":
+        raise ValueError(f"{crc_name} must be bits 0..7 (byte 0), got start={crc_sig.start} length={crc_sig.length}")
+    msg.get_signal_by_name(ctr_name)  # raises KeyError when missing
+    return crc_name, ctr_name
+
+
+def compute_checksum(msg: Any, data: bytes) -> int:
+    """CRC the message's byte 0 should hold for ``data`` (byte 0 itself is ignored)."""
+    did = data_id(msg)
+    if did is None:
+        raise ValueError(f"{msg.name} has no E2E_DataID attribute: it is not E2E protected")
+    return crc8_sae_j1850(bytes([did & 0xFF, (did >> 8) & 0xFF]) + bytes(data[1 : msg.length]))
+
+
+def encode_protected(db: Any, msg_name: str, signals: Mapping[str, Any], counter: int) -> bytes:
+    """Encode ``signals`` (physical values or choice names) with counter and checksum set.
+
+    ``signals`` need not contain the checksum or counter; any value given for
+    them is replaced.  Encoding is strict: out-of-range values raise.
+    """
+    if not 0 <= counter <= COUNTER_MAX:
+        raise ValueError(f"alive counter {counter} outside 0..{COUNTER_MAX}")
+    msg = _message(db, msg_name)
+    crc_name, ctr_name = _signal_names(msg)
+    values = dict(signals)
+    values[crc_name] = 0
+    values[ctr_name] = counter
+    data = bytearray(msg.encode(values, scaling=True, strict=True))
+    data[0] = compute_checksum(msg, bytes(data))
+    return bytes(data)
+
+
+def check(db: Any, msg_name: str, data: bytes) -> bool:
+    """True when ``data`` has the DBC length, a valid alive counter and a correct checksum."""
+    msg = _message(db, msg_name)
+    if len(data) != msg.length:
+        return False
+    _, ctr_name = _signal_names(msg)
+    raw = msg.decode(bytes(data), decode_choices=False, scaling=False)
+    if not 0 <= int(raw[ctr_name]) <= COUNTER_MAX:
+        return False
+    return data[0] == compute_checksum(msg, bytes(data))

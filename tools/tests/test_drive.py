@@ -1,0 +1,114 @@
+"""dct-drive without a bus: a fake clock and a recording bus make the timing deterministic."""
+
+from __future__ import annotations
+
+import pytest
+
+from dct_tools import drive, e2e, load_db
+
+
+class FakeClock:
+    """monotonic()/sleep() pair; sleep overshoots by ``late`` to exercise the lateness stats."""
+
+    def __init__(self, late: float = 0.0) -> None:
+        self.now = 100.0
+        self.late = late
+
+    def clock(self) -> float:
+        return self.now
+
+    def sleep(self, dt: float) -> None:
+        self.now += dt + self.late
+
+
+class RecordingBus:
+    def __init__(self) -> None:
+        self.sent = []
+
+    def send(self, msg) -> None:
+        self.sent.append(msg)
+
+
+@pytest.fixture(scope="module")
+def db():
+    return load_db()
+
+
+def decode(db, msgs):
+    return [db.decode_message("DRV_Inputs", bytes(m.data), decode_choices=True) for m in msgs]
+
+
+def test_timeline_counter_and_final_frame(db):
+    fc, bus = FakeClock(), RecordingBus()
+    plan = drive.Plan(selector="D", throttle=30.0, brake=5.0)
+    stats = drive.run(bus, db, plan, duration=1.5, late_s=0.002, clock=fc.clock, sleep=fc.sleep)
+    assert stats.sent == 151 and stats.late == 0 and stats.send_errors == 0
+    assert all(m.arbitration_id == 0x100 and not m.is_extended_id for m in bus.sent)
+    assert all(e2e.check(db, "DRV_Inputs", bytes(m.data)) for m in bus.sent)
+    vals = decode(db, bus.sent)
+    counters = [v["DRV_Inputs_AliveCounter"] for v in vals]
+    assert counters[:16] == list(range(15)) + [0]
+    assert str(vals[49]["DRV_Selector"]) == "P" and str(vals[50]["DRV_Selector"]) == "D"
+    assert vals[99]["DRV_ThrottlePedal"] == 0 and vals[100]["DRV_ThrottlePedal"] == pytest.approx(30.0)
+    assert all(v["DRV_BrakePedal"] == pytest.approx(5.0) for v in vals)
+    assert vals[-2]["DRV_ThrottlePedal"] == pytest.approx(30.0) and vals[-1]["DRV_ThrottlePedal"] == 0
+
+
+def test_lateness_and_skipped_slots(db):
+    fc, bus = FakeClock(late=0.003), RecordingBus()
+    stats = drive.run(bus, db, drive.Plan(), duration=0.1, late_s=0.002, clock=fc.clock, sleep=fc.sleep)
+    assert stats.late >= 9 and stats.max_late == pytest.approx(0.003)
+    fc, bus = FakeClock(late=0.025), RecordingBus()
+    stats = drive.run(bus, db, drive.Plan(), duration=0.5, late_s=0.002, clock=fc.clock, sleep=fc.sleep)
+    assert stats.skipped > 0  # woke more than a period late: slots dropped, no burst
+    times = []
+    fc2 = FakeClock(late=0.025)
+
+    class TimedBus(RecordingBus):
+        def send(self, msg):
+            times.append(fc2.now)
+
+    drive.run(TimedBus(), db, drive.Plan(), duration=0.5, late_s=0.002, clock=fc2.clock, sleep=fc2.sleep)
+    gaps = [b - a for a, b in zip(times, times[1:-1])]
+    assert min(gaps) >= 0.010 - 1e-9
+
+
+def test_stop_request_sends_final_frame(db):
+    fc, bus = FakeClock(), RecordingBus()
+    stop = drive._Stop()
+
+    class StoppingBus(RecordingBus):
+        def send(self, msg):
+            super().send(msg)
+            if len(self.sent) == 120:
+                stop.requested = True
+
+    bus = StoppingBus()
+    stats = drive.run(bus, db, drive.Plan(throttle=40.0), duration=8.0, late_s=0.002, stop=stop, clock=fc.clock, sleep=fc.sleep)
+    assert stats.sent == 121
+    assert decode(db, bus.sent)[-1]["DRV_ThrottlePedal"] == 0
+
+
+def test_paddle_held_for_hold_time():
+    plan = drive.Plan(selector="M", paddles=(drive.Paddle("Up", 2.0),), paddle_hold=0.1)
+    assert plan.signals(1.99)["DRV_ShiftRequest"] == "None"
+    assert plan.signals(2.05)["DRV_ShiftRequest"] == "Up"
+    assert plan.signals(2.10)["DRV_ShiftRequest"] == "None"
+
+
+def test_unopenable_interface_is_one_line_error(capsys):
+    assert drive.main(["--interface", "no-such-interface", "--duration", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dct-drive: cannot open no-such-interface channel vcan0")
+
+
+@pytest.mark.parametrize("argv", [["--throttle", "120"], ["--selector", "X"], ["--paddle", "sideways@1"]])
+def test_bad_arguments(argv):
+    with pytest.raises(SystemExit) as exc:
+        drive.main(argv)
+    assert exc.value.code == 2
+
+
+def test_virtual_interface_smoke(db):
+    """The real main() over python-can's in-process virtual bus."""
+    assert drive.main(["--interface", "virtual", "--channel", "dct-test", "--duration", "0.05"]) == 0

@@ -1,0 +1,102 @@
+"""E2E protection: the CRC must match AUTOSAR's CRC-8 SAE J1850 and the Rust `crc` crate."""
+
+from __future__ import annotations
+
+import pytest
+
+from dct_tools import e2e, load_db
+
+# AUTOSAR "Specification of CRC Routines", CRC8 (SAE J1850) example table.
+AUTOSAR_VECTORS = [
+    (bytes([0x00, 0x00, 0x00, 0x00]), 0x59),
+    (bytes([0xF2, 0x01, 0x83]), 0x37),
+    (bytes([0x0F, 0xAA, 0x00, 0x55]), 0x79),
+    (bytes([0x00, 0xFF, 0x55, 0x11]), 0xB8),
+    (bytes([0x33, 0x22, 0x55, 0xAA, 0xBB, 0xCC, 0xDD, 0xEE, 0xFF]), 0xCB),
+    (bytes([0x92, 0x6B, 0x55]), 0x8C),
+    (bytes([0xFF, 0xFF, 0xFF, 0xFF]), 0x74),
+]
+
+
+@pytest.fixture(scope="module")
+def db():
+    return load_db()
+
+
+def test_check_value():
+    assert e2e.crc8_sae_j1850(b"123456789") == 0x4B
+
+
+@pytest.mark.parametrize("data,crc", AUTOSAR_VECTORS, ids=[d.hex() for d, _ in AUTOSAR_VECTORS])
+def test_autosar_vectors(data, crc):
+    assert e2e.crc8_sae_j1850(data) == crc
+
+
+def test_bitwise_reference_agrees_with_table():
+    """A straight bit-by-bit implementation of the definition, to guard the table."""
+
+    def slow(data: bytes) -> int:
+        crc = 0xFF
+        for b in data:
+            crc ^= b
+            for _ in range(8):
+                crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        return crc ^ 0xFF
+
+    for n in range(256):
+        data = bytes([n, (n * 7) & 0xFF, 0xA5])
+        assert e2e.crc8_sae_j1850(data) == slow(data)
+
+
+def test_counter_wraps_14_to_0():
+    seq = [0]
+    for _ in range(30):
+        seq.append(e2e.next_counter(seq[-1]))
+    assert seq[:16] == list(range(15)) + [0]
+    assert max(seq) == 14
+
+
+def test_protected_messages_come_from_dbc(db):
+    assert {m.name: e2e.data_id(m) for m in e2e.protected_messages(db)} == {
+        "DRV_Inputs": 256, "TCU_ClutchCmd": 272, "TCU_GearCmd": 273}
+    assert e2e.data_id(db.get_message_by_name("TCU_Status")) is None
+
+
+def test_encode_and_check(db):
+    sig = {"DRV_Selector": "D", "DRV_ThrottlePedal": 25.0, "DRV_BrakePedal": 0.0, "DRV_ShiftRequest": "None"}
+    data = e2e.encode_protected(db, "DRV_Inputs", sig, 3)
+    raw = db.decode_message("DRV_Inputs", data, decode_choices=False, scaling=False)
+    assert raw["DRV_Inputs_AliveCounter"] == 3
+    assert raw["DRV_Selector"] == 3 and raw["DRV_ThrottlePedal"] == 250
+    # Checksum over data ID 0x0100 low byte first, then bytes 1..7.
+    assert data[0] == e2e.crc8_sae_j1850(bytes([0x00, 0x01]) + data[1:])
+    assert e2e.check(db, "DRV_Inputs", data)
+
+
+def test_check_rejects_corruption(db):
+    sig = {"TCU_OddGearTarget": "Gear1", "TCU_EvenGearTarget": "Gear2"}
+    data = bytearray(e2e.encode_protected(db, "TCU_GearCmd", sig, 14))
+    assert e2e.check(db, "TCU_GearCmd", bytes(data))
+    for i in range(8):
+        bad = bytearray(data)
+        bad[i] ^= 0x10
+        assert not e2e.check(db, "TCU_GearCmd", bytes(bad)), f"flip in byte {i} undetected"
+    assert not e2e.check(db, "TCU_GearCmd", bytes(data[:7])), "short frame accepted"
+    # Counter 15 is invalid even with a matching CRC.
+    bad = bytearray(data)
+    bad[1] |= 0x0F
+    bad[0] = e2e.compute_checksum(db.get_message_by_name("TCU_GearCmd"), bytes(bad))
+    assert not e2e.check(db, "TCU_GearCmd", bytes(bad))
+
+
+def test_data_id_is_part_of_crc(db):
+    """Same payload under two data IDs must give different checksums (masquerade protection)."""
+    a = db.get_message_by_name("TCU_ClutchCmd")
+    b = db.get_message_by_name("TCU_GearCmd")
+    payload = bytes(8)
+    assert e2e.compute_checksum(a, payload) != e2e.compute_checksum(b, payload)
+
+
+def test_counter_out_of_range_rejected(db):
+    with pytest.raises(ValueError):
+        e2e.encode_protected(db, "TCU_GearCmd", {"TCU_OddGearTarget": 0, "TCU_EvenGearTarget": 0}, 15)
