@@ -19,6 +19,7 @@ mod frame;
 pub use frame::extended_id;
 pub mod inproc;
 pub mod run;
+pub mod shell;
 #[cfg(feature = "socketcan")]
 pub mod socketcan;
 

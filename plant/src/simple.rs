@@ -6,6 +6,9 @@
 //! half-shaft compliance) replace them behind the same traits. What they keep right:
 //! signs, units, a clearance then a stiffness in the actuator, clutches that really
 //! lock and slip, gear ratios, road load.
+// Two clutches, two shafts: indexing parallel arrays by clutch number reads closer to
+// the equations than zipped iterators.
+#![allow(clippy::needless_range_loop)]
 use crate::model::*;
 use std::f64::consts::PI;
 
