@@ -30,5 +30,13 @@ wait "$tcu" || status=$?
 wait "$plant" || status=$?
 kill -INT "$dump" 2>/dev/null || true
 wait "$dump" 2>/dev/null || true
+# A down interface: a one-line error that names it and says how to bring it up.
+ip link add dev vcan9 type vcan
+if "$bin/tcu" --iface vcan9 2> "$out/down.err"; then
+    echo "e2e: tcu started on a down interface" >&2; status=1
+elif ! grep -q "'vcan9' is down" "$out/down.err" || [ "$(wc -l < "$out/down.err")" -ne 1 ]; then
+    echo "e2e: unexpected error for a down interface: $(cat "$out/down.err")" >&2; status=1
+fi
+ip link del dev vcan9
 echo "e2e: $(wc -l < "$out/bus.log") frames recorded; driver: $(tail -n 1 "$out/drive.log")"
 exit "$status"

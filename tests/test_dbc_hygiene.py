@@ -33,7 +33,9 @@ CHOICE_SIGNALS = ["DRV_Selector", "DRV_ShiftRequest", "TCU_C1_Mode", "TCU_C2_Mod
                   "TCU_EvenGearTarget", "TCU_GearActual", "TCU_GearTarget", "TCU_ShiftPhase",
                   "DCT_OddGearEngaged", "DCT_EvenGearEngaged"]
 # Unitless signals that are none of choice/counter/checksum/flag, each with the reason.
-UNITLESS_OK = {"TCU_ActiveDtc": "a diagnostic trouble code number (an identifier, not a quantity)"}
+# Signals allowed without a unit although they are no choice, counter, checksum or flag
+# (none today: TCU_ActiveDtc has a VAL_ table of its codes).
+UNITLESS_OK: dict[str, str] = {}
 
 
 @pytest.fixture(scope="module")

@@ -253,3 +253,74 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
         self.next_status.iter().min().copied()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn clutch_cmd(mode1: u8, force1: f64) -> Frame {
+        let mut m = TcuClutchCmd::zeroed();
+        m.set_tcu_c1_mode_raw_val(mode1);
+        m.set_tcu_c1_force_target_nearest(force1).unwrap();
+        dct_dbc::e2e::protect(&mut m, 0);
+        Frame::from_frame(&m)
+    }
+
+    fn run_to(p: &mut SimplePlant, until: Duration) -> Vec<Frame> {
+        let mut out = vec![];
+        while let Some(t) = p.poll_timeout().filter(|t| *t <= until) {
+            p.handle_timeout(t);
+            out.extend(std::iter::from_fn(|| p.poll_transmit()));
+        }
+        out
+    }
+
+    #[test]
+    fn force_command_closes_the_clutch_and_open_releases_it() {
+        let mut p = SimplePlant::simple();
+        p.handle_frame(Duration::ZERO, &clutch_cmd(2, 2000.0));
+        run_to(&mut p, Duration::from_millis(500));
+        let f = p.actuator(0).unwrap().normal_force_n;
+        assert!((f - 2000.0).abs() < 20.0, "force {f}");
+        p.handle_frame(Duration::from_millis(500), &clutch_cmd(0, 0.0));
+        run_to(&mut p, Duration::from_millis(1000));
+        assert_eq!(p.actuator(0).unwrap().normal_force_n, 0.0);
+    }
+
+    #[test]
+    fn an_invalid_mode_releases_the_clutch() {
+        let mut p = SimplePlant::simple();
+        p.handle_frame(Duration::ZERO, &clutch_cmd(2, 2000.0));
+        run_to(&mut p, Duration::from_millis(300));
+        p.handle_frame(Duration::from_millis(300), &clutch_cmd(3, 2000.0));
+        run_to(&mut p, Duration::from_millis(800));
+        assert_eq!(p.actuator(0).unwrap().normal_force_n, 0.0);
+    }
+
+    #[test]
+    fn reports_every_status_frame_at_its_cycle_time() {
+        let mut p = SimplePlant::simple();
+        let frames = run_to(&mut p, Duration::from_millis(999));
+        for id in [
+            Act1Status::RAW_ID,
+            Act2Status::RAW_ID,
+            EngStatus::RAW_ID,
+            DctStatus::RAW_ID,
+        ] {
+            let n = frames
+                .iter()
+                .filter(|f| f.standard_id() == Some(id))
+                .count();
+            assert_eq!(n, 100, "id {id:#x}");
+        }
+    }
+
+    #[test]
+    fn idles_at_the_idle_speed_with_clutches_open() {
+        let mut p = SimplePlant::simple();
+        run_to(&mut p, Duration::from_secs(3));
+        let d = p.driveline();
+        assert!((d.engine_rpm - 800.0).abs() < 60.0, "idle {}", d.engine_rpm);
+        assert_eq!(d.vehicle_kmh, 0.0);
+    }
+}

@@ -30,6 +30,7 @@ pub struct Tcu {
     strategy: Strategy,
     inputs: Inputs,
     next_control: Timestamp,
+    next_status: Timestamp,
     next_gear_cmd: Timestamp,
     clutch_counter: AliveCounter,
     gear_counter: AliveCounter,
@@ -43,6 +44,7 @@ impl Tcu {
             strategy: Strategy::new(cal),
             inputs: Inputs::default(),
             next_control: Timestamp::ZERO,
+            next_status: Timestamp::ZERO,
             next_gear_cmd: Timestamp::ZERO,
             clutch_counter: AliveCounter::default(),
             gear_counter: AliveCounter::default(),
@@ -142,7 +144,10 @@ impl Tcu {
         }
         e2e::protect(&mut cmd, self.clutch_counter.next_value());
         self.tx.push_back(Frame::from_frame(&cmd));
+    }
 
+    fn send_status(&mut self) {
+        let out = *self.strategy.outputs();
         let mut st = TcuStatus::zeroed();
         st.set_tcu_gear_actual_raw_val(out.gear_actual);
         st.set_tcu_gear_target_raw_val(out.gear_target);
@@ -188,12 +193,18 @@ impl Node for Tcu {
     }
 
     fn handle_timeout(&mut self, now: Timestamp) {
-        // One control step per TcuClutchCmd cycle; the gear command at its own cycle.
+        // One control step per TcuClutchCmd cycle; status and gear command at their own.
         // Deadlines advance by whole cycles so the mean period is exact.
         if now >= self.next_control {
             self.send_control(now);
             while self.next_control <= now {
                 self.next_control += TcuClutchCmd::CYCLE;
+            }
+        }
+        if now >= self.next_status {
+            self.send_status();
+            while self.next_status <= now {
+                self.next_status += TcuStatus::CYCLE;
             }
         }
         if now >= self.next_gear_cmd {
@@ -209,6 +220,110 @@ impl Node for Tcu {
     }
 
     fn poll_timeout(&self) -> Option<Timestamp> {
-        Some(self.next_control.min(self.next_gear_cmd))
+        Some(
+            self.next_control
+                .min(self.next_status)
+                .min(self.next_gear_cmd),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    fn drv(selector: u8, throttle: f64) -> Frame {
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_selector_raw_val(selector);
+        m.set_drv_throttle_pedal_nearest(throttle).unwrap();
+        e2e::protect(&mut m, 0);
+        Frame::from_frame(&m)
+    }
+
+    fn sent(tcu: &mut Tcu) -> Vec<Messages> {
+        std::iter::from_fn(|| tcu.poll_transmit())
+            .map(|f| decode(embedded_can::Frame::id(&f), embedded_can::Frame::data(&f)).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn sends_its_frames_at_their_dbc_cycle_times() {
+        let mut tcu = Tcu::default();
+        let mut counts = std::collections::HashMap::new();
+        let mut t = Duration::ZERO;
+        while t < Duration::from_millis(1000) {
+            tcu.handle_timeout(t);
+            for m in sent(&mut tcu) {
+                *counts.entry(m.spec().name).or_insert(0) += 1;
+            }
+            t = tcu.poll_timeout().unwrap();
+        }
+        assert_eq!(counts["TCU_ClutchCmd"], 100);
+        assert_eq!(counts["TCU_Status"], 100);
+        assert_eq!(counts["TCU_GearCmd"], 50);
+    }
+
+    #[test]
+    fn clutch_commands_are_e2e_protected_with_a_running_counter() {
+        let mut tcu = Tcu::default();
+        let mut counters = vec![];
+        for i in 0..20u64 {
+            tcu.handle_timeout(Duration::from_millis(10 * i));
+            for m in sent(&mut tcu) {
+                if let Messages::TcuClutchCmd(c) = m {
+                    assert!(e2e::verify(&c));
+                    counters.push(c.tcu_clutch_cmd_alive_counter());
+                }
+            }
+        }
+        assert_eq!(
+            &counters[..17],
+            &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 0, 1]
+        );
+    }
+
+    #[test]
+    fn both_clutches_open_in_p_and_n_and_before_the_plant_is_heard() {
+        for selector in [0u8, 2, 3] {
+            let mut tcu = Tcu::default();
+            tcu.handle_frame(Duration::ZERO, &drv(selector, 50.0));
+            tcu.handle_timeout(Duration::ZERO);
+            let cmd = sent(&mut tcu)
+                .into_iter()
+                .find_map(|m| {
+                    if let Messages::TcuClutchCmd(c) = m {
+                        Some(c)
+                    } else {
+                        None
+                    }
+                })
+                .unwrap();
+            assert_eq!(
+                (cmd.tcu_c1_mode_raw_val(), cmd.tcu_c2_mode_raw_val()),
+                (0, 0),
+                "selector {selector}"
+            );
+        }
+    }
+
+    #[test]
+    fn bad_frames_are_counted_not_fatal() {
+        let mut tcu = Tcu::default();
+        tcu.handle_frame(Duration::ZERO, &Frame::standard(0x7ff, &[1, 2]).unwrap());
+        tcu.handle_frame(
+            Duration::ZERO,
+            &Frame::standard(DrvInputs::RAW_ID, &[1, 2, 3]).unwrap(),
+        );
+        let remote = <Frame as embedded_can::Frame>::new_remote(DrvInputs::MESSAGE_ID, 8).unwrap();
+        tcu.handle_frame(Duration::ZERO, &remote);
+        assert_eq!(
+            tcu.rx_stats(),
+            RxStats {
+                frames: 3,
+                ignored: 2,
+                malformed: 1
+            }
+        );
     }
 }
