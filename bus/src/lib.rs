@@ -22,6 +22,7 @@ pub mod run;
 pub mod shell;
 #[cfg(feature = "socketcan")]
 pub mod socketcan;
+pub mod supervision;
 
 pub use frame::Frame;
 

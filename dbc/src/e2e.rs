@@ -96,3 +96,162 @@ mod tests {
         assert_eq!(&seq[13..], &[13, 14, 0, 1]);
     }
 }
+
+/// What a receiver concluded about one protected frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Checksum right, counter advanced by 1..=max_delta (or first frame after a resync).
+    Ok,
+    /// Checksum wrong: the frame is dropped.
+    WrongCrc,
+    /// Same counter as the last accepted frame: a repeated (stuck) sender, dropped.
+    Repeated,
+    /// Counter jumped by more than the allowed gap: frames were lost, dropped; the
+    /// next frame that follows this one in sequence is accepted again.
+    Jump,
+    /// Counter value 15, which profile 1 never sends.
+    InvalidCounter,
+}
+
+/// Counts of a receiver's verdicts.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct RxCounts {
+    pub ok: u64,
+    pub wrong_crc: u64,
+    pub repeated: u64,
+    pub jumps: u64,
+    pub invalid_counter: u64,
+}
+
+impl RxCounts {
+    /// Every frame dropped by the check.
+    pub fn dropped(&self) -> u64 {
+        self.wrong_crc + self.repeated + self.jumps + self.invalid_counter
+    }
+}
+
+/// The receiving side of profile 1 for one message: checksum and counter sequence.
+#[derive(Debug, Clone, Copy)]
+pub struct Receiver {
+    max_delta: u8,
+    last: Option<u8>,
+    counts: RxCounts,
+}
+
+/// Gap allowed between two accepted counters: one lost frame in between is tolerated
+/// (delta 2), like profile 1's `MaxDeltaCounter` of 2.
+pub const DEFAULT_MAX_DELTA: u8 = 2;
+
+impl Default for Receiver {
+    fn default() -> Self {
+        Receiver::new(DEFAULT_MAX_DELTA)
+    }
+}
+
+impl Receiver {
+    pub fn new(max_delta: u8) -> Self {
+        Receiver {
+            max_delta: max_delta.clamp(1, COUNTER_MAX),
+            last: None,
+            counts: RxCounts::default(),
+        }
+    }
+
+    /// Forgets the sequence, so the next correct frame is accepted whatever its counter
+    /// (after a timeout, when the sender may have restarted).
+    pub fn resync(&mut self) {
+        self.last = None;
+    }
+
+    pub fn counts(&self) -> RxCounts {
+        self.counts
+    }
+
+    /// Checks a frame and updates the sequence and the counts.
+    pub fn check<M: Protected>(&mut self, msg: &M) -> Verdict {
+        let v = self.judge(msg);
+        match v {
+            Verdict::Ok => self.counts.ok += 1,
+            Verdict::WrongCrc => self.counts.wrong_crc += 1,
+            Verdict::Repeated => self.counts.repeated += 1,
+            Verdict::Jump => self.counts.jumps += 1,
+            Verdict::InvalidCounter => self.counts.invalid_counter += 1,
+        }
+        v
+    }
+
+    fn judge<M: Protected>(&mut self, msg: &M) -> Verdict {
+        if !verify(msg) {
+            return Verdict::WrongCrc;
+        }
+        let c = msg.counter();
+        if c > COUNTER_MAX {
+            return Verdict::InvalidCounter;
+        }
+        let Some(last) = self.last else {
+            self.last = Some(c);
+            return Verdict::Ok;
+        };
+        let delta = (c + COUNTER_MAX + 1 - last) % (COUNTER_MAX + 1);
+        self.last = Some(c);
+        match delta {
+            0 => Verdict::Repeated,
+            d if d <= self.max_delta => Verdict::Ok,
+            _ => Verdict::Jump,
+        }
+    }
+}
+
+#[cfg(test)]
+mod receiver_tests {
+    use super::*;
+    use crate::DrvInputs;
+
+    fn frame(counter: u8) -> DrvInputs {
+        let mut m = DrvInputs::zeroed();
+        protect(&mut m, counter);
+        m
+    }
+
+    #[test]
+    fn accepts_a_sequence_with_one_lost_frame_and_wraps() {
+        let mut r = Receiver::default();
+        for c in [13, 14, 0, 2, 3] {
+            assert_eq!(r.check(&frame(c)), Verdict::Ok, "counter {c}");
+        }
+        assert_eq!(r.counts().ok, 5);
+    }
+
+    #[test]
+    fn drops_repeats_jumps_and_bad_crcs_then_resumes() {
+        let mut r = Receiver::default();
+        assert_eq!(r.check(&frame(5)), Verdict::Ok);
+        assert_eq!(r.check(&frame(5)), Verdict::Repeated);
+        assert_eq!(r.check(&frame(9)), Verdict::Jump);
+        assert_eq!(
+            r.check(&frame(10)),
+            Verdict::Ok,
+            "in sequence again after the jump"
+        );
+        let mut bad = frame(11);
+        bad.set_drv_brake_pedal_raw_val(3);
+        assert_eq!(r.check(&bad), Verdict::WrongCrc);
+        assert_eq!(r.check(&frame(11)), Verdict::Ok);
+        let mut fifteen = frame(0);
+        fifteen.set_drv_inputs_alive_counter_raw_val(15);
+        fifteen.set_drv_inputs_checksum_raw_val(crc(DrvInputs::E2E_DATA_ID, fifteen.raw()));
+        assert_eq!(r.check(&fifteen), Verdict::InvalidCounter);
+        let c = r.counts();
+        assert_eq!(
+            (
+                c.ok,
+                c.repeated,
+                c.jumps,
+                c.wrong_crc,
+                c.invalid_counter,
+                c.dropped()
+            ),
+            (3, 1, 1, 1, 1, 4)
+        );
+    }
+}

@@ -154,7 +154,7 @@ mod tests {
 
     #[test]
     fn table_matches_generated_constants() {
-        assert_eq!(MESSAGES.len(), 8);
+        assert_eq!(MESSAGES.len(), 10);
         let spec = MessageSpec::by_name("TCU_ClutchCmd").unwrap();
         assert_eq!(
             spec.cycle_time_ms,

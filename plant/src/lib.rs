@@ -10,7 +10,9 @@
 pub mod model;
 pub mod simple;
 
+use dct_bus::supervision::{RxMonitor, Transition};
 use dct_bus::{Frame, Node, Timestamp};
+use dct_dbc::e2e::{self, Verdict};
 use dct_dbc::*;
 use model::*;
 use std::collections::VecDeque;
@@ -22,13 +24,27 @@ use std::time::Duration;
 /// well under 1 %.
 pub const PHYSICS_STEP: Duration = Duration::from_millis(1);
 
-/// Counters of what the plant received.
+/// Counters of what the plant received, for logs, tests and `PLANT_Diag`.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct RxStats {
     pub frames: u64,
+    /// Frames of IDs the plant does not read.
     pub ignored: u64,
+    /// Known IDs with a wrong length, and remote frames of known IDs.
     pub malformed: u64,
+    /// `TCU_ClutchCmd` and `TCU_GearCmd` dropped by the E2E check.
+    pub e2e_dropped: u64,
 }
+
+/// Supervised messages, in the order of `Plant::monitors`. Reactions to a loss:
+/// clutch commands -> both actuators release (the clutches are normally open);
+/// gear commands -> the synchronisers hold the engaged gears; driver inputs -> no
+/// throttle (the brake keeps its last value: a driver does not let go of the brake
+/// because the bus failed).
+const MONITORED: [&str; 3] = ["TCU_ClutchCmd", "TCU_GearCmd", "DRV_Inputs"];
+const CLUTCH: usize = 0;
+const GEAR: usize = 1;
+const DRIVER: usize = 2;
 
 /// The plant node, generic over its physics.
 pub struct Plant<A: ClutchActuator, D: Driveline> {
@@ -39,7 +55,10 @@ pub struct Plant<A: ClutchActuator, D: Driveline> {
     step: Duration,
     /// Physics time reached.
     sim_time: Timestamp,
-    next_status: [Timestamp; 4],
+    next_status: [Timestamp; 5],
+    clutch_e2e: e2e::Receiver,
+    gear_e2e: e2e::Receiver,
+    monitors: [RxMonitor; 3],
     tx: VecDeque<Frame>,
     rx: RxStats,
 }
@@ -75,7 +94,14 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             inputs: DrivelineInputs::default(),
             step,
             sim_time: Timestamp::ZERO,
-            next_status: [Timestamp::ZERO; 4],
+            next_status: [Timestamp::ZERO; 5],
+            clutch_e2e: e2e::Receiver::default(),
+            gear_e2e: e2e::Receiver::default(),
+            monitors: [
+                RxMonitor::for_cycle(TcuClutchCmd::CYCLE),
+                RxMonitor::for_cycle(TcuGearCmd::CYCLE),
+                RxMonitor::for_cycle(DrvInputs::CYCLE),
+            ],
             tx: VecDeque::new(),
             rx: RxStats::default(),
         }
@@ -93,14 +119,67 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
         self.rx
     }
 
+    /// True while the clutch commands are lost and both actuators are held released.
+    pub fn commands_lost(&self) -> bool {
+        self.monitors[CLUTCH].link() == dct_bus::supervision::Link::Lost
+    }
+
+    /// Counts of the E2E checks of `TCU_ClutchCmd` and `TCU_GearCmd`.
+    pub fn command_e2e(&self) -> [e2e::RxCounts; 2] {
+        [self.clutch_e2e.counts(), self.gear_e2e.counts()]
+    }
+
+    /// A valid frame of supervised message `k`; false while it is still recovering.
+    fn frame_ok(&mut self, now: Timestamp, k: usize) -> bool {
+        match self.monitors[k].frame_ok(now) {
+            Some(Transition::Established) => tracing::info!("{} received", MONITORED[k]),
+            Some(Transition::Recovered) => {
+                tracing::info!("{} back: following it again", MONITORED[k])
+            }
+            _ => {}
+        }
+        self.monitors[k].is_ok()
+    }
+
+    fn supervise(&mut self, now: Timestamp) {
+        for k in 0..MONITORED.len() {
+            if self.monitors[k].poll(now) != Some(Transition::Lost) {
+                continue;
+            }
+            match k {
+                CLUTCH => {
+                    tracing::warn!("TCU_ClutchCmd lost: releasing both clutches");
+                    self.commands = [ActuatorCommand::Open; 2];
+                    self.clutch_e2e.resync();
+                }
+                GEAR => {
+                    tracing::warn!("TCU_GearCmd lost: holding the engaged gears");
+                    self.inputs.preselect = self.driveline.state().engaged;
+                    self.gear_e2e.resync();
+                }
+                _ => {
+                    tracing::warn!("DRV_Inputs lost: no throttle");
+                    self.inputs.throttle_pct = 0.0;
+                }
+            }
+        }
+    }
+
     /// Sets the road grade [rad] (scenario input; not on the bus in this version).
     pub fn set_grade(&mut self, grade_rad: f64) {
         self.inputs.grade_rad = grade_rad;
     }
 
-    fn read(&mut self, msg: Messages) {
+    fn read(&mut self, now: Timestamp, msg: Messages) {
         match msg {
             Messages::TcuClutchCmd(m) => {
+                if self.clutch_e2e.check(&m) != Verdict::Ok {
+                    self.rx.e2e_dropped += 1;
+                    return;
+                }
+                if !self.frame_ok(now, CLUTCH) {
+                    return;
+                }
                 let c1 = command(
                     m.tcu_c1_mode_raw_val(),
                     m.tcu_c1_force_target(),
@@ -114,6 +193,13 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                 self.commands = [c1, c2];
             }
             Messages::TcuGearCmd(m) => {
+                if self.gear_e2e.check(&m) != Verdict::Ok {
+                    self.rx.e2e_dropped += 1;
+                    return;
+                }
+                if !self.frame_ok(now, GEAR) {
+                    return;
+                }
                 let odd = m.tcu_odd_gear_target_raw_val();
                 let even = m.tcu_even_gear_target_raw_val();
                 // Values outside the tables mean "no gear" rather than a wrong one.
@@ -125,6 +211,11 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                 };
             }
             Messages::DrvInputs(m) => {
+                // The plant reads the pedals as the car would; the E2E check of
+                // driver inputs is the TCU's job.
+                if !self.frame_ok(now, DRIVER) {
+                    return;
+                }
                 self.inputs.throttle_pct = f64::from(m.drv_throttle_pedal()).clamp(0.0, 100.0);
                 self.inputs.brake_pct = f64::from(m.drv_brake_pedal()).clamp(0.0, 100.0);
             }
@@ -150,6 +241,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             Act2Status::CYCLE,
             EngStatus::CYCLE,
             DctStatus::CYCLE,
+            PlantDiag::CYCLE,
         ];
         for (i, cycle) in cycles.iter().enumerate() {
             if now < self.next_status[i] {
@@ -161,7 +253,8 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             let frame = match i {
                 0 | 1 => self.actuator_frame(i),
                 2 => self.engine_frame(),
-                _ => self.gearbox_frame(),
+                3 => self.gearbox_frame(),
+                _ => Ok(self.diag_frame()),
             };
             match frame {
                 Ok(f) => self.tx.push_back(f),
@@ -187,6 +280,18 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             m.set_act2_normal_force_saturating(s.normal_force_n)?;
             Ok(Frame::from_frame(&m))
         }
+    }
+
+    fn diag_frame(&self) -> Frame {
+        let sat = |v: u64| u16::try_from(v).unwrap_or(u16::MAX);
+        let mut d = PlantDiag::zeroed();
+        d.set_plant_diag_e2e_dropped_raw_val(sat(self.rx.e2e_dropped));
+        d.set_plant_diag_malformed_raw_val(sat(self.rx.malformed));
+        d.set_plant_diag_unknown_raw_val(sat(self.rx.ignored));
+        let losses: u64 = self.monitors.iter().map(|m| m.losses()).sum();
+        d.set_plant_diag_timeouts_raw_val(u8::try_from(losses).unwrap_or(u8::MAX));
+        d.set_plant_diag_commands_lost_raw_val(u8::from(self.commands_lost()));
+        Frame::from_frame(&d)
     }
 
     fn engine_frame(&self) -> Result<Frame, CanError> {
@@ -227,14 +332,17 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
         // Physics catches up to the frame's arrival before the new command applies.
         self.advance_physics(now);
         if embedded_can::Frame::is_remote_frame(frame) {
-            self.rx.ignored += 1;
+            match frame.standard_id().and_then(MessageSpec::by_id) {
+                Some(_) => self.rx.malformed += 1,
+                None => self.rx.ignored += 1,
+            }
             return;
         }
         match decode(
             embedded_can::Frame::id(frame),
             embedded_can::Frame::data(frame),
         ) {
-            Ok(m) => self.read(m),
+            Ok(m) => self.read(now, m),
             Err(CanError::UnknownMessageId(_)) => self.rx.ignored += 1,
             Err(_) => self.rx.malformed += 1,
         }
@@ -242,6 +350,7 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
 
     fn handle_timeout(&mut self, now: Timestamp) {
         self.advance_physics(now);
+        self.supervise(now);
         self.report(now);
     }
 
@@ -250,7 +359,9 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
     }
 
     fn poll_timeout(&self) -> Option<Timestamp> {
-        self.next_status.iter().min().copied()
+        let report = self.next_status.iter().min().copied();
+        let deadlines = self.monitors.iter().filter_map(|m| m.deadline());
+        deadlines.chain(report).min()
     }
 }
 
@@ -258,68 +369,144 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
 mod tests {
     use super::*;
 
-    fn clutch_cmd(mode1: u8, force1: f64) -> Frame {
-        let mut m = TcuClutchCmd::zeroed();
-        m.set_tcu_c1_mode_raw_val(mode1);
-        m.set_tcu_c1_force_target_nearest(force1).unwrap();
-        dct_dbc::e2e::protect(&mut m, 0);
-        Frame::from_frame(&m)
+    /// Feeds `TCU_ClutchCmd` (clutch 1 mode and force) every 10 ms from `from` to
+    /// `until`, returning the plant's frames.
+    struct Bench {
+        p: SimplePlant,
+        counter: e2e::AliveCounter,
+        now: Timestamp,
     }
 
-    fn run_to(p: &mut SimplePlant, until: Duration) -> Vec<Frame> {
-        let mut out = vec![];
-        while let Some(t) = p.poll_timeout().filter(|t| *t <= until) {
-            p.handle_timeout(t);
-            out.extend(std::iter::from_fn(|| p.poll_transmit()));
+    impl Bench {
+        fn new() -> Self {
+            Bench {
+                p: SimplePlant::simple(),
+                counter: Default::default(),
+                now: Timestamp::ZERO,
+            }
         }
-        out
+
+        fn cmd(&mut self, mode1: u8, force1: f64) -> Frame {
+            let mut m = TcuClutchCmd::zeroed();
+            m.set_tcu_c1_mode_raw_val(mode1);
+            m.set_tcu_c1_force_target_nearest(force1).unwrap();
+            e2e::protect(&mut m, self.counter.next_value());
+            Frame::from_frame(&m)
+        }
+
+        /// Runs to `until`, sending `cmd` every 10 ms unless it is `None`.
+        fn run(&mut self, until: Timestamp, cmd: Option<(u8, f64)>) -> Vec<Frame> {
+            let mut out = vec![];
+            let mut next_cmd = self.now;
+            loop {
+                let t = self.p.poll_timeout().unwrap().min(next_cmd.max(self.now));
+                if t > until {
+                    break;
+                }
+                self.now = t;
+                if let Some((mode, force)) = cmd {
+                    if t >= next_cmd {
+                        let f = self.cmd(mode, force);
+                        self.p.handle_frame(t, &f);
+                        next_cmd = t + Duration::from_millis(10);
+                    }
+                } else {
+                    next_cmd = until + Duration::from_secs(1);
+                }
+                if self.p.poll_timeout().is_some_and(|d| d <= t) {
+                    self.p.handle_timeout(t);
+                }
+                out.extend(std::iter::from_fn(|| self.p.poll_transmit()));
+            }
+            out
+        }
+
+        fn force(&self) -> f64 {
+            self.p.actuator(0).unwrap().normal_force_n
+        }
     }
+
+    const MS: Duration = Duration::from_millis(1);
 
     #[test]
     fn force_command_closes_the_clutch_and_open_releases_it() {
-        let mut p = SimplePlant::simple();
-        p.handle_frame(Duration::ZERO, &clutch_cmd(2, 2000.0));
-        run_to(&mut p, Duration::from_millis(500));
-        let f = p.actuator(0).unwrap().normal_force_n;
-        assert!((f - 2000.0).abs() < 20.0, "force {f}");
-        p.handle_frame(Duration::from_millis(500), &clutch_cmd(0, 0.0));
-        run_to(&mut p, Duration::from_millis(1000));
-        assert_eq!(p.actuator(0).unwrap().normal_force_n, 0.0);
+        let mut b = Bench::new();
+        b.run(500 * MS, Some((2, 2000.0)));
+        assert!((b.force() - 2000.0).abs() < 20.0, "force {}", b.force());
+        b.run(1000 * MS, Some((0, 0.0)));
+        assert_eq!(b.force(), 0.0);
     }
 
     #[test]
     fn an_invalid_mode_releases_the_clutch() {
-        let mut p = SimplePlant::simple();
-        p.handle_frame(Duration::ZERO, &clutch_cmd(2, 2000.0));
-        run_to(&mut p, Duration::from_millis(300));
-        p.handle_frame(Duration::from_millis(300), &clutch_cmd(3, 2000.0));
-        run_to(&mut p, Duration::from_millis(800));
-        assert_eq!(p.actuator(0).unwrap().normal_force_n, 0.0);
+        let mut b = Bench::new();
+        b.run(300 * MS, Some((2, 2000.0)));
+        b.run(800 * MS, Some((3, 2000.0)));
+        assert_eq!(b.force(), 0.0);
+    }
+
+    #[test]
+    fn lost_commands_release_both_clutches_within_the_timeout() {
+        let mut b = Bench::new();
+        b.run(500 * MS, Some((2, 2000.0)));
+        assert!(!b.p.commands_lost());
+        let last = b.now;
+        // Silence: the monitor fires 2.5 cycles after the last frame, then the
+        // actuator opens (its own dynamics: ~0.2 s to zero force).
+        b.run(last + 24 * MS, None);
+        assert!(!b.p.commands_lost());
+        b.run(last + 26 * MS, None);
+        assert!(b.p.commands_lost());
+        b.run(last + 400 * MS, None);
+        assert_eq!(b.force(), 0.0);
+        // Commands return: followed again after three valid frames.
+        b.run(last + 1000 * MS, Some((2, 1500.0)));
+        assert!(!b.p.commands_lost());
+        assert!((b.force() - 1500.0).abs() < 20.0, "force {}", b.force());
+    }
+
+    #[test]
+    fn wrong_crc_and_repeated_counters_are_dropped_and_counted() {
+        let mut b = Bench::new();
+        b.run(100 * MS, Some((2, 1000.0)));
+        let mut bad = TcuClutchCmd::zeroed();
+        bad.set_tcu_c1_mode_raw_val(2);
+        bad.set_tcu_c1_force_target_nearest(3000.0).unwrap();
+        e2e::protect(&mut bad, 3);
+        bad.set_tcu_c1_force_target_nearest(4000.0).unwrap(); // CRC now wrong
+        b.p.handle_frame(b.now, &Frame::from_frame(&bad));
+        let again = b.cmd(2, 3000.0);
+        b.p.handle_frame(b.now, &again);
+        b.p.handle_frame(b.now, &again); // repeated counter
+        assert_eq!(b.p.rx_stats().e2e_dropped, 2);
+        let c = b.p.command_e2e()[0];
+        assert_eq!((c.wrong_crc, c.repeated), (1, 1));
     }
 
     #[test]
     fn reports_every_status_frame_at_its_cycle_time() {
-        let mut p = SimplePlant::simple();
-        let frames = run_to(&mut p, Duration::from_millis(999));
-        for id in [
-            Act1Status::RAW_ID,
-            Act2Status::RAW_ID,
-            EngStatus::RAW_ID,
-            DctStatus::RAW_ID,
+        let mut b = Bench::new();
+        let frames = b.run(999 * MS, None);
+        for (id, n) in [
+            (Act1Status::RAW_ID, 100),
+            (Act2Status::RAW_ID, 100),
+            (EngStatus::RAW_ID, 100),
+            (DctStatus::RAW_ID, 100),
+            (PlantDiag::RAW_ID, 10),
         ] {
-            let n = frames
+            let got = frames
                 .iter()
                 .filter(|f| f.standard_id() == Some(id))
                 .count();
-            assert_eq!(n, 100, "id {id:#x}");
+            assert_eq!(got, n, "id {id:#x}");
         }
     }
 
     #[test]
     fn idles_at_the_idle_speed_with_clutches_open() {
-        let mut p = SimplePlant::simple();
-        run_to(&mut p, Duration::from_secs(3));
-        let d = p.driveline();
+        let mut b = Bench::new();
+        b.run(3000 * MS, None);
+        let d = b.p.driveline();
         assert!((d.engine_rpm - 800.0).abs() < 60.0, "idle {}", d.engine_rpm);
         assert_eq!(d.vehicle_kmh, 0.0);
     }

@@ -7,23 +7,39 @@
 //! (src/main.rs) owns those.
 #![forbid(unsafe_code)]
 
+pub mod dtc;
 pub mod strategy;
 
+use dct_bus::supervision::{RxMonitor, Transition};
 use dct_bus::{Frame, Node, Timestamp};
-use dct_dbc::e2e::{self, AliveCounter};
+use dct_dbc::e2e::{self, AliveCounter, Verdict};
 use dct_dbc::*;
+use dtc::{Dtc, DtcMemory};
 use std::collections::VecDeque;
 use strategy::{Calibration, ClutchCmd, Inputs, Selector, Strategy};
 
-/// Counters of what the TCU received, for logs and tests.
+/// Counters of what the TCU received, for logs, tests and `TCU_Diag`.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct RxStats {
     pub frames: u64,
     /// Frames of IDs that are not in the DBC, or that the TCU does not read.
     pub ignored: u64,
-    /// Frames with a known ID but a payload that does not decode (wrong DLC).
+    /// Frames with a known ID but a payload that does not decode (wrong DLC), and
+    /// remote frames of known IDs.
     pub malformed: u64,
+    /// `DRV_Inputs` dropped by the E2E check.
+    pub e2e_dropped: u64,
 }
+
+/// The messages the TCU supervises, in the order of `Tcu::monitors`.
+const MONITORED: [&str; 5] = [
+    "DRV_Inputs",
+    "ENG_Status",
+    "DCT_Status",
+    "ACT1_Status",
+    "ACT2_Status",
+];
+const DRV: usize = 0;
 
 /// The TCU node.
 pub struct Tcu {
@@ -32,8 +48,12 @@ pub struct Tcu {
     next_control: Timestamp,
     next_status: Timestamp,
     next_gear_cmd: Timestamp,
+    next_diag: Timestamp,
     clutch_counter: AliveCounter,
     gear_counter: AliveCounter,
+    drv_e2e: e2e::Receiver,
+    monitors: [RxMonitor; 5],
+    dtc: DtcMemory,
     tx: VecDeque<Frame>,
     rx: RxStats,
 }
@@ -46,8 +66,18 @@ impl Tcu {
             next_control: Timestamp::ZERO,
             next_status: Timestamp::ZERO,
             next_gear_cmd: Timestamp::ZERO,
+            next_diag: Timestamp::ZERO,
             clutch_counter: AliveCounter::default(),
             gear_counter: AliveCounter::default(),
+            drv_e2e: e2e::Receiver::default(),
+            monitors: [
+                RxMonitor::for_cycle(DrvInputs::CYCLE),
+                RxMonitor::for_cycle(EngStatus::CYCLE),
+                RxMonitor::for_cycle(DctStatus::CYCLE),
+                RxMonitor::for_cycle(Act1Status::CYCLE),
+                RxMonitor::for_cycle(Act2Status::CYCLE),
+            ],
+            dtc: DtcMemory::default(),
             tx: VecDeque::new(),
             rx: RxStats::default(),
         }
@@ -66,10 +96,90 @@ impl Tcu {
         self.rx
     }
 
-    fn read(&mut self, msg: Messages) {
+    /// The fault memory.
+    pub fn dtcs(&self) -> &DtcMemory {
+        &self.dtc
+    }
+
+    /// Counts of the E2E check of `DRV_Inputs`.
+    pub fn driver_e2e(&self) -> e2e::RxCounts {
+        self.drv_e2e.counts()
+    }
+
+    fn plant_ok(&self) -> bool {
+        self.monitors[1..].iter().all(|m| m.is_ok())
+    }
+
+    /// Book-keeping of a valid frame of monitored message `k`.
+    fn frame_ok(&mut self, now: Timestamp, k: usize) {
+        match self.monitors[k].frame_ok(now) {
+            Some(Transition::Established) => tracing::info!("{} received", MONITORED[k]),
+            Some(Transition::Recovered) => {
+                tracing::info!("{} back", MONITORED[k]);
+                if k == DRV {
+                    self.dtc.heal(Dtc::DriverInputsLost, now);
+                } else if self.plant_ok() {
+                    self.dtc.heal(Dtc::PlantStatusLost, now);
+                }
+            }
+            _ => {}
+        }
+        if k == DRV {
+            self.inputs.driver_ok = self.monitors[DRV].is_ok();
+        } else {
+            self.inputs.plant_ok = self.plant_ok();
+        }
+    }
+
+    /// Detects lost messages; on a loss the next control step runs at once, so the
+    /// safe state goes out without waiting for the next cycle.
+    fn supervise(&mut self, now: Timestamp) {
+        for k in 0..MONITORED.len() {
+            if self.monitors[k].poll(now) != Some(Transition::Lost) {
+                continue;
+            }
+            let detail = format!(
+                "{} lost (no valid frame for {:?})",
+                MONITORED[k],
+                self.monitors[k].timeout()
+            );
+            if k == DRV {
+                self.dtc.raise(Dtc::DriverInputsLost, now, &detail);
+                // Substitute values: no throttle, no new shifts.
+                self.inputs.throttle_pct = 0.0;
+                self.inputs.driver_ok = false;
+                self.drv_e2e.resync();
+            } else {
+                self.dtc.raise(Dtc::PlantStatusLost, now, &detail);
+                self.inputs.plant_ok = false;
+            }
+            self.next_control = self.next_control.min(now);
+        }
+    }
+
+    fn read(&mut self, now: Timestamp, msg: Messages) {
+        let k = match msg {
+            Messages::EngStatus(_) => 1,
+            Messages::DctStatus(_) => 2,
+            Messages::Act1Status(_) => 3,
+            Messages::Act2Status(_) => 4,
+            _ => 0,
+        };
+        if k > 0 {
+            self.frame_ok(now, k);
+        }
         let i = &mut self.inputs;
         match msg {
             Messages::DrvInputs(m) => {
+                if self.drv_e2e.check(&m) != Verdict::Ok {
+                    self.rx.e2e_dropped += 1;
+                    return;
+                }
+                self.frame_ok(now, DRV);
+                if !self.inputs.driver_ok {
+                    return; // still recovering: keep the substitute values
+                }
+                let i = &mut self.inputs;
                 i.selector = match m.drv_selector() {
                     DrvInputsDrvSelector::P => Selector::P,
                     DrvInputsDrvSelector::R => Selector::R,
@@ -85,7 +195,6 @@ impl Tcu {
             Messages::EngStatus(m) => {
                 i.engine_rpm = f64::from(m.eng_speed());
                 i.engine_torque_nm = f64::from(m.eng_torque());
-                i.plant_seen = true;
             }
             Messages::DctStatus(m) => {
                 i.input_rpm = [
@@ -152,11 +261,25 @@ impl Tcu {
         st.set_tcu_gear_actual_raw_val(out.gear_actual);
         st.set_tcu_gear_target_raw_val(out.gear_target);
         st.set_tcu_shift_phase_raw_val(out.phase.raw());
-        st.set_tcu_fault_active_raw_val(0);
-        st.set_tcu_active_dtc_raw_val(0);
+        st.set_tcu_fault_active_raw_val(u8::from(self.dtc.any_active()));
+        st.set_tcu_active_dtc_raw_val(self.dtc.active_code());
         // No torque reduction yet: report the "no limit" value of the DBC.
         let _ = st.set_tcu_engine_torque_limit_nearest(400.0);
         self.tx.push_back(Frame::from_frame(&st));
+    }
+
+    fn send_diag(&mut self) {
+        let sat = |v: u64| u16::try_from(v).unwrap_or(u16::MAX);
+        let mut d = TcuDiag::zeroed();
+        d.set_tcu_diag_e2e_dropped_raw_val(sat(self.rx.e2e_dropped));
+        d.set_tcu_diag_malformed_raw_val(sat(self.rx.malformed));
+        d.set_tcu_diag_unknown_raw_val(sat(self.rx.ignored));
+        let losses: u64 = self.monitors.iter().map(|m| m.losses()).sum();
+        d.set_tcu_diag_timeouts_raw_val(u8::try_from(losses).unwrap_or(u8::MAX));
+        d.set_tcu_diag_dtc_stored_raw_val(
+            u8::try_from(self.dtc.records().len()).unwrap_or(u8::MAX),
+        );
+        self.tx.push_back(Frame::from_frame(&d));
     }
 
     fn send_gear_cmd(&mut self) {
@@ -176,23 +299,27 @@ impl Default for Tcu {
 }
 
 impl Node for Tcu {
-    fn handle_frame(&mut self, _now: Timestamp, frame: &Frame) {
+    fn handle_frame(&mut self, now: Timestamp, frame: &Frame) {
         self.rx.frames += 1;
         if embedded_can::Frame::is_remote_frame(frame) {
-            self.rx.ignored += 1;
+            match frame.standard_id().and_then(MessageSpec::by_id) {
+                Some(_) => self.rx.malformed += 1,
+                None => self.rx.ignored += 1,
+            }
             return;
         }
         match decode(
             embedded_can::Frame::id(frame),
             embedded_can::Frame::data(frame),
         ) {
-            Ok(m) => self.read(m),
+            Ok(m) => self.read(now, m),
             Err(CanError::UnknownMessageId(_)) => self.rx.ignored += 1,
             Err(_) => self.rx.malformed += 1,
         }
     }
 
     fn handle_timeout(&mut self, now: Timestamp) {
+        self.supervise(now);
         // One control step per TcuClutchCmd cycle; status and gear command at their own.
         // Deadlines advance by whole cycles so the mean period is exact.
         if now >= self.next_control {
@@ -205,6 +332,12 @@ impl Node for Tcu {
             self.send_status();
             while self.next_status <= now {
                 self.next_status += TcuStatus::CYCLE;
+            }
+        }
+        if now >= self.next_diag {
+            self.send_diag();
+            while self.next_diag <= now {
+                self.next_diag += TcuDiag::CYCLE;
             }
         }
         if now >= self.next_gear_cmd {
@@ -321,8 +454,9 @@ mod tests {
             tcu.rx_stats(),
             RxStats {
                 frames: 3,
-                ignored: 2,
-                malformed: 1
+                ignored: 1,
+                malformed: 2,
+                e2e_dropped: 0
             }
         );
     }

@@ -154,8 +154,11 @@ pub struct Inputs {
     pub engaged: [Gear; 2],
     pub motor_angle_rad: [f64; 2],
     pub normal_force_n: [f64; 2],
-    /// False until the plant's status has been heard once.
-    pub plant_seen: bool,
+    /// Every plant status message is being received (none timed out).
+    pub plant_ok: bool,
+    /// `DRV_Inputs` is being received; while it is not, throttle is zero and no new
+    /// shift starts.
+    pub driver_ok: bool,
 }
 
 /// What the strategy commands.
@@ -253,8 +256,15 @@ impl Strategy {
                 }
             }
         }
-        if !i.plant_seen {
+        if !i.plant_ok {
+            // Safe state: the clutches are normally open, so opening both is safe
+            // whatever the plant does; the launch logic restarts when it is back.
             self.out.clutch = [ClutchCmd::Open; 2];
+            self.shift = None;
+            self.locked = false;
+            self.out.gear_target = self.gear;
+            self.out.gear_actual = self.gear;
+            self.out.phase = Phase::Idle;
             return self.out;
         }
 
@@ -330,6 +340,9 @@ impl Strategy {
     }
 
     fn plan_shift(&mut self, now: Duration, i: &Inputs, frac: f64) {
+        if !i.driver_ok {
+            return;
+        }
         let g = self.gear;
         if !(1..=6).contains(&g) {
             return;
