@@ -142,7 +142,7 @@ mod tests {
     #[test]
     fn recovery_needs_frames_in_a_row() {
         let mut m = RxMonitor::for_cycle(10 * MS);
-        m.frame_ok(0 * MS);
+        m.frame_ok(Duration::ZERO);
         m.poll(30 * MS);
         m.frame_ok(100 * MS);
         m.frame_ok(110 * MS);

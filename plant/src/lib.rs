@@ -142,23 +142,23 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
     }
 
     fn supervise(&mut self, now: Timestamp) {
-        for k in 0..MONITORED.len() {
+        for (k, name) in MONITORED.iter().enumerate() {
             if self.monitors[k].poll(now) != Some(Transition::Lost) {
                 continue;
             }
             match k {
                 CLUTCH => {
-                    tracing::warn!("TCU_ClutchCmd lost: releasing both clutches");
+                    tracing::warn!("{name} lost: releasing both clutches");
                     self.commands = [ActuatorCommand::Open; 2];
                     self.clutch_e2e.resync();
                 }
                 GEAR => {
-                    tracing::warn!("TCU_GearCmd lost: holding the engaged gears");
+                    tracing::warn!("{name} lost: holding the engaged gears");
                     self.inputs.preselect = self.driveline.state().engaged;
                     self.gear_e2e.resync();
                 }
                 _ => {
-                    tracing::warn!("DRV_Inputs lost: no throttle");
+                    tracing::warn!("{name} lost: no throttle");
                     self.inputs.throttle_pct = 0.0;
                 }
             }

@@ -134,13 +134,12 @@ impl Tcu {
     /// Detects lost messages; on a loss the next control step runs at once, so the
     /// safe state goes out without waiting for the next cycle.
     fn supervise(&mut self, now: Timestamp) {
-        for k in 0..MONITORED.len() {
+        for (k, name) in MONITORED.iter().enumerate() {
             if self.monitors[k].poll(now) != Some(Transition::Lost) {
                 continue;
             }
             let detail = format!(
-                "{} lost (no valid frame for {:?})",
-                MONITORED[k],
+                "{name} lost (no valid frame for {:?})",
                 self.monitors[k].timeout()
             );
             if k == DRV {
