@@ -7,6 +7,7 @@
 //! version are the deliberately simple ones of [`simple`].
 #![forbid(unsafe_code)]
 
+pub mod driveline;
 pub mod model;
 pub mod simple;
 

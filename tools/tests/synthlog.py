@@ -140,6 +140,9 @@ def make_frames(
         if name == "DCT_Status":
             return {"DCT_InputSpeed1": 0.0, "DCT_InputSpeed2": 0.0, "DCT_OutputSpeed": 0.0, "DCT_VehicleSpeed": 10.0,
                     "DCT_OddGearEngaged": "Gear1", "DCT_EvenGearEngaged": "Gear2", "DCT_OutputTorque": 100.0}
+        if name in ("TCU_Diag", "PLANT_Diag"):
+            # Diagnostic counters: all zero in a clean run.
+            return {sig.name: 0 for sig in db.get_message_by_name(name).signals}
         raise KeyError(name)
 
     for msg in db.messages:
