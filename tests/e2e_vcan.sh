@@ -5,31 +5,54 @@
 #   tools/with-vcan0 -- tests/e2e_vcan.sh OUT_DIR
 # It writes OUT_DIR/bus.log (candump -L format) and the processes' logs; the checks
 # on the log (tests/test_e2e_vcan.py, dct-check-upshift) run afterwards on the host.
+#
+# Scheduling: the VM's CPUs are emulated and several times slower than the host's,
+# and a Python start (cantools parsing the DBC) takes seconds of CPU there. So the
+# driver starts first (in P) and the nodes only once it is sending, and every
+# process runs SCHED_FIFO at one priority, above everything else in the VM. (With
+# the nodes above the driver, the driver's frames were late more often, and the
+# nodes' no more punctual.)
 set -eu
 out=${1:?usage: e2e_vcan.sh OUT_DIR}
 repo=$(cd "$(dirname "$0")/.." && pwd)
 bin=${DCT_BIN:-$repo/target/release}
 py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
-duration=${DCT_E2E_DURATION:-11}
 mkdir -p "$out"
 ip link show vcan0 >/dev/null
+# Runs a command SCHED_FIFO when allowed. Started as `rt PRIO CMD &`, it runs in a
+# subshell that exec replaces, so $! is the command itself and kill reaches it.
+rt() { prio=$1; shift; if chrt -f "$prio" true 2>/dev/null; then exec chrt -f "$prio" "$@"; else exec "$@"; fi; }
 
-candump -L vcan0 > "$out/bus.log" &
+# The log goes to the VM's memory first: writes to the shared host folder cost the
+# emulated CPU far more, and are copied once at the end.
+live=$(mktemp -p /dev/shm bus.XXXXXX 2>/dev/null || mktemp)
+rt 60 candump -r 4194304 -L vcan0 > "$live" &
 dump=$!
-RUST_LOG=${RUST_LOG:-info} "$bin/plant" --iface vcan0 2> "$out/plant.log" &
+# P for 3 s (while the nodes start), then D, then 25 % throttle 0.5 s later.
+rt 60 "$py/dct-drive" --interface socketcan --channel vcan0 --selector D --throttle 25 \
+    --selector-delay 3 --throttle-delay 0.5 --duration 15 > "$out/drive.log" 2>&1 &
+drive=$!
+i=0
+until grep -q ' 100#' "$live" 2>/dev/null; do
+    i=$((i + 1))
+    if [ $i -gt 600 ]; then echo "e2e: the driver sent nothing in 60 s" >&2; cat "$out/drive.log" >&2; exit 1; fi
+    sleep 0.1
+done
+RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 2> "$out/plant.log" &
 plant=$!
-RUST_LOG=${RUST_LOG:-info} "$bin/tcu" --iface vcan0 2> "$out/tcu.log" &
+RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 2> "$out/tcu.log" &
 tcu=$!
-sleep 1
 status=0
-"$py/dct-drive" --interface socketcan --channel vcan0 --selector D --throttle 25 \
-    --duration "$duration" > "$out/drive.log" 2>&1 || status=$?
+wait "$drive" || status=$?
+ps -o pid,comm,time,pcpu -p "$dump,$plant,$tcu" > "$out/cpu.txt" 2>&1 || true
 sleep 0.3
 kill -TERM "$tcu" "$plant" 2>/dev/null || true
 wait "$tcu" || status=$?
 wait "$plant" || status=$?
 kill -INT "$dump" 2>/dev/null || true
 wait "$dump" 2>/dev/null || true
+cp "$live" "$out/bus.log" && rm -f "$live"
+
 # A down interface: a one-line error that names it and says how to bring it up.
 ip link add dev vcan9 type vcan
 if "$bin/tcu" --iface vcan9 2> "$out/down.err"; then
