@@ -1,21 +1,61 @@
-//! `plant`: the plant core on a SocketCAN interface, in real time.
-use clap::Parser;
+//! `plant`: the plant core on a SocketCAN interface, in real time; and the paper's
+//! actuator figures (`plant paper`).
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
 
 /// The simulated clutch actuators, engine and dual-clutch driveline.
 ///
-/// Reads TCU_ClutchCmd, TCU_GearCmd and DRV_Inputs, integrates the physics at a 1 ms
-/// step, and sends ACT1_Status, ACT2_Status, ENG_Status and DCT_Status at their DBC
-/// cycle times. This version uses deliberately simple models (see plant/src/simple.rs).
-/// Logs go to standard error, filtered by RUST_LOG. SIGINT or SIGTERM stop it cleanly.
+/// Without a subcommand: reads TCU_ClutchCmd, TCU_GearCmd and DRV_Inputs, integrates
+/// the physics at a 1 ms step, and sends ACT1_Status, ACT2_Status, ENG_Status,
+/// DCT_Status and PLANT_Diag at their DBC cycle times. Logs go to standard error,
+/// filtered by RUST_LOG. SIGINT or SIGTERM stop it cleanly.
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
     /// SocketCAN interface to use (vcan0 for a virtual bus, can0 on a bench).
     #[arg(long, default_value = "vcan0")]
     iface: String,
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
 }
 
-fn main() -> std::process::ExitCode {
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Regenerates the paper's actuator results (Figures 13-20 as CSV and PNG, the
+    /// stability scan, and the table of the paper's values against ours).
+    Paper {
+        /// Output folder, created if missing.
+        #[arg(long, default_value = "out/actuator-paper")]
+        out: PathBuf,
+        /// Actuator parameter file (TOML, the layout of actuator/config/actuator.toml);
+        /// default: the compiled-in copy of that file.
+        #[arg(long)]
+        params: Option<PathBuf>,
+    },
+}
+
+fn main() -> ExitCode {
     let args = Args::parse();
-    dct_bus::shell::serve("plant", &args.iface, dct_plant::SimplePlant::simple())
+    match args.cmd {
+        None => dct_bus::shell::serve("plant", &args.iface, dct_plant::SimplePlant::simple()),
+        Some(Cmd::Paper { out, params }) => match paper(&out, params.as_deref()) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("plant paper: {e:#}");
+                ExitCode::from(1)
+            }
+        },
+    }
+}
+
+fn paper(out: &std::path::Path, params: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let p = match params {
+        Some(f) => dct_actuator::ActuatorParams::from_toml_file(f)?,
+        None => dct_actuator::ActuatorParams::default(),
+    };
+    let report = dct_actuator::paper::reproduce(out, &p)?;
+    print!("{report}");
+    println!("wrote {} files to {}", report.files.len(), out.display());
+    Ok(())
 }
