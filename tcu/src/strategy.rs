@@ -106,6 +106,11 @@ pub struct Calibration {
     pub creep_torque_nm: f64,
     /// Engine speed below which the clutch opens to avoid a stall [rpm].
     pub stall_guard_rpm: f64,
+    /// Normal force above which a clutch counts as still closed [N]: the force a
+    /// released clutch has left at its kiss point is far below 50 N.
+    pub interlock_force_n: f64,
+    /// Highest vehicle speed at which reverse may be engaged [km/h]: walking speed.
+    pub reverse_max_kmh: f64,
 }
 
 impl Default for Calibration {
@@ -135,6 +140,8 @@ impl Default for Calibration {
             launch_rpm: (1100.0, 3500.0),
             creep_torque_nm: 15.0,
             stall_guard_rpm: 700.0,
+            reverse_max_kmh: 5.0,
+            interlock_force_n: 50.0,
         }
     }
 }
@@ -241,6 +248,18 @@ impl Strategy {
                 }
                 return self.out;
             }
+            Selector::R if self.gear != REVERSE && i.vehicle_kmh > self.cal.reverse_max_kmh => {
+                // Reverse is refused while the car rolls faster than walking speed:
+                // neutral (both clutches open) until it has slowed down.
+                self.shift = None;
+                self.gear = NEUTRAL;
+                self.locked = false;
+                self.out = Outputs {
+                    preselect: [1, 0],
+                    ..Outputs::default()
+                };
+                return self.out;
+            }
             Selector::R => {
                 if self.gear != REVERSE {
                     self.shift = None;
@@ -299,6 +318,13 @@ impl Strategy {
 
         let engaged = i.engaged[k] == self.gear;
         let slip = i.engine_rpm - i.input_rpm[k];
+        // Interlock: outside a shift, a clutch closes only once the other one has let
+        // go (after R -> D, say), so the two gears never carry torque together.
+        if i.normal_force_n[other] > self.cal.interlock_force_n {
+            self.out.clutch[k] = ClutchCmd::Open;
+            self.locked = false;
+            return;
+        }
         if !engaged {
             self.out.clutch[k] = ClutchCmd::Open;
             self.locked = false;
@@ -439,5 +465,46 @@ impl Strategy {
             s.phase_start = now;
         }
         self.shift = Some(s);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rolling(selector: Selector, kmh: f64) -> Inputs {
+        Inputs {
+            selector,
+            vehicle_kmh: kmh,
+            engine_rpm: 2000.0,
+            plant_ok: true,
+            driver_ok: true,
+            engaged: [3, 4],
+            ..Inputs::default()
+        }
+    }
+
+    #[test]
+    fn reverse_is_refused_above_walking_speed_and_taken_below() {
+        let mut s = Strategy::default();
+        let out = s.step(Duration::ZERO, &rolling(Selector::R, 30.0));
+        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
+        assert_ne!(out.preselect[1], REVERSE);
+        let out = s.step(Duration::from_millis(10), &rolling(Selector::R, 3.0));
+        assert_eq!(out.preselect[1], REVERSE);
+    }
+
+    #[test]
+    fn a_clutch_waits_until_the_other_has_let_go() {
+        let mut s = Strategy::default();
+        let mut i = rolling(Selector::D, 0.0);
+        i.engaged = [1, 2];
+        i.throttle_pct = 30.0;
+        i.normal_force_n = [0.0, 400.0];
+        let out = s.step(Duration::ZERO, &i);
+        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
+        i.normal_force_n = [0.0, 10.0];
+        let out = s.step(Duration::from_millis(10), &i);
+        assert!(matches!(out.clutch[0], ClutchCmd::Force(f) if f > 0.0), "{:?}", out.clutch);
     }
 }
