@@ -37,6 +37,24 @@ fn bench(c: &mut Criterion) {
             },
         );
     }
+    // The plant's pair: clutch 1 engaging while clutch 2 releases, as in a shift.
+    let proto = ActuatorWithController::new(p.clone(), Variant::ForceAided, Diaphragm::Upward);
+    c.bench_function("both clutch actuators (force-aided): 1 s simulated", |b| {
+        b.iter(|| {
+            let (mut a1, mut a2) = (proto.clone(), proto.clone());
+            for k in 0..1000 {
+                let f = 3000.0 * (k as f64 / 500.0).min(1.0);
+                a1.step(1e-3, &Command::Force { normal_force_n: f });
+                a2.step(
+                    1e-3,
+                    &Command::Force {
+                        normal_force_n: 3000.0 - f,
+                    },
+                );
+            }
+            black_box(a1.normal_force_n() + a2.normal_force_n())
+        })
+    });
 }
 
 criterion_group!(benches, bench);
