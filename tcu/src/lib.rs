@@ -439,6 +439,158 @@ mod tests {
         }
     }
 
+    /// Feeds the TCU plant status frames every 10 ms (and DRV_Inputs in D with
+    /// throttle) until `until`, unless silenced, returning the clutch commands sent.
+    struct Rig {
+        tcu: Tcu,
+        now: Duration,
+        last_plant: Duration,
+        drv: e2e::AliveCounter,
+    }
+
+    impl Rig {
+        fn new() -> Self {
+            Rig {
+                tcu: Tcu::default(),
+                now: Duration::ZERO,
+                last_plant: Duration::ZERO,
+                drv: Default::default(),
+            }
+        }
+
+        fn run(
+            &mut self,
+            until: Duration,
+            plant: bool,
+            driver: bool,
+        ) -> Vec<(Duration, TcuClutchCmd)> {
+            let mut out = vec![];
+            let mut next_feed = self.now;
+            while self.now <= until {
+                let t = self.tcu.poll_timeout().unwrap().min(next_feed);
+                if t > until {
+                    break;
+                }
+                self.now = t;
+                if t >= next_feed {
+                    if plant {
+                        self.last_plant = t;
+                        let mut d = DctStatus::zeroed();
+                        d.set_dct_odd_gear_engaged_raw_val(1);
+                        d.set_dct_even_gear_engaged_raw_val(2);
+                        let mut e = EngStatus::zeroed();
+                        e.set_eng_speed_nearest(1500.0).unwrap();
+                        for f in [
+                            Frame::from_frame(&e),
+                            Frame::from_frame(&d),
+                            Frame::from_frame(&Act1Status::zeroed()),
+                            Frame::from_frame(&Act2Status::zeroed()),
+                        ] {
+                            self.tcu.handle_frame(t, &f);
+                        }
+                    }
+                    if driver {
+                        let mut m = DrvInputs::zeroed();
+                        m.set_drv_selector_raw_val(3);
+                        m.set_drv_throttle_pedal_nearest(30.0).unwrap();
+                        e2e::protect(&mut m, self.drv.next_value());
+                        self.tcu.handle_frame(t, &Frame::from_frame(&m));
+                    }
+                    next_feed = t + Duration::from_millis(10);
+                }
+                if self.tcu.poll_timeout().is_some_and(|d| d <= t) {
+                    self.tcu.handle_timeout(t);
+                }
+                for m in sent(&mut self.tcu) {
+                    if let Messages::TcuClutchCmd(c) = m {
+                        out.push((t, c));
+                    }
+                }
+            }
+            out
+        }
+    }
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn losing_the_plant_opens_both_clutches_within_three_cycles_and_recovers() {
+        let mut r = Rig::new();
+        let before = r.run(500 * MS, true, true);
+        assert_eq!(
+            before.last().unwrap().1.tcu_c1_mode_raw_val(),
+            2,
+            "launching on clutch 1"
+        );
+        let last_plant_frame = r.last_plant;
+        let during = r.run(1000 * MS, false, true);
+        let first_open = during
+            .iter()
+            .find(|(_, c)| c.tcu_c1_mode_raw_val() == 0)
+            .unwrap()
+            .0;
+        assert!(
+            first_open - last_plant_frame <= 30 * MS,
+            "safe state after {:?}",
+            first_open - last_plant_frame
+        );
+        assert!(during
+            .iter()
+            .filter(|(t, _)| *t >= first_open)
+            .all(|(_, c)| c.tcu_c1_mode_raw_val() == 0 && c.tcu_c2_mode_raw_val() == 0));
+        assert!(r.tcu.dtcs().is_active(Dtc::PlantStatusLost));
+        let after = r.run(1500 * MS, true, true);
+        assert!(
+            !r.tcu.dtcs().is_active(Dtc::PlantStatusLost),
+            "healed after the plant is back"
+        );
+        assert_eq!(
+            after.last().unwrap().1.tcu_c1_mode_raw_val(),
+            2,
+            "driving again"
+        );
+        let rec = r
+            .tcu
+            .dtcs()
+            .records()
+            .iter()
+            .find(|d| d.code == 0xC100)
+            .unwrap();
+        assert_eq!((rec.stored, rec.occurrences), (true, 1));
+    }
+
+    #[test]
+    fn losing_the_driver_means_no_throttle_and_a_dtc() {
+        let mut r = Rig::new();
+        r.run(500 * MS, true, true);
+        assert_eq!(r.tcu.inputs().throttle_pct, 30.0);
+        r.run(600 * MS, true, false);
+        assert_eq!(r.tcu.inputs().throttle_pct, 0.0);
+        assert!(!r.tcu.inputs().driver_ok);
+        assert!(r.tcu.dtcs().is_active(Dtc::DriverInputsLost));
+        r.run(700 * MS, true, true);
+        assert!(r.tcu.inputs().driver_ok && r.tcu.inputs().throttle_pct == 30.0);
+        assert!(!r.tcu.dtcs().is_active(Dtc::DriverInputsLost));
+    }
+
+    #[test]
+    fn driver_frames_with_a_bad_crc_are_dropped_and_counted() {
+        let mut r = Rig::new();
+        r.run(100 * MS, true, true);
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_selector_raw_val(3);
+        m.set_drv_throttle_pedal_nearest(99.0).unwrap();
+        e2e::protect(&mut m, 5);
+        m.set_drv_inputs_checksum_raw_val(m.drv_inputs_checksum_raw_val() ^ 0x55);
+        r.tcu.handle_frame(r.now, &Frame::from_frame(&m));
+        assert_eq!(r.tcu.rx_stats().e2e_dropped, 1);
+        assert_eq!(
+            r.tcu.inputs().throttle_pct,
+            30.0,
+            "the bad frame's 99 % is not used"
+        );
+    }
+
     #[test]
     fn bad_frames_are_counted_not_fatal() {
         let mut tcu = Tcu::default();

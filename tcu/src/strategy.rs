@@ -505,6 +505,10 @@ mod tests {
         assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
         i.normal_force_n = [0.0, 10.0];
         let out = s.step(Duration::from_millis(10), &i);
-        assert!(matches!(out.clutch[0], ClutchCmd::Force(f) if f > 0.0), "{:?}", out.clutch);
+        assert!(
+            matches!(out.clutch[0], ClutchCmd::Force(f) if f > 0.0),
+            "{:?}",
+            out.clutch
+        );
     }
 }
