@@ -8,6 +8,7 @@
 #![forbid(unsafe_code)]
 
 pub mod driveline;
+pub mod force_aided;
 pub mod model;
 pub mod simple;
 

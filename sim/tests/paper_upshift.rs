@@ -1,0 +1,87 @@
+//! The 1 -> 2 upshift at 25 % throttle with the paper's plant: two force-aided lever
+//! actuators and the 4-DOF driveline, in lockstep with the TCU core.
+use dct_actuator::Variant;
+use dct_bus::Frame;
+use dct_dbc::{decode, Messages};
+use embedded_can::Frame as _;
+use std::time::Duration;
+
+struct Run {
+    phases: Vec<(f64, u8, u8, u8)>,
+    peak_power_w: [f64; 2],
+}
+
+fn run(variant: Variant, secs: f64) -> Run {
+    let mut plant = dct_plant::force_aided::paper_plant(variant);
+    let kiss = plant_kiss(variant);
+    let cal = dct_tcu::strategy::Calibration {
+        kiss_angle_rad: kiss,
+        ..Default::default()
+    };
+    let mut tcu = dct_tcu::Tcu::new(cal);
+    let mut phases: Vec<(f64, u8, u8, u8)> = vec![];
+    let mut peak = [0.0f64; 2];
+    let mut last = (9, 9, 9);
+    let mut frames: Vec<(Duration, Frame)> = vec![];
+    dct_sim::run_scenario(
+        dct_sim::DriverScript::upshift(25.0),
+        &mut tcu,
+        &mut plant,
+        Duration::from_secs_f64(secs),
+        |t, f| frames.push((t, *f)),
+    )
+    .unwrap();
+    for (t, f) in &frames {
+        match decode(f.id(), f.data()) {
+            Ok(Messages::TcuStatus(s)) => {
+                let v = (
+                    s.tcu_gear_actual_raw_val(),
+                    s.tcu_gear_target_raw_val(),
+                    s.tcu_shift_phase_raw_val(),
+                );
+                if v != last {
+                    phases.push((t.as_secs_f64(), v.0, v.1, v.2));
+                    last = v;
+                }
+            }
+            Ok(Messages::Act1Status(a)) => {
+                peak[0] = peak[0].max((12.0 * f64::from(a.act1_motor_current())).abs())
+            }
+            Ok(Messages::Act2Status(a)) => {
+                peak[1] = peak[1].max((12.0 * f64::from(a.act2_motor_current())).abs())
+            }
+            _ => {}
+        }
+    }
+    Run {
+        phases,
+        peak_power_w: peak,
+    }
+}
+
+fn plant_kiss(variant: Variant) -> f64 {
+    dct_plant::force_aided::ForceAidedActuator::new(
+        Default::default(),
+        variant,
+        dct_actuator::Diaphragm::Upward,
+    )
+    .kiss_angle_rad()
+}
+
+#[test]
+fn paper_plant_upshifts_through_all_four_phases() {
+    let r = run(Variant::ForceAided, 14.0);
+    eprintln!(
+        "kiss {:.2} rad; phases {:?}; peak |12 V x I| {:?}",
+        plant_kiss(Variant::ForceAided),
+        r.phases,
+        r.peak_power_w
+    );
+    let seq: Vec<(u8, u8, u8)> = r.phases.iter().map(|c| (c.1, c.2, c.3)).collect();
+    assert!(
+        seq.windows(5)
+            .any(|w| w == [(1, 2, 1), (1, 2, 2), (1, 2, 3), (1, 2, 4), (2, 2, 0)]),
+        "{:?}",
+        r.phases
+    );
+}
