@@ -113,8 +113,19 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
         self.actuators.get(k).map(|a| a.state())
     }
 
+    /// The model behind actuator `k` (0: clutch 1, 1: clutch 2), for what the bus does
+    /// not carry (electrical power, the controller's reference, ...).
+    pub fn actuator_model(&self, k: usize) -> Option<&A> {
+        self.actuators.get(k)
+    }
+
     pub fn driveline(&self) -> DrivelineState {
         self.driveline.state()
+    }
+
+    /// The driveline model itself, for what its state does not report.
+    pub fn driveline_model(&self) -> &D {
+        &self.driveline
     }
 
     pub fn rx_stats(&self) -> RxStats {

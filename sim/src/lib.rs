@@ -6,6 +6,9 @@
 //! test). The frames are the same as on vcan0; only the transport and the clock differ.
 #![forbid(unsafe_code)]
 
+pub mod paper;
+mod plot;
+
 use dct_bus::run::Lockstep;
 use dct_bus::{BusError, Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, AliveCounter};

@@ -92,6 +92,30 @@ pub struct Calibration {
     pub end_time: Duration,
     /// Longest the fill may wait for the kiss point before the torque phase starts anyway.
     pub fill_timeout: Duration,
+    /// Fill profile [rad]: the fill first aims this far beyond the kiss point, so the
+    /// actuator's position loop runs at its current limit through the clearance instead
+    /// of creeping into the target; 0 aims at the kiss point from the start.
+    pub fill_boost_rad: f64,
+    /// Fill profile [rad]: once the motor angle is within this of the kiss point, the
+    /// target drops back to the kiss point and the position loop brakes the motor
+    /// before the plates touch (the paper's negative current at the end of the fill).
+    pub fill_brake_rad: f64,
+    /// The fill is complete once the motor angle is within this of the kiss point [rad].
+    pub fill_kiss_tol_rad: f64,
+    /// Release the off-going clutch in position mode, its motor angle moving at a
+    /// steady rate from where it is to the kiss point over the fill and torque phases,
+    /// instead of ramping its force. For an actuator whose travel from the holding force
+    /// to the kiss point is too long to cover in the fill with a force ramp (the
+    /// force-aided actuator: 36 -> 8.3 rad): a force ramp makes its position loop run
+    /// at the current limit and overshoot into the clearance, opening the off-going
+    /// clutch before the on-coming one holds the engine (a torque hole and an engine
+    /// flare). Its force stays above what it has to carry until the torque phase's end
+    /// (more is harmless while the on-coming clutch slips: no tie-up).
+    pub off_release_by_position: bool,
+    /// How long that release takes from the start of the fill [s]: the fill plus the
+    /// torque phase, less the off-going actuator's lag behind its ramp, so that the
+    /// off-going clutch is open when the inertia phase starts.
+    pub off_release_time: Duration,
     /// Slip below which a clutch counts as synchronised [rpm].
     pub sync_slip_rpm: f64,
     /// Slip controller gain in the inertia phase and at launch [Nm per rpm].
@@ -125,6 +149,12 @@ impl Default for Calibration {
             inertia_time: Duration::from_millis(600),
             end_time: Duration::from_millis(100),
             fill_timeout: Duration::from_millis(150),
+            // The simple actuator (a first-order lag) needs no profile.
+            fill_boost_rad: 0.0,
+            fill_brake_rad: 0.0,
+            fill_kiss_tol_rad: 0.3,
+            off_release_by_position: false,
+            off_release_time: Duration::from_millis(300),
             sync_slip_rpm: 40.0,
             slip_gain: 0.3,
             // Lines chosen for a 1600 kg car with a 250 Nm engine: shift near 2600 rpm
@@ -189,6 +219,11 @@ struct Shift {
     off_force0: f64,
     /// Slip at the start of the inertia phase [rpm].
     slip0: f64,
+    /// The fill has dropped its target back from the boost to the kiss point.
+    braking: bool,
+    /// When the shift started (the fill) and the off-going motor angle then [rad].
+    start: Duration,
+    off_angle0: f64,
 }
 
 /// The strategy's state.
@@ -399,6 +434,9 @@ impl Strategy {
             phase_start: now,
             off_force0: i.normal_force_n[k].max(self.force_for(i.engine_torque_nm)),
             slip0: 0.0,
+            braking: false,
+            start: now,
+            off_angle0: i.motor_angle_rad[k],
         });
     }
 
@@ -410,21 +448,54 @@ impl Strategy {
         let t = now.saturating_sub(s.phase_start);
         let carry = self.force_for(i.engine_torque_nm.max(0.0));
         let mut next = None;
+        // Off-going release in position mode (see the calibration), over fill + torque.
+        let release = {
+            let r = rpm_to_torque_ramp(now.saturating_sub(s.start), self.cal.off_release_time);
+            let kiss = self.cal.kiss_angle_rad;
+            ClutchCmd::Position(s.off_angle0.max(kiss) + (kiss - s.off_angle0.max(kiss)) * r)
+        };
+        let by_position = self.cal.off_release_by_position;
         match s.phase {
             Phase::Fill => {
-                // Off-going clutch: hold just above what the engine needs, so it can let go.
-                self.out.clutch[off] = ClutchCmd::Force((carry * 1.2).min(s.off_force0));
-                self.out.clutch[on] = ClutchCmd::Position(self.cal.kiss_angle_rad);
-                let at_kiss = i.motor_angle_rad[on] >= self.cal.kiss_angle_rad - 0.3;
+                // Off-going clutch: down to just above what the engine needs, so it can
+                // let go; ramped over the fill, since a step from the holding force
+                // makes its position loop overshoot into the clearance (a torque hole).
+                // The ramp is slow at first, where the diaphragm is soft and a newton
+                // takes more motor travel, so the actuator can follow it.
+                let r = rpm_to_torque_ramp(t, self.cal.fill_time);
+                let target = (carry * 1.2).min(s.off_force0);
+                let off_cmd = s.off_force0 + (target - s.off_force0) * r * r;
+                self.out.clutch[off] = if by_position {
+                    release
+                } else {
+                    ClutchCmd::Force(off_cmd)
+                };
+                let kiss = self.cal.kiss_angle_rad;
+                if i.motor_angle_rad[on] >= kiss - self.cal.fill_brake_rad {
+                    s.braking = true;
+                }
+                let aim = if s.braking {
+                    kiss
+                } else {
+                    kiss + self.cal.fill_boost_rad
+                };
+                self.out.clutch[on] = ClutchCmd::Position(aim);
+                let at_kiss = i.motor_angle_rad[on] >= kiss - self.cal.fill_kiss_tol_rad;
                 if (at_kiss && t >= self.cal.fill_time) || t >= self.cal.fill_timeout {
-                    s.off_force0 = (carry * 1.2).min(s.off_force0);
+                    // Ramp the off-going clutch out from where it is: if its actuator
+                    // is still on the way down, a jump to the target would overshoot.
+                    s.off_force0 = i.normal_force_n[off].clamp(target, off_cmd.max(target));
                     next = Some(Phase::Torque);
                 }
             }
             Phase::Torque => {
                 let r = rpm_to_torque_ramp(t, self.cal.torque_time);
                 self.out.clutch[on] = ClutchCmd::Force(carry * r);
-                self.out.clutch[off] = ClutchCmd::Force(s.off_force0 * (1.0 - r));
+                self.out.clutch[off] = if by_position {
+                    release
+                } else {
+                    ClutchCmd::Force(s.off_force0 * (1.0 - r))
+                };
                 if t >= self.cal.torque_time {
                     next = Some(Phase::Inertia);
                     s.slip0 = i.engine_rpm - i.input_rpm[on];
@@ -434,11 +505,21 @@ impl Strategy {
                 self.out.clutch[off] = ClutchCmd::Open;
                 let slip = i.engine_rpm - i.input_rpm[on];
                 let r = rpm_to_torque_ramp(t, self.cal.inertia_time);
-                let slip_ref = s.slip0 * (1.0 - r);
-                // Torque to change the engine speed by slip0 over the phase, plus feedback.
-                let dw = s.slip0 * std::f64::consts::PI / 30.0;
+                // Planned slip: a half cosine from slip0 to zero, so the slip rate (and the
+                // extra clutch torque that decelerates the engine) rises from zero and
+                // falls back to zero at the synchronisation: no step in output torque
+                // when the phase starts, and none when the clutch locks.
+                let pi = std::f64::consts::PI;
+                let slip_ref = s.slip0 * 0.5 * (1.0 + (pi * r).cos());
+                // Torque to change the engine speed along the plan, plus feedback.
+                let dw = s.slip0 * pi / 30.0;
+                let rate = if r < 1.0 {
+                    0.5 * pi * (pi * r).sin()
+                } else {
+                    0.0
+                };
                 let inertia_torque =
-                    self.cal.engine_inertia * dw / self.cal.inertia_time.as_secs_f64();
+                    self.cal.engine_inertia * dw * rate / self.cal.inertia_time.as_secs_f64();
                 let torque =
                     i.engine_torque_nm + inertia_torque + self.cal.slip_gain * (slip - slip_ref);
                 self.out.clutch[on] = ClutchCmd::Force(self.force_for(torque.max(0.0)));

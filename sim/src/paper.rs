@@ -1,0 +1,632 @@
+//! The paper's 1 -> 2 upshift at 25 % throttle in closed loop: the TCU core and the
+//! paper plant (two force-aided lever actuators + the 4-DOF driveline) stepped together
+//! in virtual time, sampled every millisecond, and the paper's Figures 21 and 22 from it.
+//!
+//! The two cores exchange their DBC frames in memory (the [`Lockstep`] of `dct-bus`,
+//! no transport, no clock), so the TCU sees exactly the quantised values it would see
+//! on vcan0; the samples come straight from the models (motor angle reference,
+//! electrical power, vehicle speed at full precision), which the bus does not carry.
+//!
+//! Definitions used by the tests (`sim/tests/paper_upshift.rs`) and the report:
+//! - **phase durations**: from the instant the TCU's shift phase becomes Fill, Torque,
+//!   Inertia, End and Idle again (the strategy's own state, sampled every 1 ms);
+//!   the shift time is fill + torque + inertia, as the paper counts its 0.9 s.
+//! - **jerk**: the vehicle's longitudinal acceleration (derivative of the vehicle speed)
+//!   low-pass filtered as a passenger feels it (2nd-order Butterworth, 10 Hz), then
+//!   differentiated.
+//! - **motor power of the on-coming clutch**: the electrical input power `u i` of its
+//!   motor (`ActuatorWithController::electrical_power_w`, bridge voltage times armature
+//!   current); its mean absolute value over the shift (fill start to the end of the End
+//!   phase) with and without the assist spring.
+use crate::{DriverScript, ScriptedDriver};
+use dct_actuator::Variant;
+use dct_bus::run::Lockstep;
+use dct_bus::{BusError, Node};
+use dct_plant::force_aided::{paper_plant, ForceAidedActuator, PaperPlant};
+use dct_tcu::strategy::{Calibration, Phase};
+use std::path::Path;
+use std::time::Duration;
+
+/// Sampling period of the trace [s].
+pub const SAMPLE_S: f64 = 1e-3;
+
+/// Cut-off of the comfort filter on the vehicle acceleration [Hz].
+pub const COMFORT_FILTER_HZ: f64 = 10.0;
+
+/// One millisecond of the closed loop.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Sample {
+    pub t: f64,
+    pub phase: u8,
+    pub gear_actual: u8,
+    pub gear_target: u8,
+    /// Per clutch (0: clutch 1, odd gears; 1: clutch 2, even gears).
+    pub angle_ref_rad: [f64; 2],
+    pub angle_rad: [f64; 2],
+    pub current_a: [f64; 2],
+    pub speed_rad_s: [f64; 2],
+    /// Electrical input power u i [W] (negative: the motor feeds the supply back).
+    pub electrical_w: [f64; 2],
+    /// Mechanical output power of the motor, electromagnetic torque x speed [W].
+    pub mechanical_w: [f64; 2],
+    pub normal_force_n: [f64; 2],
+    pub clutch_torque_nm: [f64; 2],
+    pub engine_rpm: f64,
+    pub engine_torque_nm: f64,
+    pub input_rpm: [f64; 2],
+    /// Torque in the half shafts [Nm].
+    pub output_torque_nm: f64,
+    pub vehicle_mps: f64,
+}
+
+/// A closed-loop run.
+#[derive(Debug, Clone)]
+pub struct Trace {
+    pub variant: Variant,
+    pub samples: Vec<Sample>,
+}
+
+/// The TCU calibration for the paper plant: the default one, with
+/// - the fill aimed at the force-aided actuator's kiss point (8.29 rad, not the simple
+///   actuator's 8 rad), with a profile: aim 3 rad beyond it until the motor is within
+///   4 rad of it, then at it. The position loop then runs at its 8 A limit through the
+///   clearance and brakes (negative current) before the plates touch, as the paper
+///   describes; aiming at the kiss point from the start lets the loop creep in and
+///   the fill takes 140 ms, and aiming beyond it for longer makes the plates touch hard.
+///   The minimum-time (bang-bang at 8 A) travel over 8.3 rad is ~100 ms, the paper's fill.
+/// - a 0.7 s planned inertia phase: the half-cosine slip plan enters the 40 rpm
+///   synchronisation band at about 85 % of its length, so the phase lasts ~0.6 s.
+/// - the off-going clutch released in position mode, its motor angle moving steadily
+///   from the holding force's 36 rad to the kiss point in 0.24 s (the fill and the
+///   torque phase less its ~60 ms lag): 28 rad cannot be covered by a force ramp in the
+///   0.1 s fill without the position loop overshooting into the clearance (a torque
+///   hole: 16 m/s^3 of jerk), and a release that ends with the torque phase leaves the
+///   clutch still closed when the inertia phase starts (9 m/s^3).
+/// - a 0.3 s end phase: clamping from ~1000 N to the 3000 N holding force (10 -> 36 rad)
+///   in 0.1 s needs ~260 rad/s and draws ~56 W; over 0.3 s it stays under 50 W. The
+///   paper's 0.9 s shift time does not include the end phase.
+pub fn paper_calibration(variant: Variant) -> Calibration {
+    let kiss =
+        ForceAidedActuator::new(Default::default(), variant, dct_actuator::Diaphragm::Upward)
+            .kiss_angle_rad();
+    Calibration {
+        kiss_angle_rad: kiss,
+        fill_boost_rad: 3.0,
+        fill_brake_rad: 6.0,
+        inertia_time: Duration::from_millis(700),
+        end_time: Duration::from_millis(300),
+        off_release_by_position: true,
+        off_release_time: Duration::from_millis(240),
+        ..Calibration::default()
+    }
+}
+
+/// Runs the paper's manoeuvre (P, D at 0.5 s, 25 % throttle from 1 s) with the
+/// paper plant of `variant` until the 1 -> 2 shift has been over for `after` (or
+/// until `max`), sampling every millisecond.
+pub fn run_upshift(variant: Variant, after: Duration, max: Duration) -> Result<Trace, BusError> {
+    run_upshift_with(variant, paper_calibration(variant), after, max)
+}
+
+/// [`run_upshift`] with a given TCU calibration.
+pub fn run_upshift_with(
+    variant: Variant,
+    cal: Calibration,
+    after: Duration,
+    max: Duration,
+) -> Result<Trace, BusError> {
+    let mut plant = paper_plant(variant);
+    let mut tcu = dct_tcu::Tcu::new(cal);
+    let mut driver = ScriptedDriver::new(DriverScript::upshift(25.0));
+    let mut ls = Lockstep::new(3);
+    let step = Duration::from_millis(1);
+    let mut now = Duration::ZERO;
+    let mut samples = Vec::with_capacity(max.as_millis() as usize + 1);
+    let mut done_at: Option<Duration> = None;
+    while now < max {
+        now += step;
+        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})?;
+        // Bring the physics to `now` (the plant integrates lazily, at its events).
+        plant.handle_timeout(now);
+        let s = sample(now, &tcu, &plant);
+        if done_at.is_none() && s.gear_actual == 2 && s.phase == Phase::Idle.raw() {
+            done_at = Some(now);
+        }
+        samples.push(s);
+        if done_at.is_some_and(|d| now >= d + after) {
+            break;
+        }
+    }
+    Ok(Trace { variant, samples })
+}
+
+fn sample(now: Duration, tcu: &dct_tcu::Tcu, plant: &PaperPlant) -> Sample {
+    let out = tcu.strategy().outputs();
+    let d = plant.driveline();
+    let mut s = Sample {
+        t: now.as_secs_f64(),
+        phase: out.phase.raw(),
+        gear_actual: out.gear_actual,
+        gear_target: out.gear_target,
+        engine_rpm: d.engine_rpm,
+        engine_torque_nm: d.engine_torque_nm,
+        input_rpm: d.input_rpm,
+        output_torque_nm: d.output_torque_nm,
+        clutch_torque_nm: d.clutch_torque_nm,
+        vehicle_mps: plant.driveline_model().vehicle_speed_mps(),
+        ..Sample::default()
+    };
+    for k in 0..2 {
+        if let Some(a) = plant.actuator_model(k) {
+            let a = &a.0;
+            s.angle_ref_rad[k] = a.motor_angle_ref_rad();
+            s.angle_rad[k] = a.motor_angle_rad();
+            s.current_a[k] = a.motor_current_a();
+            s.speed_rad_s[k] = a.motor_speed_rad_s();
+            s.electrical_w[k] = a.electrical_power_w();
+            s.mechanical_w[k] = a.motor_torque_nm() * a.motor_speed_rad_s();
+            s.normal_force_n[k] = a.normal_force_n();
+        }
+    }
+    s
+}
+
+/// Instants [s] at which the 1 -> 2 shift entered Fill, Torque, Inertia, End, and
+/// finished (gear 2, phase Idle).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShiftTimes {
+    pub fill: f64,
+    pub torque: f64,
+    pub inertia: f64,
+    pub end: f64,
+    pub done: f64,
+}
+
+impl ShiftTimes {
+    pub fn fill_s(&self) -> f64 {
+        self.torque - self.fill
+    }
+    pub fn torque_s(&self) -> f64 {
+        self.inertia - self.torque
+    }
+    pub fn inertia_s(&self) -> f64 {
+        self.end - self.inertia
+    }
+    pub fn end_s(&self) -> f64 {
+        self.done - self.end
+    }
+    /// Fill + torque + inertia: the paper's 0.9 s.
+    pub fn shift_s(&self) -> f64 {
+        self.end - self.fill
+    }
+}
+
+impl Trace {
+    /// The phase instants of the first 1 -> 2 shift, if it ran to completion.
+    pub fn shift_times(&self) -> Option<ShiftTimes> {
+        let first = |pred: &dyn Fn(&Sample) -> bool, from: f64| {
+            self.samples
+                .iter()
+                .find(|s| s.t >= from && pred(s))
+                .map(|s| s.t)
+        };
+        let up = |p: Phase| move |s: &Sample| s.gear_target == 2 && s.phase == p.raw();
+        let fill = first(&up(Phase::Fill), 0.0)?;
+        let torque = first(&up(Phase::Torque), fill)?;
+        let inertia = first(&up(Phase::Inertia), torque)?;
+        let end = first(&up(Phase::End), inertia)?;
+        let done = first(
+            &|s: &Sample| s.gear_actual == 2 && s.phase == Phase::Idle.raw(),
+            end,
+        )?;
+        Some(ShiftTimes {
+            fill,
+            torque,
+            inertia,
+            end,
+            done,
+        })
+    }
+
+    /// Vehicle acceleration [m/s^2] per sample, raw (backward difference of the speed).
+    pub fn acceleration(&self) -> Vec<f64> {
+        let mut a = Vec::with_capacity(self.samples.len());
+        for (i, s) in self.samples.iter().enumerate() {
+            let prev = if i == 0 { s } else { &self.samples[i - 1] };
+            a.push((s.vehicle_mps - prev.vehicle_mps) / SAMPLE_S);
+        }
+        a
+    }
+
+    /// Acceleration through the comfort filter [m/s^2].
+    pub fn comfort_acceleration(&self) -> Vec<f64> {
+        butterworth2(&self.acceleration(), COMFORT_FILTER_HZ, 1.0 / SAMPLE_S)
+    }
+
+    /// Jerk [m/s^3]: the derivative of the comfort-filtered acceleration.
+    pub fn jerk(&self) -> Vec<f64> {
+        let a = self.comfort_acceleration();
+        let mut j = vec![0.0; a.len()];
+        for i in 1..a.len() {
+            j[i] = (a[i] - a[i - 1]) / SAMPLE_S;
+        }
+        j
+    }
+
+    /// Samples with `from <= t <= to`, as an index range.
+    fn window(&self, from: f64, to: f64) -> std::ops::Range<usize> {
+        let a = self.samples.partition_point(|s| s.t < from);
+        let b = self.samples.partition_point(|s| s.t <= to);
+        a..b
+    }
+
+    /// Largest |jerk| [m/s^3] between `from` and `to` [s].
+    pub fn peak_jerk(&self, from: f64, to: f64) -> f64 {
+        let j = self.jerk();
+        j[self.window(from, to)]
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()))
+    }
+
+    /// Mean |electrical power| [W] of clutch `k`'s motor between `from` and `to`.
+    pub fn mean_abs_power_w(&self, k: usize, from: f64, to: f64) -> f64 {
+        let w = &self.samples[self.window(from, to)];
+        if w.is_empty() {
+            return 0.0;
+        }
+        w.iter().map(|s| s.electrical_w[k].abs()).sum::<f64>() / w.len() as f64
+    }
+
+    /// Largest electrical power drawn [W] (u i, positive: from the supply) by clutch
+    /// `k`'s motor between `from` and `to`.
+    pub fn peak_electrical_w(&self, k: usize, from: f64, to: f64) -> f64 {
+        self.samples[self.window(from, to)]
+            .iter()
+            .fold(0.0f64, |m, s| m.max(s.electrical_w[k]))
+    }
+
+    /// Largest mechanical output power [W] (torque x speed) of clutch `k`'s motor.
+    pub fn peak_mechanical_w(&self, k: usize, from: f64, to: f64) -> f64 {
+        self.samples[self.window(from, to)]
+            .iter()
+            .fold(0.0f64, |m, s| m.max(s.mechanical_w[k]))
+    }
+}
+
+/// Second-order Butterworth low-pass (bilinear transform, prewarped), run forward from
+/// rest at the first value.
+pub fn butterworth2(x: &[f64], fc_hz: f64, fs_hz: f64) -> Vec<f64> {
+    let k = (std::f64::consts::PI * fc_hz / fs_hz).tan();
+    let q = std::f64::consts::FRAC_1_SQRT_2;
+    let norm = 1.0 / (1.0 + k / q + k * k);
+    let b0 = k * k * norm;
+    let b1 = 2.0 * b0;
+    let b2 = b0;
+    let a1 = 2.0 * (k * k - 1.0) * norm;
+    let a2 = (1.0 - k / q + k * k) * norm;
+    let x0 = x.first().copied().unwrap_or(0.0);
+    let (mut x1, mut x2, mut y1, mut y2) = (x0, x0, x0, x0);
+    x.iter()
+        .map(|&xi| {
+            let y = b0 * xi + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2;
+            x2 = x1;
+            x1 = xi;
+            y2 = y1;
+            y1 = y;
+            y
+        })
+        .collect()
+}
+
+/// The numbers of one figure run, for the command's summary and the tests.
+#[derive(Debug, Clone)]
+pub struct Summary {
+    pub times: ShiftTimes,
+    pub times_no_spring: ShiftTimes,
+    pub peak_jerk: f64,
+    pub mean_power_w: f64,
+    pub mean_power_no_spring_w: f64,
+    pub peak_electrical_w: f64,
+    pub peak_electrical_no_spring_w: f64,
+    pub peak_mechanical_w: f64,
+}
+
+impl Summary {
+    /// 1 - mean|P| with the spring / mean|P| without it.
+    pub fn power_saving(&self) -> f64 {
+        1.0 - self.mean_power_w / self.mean_power_no_spring_w
+    }
+}
+
+impl std::fmt::Display for Summary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let t = &self.times;
+        writeln!(
+            f,
+            "1 -> 2 at 25 % (force-aided): fill {:.3} s, torque {:.3} s, inertia {:.3} s, \
+             end {:.3} s; shift (fill+torque+inertia) {:.3} s (paper 0.1/0.2/0.6, 0.9 s)",
+            t.fill_s(),
+            t.torque_s(),
+            t.inertia_s(),
+            t.end_s(),
+            t.shift_s()
+        )?;
+        let n = &self.times_no_spring;
+        writeln!(
+            f,
+            "                    (no spring): fill {:.3} s, torque {:.3} s, inertia {:.3} s, \
+             end {:.3} s; shift {:.3} s",
+            n.fill_s(),
+            n.torque_s(),
+            n.inertia_s(),
+            n.end_s(),
+            n.shift_s()
+        )?;
+        writeln!(
+            f,
+            "peak jerk (10 Hz comfort-filtered), fill start to 0.5 s after the shift: {:.2} m/s^3",
+            self.peak_jerk
+        )?;
+        writeln!(
+            f,
+            "on-coming motor mean |u i| over the shift: {:.2} W with spring, {:.2} W without: \
+             {:.1} % lower (paper ~30 %)",
+            self.mean_power_w,
+            self.mean_power_no_spring_w,
+            100.0 * self.power_saving()
+        )?;
+        write!(
+            f,
+            "on-coming motor peak electrical power u i: {:.1} W with spring, {:.1} W without; \
+             peak mechanical output: {:.1} W",
+            self.peak_electrical_w, self.peak_electrical_no_spring_w, self.peak_mechanical_w
+        )
+    }
+}
+
+/// Runs both variants and computes the summary (clutch 2 is the on-coming clutch).
+pub fn summarise(with: &Trace, without: &Trace) -> Option<Summary> {
+    let t = with.shift_times()?;
+    let n = without.shift_times()?;
+    Some(Summary {
+        times: t,
+        times_no_spring: n,
+        peak_jerk: with.peak_jerk(t.fill, t.done + 0.5),
+        mean_power_w: with.mean_abs_power_w(1, t.fill, t.done),
+        mean_power_no_spring_w: without.mean_abs_power_w(1, n.fill, n.done),
+        peak_electrical_w: with.peak_electrical_w(1, t.fill, t.done),
+        peak_electrical_no_spring_w: without.peak_electrical_w(1, n.fill, n.done),
+        peak_mechanical_w: with.peak_mechanical_w(1, t.fill, t.done),
+    })
+}
+
+/// Runs the shift with and without the spring.
+pub fn run_both() -> Result<(Trace, Trace), BusError> {
+    run_both_with(&|v| paper_calibration(v))
+}
+
+/// [`run_both`] with a calibration per variant.
+pub fn run_both_with(cal: &dyn Fn(Variant) -> Calibration) -> Result<(Trace, Trace), BusError> {
+    let after = Duration::from_millis(1000);
+    let max = Duration::from_secs(20);
+    Ok((
+        run_upshift_with(Variant::ForceAided, cal(Variant::ForceAided), after, max)?,
+        run_upshift_with(Variant::NoSpring, cal(Variant::NoSpring), after, max)?,
+    ))
+}
+
+/// Writes Figures 21 and 22 (CSV, and PNG when the font is there) into `dir`, and
+/// returns the summary. The window is 0.3 s before the fill to 0.5 s after the shift.
+pub fn write_figures(dir: &Path) -> anyhow::Result<Summary> {
+    use anyhow::Context;
+    use std::io::Write;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let (with, without) = run_both()?;
+    let sum = summarise(&with, &without).context("the 1 -> 2 shift did not complete")?;
+    let t0 = sum.times.fill - 0.3;
+    let t1 = sum.times.done + 0.5;
+    let acc = with.comfort_acceleration();
+    let jerk = with.jerk();
+
+    // Figure 21: motor position (and command), current, speed of both actuators; normal
+    // forces; engine and clutch (input shaft) speeds; output torque; plus the phase and
+    // the comfort-filtered acceleration and jerk.
+    let p21 = dir.join("fig21_upshift.csv");
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&p21).with_context(|| format!("creating {}", p21.display()))?,
+    );
+    writeln!(
+        f,
+        "t_s,phase,angle_ref1_rad,angle1_rad,angle_ref2_rad,angle2_rad,current1_a,current2_a,\
+         speed1_rad_s,speed2_rad_s,force1_n,force2_n,engine_rpm,input1_rpm,input2_rpm,\
+         engine_torque_nm,clutch1_torque_nm,clutch2_torque_nm,output_torque_nm,vehicle_kmh,\
+         accel_filtered_m_s2,jerk_m_s3"
+    )?;
+    let r = with.window(t0, t1);
+    for i in r.clone() {
+        let s = &with.samples[i];
+        writeln!(
+            f,
+            "{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{:.2},{:.2},{:.2},{:.2},\
+             {:.2},{:.2},{:.2},{:.2},{:.2},{:.4},{:.4},{:.3}",
+            s.t,
+            s.phase,
+            s.angle_ref_rad[0],
+            s.angle_rad[0],
+            s.angle_ref_rad[1],
+            s.angle_rad[1],
+            s.current_a[0],
+            s.current_a[1],
+            s.speed_rad_s[0],
+            s.speed_rad_s[1],
+            s.normal_force_n[0],
+            s.normal_force_n[1],
+            s.engine_rpm,
+            s.input_rpm[0],
+            s.input_rpm[1],
+            s.engine_torque_nm,
+            s.clutch_torque_nm[0],
+            s.clutch_torque_nm[1],
+            s.output_torque_nm,
+            s.vehicle_mps * 3.6,
+            acc[i],
+            jerk[i]
+        )?;
+    }
+    f.flush()?;
+
+    // Figure 22: the on-coming motor's power with and without the spring, each against
+    // the time since its own fill started.
+    let p22 = dir.join("fig22_motor_power.csv");
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&p22).with_context(|| format!("creating {}", p22.display()))?,
+    );
+    writeln!(
+        f,
+        "t_from_fill_s,power_with_spring_w,power_without_spring_w,force_with_spring_n,\
+         force_without_spring_n"
+    )?;
+    let (fw, fn_) = (sum.times.fill, sum.times_no_spring.fill);
+    let span = (sum.times.done - fw).max(sum.times_no_spring.done - fn_) + 0.3;
+    let (rw, rn) = (
+        with.window(fw - 0.1, fw + span),
+        without.window(fn_ - 0.1, fn_ + span),
+    );
+    for (a, b) in with.samples[rw.clone()]
+        .iter()
+        .zip(&without.samples[rn.clone()])
+    {
+        writeln!(
+            f,
+            "{:.3},{:.3},{:.3},{:.2},{:.2}",
+            a.t - fw,
+            a.electrical_w[1],
+            b.electrical_w[1],
+            a.normal_force_n[1],
+            b.normal_force_n[1]
+        )?;
+    }
+    f.flush()?;
+
+    let png = plot_figures(dir, &with, &without, &sum, r, rw, rn);
+    if let Err(e) = png {
+        eprintln!("PNGs not written: {e:#}");
+    }
+    Ok(sum)
+}
+
+fn plot_figures(
+    dir: &Path,
+    with: &Trace,
+    without: &Trace,
+    sum: &Summary,
+    r: std::ops::Range<usize>,
+    rw: std::ops::Range<usize>,
+    rn: std::ops::Range<usize>,
+) -> anyhow::Result<()> {
+    use crate::plot::{panels_png, Panel, Series};
+    let jerk = with.jerk();
+    let acc = with.comfort_acceleration();
+    let series = |label: &str, f: &dyn Fn(&Sample) -> f64| Series {
+        label: label.to_string(),
+        points: with.samples[r.clone()]
+            .iter()
+            .map(|x| (x.t, f(x)))
+            .collect(),
+    };
+    let indexed = |label: &str, v: &[f64], scale: f64| Series {
+        label: label.to_string(),
+        points: r
+            .clone()
+            .map(|i| (with.samples[i].t, v[i] * scale))
+            .collect(),
+    };
+    let panels = vec![
+        Panel {
+            y_label: "motor angle [rad]".into(),
+            series: vec![
+                series("clutch 1", &|x| x.angle_rad[0]),
+                series("clutch 2", &|x| x.angle_rad[1]),
+                series("clutch 2 command", &|x| x.angle_ref_rad[1]),
+            ],
+        },
+        Panel {
+            y_label: "motor current [A]".into(),
+            series: vec![
+                series("clutch 1", &|x| x.current_a[0]),
+                series("clutch 2", &|x| x.current_a[1]),
+            ],
+        },
+        Panel {
+            y_label: "motor speed [rad/s]".into(),
+            series: vec![
+                series("clutch 1", &|x| x.speed_rad_s[0]),
+                series("clutch 2", &|x| x.speed_rad_s[1]),
+            ],
+        },
+        Panel {
+            y_label: "normal force [N]".into(),
+            series: vec![
+                series("clutch 1", &|x| x.normal_force_n[0]),
+                series("clutch 2", &|x| x.normal_force_n[1]),
+            ],
+        },
+        Panel {
+            y_label: "speed [rpm]".into(),
+            series: vec![
+                series("engine", &|x| x.engine_rpm),
+                series("clutch 1 (shaft 1)", &|x| x.input_rpm[0]),
+                series("clutch 2 (shaft 2)", &|x| x.input_rpm[1]),
+            ],
+        },
+        Panel {
+            y_label: "output torque [Nm]".into(),
+            series: vec![series("half shafts", &|x| x.output_torque_nm)],
+        },
+        Panel {
+            y_label: "accel [m/s^2], jerk/10 [m/s^3]".into(),
+            series: vec![
+                indexed("acceleration (10 Hz)", &acc, 1.0),
+                indexed("jerk / 10", &jerk, 0.1),
+                series("phase (1 fill .. 4 end)", &|x| f64::from(x.phase)),
+            ],
+        },
+    ];
+    let t = &sum.times;
+    panels_png(
+        &dir.join("fig21_upshift.png"),
+        &format!(
+            "Fig. 21: 1 -> 2 upshift at 25 % throttle (fill {:.2} s, torque {:.2} s, inertia {:.2} s)",
+            t.fill_s(),
+            t.torque_s(),
+            t.inertia_s()
+        ),
+        "time [s]",
+        &panels,
+    )?;
+    let pw = |tr: &Trace, r: std::ops::Range<usize>, t0: f64, label: &str| Series {
+        label: label.to_string(),
+        points: tr.samples[r]
+            .iter()
+            .map(|x| (x.t - t0, x.electrical_w[1]))
+            .collect(),
+    };
+    let panels = vec![Panel {
+        y_label: "on-coming motor power u i [W]".into(),
+        series: vec![
+            pw(with, rw, sum.times.fill, "with spring"),
+            pw(without, rn, sum.times_no_spring.fill, "without spring"),
+        ],
+    }];
+    panels_png(
+        &dir.join("fig22_motor_power.png"),
+        &format!(
+            "Fig. 22: on-coming motor power, mean |P| {:.1} W vs {:.1} W ({:.0} % lower)",
+            sum.mean_power_w,
+            sum.mean_power_no_spring_w,
+            100.0 * sum.power_saving()
+        ),
+        "time from the start of the fill [s]",
+        &panels,
+    )
+}

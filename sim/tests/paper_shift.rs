@@ -1,0 +1,146 @@
+//! Issue 4, first "Done when" bullet: the paper's 1 -> 2 upshift at 25 % throttle in
+//! closed loop with the paper plant (TCU core + two force-aided lever actuators + the
+//! 4-DOF driveline, stepped together in virtual time; `dct_sim::paper`), with the
+//! paper calibration (`dct_sim::paper::paper_calibration`).
+use dct_actuator::Variant;
+use dct_sim::paper::{run_both, summarise, Summary, Trace};
+use std::sync::OnceLock;
+
+fn runs() -> &'static (Trace, Trace, Summary) {
+    static RUNS: OnceLock<(Trace, Trace, Summary)> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let (with, without) = run_both().expect("closed loop");
+        let sum = summarise(&with, &without).expect("the 1 -> 2 shift completes");
+        eprintln!("{sum}");
+        (with, without, sum)
+    })
+}
+
+fn within(x: f64, target: f64, rel: f64) -> bool {
+    (x - target).abs() <= rel * target
+}
+
+/// Fill 0.1 s, torque phase 0.2 s, inertia phase 0.6 s, each within 20 %, and the
+/// shift (fill + torque + inertia, as the paper counts its 0.9 s) within 10 %; for the
+/// actuators with and without the spring. Durations are the TCU's own phase changes,
+/// sampled every millisecond (the TCU steps every 10 ms).
+#[test]
+fn phase_durations_match_the_paper() {
+    let (_, _, s) = runs();
+    for (name, t) in [
+        ("with spring", s.times),
+        ("without spring", s.times_no_spring),
+    ] {
+        let msg = format!("{name}: {t:?}");
+        assert!(within(t.fill_s(), 0.1, 0.2), "fill {}: {msg}", t.fill_s());
+        assert!(
+            within(t.torque_s(), 0.2, 0.2),
+            "torque {}: {msg}",
+            t.torque_s()
+        );
+        assert!(
+            within(t.inertia_s(), 0.6, 0.2),
+            "inertia {}: {msg}",
+            t.inertia_s()
+        );
+        assert!(
+            within(t.shift_s(), 0.9, 0.1),
+            "shift {}: {msg}",
+            t.shift_s()
+        );
+    }
+}
+
+/// The fill drives the on-coming motor through the clearance at the current limit and
+/// brakes it (negative current) before the kiss point; the plates then touch softly.
+///
+/// The TCU can change the fill's target only every 10 ms, when the motor moves
+/// ~1.5 rad per cycle, so the landing is not exact: the motor ends at most 0.5 rad
+/// past the kiss point and the touch force stays below 300 N (23 Nm of clutch torque,
+/// half the engine's torque at this throttle), where aiming beyond the kiss point for
+/// one more cycle would press the plates with ~870 N.
+#[test]
+fn fill_runs_at_full_current_and_brakes_before_the_kiss_point() {
+    let (with, _, s) = runs();
+    let t = s.times;
+    let kiss = dct_sim::paper::paper_calibration(Variant::ForceAided).kiss_angle_rad;
+    let fill: Vec<_> = with
+        .samples
+        .iter()
+        .filter(|x| x.t >= t.fill && x.t < t.torque)
+        .collect();
+    let i_max = fill.iter().map(|x| x.current_a[1]).fold(0.0, f64::max);
+    assert!(
+        i_max > 7.5,
+        "fill current peaks at {i_max} A, not at the 8 A limit"
+    );
+    let brake = fill
+        .iter()
+        .find(|x| x.current_a[1] < -7.0)
+        .expect("the fill never brakes");
+    assert!(
+        brake.angle_rad[1] < kiss,
+        "braking starts at {} rad, past the kiss point {kiss}",
+        brake.angle_rad[1]
+    );
+    let around: Vec<_> = with
+        .samples
+        .iter()
+        .filter(|x| x.t >= t.fill && x.t < t.torque + 0.03)
+        .collect();
+    let over = around.iter().map(|x| x.angle_rad[1]).fold(0.0, f64::max) - kiss;
+    let touch = around
+        .iter()
+        .map(|x| x.normal_force_n[1])
+        .fold(0.0, f64::max);
+    assert!(over < 0.5, "the motor ends {over} rad past the kiss point");
+    assert!(touch < 300.0, "the plates touch with {touch} N");
+}
+
+/// No torque spike: the vehicle's jerk stays within 10 m/s^3 from the start of the
+/// fill to 0.5 s after the shift.
+///
+/// Jerk is the derivative of the vehicle's longitudinal acceleration (from the 4-DOF
+/// driveline's vehicle speed, which the half-shaft torque drives), low-pass filtered at
+/// 10 Hz (2nd-order Butterworth) first: occupants feel longitudinal motion up to a few
+/// hertz (ISO 2631-1 weights x-axis acceleration flat to 2 Hz and falling above), and
+/// an unfiltered derivative would count the half-shaft's numerical ripple. 10 m/s^3 is
+/// the shift-comfort limit most often cited in DCT shift-quality work (the German
+/// recommendation; the Chinese one is 17.64 m/s^3), i.e. the stricter of the two.
+#[test]
+fn output_torque_has_no_spike_jerk_below_10_m_s3() {
+    let (with, _, s) = runs();
+    let j = with.peak_jerk(s.times.fill, s.times.done + 0.5);
+    assert!(j <= 10.0, "peak jerk {j} m/s^3");
+    assert_eq!(s.peak_jerk, j);
+}
+
+/// A 50 W motor suffices: the on-coming motor's electrical input power u i (bridge
+/// voltage x armature current, `ActuatorWithController::electrical_power_w`, positive
+/// when drawn from the supply) peaks at no more than 50 W over the shift, and its
+/// mechanical output (torque x speed) stays below that. Note that 12 V x 8 A = 96 W is
+/// not what the motor draws: at the 8 A limit the bridge voltage is R i + Ke w, which
+/// reaches 12 V only near 390 rad/s; the fill's bang-bang travel over 8.3 rad peaks
+/// near 180 rad/s (~45 W).
+#[test]
+fn a_50_w_motor_suffices() {
+    let (_, _, s) = runs();
+    assert!(
+        s.peak_electrical_w <= 50.0,
+        "peak u i {} W",
+        s.peak_electrical_w
+    );
+    assert!(
+        s.peak_mechanical_w < s.peak_electrical_w,
+        "mechanical {} W",
+        s.peak_mechanical_w
+    );
+}
+
+/// The spring lowers the on-coming motor's power: mean |u i| over the shift (fill start
+/// to the end of the End phase) is lower with the spring than without.
+#[test]
+fn the_spring_lowers_the_on_coming_motor_power() {
+    let (_, _, s) = runs();
+    assert!(s.power_saving() > 0.0, "{s}");
+}
