@@ -352,11 +352,15 @@ impl Node for Tcu {
     }
 
     fn poll_timeout(&self) -> Option<Timestamp> {
-        Some(
-            self.next_control
-                .min(self.next_status)
-                .min(self.next_gear_cmd),
-        )
+        // The schedule, and the supervision deadlines: a loss is acted on at the
+        // instant it happens, not at the next cycle.
+        let schedule = self
+            .next_control
+            .min(self.next_status)
+            .min(self.next_gear_cmd)
+            .min(self.next_diag);
+        let deadlines = self.monitors.iter().filter_map(|m| m.deadline());
+        Some(deadlines.fold(schedule, Timestamp::min))
     }
 }
 
@@ -529,11 +533,8 @@ mod tests {
             .find(|(_, c)| c.tcu_c1_mode_raw_val() == 0)
             .unwrap()
             .0;
-        assert!(
-            first_open - last_plant_frame <= 30 * MS,
-            "safe state after {:?}",
-            first_open - last_plant_frame
-        );
+        // At the timeout of 2.5 cycles exactly, inside the three cycles allowed.
+        assert_eq!(first_open - last_plant_frame, 25 * MS);
         assert!(during
             .iter()
             .filter(|(t, _)| *t >= first_open)

@@ -1,0 +1,711 @@
+"""Fault campaign on a real vcan0 (issue 6, "Faults on vcan0").
+
+tests/faults_vcan.sh runs plant, tcu, the python-can driver (D, steady throttle) and
+candump on vcan0 (inside a throwaway VM when this kernel has no CAN: tools/with-vcan0)
+and, one after the other: kill -9 of the plant and its restart, kill -9 of the TCU and
+its restart, vcan0 down for 2 s and up, a 30 s flood from cangen -g 0, and DRV_Inputs
+frames with a wrong CRC, a repeated counter and a counter jump injected by
+tools/dct_tools/inject.py. This module decodes the candump log with cantools from
+dbc/dct.dbc, aligns it with the campaign's events (OUT/events.txt, the same
+gettimeofday clock as candump's timestamps), checks every expected reaction with its
+measured time, and writes the table of the README's reliability section to
+OUT/reliability.md (OUT: $DCT_FAULTS_OUT, default out/faults).
+"""
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import pytest
+
+from dct_tools import candump, e2e, load_db
+
+REPO = Path(__file__).resolve().parents[1]
+OUT = Path(os.environ.get("DCT_FAULTS_OUT", REPO / "out" / "faults"))
+# Runs of the whole campaign: a second one only when the only failures are the flood's
+# period criteria (the emulated VM pauses now and then for 30-50 ms).
+ATTEMPTS = 2
+
+ID = {
+    "DRV_Inputs": 0x100, "TCU_ClutchCmd": 0x110, "TCU_GearCmd": 0x111, "TCU_Status": 0x120,
+    "ACT1_Status": 0x200, "ACT2_Status": 0x201, "ENG_Status": 0x210, "DCT_Status": 0x220,
+    "TCU_Diag": 0x320, "PLANT_Diag": 0x321,
+}
+TCU_TX = {"TCU_ClutchCmd", "TCU_GearCmd", "TCU_Status", "TCU_Diag"}
+PLANT_TX = {"ACT1_Status", "ACT2_Status", "ENG_Status", "DCT_Status", "PLANT_Diag"}
+TCU_READS = {"DRV_Inputs", "ACT1_Status", "ACT2_Status", "ENG_Status", "DCT_Status"}
+DTC_PLANT_LOST = 0xC100
+DTC_DRIVER_LOST = 0xC140
+OPEN, FORCE = 0, 2
+# Injected frames per kind (tests/faults_vcan.sh passes these to inject.py).
+N_INJECT = 50
+
+
+# ----------------------------------------------------------------- the log
+@dataclass
+class Msg:
+    t: float
+    name: str
+    data: bytes
+    sig: dict
+
+
+@dataclass
+class Campaign:
+    out: Path
+    frames: list
+    stats: candump.ParseStats
+    events: list[tuple[float, str, dict]]
+    msgs: dict[str, list[Msg]]
+    inject: list[tuple[float, str, str]]
+    alive: dict[str, int]
+    drops_reported: int
+    results: dict = field(default_factory=dict)
+
+    def ev(self, name: str, nth: int = 0) -> float:
+        hits = [t for t, n, _ in self.events if n == name]
+        assert len(hits) > nth, f"event {name} #{nth} missing from events.txt"
+        return hits[nth]
+
+    def tcu_log_times(self, text: str) -> list[float]:
+        """gettimeofday instants of the TCU's log lines that contain ``text``."""
+        out = []
+        for line in (self.out / "tcu.log").read_text(errors="replace").splitlines():
+            if text in line:
+                stamp = line.split()[0].rstrip("Z")
+                try:
+                    out.append(datetime.fromisoformat(stamp).replace(tzinfo=timezone.utc).timestamp())
+                except ValueError:
+                    pass
+        return sorted(out)
+
+    def silences(self, t0: float, t1: float, over: float) -> list[tuple[float, float]]:
+        """Bus-wide silences (no frame from anyone) longer than ``over`` s: VM stalls."""
+        ts = [f.timestamp for f in self.frames if t0 <= f.timestamp < t1]
+        return [(a, b - a) for a, b in zip(ts, ts[1:]) if b - a > over]
+
+    def ev_fields(self, name: str) -> dict:
+        return next(f for _, n, f in self.events if n == name)
+
+    def between(self, name: str, t0: float, t1: float) -> list[Msg]:
+        return [m for m in self.msgs[name] if t0 <= m.t < t1]
+
+    def first(self, name: str, t0: float, pred=lambda m: True, t1: float = float("inf")) -> Msg | None:
+        return next((m for m in self.msgs[name] if t0 < m.t < t1 and pred(m)), None)
+
+    def last(self, names, t0: float, t1: float) -> Msg | None:
+        cands = [m for n in names for m in self.msgs[n] if t0 <= m.t < t1]
+        return max(cands, key=lambda m: m.t) if cands else None
+
+
+def genuine(db, name: str, data: bytes) -> bool:
+    """A frame our nodes could have sent: DBC length, and valid E2E where protected.
+
+    During the flood cangen also sends random frames on our IDs; those with a random
+    length (8 in 9 of them) or a wrong CRC are not taken for the nodes' frames."""
+    msg = db.get_message_by_name(name)
+    if len(data) != msg.length:
+        return False
+    if e2e.is_protected(msg):
+        return e2e.check(db, name, data)
+    # Unprotected: the bits no signal uses are zero in our nodes' frames (a random
+    # frame passes with probability 2^-unused; DCT_Status and the Diag messages use
+    # all 64 bits and cannot be told apart this way).
+    return int.from_bytes(data, "little") & ~_used_mask(msg) == 0
+
+
+_MASKS: dict[str, int] = {}
+
+
+def _used_mask(msg) -> int:
+    if msg.name not in _MASKS:
+        mask = 0
+        for s in msg.signals:
+            assert s.byte_order == "little_endian"
+            mask |= ((1 << s.length) - 1) << s.start
+        _MASKS[msg.name] = mask
+    return _MASKS[msg.name]
+
+
+def load(out: Path) -> Campaign:
+    db = load_db()
+    frames, stats = candump.read_log(out / "bus.log", warn=None)
+    drops = 0
+    with open(out / "bus.log", errors="replace") as fh:
+        for line in fh:
+            if line.startswith("DROPCOUNT"):
+                # "DROPCOUNT: dropped N CAN frame(s) on 'vcan0' socket (total drops M)"
+                try:
+                    drops = int(line.rsplit("total drops", 1)[1].strip(" )\n"))
+                except (IndexError, ValueError):
+                    pass
+    by_id = {v: k for k, v in ID.items()}
+    msgs: dict[str, list[Msg]] = {k: [] for k in ID}
+    for f in frames:
+        name = by_id.get(f.arbitration_id)
+        if name is None or f.is_extended or not genuine(db, name, f.data):
+            continue
+        sig = db.decode_message(f.arbitration_id, f.data, decode_choices=False)
+        msgs[name].append(Msg(f.timestamp, name, bytes(f.data), sig))
+    events = []
+    for line in (out / "events.txt").read_text().splitlines():
+        parts = line.split()
+        fields = dict(p.split("=", 1) for p in parts[3:] if "=" in p)
+        events.append((float(parts[0]), parts[2], fields))
+    inject = []
+    for line in (out / "inject.log").read_text().splitlines():
+        parts = line.split(maxsplit=2)
+        if len(parts) >= 2:
+            inject.append((float(parts[0]), parts[1], parts[2] if len(parts) > 2 else ""))
+    alive = {}
+    for line in (out / "alive.txt").read_text().splitlines():
+        k, v = line.split()
+        alive[k] = int(v)
+    return Campaign(out, frames, stats, events, msgs, inject, alive, drops)
+
+
+def run_campaign(out: Path) -> None:
+    binaries = [REPO / "target" / "release" / b for b in ("tcu", "plant")]
+    missing = [str(b) for b in binaries if not b.exists()]
+    assert not missing, f"build first (cargo build --release --bins): missing {missing}"
+    out.mkdir(parents=True, exist_ok=True)
+    run = subprocess.run(
+        [str(REPO / "tools" / "with-vcan0"), "--", str(REPO / "tests" / "faults_vcan.sh"), str(out)],
+        cwd=REPO, capture_output=True, text=True, timeout=900,
+    )
+    print(run.stdout)
+    print(run.stderr)
+    assert run.returncode == 0, f"fault campaign failed ({run.returncode}): {run.stderr[-2000:]}"
+    assert (out / "bus.log").stat().st_size > 0, "candump recorded nothing"
+
+
+# ------------------------------------------------------------ the analysis
+def modes(m: Msg) -> tuple[int, int]:
+    return int(m.sig["TCU_C1_Mode"]), int(m.sig["TCU_C2_Mode"])
+
+
+def periods(ms: list[Msg]) -> tuple[float, float, int]:
+    ts = [m.t for m in ms]
+    gaps = [b - a for a, b in zip(ts, ts[1:])]
+    if not gaps:
+        return float("nan"), float("nan"), len(ts)
+    return statistics.median(gaps) * 1e3, max(gaps) * 1e3, len(ts)
+
+
+def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, count_to: float,
+                      max_delta: int = 2, accepted: list | None = None) -> tuple[int, int]:
+    """The TCU's profile 1 receiver (dct_dbc::e2e::Receiver) over the recorded
+    DRV_Inputs sequence (every frame of the ID with the DBC length, valid or not).
+
+    Like the TCU, the sequence is forgotten (resync) when DRV_Inputs times out; the
+    instants come from the TCU's own log (``losses``: its "DRV_Inputs lost" lines, on
+    the same gettimeofday clock), and the resync applies to the first frame after one.
+    Returns (frames dropped with count_from < t <= count_to, resyncs in that span);
+    the instants of the accepted frames are appended to ``accepted`` when given."""
+    msg = load_db().get_message_by_name("DRV_Inputs")
+    last = None
+    dropped = resyncs = 0
+    li = 0
+    for m in drv:
+        while li < len(losses) and losses[li] < m.t:
+            li += 1
+            last = None
+            if count_from < m.t <= count_to:
+                resyncs += 1
+        c = m.data[1] & 0x0F
+        if m.data[0] != e2e.compute_checksum(msg, m.data) or c > e2e.COUNTER_MAX:
+            ok = False
+        elif last is None:
+            last, ok = c, True
+        else:
+            delta = (c - last) % (e2e.COUNTER_MAX + 1)
+            last = c
+            ok = 1 <= delta <= max_delta
+        if ok and accepted is not None:
+            accepted.append(m.t)
+        if not ok and count_from < m.t <= count_to:
+            dropped += 1
+    return dropped, resyncs
+
+
+def analyse(c: Campaign) -> dict:
+    r: dict = {"failures": [], "period_failures": [], "rows": []}
+    fail = r["failures"].append
+    cmd = c.msgs["TCU_ClutchCmd"]
+    st = c.msgs["TCU_Status"]
+
+    # --- 2. plant killed
+    t_kill, t_rs = c.ev("kill_plant"), c.ev("restart_plant")
+    last_plant = c.last(PLANT_TX, t_kill - 1.0, t_rs)
+    assert last_plant, "no plant frame before its kill"
+    t_lp = last_plant.t
+    before = c.last(["TCU_ClutchCmd"], t_lp - 1.0, t_lp)
+    engaged_before = before is not None and FORCE in modes(before)
+    f_before = c.last(["ACT1_Status"], t_lp - 0.5, t_lp + 1e-6)
+    f2_before = c.last(["ACT2_Status"], t_lp - 0.5, t_lp + 1e-6)
+    force_before = max(f_before.sig["ACT1_NormalForce"] if f_before else 0,
+                       f2_before.sig["ACT2_NormalForce"] if f2_before else 0)
+    opened = c.first("TCU_ClutchCmd", t_lp, lambda m: modes(m) == (OPEN, OPEN))
+    first_new_plant = min((m for n in PLANT_TX for m in c.msgs[n] if m.t > t_rs), key=lambda m: m.t, default=None)
+    assert first_new_plant, "the restarted plant sent nothing"
+    t_np = first_new_plant.t
+    fault_on = c.first("TCU_Status", t_lp, lambda m: m.sig["TCU_FaultActive"] == 1)
+    p2 = {"engaged_before": engaged_before, "force_before_n": force_before, "mode_before": modes(before) if before else None}
+    if not engaged_before:
+        fail(f"plant kill: no clutch in Force mode before the kill ({p2})")
+    if opened is None:
+        fail("plant kill: the TCU never commanded both clutches Open")
+    else:
+        p2["safe_ms"] = (opened.t - t_lp) * 1e3
+        # the TCU_ClutchCmd before the Open one: is the Open frame on the TCU's 10 ms grid?
+        prev = c.last(["TCU_ClutchCmd"], opened.t - 0.1, opened.t)
+        p2["open_after_prev_cmd_ms"] = (opened.t - prev.t) * 1e3 if prev else None
+        p2["detect_deadline_ms"] = 25.0
+        if p2["safe_ms"] > 30.0:
+            fail(f"plant kill: both Open {p2['safe_ms']:.1f} ms after the plant's last frame (limit 30 ms)")
+        not_open = [m for m in c.between("TCU_ClutchCmd", opened.t, t_np) if modes(m) != (OPEN, OPEN)]
+        if not_open:
+            fail(f"plant kill: {len(not_open)} TCU_ClutchCmd not Open while the plant was gone")
+    if fault_on is None:
+        fail("plant kill: TCU_FaultActive never 1")
+    else:
+        p2["fault_ms"] = (fault_on.t - t_lp) * 1e3
+        gone = c.between("TCU_Status", fault_on.t, t_np)
+        # TCU_ActiveDtc is the most recent active DTC: a DriverInputsLost (0xC140) raised
+        # meanwhile by a late driver frame shows instead of 0xC100 until it heals.
+        bad = [m for m in gone if m.sig["TCU_FaultActive"] != 1
+               or int(m.sig["TCU_ActiveDtc"]) not in (DTC_PLANT_LOST, DTC_DRIVER_LOST)]
+        p2["status_while_gone"] = len(gone)
+        p2["status_c100"] = sum(1 for m in gone if int(m.sig["TCU_ActiveDtc"]) == DTC_PLANT_LOST)
+        if bad:
+            fail(f"plant kill: {len(bad)} of {len(gone)} TCU_Status while the plant was gone lack "
+                 f"FaultActive=1/ActiveDtc=0xC100, e.g. {bad[0].sig}")
+        if p2["status_c100"] < 0.5 * len(gone):
+            fail(f"plant kill: ActiveDtc 0xC100 in only {p2['status_c100']} of {len(gone)} TCU_Status")
+    healed = c.first("TCU_Status", t_np, lambda m: m.sig["TCU_FaultActive"] == 0)
+    forced = c.first("TCU_ClutchCmd", t_np, lambda m: FORCE in modes(m))
+    t_kt = c.ev("kill_tcu")
+    if healed is None or healed.t > t_kt:
+        fail("plant restart: the fault did not heal before the TCU kill")
+    else:
+        p2["heal_ms"] = (healed.t - t_np) * 1e3
+    if forced is None or forced.t > t_kt:
+        fail("plant restart: no Force mode commanded again before the TCU kill")
+    else:
+        p2["force_again_ms"] = (forced.t - t_np) * 1e3
+    p2["plant_gap_s"] = t_np - t_lp
+    r["plant_kill"] = p2
+
+    # --- 3. TCU killed
+    t_rt = c.ev("restart_tcu")
+    last_cmd = c.last(["TCU_ClutchCmd"], t_kt - 1.0, t_rt)
+    assert last_cmd, "no TCU_ClutchCmd before the TCU kill"
+    t_lt = last_cmd.t
+    a1 = c.last(["ACT1_Status"], t_lt - 0.5, t_lt + 1e-6)
+    a2 = c.last(["ACT2_Status"], t_lt - 0.5, t_lt + 1e-6)
+    f0 = (a1.sig["ACT1_NormalForce"], a2.sig["ACT2_NormalForce"])
+    p3 = {"forces_before_n": f0, "modes_before": modes(last_cmd)}
+    first_new_tcu = min((m for n in TCU_TX for m in c.msgs[n] if m.t > t_rt), key=lambda m: m.t, default=None)
+    assert first_new_tcu, "the restarted TCU sent nothing"
+    t_nt = first_new_tcu.t
+    if max(f0) < 50:
+        fail(f"TCU kill: no clutch engaged (forces {f0} N) when the TCU was killed")
+    lost = c.first("PLANT_Diag", t_lt, lambda m: m.sig["PLANT_Diag_CommandsLost"] == 1)
+    if lost is None or lost.t > t_nt:
+        fail("TCU kill: PLANT_Diag_CommandsLost never 1")
+    else:
+        p3["diag_lost_ms"] = (lost.t - t_lt) * 1e3
+    low = []
+    react = []
+    for k, name in ((0, "ACT1_Status"), (1, "ACT2_Status")):
+        key = f"ACT{k + 1}_NormalForce"
+        seq = c.between(name, t_lt, t_nt)
+        i = next((j for j, m in enumerate(seq) if m.sig[key] < 50.0), None)
+        if i is None:
+            fail(f"TCU kill: {key} never below 50 N")
+            continue
+        low.append(seq[i].t)
+        if f0[k] >= 50.0:
+            # the release: the first frame of the falling run that ends below 50 N
+            j = i
+            while j > 0 and seq[j - 1].sig[key] > seq[j].sig[key]:
+                j -= 1
+            react.append(seq[min(j + 1, i)].t)
+        after = [x for x in seq[i:] if x.sig[key] >= 50.0]
+        if after:
+            fail(f"TCU kill: {key} back over 50 N while the TCU was gone ({after[0].sig[key]} N)")
+    if react:
+        p3["react_ms"] = (min(react) - t_lt) * 1e3
+        if p3["react_ms"] > 25.0 + 10.0 + 10.0:
+            fail(f"TCU kill: actuators started to release {p3['react_ms']:.1f} ms after the TCU's last command "
+                 "(limit: 25 ms timeout + one 10 ms status cycle + 10 ms)")
+    else:
+        fail("TCU kill: no actuator released")
+    if len(low) == 2:
+        p3["released_ms"] = (max(low) - t_lt) * 1e3
+        if p3["released_ms"] > 25.0 + 200.0:
+            fail(f"TCU kill: both forces < 50 N only {p3['released_ms']:.0f} ms after the last command")
+        if "react_ms" in p3:
+            p3["release_time_ms"] = p3["released_ms"] - p3["react_ms"]
+    back = c.first("PLANT_Diag", t_nt, lambda m: m.sig["PLANT_Diag_CommandsLost"] == 0)
+    if back is None or back.t > c.ev("link_down"):
+        fail("TCU restart: PLANT_Diag_CommandsLost did not return to 0")
+    else:
+        p3["diag_back_ms"] = (back.t - t_nt) * 1e3
+    # Commands followed again: a Force command over 200 N, then the reported force
+    # within 20 % (or 100 N) of it.
+    follow = None
+    for m in c.between("TCU_ClutchCmd", t_nt, c.ev("link_down")):
+        for k in (0, 1):
+            if modes(m)[k] == FORCE and m.sig[f"TCU_C{k + 1}_ForceTarget"] >= 200.0:
+                target = m.sig[f"TCU_C{k + 1}_ForceTarget"]
+                a = c.first(f"ACT{k + 1}_Status", m.t, lambda x: abs(x.sig[f"ACT{k + 1}_NormalForce"] - target) <= max(100.0, 0.2 * target), m.t + 0.5)
+                if a:
+                    follow = (a.t, k + 1, target)
+                    break
+        if follow:
+            break
+    if follow is None:
+        fail("TCU restart: the actuators never followed a Force command again")
+    else:
+        p3["follow_ms"] = (follow[0] - t_nt) * 1e3
+        p3["follow_clutch"] = follow[1]
+    p3["tcu_gap_s"] = t_nt - t_lt
+    r["tcu_kill"] = p3
+
+    # --- 4. link down / up
+    t_dn, t_up, t_upd = c.ev("link_down"), c.ev("link_up"), c.ev("link_up_done")
+    chk = c.ev_fields("link_check")
+    p4 = {"alive": chk}
+    for k in ("plant", "tcu", "drive", "candump"):
+        if chk.get(k) != "1":
+            fail(f"link down/up: {k} died ({chk})")
+    starts = [n for _, n, _ in c.events if n in ("plant_started", "tcu_started")]
+    if len(starts) != 4:
+        fail(f"link down/up: unexpected restarts {starts}")
+    last_before = c.last(TCU_TX | PLANT_TX, t_dn - 1.0, t_up)
+    ftcu = min((m for n in TCU_TX for m in c.msgs[n] if m.t > t_up), key=lambda m: m.t, default=None)
+    fpl = min((m for n in PLANT_TX for m in c.msgs[n] if m.t > t_up), key=lambda m: m.t, default=None)
+    if ftcu is None or fpl is None:
+        fail("link down/up: cyclic frames did not resume")
+    else:
+        p4["tcu_resume_ms"] = (ftcu.t - t_up) * 1e3
+        p4["plant_resume_ms"] = (fpl.t - t_up) * 1e3
+        p4["ip_up_ms"] = (t_upd - t_up) * 1e3
+        p4["silence_s"] = min(ftcu.t, fpl.t) - last_before.t
+        med, gap, n = periods(c.between("TCU_ClutchCmd", t_upd + 1.0, t_upd + 3.5))
+        p4["cmd_period_after_ms"] = (med, gap, n)
+        if not 9.5 <= med <= 10.5:
+            fail(f"link down/up: TCU_ClutchCmd period {med:.2f} ms after up")
+    # what the TCU made of it: the plant's status stopped for 2 s
+    p4["fault_after_up"] = any(m.sig["TCU_FaultActive"] for m in c.between("TCU_Status", t_up, t_up + 0.2))
+    healed4 = c.first("TCU_Status", t_up + 0.05, lambda m: m.sig["TCU_FaultActive"] == 0)
+    if healed4:
+        p4["heal_after_up_ms"] = (healed4.t - t_up) * 1e3
+    r["link"] = p4
+
+    # --- 5. flood
+    t_fs, t_fe = c.ev("flood_start"), c.ev("flood_end")
+    window = [f for f in c.frames if t_fs <= f.timestamp < t_fe]
+    ours = sum(len(c.between(n, t_fs, t_fe)) for n in ID)
+    first_flood = next((f.timestamp for f in window if f.arbitration_id not in ID.values() or f.arbitration_id == 0), t_fs)
+    dur = t_fe - first_flood
+    flood_frames = len(window) - ours
+    p5 = {"flood_frames": flood_frames, "duration_s": dur, "rate_fps": flood_frames / dur if dur > 0 else 0,
+          "candump_drops": c.drops_reported, "periods": {}}
+    t0, t1 = first_flood + 0.1, t_fe
+    for name in ("TCU_ClutchCmd", "TCU_Status", "TCU_GearCmd", "TCU_Diag"):
+        cyc = {"TCU_ClutchCmd": 10, "TCU_Status": 10, "TCU_GearCmd": 20, "TCU_Diag": 100}[name]
+        med, gap, n = periods(c.between(name, t0, t1))
+        p5["periods"][name] = (med, gap, n)
+        if abs(med - cyc) > 0.05 * cyc:
+            r["period_failures"].append(f"flood: {name} median period {med:.2f} ms (cycle {cyc} ms)")
+        if gap > 3 * cyc:
+            r["period_failures"].append(f"flood: {name} gap {gap:.1f} ms over 3 cycles ({3 * cyc} ms)")
+    p5["stalls_ms"] = [round(d * 1e3, 1) for _, d in c.silences(t0, t1, 0.030)]
+    d0 = c.last(["TCU_Diag"], t_fs - 1.0, t_fs)
+    d1 = c.last(["TCU_Diag"], t_fe - 0.5, t_fe + 0.3)
+    keys = ("TCU_Diag_Unknown", "TCU_Diag_Malformed", "TCU_Diag_E2eDropped", "TCU_Diag_Timeouts")
+    if d0 and d1:
+        grow = {k: int(d1.sig[k] - d0.sig[k]) for k in keys}
+        p5["tcu_counters"] = grow
+        # What the log says the TCU should have counted (frames it reads with a wrong
+        # length; frames of IDs it does not read, but not its own, which it never receives).
+        lo, hi = d0.t, d1.t
+        span = [f for f in c.frames if lo < f.timestamp <= hi]
+        reads = {ID[n] for n in TCU_READS}
+        known = set(ID.values())
+        own = sum(len(c.between(n, lo + 1e-9, hi + 1e-9)) for n in TCU_TX)
+        p5["log_expected"] = {
+            # IDs not in the DBC, and DBC IDs the TCU does not read (its own frames excepted:
+            # it never receives them)
+            "TCU_Diag_Unknown": sum(1 for f in span if f.arbitration_id not in known
+                                    or (f.arbitration_id not in reads and len(f.data) == 8)) - own,
+            # any DBC ID with a length other than the DBC's
+            "TCU_Diag_Malformed": sum(1 for f in span if f.arbitration_id in known and len(f.data) != 8),
+            "TCU_Diag_E2eDropped": sum(1 for f in span if f.arbitration_id == 0x100 and len(f.data) == 8
+                                       and not genuine(load_db(), "DRV_Inputs", bytes(f.data))),
+        }
+        for k in keys[:3]:
+            if grow[k] <= 0:
+                fail(f"flood: {k} did not grow ({grow[k]})")
+    else:
+        fail("flood: no TCU_Diag around the flood")
+    pd0 = c.last(["PLANT_Diag"], t_fs - 1.0, t_fs)
+    pd1 = c.last(["PLANT_Diag"], t_fe - 0.5, t_fe + 0.3)
+    if pd0 and pd1:
+        p5["plant_counters"] = {k: int(pd1.sig[k] - pd0.sig[k]) for k in
+                                ("PLANT_Diag_Unknown", "PLANT_Diag_Malformed", "PLANT_Diag_E2eDropped", "PLANT_Diag_Timeouts")}
+    fl_st = c.between("TCU_Status", t0, t1)
+    p5["fault_frames"] = sum(1 for m in fl_st if m.sig["TCU_FaultActive"])
+    p5["status_frames"] = len(fl_st)
+    p5["dtcs"] = sorted({hex(int(m.sig["TCU_ActiveDtc"])) for m in fl_st if m.sig["TCU_FaultActive"]})
+    gears = []
+    for m in fl_st:
+        g = (int(m.sig["TCU_GearActual"]), int(m.sig["TCU_GearTarget"]))
+        if not gears or gears[-1] != g:
+            gears.append(g)
+    p5["gears"] = gears
+    r["flood"] = p5
+
+    # --- 6. injection
+    inj = c.inject
+    begin = {k: t for t, w, k in inj if w == "begin"}
+    end = {k: t for t, w, k in inj if w == "end"}
+    counts = {}
+    for t, w, rest in inj:
+        if w in ("crc", "repeat", "jump"):
+            counts[w] = counts.get(w, 0) + 1
+    p6 = {"sent": counts}
+    if set(begin) != {"crc", "repeat", "jump"} or set(end) != set(begin):
+        fail(f"injection: incomplete ({counts})")
+        r["inject"] = p6
+        return r
+    expect = {"crc": counts["crc"], "repeat": counts["repeat"], "jump": 2 * counts["jump"]}
+    order = ["crc", "repeat", "jump"]
+    base = c.last(["TCU_Diag"], begin["crc"] - 1.0, begin["crc"])
+    marks = [base]
+    for k in order:
+        # the first Diag sent at least 150 ms after the kind's last frame (100 ms cycle)
+        marks.append(c.first("TCU_Diag", end[k] + 0.15))
+    if any(m is None for m in marks):
+        fail("injection: TCU_Diag missing around the injection")
+        r["inject"] = p6
+        return r
+    got = {k: int(marks[i + 1].sig["TCU_Diag_E2eDropped"] - marks[i].sig["TCU_Diag_E2eDropped"]) for i, k in enumerate(order)}
+    total = int(marks[-1].sig["TCU_Diag_E2eDropped"] - base.sig["TCU_Diag_E2eDropped"])
+    drv_all = []
+    for f in c.frames:
+        if f.arbitration_id == 0x100 and not f.is_extended and len(f.data) == 8 and begin["crc"] - 0.5 <= f.timestamp:
+            drv_all.append(Msg(f.timestamp, "DRV_Inputs", bytes(f.data), {}))
+    losses = c.tcu_log_times("DRV_Inputs lost")
+    accepted: list[float] = []
+    sim, resyncs = simulate_receiver(drv_all, losses, base.t, marks[-1].t, accepted=accepted)
+    per_sim = {k: simulate_receiver(drv_all, losses, marks[i].t, marks[i + 1].t) for i, k in enumerate(order)}
+    n = sum(counts.values())
+    # Each injected frame is dropped once; a repeat or a jump also moves the receiver's
+    # last counter, so the genuine frame after it may be dropped too: at most 2 each.
+    p6.update(dropped=got, expected=expect, total=total, simulated=sim, resyncs=resyncs,
+              simulated_per_kind=per_sim, bound=(n, n + counts["repeat"] + counts["jump"]))
+    p6["bad_crc_in_log"] = sum(1 for m in drv_all if base.t < m.t <= marks[-1].t and not e2e.check(load_db(), "DRV_Inputs", m.data))
+    for k in order:
+        if counts[k] != N_INJECT:
+            fail(f"injection: {counts[k]} {k} frames sent, not {N_INJECT}")
+        # Exact unless DRV_Inputs timed out meanwhile (a VM stall): the TCU then forgets
+        # the sequence, and which queued frame comes after that is not in the log.
+        if abs(got[k] - per_sim[k][0]) > per_sim[k][1]:
+            fail(f"injection: {k}: TCU_Diag_E2eDropped +{got[k]}, the receiver replayed over the log drops "
+                 f"{per_sim[k][0]} ({per_sim[k][1]} resyncs)")
+        # The nominal count holds exactly when nothing else disturbed the sequence: no
+        # DRV_Inputs timeout (the TCU then accepts the next frame whatever its counter)
+        # and no DRV_Inputs frame that reached the bus out of order (a stalled vCPU
+        # delivers its backlog late: the log then shows a timestamp going backwards).
+        # Otherwise every injected frame must still have been dropped.
+        lo_k, hi_k = marks[order.index(k)].t, marks[order.index(k) + 1].t
+        span = [m.t for m in drv_all if lo_k < m.t <= hi_k]
+        late = sum(1 for a, b in zip(span, span[1:]) if b < a)
+        p6.setdefault("out_of_order", {})[k] = late
+        if per_sim[k][1] == 0 and late == 0:
+            if got[k] != expect[k]:
+                fail(f"injection: {k}: TCU_Diag_E2eDropped +{got[k]}, expected +{expect[k]}")
+        elif got[k] < counts[k]:
+            fail(f"injection: {k}: TCU_Diag_E2eDropped +{got[k]} < {counts[k]} injected")
+    if abs(total - sim) > resyncs:
+        fail(f"injection: TCU dropped {total}, the receiver replayed over the log drops {sim} ({resyncs} resyncs)")
+    if not p6["bound"][0] <= total <= p6["bound"][1] and not (resyncs or any(p6["out_of_order"].values())):
+        fail(f"injection: {total} dropped outside {p6['bound']}")
+    t0, t1 = begin["crc"], end["jump"] + 0.5
+    ist = c.between("TCU_Status", t0, t1)
+    faults = [m for m in ist if m.sig["TCU_FaultActive"]]
+    p6["dtcs"] = sorted({hex(int(m.sig["TCU_ActiveDtc"])) for m in faults})
+    gset = {(int(m.sig["TCU_GearActual"]), int(m.sig["TCU_GearTarget"])) for m in ist}
+    p6["gears"] = sorted(gset)
+    p6["fault_frames"] = len(faults)
+    p6["timeouts"] = int(marks[-1].sig["TCU_Diag_Timeouts"] - base.sig["TCU_Diag_Timeouts"])
+    p6["modes"] = sorted({modes(m) for m in c.between("TCU_ClutchCmd", t0, t1)})
+    # A timeout is justified when a monitored message really had no valid frame for
+    # about 25 ms. The TCU stamps a frame when it processes it, not with its arrival
+    # time on the bus, so a TCU woken a few ms late sees a gap longer than the log's:
+    # TCU_LATE_S of tolerance. For DRV_Inputs only the frames the E2E check accepts
+    # count: a jump costs two frames (itself and the genuine frame after it), which
+    # leaves a 20 ms gap, so a driver frame late by over 5 ms then trips the timeout.
+    # Faults are allowed only after such a gap (and are reported).
+    TCU_LATE_S = 0.006
+
+    def gaps_over(ts: list[float], lim: float) -> list[tuple[float, float]]:
+        return [(a, b) for a, b in zip(ts, ts[1:]) if b - a > lim and b > t0 - 0.5 and a < t1]
+    drv_gaps = gaps_over(accepted, 0.025 - TCU_LATE_S)
+    plant_gaps = [g for n in ("ACT1_Status", "ACT2_Status", "ENG_Status", "DCT_Status")
+                  for g in gaps_over([m.t for m in c.msgs[n]], 0.025 - TCU_LATE_S)]
+    stalls = c.silences(t0 - 0.1, t1, 0.020)
+    p6["stalls"] = [(round(a - t0, 3), round(d * 1e3, 1)) for a, d in stalls]
+    dropped_in = lambda a, b: any(a < m.t < b for m in drv_all if m.t not in set(accepted))  # noqa: E731
+    p6["drv_gaps_ms"] = [(round(a - t0, 3), round((b - a) * 1e3, 1), "E2E drop inside" if dropped_in(a, b) else "late frame")
+                         for a, b in drv_gaps]
+    p6["plant_gaps_ms"] = [(round(a - t0, 3), round((b - a) * 1e3, 1)) for a, b in plant_gaps]
+    justified = drv_gaps + plant_gaps
+    unexplained = [m for m in faults if not any(a + 0.025 - TCU_LATE_S <= m.t <= b + 0.3 for a, b in justified)]
+    p6["unexplained_fault_frames"] = len(unexplained)
+    # the gap behind each fault episode (its first TCU_Status with the flag)
+    why = []
+    for i, m in enumerate(faults):
+        if i and m.t - faults[i - 1].t < 0.05:
+            continue
+        pool = plant_gaps if int(m.sig["TCU_ActiveDtc"]) == DTC_PLANT_LOST else drv_gaps
+        g = [(a, b) for a, b in pool or justified if a + 0.025 - TCU_LATE_S <= m.t <= b + 0.3]
+        if g:
+            a, b = max(g, key=lambda x: x[0])
+            kind = "DRV_Inputs" if (a, b) in drv_gaps and pool is drv_gaps else "plant status"
+            cause = "E2E drop inside" if kind == "DRV_Inputs" and dropped_in(a, b) else "late frames"
+            why.append((hex(int(m.sig["TCU_ActiveDtc"])), kind, cause, (b - a) * 1e3))
+    p6["fault_causes"] = why
+    summary = {}
+    for dtc, kind, cause, ms in why:
+        n, mx = summary.get((dtc, kind, cause), (0, 0.0))
+        summary[(dtc, kind, cause)] = (n + 1, max(mx, ms))
+    p6["fault_summary"] = [f"{n}x {dtc} after a {kind} gap ({cause}, longest {mx:.1f} ms)"
+                           for (dtc, kind, cause), (n, mx) in sorted(summary.items())]
+    if unexplained:
+        fail(f"injection: TCU_FaultActive in {len(unexplained)} TCU_Status with no monitored message "
+             f"missing for 25 ms (DTC {hex(int(unexplained[0].sig['TCU_ActiveDtc']))})")
+    if p6["timeouts"] and not justified:
+        fail(f"injection: TCU_Diag_Timeouts +{p6['timeouts']} with no monitored message missing for 25 ms")
+    if len(gset) != 1:
+        fail(f"injection: the gear changed during the injection ({sorted(gset)})")
+    r["inject"] = p6
+    return r
+
+
+def table(r: dict) -> str:
+    p2, p3, p4, p5, p6 = r["plant_kill"], r["tcu_kill"], r["link"], r["flood"], r.get("inject", {})
+    f = lambda v, d=1: "n/a" if v is None else f"{v:.{d}f}"  # noqa: E731
+    rows = [
+        ("`kill -9` plant (clutch engaged, Force mode)", "1",
+         "TCU commands both clutches Open; TCU_FaultActive=1, TCU_ActiveDtc=0xC100 while the plant is gone",
+         f"Open {f(p2.get('safe_ms'))} ms after the plant's last frame (limit 30 ms); fault flag {f(p2.get('fault_ms'))} ms"),
+        ("plant restarted 2 s later", "1",
+         "DTC healed (TCU_FaultActive=0) after 3 valid frames; Force mode commanded again",
+         f"healed {f(p2.get('heal_ms'))} ms, Force {f(p2.get('force_again_ms'))} ms after the plant's first frame"),
+        ("`kill -9` TCU (forces " + "/".join(f"{x:.0f}" for x in p3["forces_before_n"]) + " N)", "1",
+         "plant releases both clutches: PLANT_Diag_CommandsLost=1, both ACTn_NormalForce < 50 N",
+         f"first ACT_Status with a lower force {f(p3.get('react_ms'))} ms after the TCU's last TCU_ClutchCmd (timeout 25 ms, status every 10 ms); "
+         f"both < 50 N at {f(p3.get('released_ms'))} ms; CommandsLost=1 in PLANT_Diag at {f(p3.get('diag_lost_ms'))} ms (100 ms cycle)"),
+        ("TCU restarted 2 s later", "1", "CommandsLost back to 0; actuator follows Force commands again",
+         f"CommandsLost=0 {f(p3.get('diag_back_ms'))} ms, force tracked {f(p3.get('follow_ms'))} ms after the TCU's first frame"),
+        ("`ip link set vcan0 down`, 2 s, `up`", "1",
+         "both processes survive (send errors logged), no restart; cyclic frames resume",
+         f"first TCU frame {f(p4.get('tcu_resume_ms'))} ms, first plant frame {f(p4.get('plant_resume_ms'))} ms after `ip link set up` started "
+         f"(the `ip` exec itself took {f(p4.get('ip_up_ms'))} ms); plant-lost DTC healed {f(p4.get('heal_after_up_ms'))} ms after up"),
+    ]
+    per = p5["periods"]
+    cnt = p5.get("tcu_counters", {})
+    rows.append((
+        "`cangen vcan0 -g 0 -i` flood (random IDs, DLC, data; SCHED_OTHER nice 19)",
+        f"{p5['flood_frames']} frames in {p5['duration_s']:.1f} s ({p5['rate_fps']:.0f}/s)",
+        f"TCU_Diag_Unknown +{cnt.get('TCU_Diag_Unknown')}, _Malformed +{cnt.get('TCU_Diag_Malformed')}, "
+        f"_E2eDropped +{cnt.get('TCU_Diag_E2eDropped')}, _Timeouts +{cnt.get('TCU_Diag_Timeouts')}; "
+        f"TCU_FaultActive in {p5['fault_frames']} of {p5['status_frames']} TCU_Status {p5['dtcs']}; "
+        f"(gear actual, target) went through {len(p5['gears'])} states, {p5['gears'][0]} to {p5['gears'][-1]}",
+        "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
+        + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"
+        + (f", longest {max(p5['stalls_ms']):.1f} ms" if p5["stalls_ms"] else ""),
+    ))
+    if p6.get("dropped"):
+        for k, what in (("crc", "wrong CRC (counter +1)"), ("repeat", "repeated counter (replay)"),
+                        ("jump", "counter jump (+7)")):
+            extra = "; the next genuine frame is dropped too (counter 9 behind the jumped value)" if k == "jump" else ""
+            dist = ""
+            if p6["simulated_per_kind"][k][1] or p6["out_of_order"][k]:
+                dist = (f" [{p6['simulated_per_kind'][k][1]} DRV_Inputs timeouts, {p6['out_of_order'][k]} frames out "
+                        f"of order: log replay {p6['simulated_per_kind'][k][0]}]")
+            rows.append((f"DRV_Inputs with a {what}, between the driver's frames", str(p6["sent"].get(k)),
+                         f"dropped: TCU_Diag_E2eDropped +{p6['dropped'][k]} (expected +{p6['expected'][k]}){dist}{extra}",
+                         "within the TCU_Diag cycle (100 ms)"))
+        rows.append(("all injected frames", str(sum(p6["sent"].values())),
+                     f"E2eDropped +{p6['total']} (nominal {4 * N_INJECT}; receiver replayed over the log: {p6['simulated']}, "
+                     f"{p6['resyncs']} DRV_Inputs timeouts); gears {p6['gears']}, clutch modes {p6['modes']}; "
+                     f"TCU_FaultActive in {p6['fault_frames']} TCU_Status ({p6['unexplained_fault_frames']} without a "
+                     f"gap of about 25 ms in the monitored frames before them): {'; '.join(p6['fault_summary']) or 'none'}",
+                     "-"))
+    out = ["| fault | how many | observed reaction | measured time |", "|---|---|---|---|"]
+    out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    return "\n".join(out)
+
+
+@pytest.fixture(scope="module")
+def result():
+    for attempt in range(1, ATTEMPTS + 1):
+        run_campaign(OUT)
+        c = load(OUT)
+        r = analyse(c)
+        text = table(r)
+        print(f"--- attempt {attempt} of {ATTEMPTS}\n{text}")
+        for k in ("plant_kill", "tcu_kill", "link", "flood", "inject"):
+            print(k, r.get(k))
+        print("failures:", r["failures"], "period failures:", r["period_failures"])
+        (OUT / "reliability.md").write_text(text + "\n")
+        if r["failures"] or not r["period_failures"] or attempt == ATTEMPTS:
+            return r
+        print(f"attempt {attempt}: only the flood's period criteria failed (VM pause?); running again")
+    raise AssertionError("unreachable")
+
+
+@pytest.mark.vcan
+def test_plant_kill_safe_state_within_three_cycles_and_recovery(result):
+    fs = [f for f in result["failures"] if f.startswith("plant")]
+    assert not fs, fs
+    assert result["plant_kill"]["safe_ms"] <= 30.0
+
+
+@pytest.mark.vcan
+def test_tcu_kill_plant_releases_both_clutches(result):
+    fs = [f for f in result["failures"] if f.startswith("TCU")]
+    assert not fs, fs
+    assert result["tcu_kill"]["released_ms"] <= 225.0
+
+
+@pytest.mark.vcan
+def test_link_down_up_both_survive_and_resume(result):
+    fs = [f for f in result["failures"] if f.startswith("link")]
+    assert not fs, fs
+
+
+@pytest.mark.vcan
+def test_flood_periods_and_counters(result):
+    fs = [f for f in result["failures"] if f.startswith("flood")]
+    assert not fs, fs
+    assert not result["period_failures"], result["period_failures"]
+
+
+@pytest.mark.vcan
+def test_injected_e2e_errors_dropped_and_counted(result):
+    fs = [f for f in result["failures"] if f.startswith("injection")]
+    assert not fs, fs
+    i = result["inject"]
+    if not i["resyncs"] and not any(i["out_of_order"].values()):
+        assert i["total"] == 4 * N_INJECT
+    assert abs(i["total"] - i["simulated"]) <= i["resyncs"]

@@ -1,0 +1,170 @@
+"""Inject bad DRV_Inputs frames between the real driver's frames (python-can).
+
+Why: the TCU must drop DRV_Inputs frames whose E2E protection is wrong and count
+them (TCU_Diag_E2eDropped), without any change of behaviour. The injected frames
+look valid otherwise: each one copies the payload of the genuine frame just
+received (same selector, throttle, brake), so only the E2E check can tell them apart.
+
+Kinds (N of each, in this order, ``--gap`` seconds apart so that the 100 ms
+TCU_Diag shows each kind's count on its own):
+
+  crc     counter = genuine + 1 (the next one expected), checksum wrong (xor 0x5A)
+  repeat  an exact replay of the genuine frame (same counter, valid checksum)
+  jump    counter = genuine + ``--jump-by`` (mod 15), valid checksum
+  valid   (optional, default 0) a copy of the genuine frame with counter + 1 and a
+          valid checksum: accepted, and the genuine frame that follows is then a
+          repeat (used to check the counting, not by the fault campaign)
+
+One frame is injected right after every ``--every``-th genuine frame, and only when
+that genuine frame is fresh (received within ``--fresh-ms`` of its kernel timestamp),
+so the injected frame lands between genuine frames c and c+1. With the TCU's
+profile 1 receiver (max delta 2; the last counter is updated by repeats and jumps,
+not by CRC errors) that gives per injected frame:
+  crc 1 drop; repeat 1 drop; jump 2 drops (the jump itself, then genuine c+1 is
+  9 counts behind the jumped value: a jump too, after which c+2 is in sequence).
+
+Every injection is written as one line to stdout:
+  ``<time.time()> <kind> <index> genuine=<hex> injected=<hex>``
+plus ``<time> begin <kind>`` / ``<time> end <kind>`` lines and a summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from typing import Sequence
+
+from . import e2e, load_db_or_exit
+
+MESSAGE = "DRV_Inputs"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="dct-inject", description=__doc__.split("\n\n")[0])
+    p.add_argument("--interface", default="socketcan")
+    p.add_argument("--channel", default="vcan0")
+    p.add_argument("--dbc", default=None)
+    p.add_argument("--crc", type=int, default=50, metavar="N", help="frames with a wrong CRC (default: %(default)s)")
+    p.add_argument("--repeat", type=int, default=50, metavar="N", help="replayed frames (repeated counter)")
+    p.add_argument("--jump", type=int, default=50, metavar="N", help="frames with a counter jump")
+    p.add_argument("--valid", type=int, default=0, metavar="N", help="valid frames with the next counter (default 0)")
+    p.add_argument("--jump-by", type=int, default=7, metavar="D", help="counter jump 3..13 (default: %(default)s)")
+    p.add_argument("--every", type=int, default=4, metavar="K", help="inject after every K-th genuine frame")
+    p.add_argument("--gap", type=float, default=0.5, metavar="S", help="pause between kinds (default: %(default)s s)")
+    p.add_argument("--fresh-ms", type=float, default=3.0, metavar="MS",
+                   help="only inject after a genuine frame received within MS of its timestamp")
+    p.add_argument("--trigger", default=None, metavar="FILE", help="wait until FILE exists before injecting")
+    p.add_argument("--fifo", type=int, default=0, metavar="PRIO",
+                   help="switch to SCHED_FIFO PRIO once ready (after the imports)")
+    p.add_argument("--timeout", type=float, default=60.0, metavar="S", help="give up after S s without genuine frames")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if not 3 <= args.jump_by <= 13:
+        print("dct-inject: --jump-by must be 3..13", file=sys.stderr)
+        return 2
+    db = load_db_or_exit(args.dbc, "dct-inject")
+    import can
+
+    msg = db.get_message_by_name(MESSAGE)
+    bus = can.Bus(interface=args.interface, channel=args.channel,
+                  can_filters=[{"can_id": msg.frame_id, "can_mask": 0x7FF, "extended": False}])
+    out = sys.stdout
+
+    def say(text: str) -> None:
+        out.write(f"{time.time():.6f} {text}\n")
+        out.flush()
+
+    say("ready")
+    if args.trigger:
+        while not os.path.exists(args.trigger):
+            time.sleep(0.02)
+    if args.fifo:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
+        except (OSError, AttributeError) as exc:
+            say(f"note: SCHED_FIFO not available ({exc})")
+    def recv(timeout: float):
+        # A socket that saw its interface go down reports ENETDOWN once: not fatal.
+        try:
+            return bus.recv(timeout=timeout)
+        except can.CanError as exc:
+            say(f"receive error {exc}")
+            return None
+
+    for _ in range(100000):  # stale frames (the flood, earlier traffic)
+        if recv(0) is None:
+            break
+
+    def genuine() -> can.Message:
+        deadline = time.monotonic() + args.timeout
+        while time.monotonic() < deadline:
+            m = recv(1.0)
+            if m is None or m.is_remote_frame or m.is_error_frame or len(m.data) != msg.length:
+                continue
+            d = bytes(m.data)
+            # the checksum and counter directly (cantools' decode is slow in the VM)
+            if (d[1] & 0x0F) <= e2e.COUNTER_MAX and d[0] == e2e.compute_checksum(msg, d):
+                return m
+        raise SystemExit(f"dct-inject: no genuine {MESSAGE} for {args.timeout} s")
+
+    def with_counter(data: bytes, counter: int) -> bytearray:
+        d = bytearray(data)
+        d[1] = (d[1] & 0xF0) | counter
+        d[0] = e2e.compute_checksum(msg, bytes(d))
+        return d
+
+    def forge(kind: str, data: bytes) -> bytes:
+        c = data[1] & 0x0F
+        if kind == "crc":
+            d = with_counter(data, e2e.next_counter(c))
+            d[0] ^= 0x5A
+        elif kind == "repeat":
+            d = bytearray(data)
+        elif kind == "jump":
+            d = with_counter(data, (c + args.jump_by) % (e2e.COUNTER_MAX + 1))
+        else:  # valid
+            d = with_counter(data, e2e.next_counter(c))
+        return bytes(d)
+
+    sent = {}
+    stale = 0
+    for kind, n in (("crc", args.crc), ("repeat", args.repeat), ("jump", args.jump), ("valid", args.valid)):
+        if n <= 0:
+            continue
+        say(f"begin {kind}")
+        done = 0
+        seen = 0
+        while done < n:
+            g = genuine()
+            seen += 1
+            if seen % args.every:
+                continue
+            if (time.time() - g.timestamp) * 1e3 > args.fresh_ms:
+                stale += 1
+                seen -= 1  # try again on the next genuine frame
+                continue
+            bad = forge(kind, bytes(g.data))
+            try:
+                bus.send(can.Message(arbitration_id=msg.frame_id, is_extended_id=False, data=bad))
+            except (can.CanError, OSError) as exc:
+                say(f"send error {exc}")
+                continue
+            done += 1
+            say(f"{kind} {done} genuine={bytes(g.data).hex()} injected={bad.hex()}")
+        sent[kind] = done
+        say(f"end {kind}")
+        t_end = time.monotonic() + args.gap
+        while time.monotonic() < t_end:
+            recv(max(0.0, t_end - time.monotonic()))
+    bus.shutdown()
+    say("summary " + " ".join(f"{k}={v}" for k, v in sent.items()) + f" stale_skipped={stale}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
