@@ -18,7 +18,7 @@ pub mod experiments;
 pub mod model;
 pub mod paper;
 pub mod params;
-mod plot;
+pub mod plot;
 pub mod stability;
 pub mod table;
 

@@ -117,6 +117,35 @@ pub fn decode(id: embedded_can::Id, data: &[u8]) -> Result<Messages, CanError> {
     Messages::from_can_message(id, data)
 }
 
+/// Why a received frame is not a usable message of the matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rejected {
+    /// An identifier the matrix does not define.
+    Unknown,
+    /// A known identifier with a wrong length, or a remote frame of one.
+    Malformed,
+}
+
+/// Sorts a received frame: a message of the matrix, or why not. Every receiver
+/// counts rejections the same way through this one function.
+pub fn receive(frame: &impl embedded_can::Frame) -> Result<Messages, Rejected> {
+    if frame.is_remote_frame() {
+        let known = match frame.id() {
+            embedded_can::Id::Standard(s) => MessageSpec::by_id(s.as_raw()).is_some(),
+            embedded_can::Id::Extended(_) => false,
+        };
+        return Err(if known {
+            Rejected::Malformed
+        } else {
+            Rejected::Unknown
+        });
+    }
+    decode(frame.id(), frame.data()).map_err(|e| match e {
+        CanError::UnknownMessageId(_) => Rejected::Unknown,
+        _ => Rejected::Malformed,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

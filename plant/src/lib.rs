@@ -344,20 +344,10 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
         self.rx.frames += 1;
         // Physics catches up to the frame's arrival before the new command applies.
         self.advance_physics(now);
-        if embedded_can::Frame::is_remote_frame(frame) {
-            match frame.standard_id().and_then(MessageSpec::by_id) {
-                Some(_) => self.rx.malformed += 1,
-                None => self.rx.ignored += 1,
-            }
-            return;
-        }
-        match decode(
-            embedded_can::Frame::id(frame),
-            embedded_can::Frame::data(frame),
-        ) {
+        match receive(frame) {
             Ok(m) => self.read(now, m),
-            Err(CanError::UnknownMessageId(_)) => self.rx.ignored += 1,
-            Err(_) => self.rx.malformed += 1,
+            Err(Rejected::Unknown) => self.rx.ignored += 1,
+            Err(Rejected::Malformed) => self.rx.malformed += 1,
         }
     }
 

@@ -7,7 +7,6 @@
 #![forbid(unsafe_code)]
 
 pub mod paper;
-mod plot;
 
 use dct_bus::run::Lockstep;
 use dct_bus::{BusError, Frame, Node, Timestamp};

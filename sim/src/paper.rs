@@ -524,7 +524,7 @@ fn plot_figures(
     rw: std::ops::Range<usize>,
     rn: std::ops::Range<usize>,
 ) -> anyhow::Result<()> {
-    use crate::plot::{panels_png, Panel, Series};
+    use dct_actuator::plot::{panels_png, Panel, Series};
     let jerk = with.jerk();
     let acc = with.comfort_acceleration();
     let series = |label: &str, f: &dyn Fn(&Sample) -> f64| Series {

@@ -300,20 +300,10 @@ impl Default for Tcu {
 impl Node for Tcu {
     fn handle_frame(&mut self, now: Timestamp, frame: &Frame) {
         self.rx.frames += 1;
-        if embedded_can::Frame::is_remote_frame(frame) {
-            match frame.standard_id().and_then(MessageSpec::by_id) {
-                Some(_) => self.rx.malformed += 1,
-                None => self.rx.ignored += 1,
-            }
-            return;
-        }
-        match decode(
-            embedded_can::Frame::id(frame),
-            embedded_can::Frame::data(frame),
-        ) {
+        match receive(frame) {
             Ok(m) => self.read(now, m),
-            Err(CanError::UnknownMessageId(_)) => self.rx.ignored += 1,
-            Err(_) => self.rx.malformed += 1,
+            Err(Rejected::Unknown) => self.rx.ignored += 1,
+            Err(Rejected::Malformed) => self.rx.malformed += 1,
         }
     }
 
