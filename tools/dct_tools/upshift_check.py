@@ -373,6 +373,10 @@ def check_frames(db: Any, series: dict[str, Series], opt: Options) -> list[Resul
 def analyse(db: Any, frames: Sequence[candump.Frame], opt: Options | None = None) -> dict[str, Any]:
     """Run every check; returns {'pass', 'periods', 'upshift', 'clutches', 'frames', ...} (Result objects)."""
     opt = opt or Options()
+    # Analyse in the order the frames were sent: their kernel timestamps. The order of
+    # the lines can differ when a sender migrates between CPUs (vcan hands each frame to
+    # the current CPU's backlog), which a slow VM makes visible.
+    frames = sorted(frames, key=lambda f: f.timestamp)
     series, unknown = collect(db, frames, opt.channel)
     stamps = [f.timestamp for f in frames if opt.channel is None or f.channel == opt.channel]
     t_ref = min(stamps) if stamps else 0.0
