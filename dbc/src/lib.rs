@@ -126,6 +126,29 @@ pub enum Rejected {
     Malformed,
 }
 
+/// What a receiving node counted, for logs, tests and its `*_Diag` frame.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct RxStats {
+    pub frames: u64,
+    /// Frames of IDs that are not in the DBC, or that the node does not read.
+    pub ignored: u64,
+    /// Frames with a known ID but a payload that does not decode (wrong DLC), and
+    /// remote frames of known IDs.
+    pub malformed: u64,
+    /// Protected frames dropped by the E2E check.
+    pub e2e_dropped: u64,
+}
+
+impl RxStats {
+    /// Counts a frame that [`receive`] rejected.
+    pub fn count_rejected(&mut self, why: Rejected) {
+        match why {
+            Rejected::Unknown => self.ignored += 1,
+            Rejected::Malformed => self.malformed += 1,
+        }
+    }
+}
+
 /// Sorts a received frame: a message of the matrix, or why not. Every receiver
 /// counts rejections the same way through this one function.
 pub fn receive(frame: &impl embedded_can::Frame) -> Result<Messages, Rejected> {

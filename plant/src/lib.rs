@@ -26,17 +26,8 @@ use std::time::Duration;
 /// well under 1 %.
 pub const PHYSICS_STEP: Duration = Duration::from_millis(1);
 
-/// Counters of what the plant received, for logs, tests and `PLANT_Diag`.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
-pub struct RxStats {
-    pub frames: u64,
-    /// Frames of IDs the plant does not read.
-    pub ignored: u64,
-    /// Known IDs with a wrong length, and remote frames of known IDs.
-    pub malformed: u64,
-    /// `TCU_ClutchCmd` and `TCU_GearCmd` dropped by the E2E check.
-    pub e2e_dropped: u64,
-}
+/// What this node counted of the frames it received.
+pub use dct_dbc::RxStats;
 
 /// Supervised messages, in the order of `Plant::monitors`. Reactions to a loss:
 /// clutch commands -> both actuators release (the clutches are normally open);
@@ -346,8 +337,7 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
         self.advance_physics(now);
         match receive(frame) {
             Ok(m) => self.read(now, m),
-            Err(Rejected::Unknown) => self.rx.ignored += 1,
-            Err(Rejected::Malformed) => self.rx.malformed += 1,
+            Err(why) => self.rx.count_rejected(why),
         }
     }
 

@@ -18,18 +18,8 @@ use dtc::{Dtc, DtcMemory};
 use std::collections::VecDeque;
 use strategy::{Calibration, ClutchCmd, Inputs, Selector, Strategy};
 
-/// Counters of what the TCU received, for logs, tests and `TCU_Diag`.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
-pub struct RxStats {
-    pub frames: u64,
-    /// Frames of IDs that are not in the DBC, or that the TCU does not read.
-    pub ignored: u64,
-    /// Frames with a known ID but a payload that does not decode (wrong DLC), and
-    /// remote frames of known IDs.
-    pub malformed: u64,
-    /// `DRV_Inputs` dropped by the E2E check.
-    pub e2e_dropped: u64,
-}
+/// What this node counted of the frames it received.
+pub use dct_dbc::RxStats;
 
 /// The messages the TCU supervises, in the order of `Tcu::monitors`.
 const MONITORED: [&str; 5] = [
@@ -302,8 +292,7 @@ impl Node for Tcu {
         self.rx.frames += 1;
         match receive(frame) {
             Ok(m) => self.read(now, m),
-            Err(Rejected::Unknown) => self.rx.ignored += 1,
-            Err(Rejected::Malformed) => self.rx.malformed += 1,
+            Err(why) => self.rx.count_rejected(why),
         }
     }
 
