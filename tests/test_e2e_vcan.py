@@ -22,13 +22,30 @@ OUT = Path(os.environ.get("DCT_E2E_OUT", REPO / "out" / "e2e"))
 
 # The VM's CPUs are emulated, inside a machine that is itself virtual: now and then
 # the whole VM pauses for 30-50 ms (every sender's frames stop at the same instant),
-# which breaks "no gap over three periods" through no fault of the nodes. A run whose
-# only failures are message periods is therefore tried again, up to ATTEMPTS runs;
-# every attempt's failures are printed, and a product fault fails every attempt.
+# which breaks "no gap over three periods" through no fault of the nodes (and, when it
+# outlasts the 25 ms timeouts, makes the nodes react to a loss that was none). A run
+# whose only failures are message periods, or whose log shows the whole bus silent
+# for over 30 ms, is therefore tried again, up to ATTEMPTS runs; every attempt's
+# failures are printed, and a product fault fails every attempt.
 ATTEMPTS = 3
 # Each sender's first 2 s are process start-up in the emulated CPU (the Python driver
 # imports cantools, the binaries page in over 9p): periods are measured after that.
 SKIP_START_S = 2.0
+
+
+# A silence of the whole bus (every sender at once) longer than this is the VM pausing,
+# not a node: the nodes' fastest messages come every 10 ms from three processes.
+VM_PAUSE_S = 0.030
+
+
+def bus_wide_silence_s(frames) -> float:
+    """Longest time with no frame at all on the bus, after the first second."""
+    ts = sorted(f.timestamp for f in frames)
+    if len(ts) < 2:
+        return 0.0
+    start = ts[0] + 1.0
+    gaps = [b - a for a, b in zip(ts, ts[1:]) if a >= start]
+    return max(gaps, default=0.0)
 
 
 def run_once(out: Path) -> Path:
@@ -66,9 +83,12 @@ def analysis():
         (OUT / "check.txt").write_text(text + "\n")
         (OUT / "check.json").write_text(json.dumps(upshift_check.to_json(out, str(log), stats, opt), indent=2))
         only_periods = all(r.passed for r in [out["upshift"], *out["clutches"], *out["frames"]])
-        if out["pass"] or not only_periods or attempt == ATTEMPTS:
+        stall = bus_wide_silence_s(frames)
+        vm_paused = stall > VM_PAUSE_S
+        if out["pass"] or not (only_periods or vm_paused) or attempt == ATTEMPTS:
             return out
-        print(f"attempt {attempt}: only message periods failed (VM pause?); running again")
+        print(f"attempt {attempt}: failed with {'only message periods' if only_periods else 'a VM pause'} "
+              f"(longest bus-wide silence {stall * 1e3:.1f} ms); running again")
     raise AssertionError("unreachable")
 
 
