@@ -77,6 +77,11 @@ def analysis():
     for attempt in range(1, ATTEMPTS + 1):
         log = run_once(OUT)
         frames, stats = candump.read_log(log)
+        # The scenario is the driver's timeline: after its last frame the nodes react
+        # to losing it (and are then stopped), which is the fault tests' subject.
+        drv_id = db.get_message_by_name("DRV_Inputs").frame_id
+        end = max(f.timestamp for f in frames if f.arbitration_id == drv_id)
+        frames = [f for f in frames if f.timestamp <= end]
         out = upshift_check.analyse(db, frames, opt)
         text = upshift_check.render(out, opt)
         print(f"--- attempt {attempt} of {ATTEMPTS}\n{text}")
