@@ -89,7 +89,10 @@ def analysis():
         (OUT / "check.json").write_text(json.dumps(upshift_check.to_json(out, str(log), stats, opt), indent=2))
         only_periods = all(r.passed for r in [out["upshift"], *out["clutches"], *out["frames"]])
         stall = bus_wide_silence_s(frames)
-        vm_paused = stall > VM_PAUSE_S
+        # No fault is injected here: a plant-status loss the TCU logged means a process
+        # of the VM was stalled past the 25 ms timeout.
+        tcu_log = (OUT / "tcu.log").read_text(errors="replace") if (OUT / "tcu.log").exists() else ""
+        vm_paused = stall > VM_PAUSE_S or "dtc=0xC100" in tcu_log
         if out["pass"] or not (only_periods or vm_paused) or attempt == ATTEMPTS:
             return out
         print(f"attempt {attempt}: failed with {'only message periods' if only_periods else 'a VM pause'} "
