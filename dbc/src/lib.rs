@@ -206,7 +206,11 @@ mod tests {
 
     #[test]
     fn table_matches_generated_constants() {
-        assert_eq!(MESSAGES.len(), 10);
+        let in_dbc = include_str!("../dct.dbc")
+            .lines()
+            .filter(|l| l.starts_with("BO_ "))
+            .count();
+        assert_eq!(MESSAGES.len(), in_dbc);
         let spec = MessageSpec::by_name("TCU_ClutchCmd").unwrap();
         assert_eq!(
             spec.cycle_time_ms,

@@ -342,11 +342,16 @@ impl FourDofDriveline {
         let pedal = (u.throttle_pct / 100.0).clamp(0.0, 1.0);
         let full = p.full_load_nm(rpm.max(0.0));
         let fric0 = p.friction.0 + p.friction.1 * rpm.abs();
-        // Pedal: 0 -> closed-throttle torque (-friction), 1 -> full load.
-        let demand = pedal * (full + fric0);
+        // Pedal: 0 -> closed-throttle torque (-friction), 1 -> full load, progressive.
+        let demand = (1.0 - (1.0 - pedal).powf(p.pedal_progression)) * (full + fric0);
         self.t_lag += (demand - self.t_lag) * (h / p.torque_lag_s).min(1.0);
         let running = rpm > p.stall_rpm;
         let mut comb = 0.0;
+        // The set limit and the TCU's request (the lower of the two).
+        let limit = match (self.torque_limit, u.torque_limit_nm) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
         if running {
             let e = p.idle_rpm - rpm;
             self.idle_i = (self.idle_i + p.idle_ki * e * h).clamp(0.0, p.idle_max_nm);
@@ -355,7 +360,7 @@ impl FourDofDriveline {
             if rpm > p.cutoff_rpm {
                 comb = 0.0; // fuel cut
             }
-            if let Some(l) = self.torque_limit {
+            if let Some(l) = limit {
                 comb = comb.min(l + fric0).max(0.0);
             }
         } else {
@@ -364,7 +369,7 @@ impl FourDofDriveline {
         let net = comb - p.friction_nm(rpm);
         // The throttle the engine applies: the pedal, unless the limit takes it back.
         let mut throttle = 100.0 * pedal;
-        if let (Some(l), true) = (self.torque_limit, running) {
+        if let (Some(l), true) = (limit, running) {
             throttle = throttle.min(100.0 * (l + fric0) / (full + fric0).max(1e-9));
         }
         let throttle = throttle.clamp(0.0, 100.0);

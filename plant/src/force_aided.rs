@@ -41,6 +41,7 @@ impl ClutchActuator for ForceAidedActuator {
             motor_current_a: self.0.motor_current_a(),
             motor_speed_rad_s: self.0.motor_speed_rad_s(),
             normal_force_n: self.0.normal_force_n(),
+            electrical_power_w: self.0.electrical_power_w(),
         }
     }
 }

@@ -48,7 +48,7 @@ pub struct Plant<A: ClutchActuator, D: Driveline> {
     step: Duration,
     /// Physics time reached.
     sim_time: Timestamp,
-    next_status: [Timestamp; 5],
+    next_status: [Timestamp; 6],
     clutch_e2e: e2e::Receiver,
     gear_e2e: e2e::Receiver,
     monitors: [RxMonitor; 3],
@@ -87,7 +87,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             inputs: DrivelineInputs::default(),
             step,
             sim_time: Timestamp::ZERO,
-            next_status: [Timestamp::ZERO; 5],
+            next_status: [Timestamp::ZERO; 6],
             clutch_e2e: e2e::Receiver::default(),
             gear_e2e: e2e::Receiver::default(),
             monitors: [
@@ -154,6 +154,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                 CLUTCH => {
                     tracing::warn!("{name} lost: releasing both clutches");
                     self.commands = [ActuatorCommand::Open; 2];
+                    self.inputs.torque_limit_nm = None;
                     self.clutch_e2e.resync();
                 }
                 GEAR => {
@@ -169,7 +170,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
         }
     }
 
-    /// Sets the road grade [rad] (scenario input; not on the bus in this version).
+    /// Sets the road grade [rad] until the next `DRV_Inputs` frame carries one.
     pub fn set_grade(&mut self, grade_rad: f64) {
         self.inputs.grade_rad = grade_rad;
     }
@@ -214,6 +215,15 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                     0
                 };
             }
+            Messages::TcuStatus(m) => {
+                // The engine follows the TCU's torque limit only while the TCU is
+                // alive (its commands arrive); 400 Nm and above is "no limit" (DBC).
+                // Not E2E protected: a forged frame can only lower the torque for a
+                // cycle or lift a limit, never engage a clutch.
+                let l = f64::from(m.tcu_engine_torque_limit());
+                self.inputs.torque_limit_nm =
+                    (self.monitors[CLUTCH].is_ok() && l < 400.0).then_some(l);
+            }
             Messages::DrvInputs(m) => {
                 // The plant reads the pedals as the car would; the E2E check of
                 // driver inputs is the TCU's job.
@@ -222,6 +232,8 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                 }
                 self.inputs.throttle_pct = f64::from(m.drv_throttle_pedal()).clamp(0.0, 100.0);
                 self.inputs.brake_pct = f64::from(m.drv_brake_pedal()).clamp(0.0, 100.0);
+                // DRV_RoadGrade is rise over run in percent.
+                self.inputs.grade_rad = (f64::from(m.drv_road_grade()) / 100.0).atan();
             }
             _ => self.rx.ignored += 1,
         }
@@ -246,6 +258,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             EngStatus::CYCLE,
             DctStatus::CYCLE,
             PlantDiag::CYCLE,
+            ActPower::CYCLE,
         ];
         for (i, cycle) in cycles.iter().enumerate() {
             if now < self.next_status[i] {
@@ -258,7 +271,8 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                 0 | 1 => self.actuator_frame(i),
                 2 => self.engine_frame(),
                 3 => self.gearbox_frame(),
-                _ => Ok(self.diag_frame()),
+                4 => Ok(self.diag_frame()),
+                _ => self.power_frame(),
             };
             match frame {
                 Ok(f) => self.tx.push_back(f),
@@ -284,6 +298,13 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             m.set_act2_normal_force_saturating(s.normal_force_n)?;
             Ok(Frame::from_frame(&m))
         }
+    }
+
+    fn power_frame(&self) -> Result<Frame, CanError> {
+        let mut m = ActPower::zeroed();
+        m.set_act1_elec_power_saturating(self.actuators[0].state().electrical_power_w)?;
+        m.set_act2_elec_power_saturating(self.actuators[1].state().electrical_power_w)?;
+        Ok(Frame::from_frame(&m))
     }
 
     fn diag_frame(&self) -> Frame {

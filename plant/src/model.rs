@@ -23,6 +23,9 @@ pub struct ActuatorState {
     pub motor_current_a: f64,
     pub motor_speed_rad_s: f64,
     pub normal_force_n: f64,
+    /// Electrical power into the motor [W] (terminal voltage times current; negative
+    /// while it brakes and feeds back): `ACT_Power`.
+    pub electrical_power_w: f64,
 }
 
 /// One clutch actuator with its controller.
@@ -43,6 +46,8 @@ pub struct DrivelineInputs {
     pub preselect: [u8; 2],
     /// Road grade [rad], positive uphill.
     pub grade_rad: f64,
+    /// Engine torque limit the TCU requests (`TCU_EngineTorqueLimit`) [Nm]; None: no limit.
+    pub torque_limit_nm: Option<f64>,
 }
 
 /// What the driveline reports (the fields of `ENG_Status` and `DCT_Status`).

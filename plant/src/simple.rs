@@ -38,6 +38,9 @@ pub struct SimpleActuatorParams {
     pub inertia: f64,
     /// Current limit [A] (the paper's 8 A).
     pub max_current_a: f64,
+    /// Armature circuit resistance [ohm]: dct-actuator's calibrated 50 W motor
+    /// (actuator/config/actuator.toml), for the electrical power u i = R i^2 + kt i w.
+    pub resistance_ohm: f64,
 }
 
 impl Default for SimpleActuatorParams {
@@ -51,6 +54,7 @@ impl Default for SimpleActuatorParams {
             kt: 0.03,
             inertia: 2.0e-5,
             max_current_a: 8.0,
+            resistance_ohm: 0.1349,
         }
     }
 }
@@ -99,12 +103,14 @@ impl ClutchActuator for SimpleActuator {
         let angle = s.motor_angle_rad + speed * dt;
         let force = self.force_at(angle);
         let torque = force * self.p.torque_per_newton + self.p.inertia * accel;
+        let current = (torque / self.p.kt).clamp(-self.p.max_current_a, self.p.max_current_a);
         self.state = ActuatorState {
             motor_angle_rad: angle,
             motor_speed_rad_s: speed,
-            motor_current_a: (torque / self.p.kt)
-                .clamp(-self.p.max_current_a, self.p.max_current_a),
+            motor_current_a: current,
             normal_force_n: force,
+            electrical_power_w: self.p.resistance_ohm * current * current
+                + self.p.kt * current * speed,
         };
     }
 
@@ -295,8 +301,13 @@ impl Driveline for SimpleDriveline {
         };
         self.engine_torque += (demand - self.engine_torque) * (dt / p.torque_lag_s).min(1.0);
         let running = rpm > 300.0;
+        let friction = p.friction.0 + p.friction.1 * rpm;
         let t_engine = if running {
-            self.engine_torque - (p.friction.0 + p.friction.1 * rpm)
+            // The TCU's limit acts on the combustion torque (ignition retard, instant).
+            let comb = u.torque_limit_nm.map_or(self.engine_torque, |l| {
+                self.engine_torque.min(l + friction).max(0.0)
+            });
+            comb - friction
         } else {
             0.0
         };

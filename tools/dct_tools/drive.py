@@ -4,7 +4,9 @@ Why a deadline loop and not python-can's ``send_periodic``: on socketcan that
 uses the kernel broadcast manager, whose period drifts about 4 % long in our
 VM, which the TCU's timeout monitoring and the period checks would flag.  We
 sleep to absolute ``time.monotonic()`` deadlines instead, so lateness never
-accumulates, and report how late we woke.
+accumulates, and report how late we woke.  ``deadline_loop`` and
+``E2ESender`` are shared with dct-replay (``replay.py``, which also measured
+the BCM alternative).
 
 Timeline (t = 0 at the first frame):
   * t < selector-delay: selector P, throttle 0 (the TCU needs to see P first).
@@ -22,7 +24,7 @@ import signal
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from . import dbc_path, e2e, load_db_or_exit
 
@@ -47,6 +49,7 @@ class Plan:
     throttle_delay: float = 0.5
     paddles: tuple[Paddle, ...] = ()
     paddle_hold: float = 0.1
+    grade: float = 0.0  # road grade, % (DRV_RoadGrade)
 
     def signals(self, t: float) -> dict[str, Any]:
         moved = t >= self.selector_delay
@@ -60,6 +63,7 @@ class Plan:
             "DRV_ThrottlePedal": self.throttle if throttle_on else 0.0,
             "DRV_BrakePedal": self.brake,
             "DRV_ShiftRequest": request,
+            "DRV_RoadGrade": self.grade,
         }
 
 
@@ -72,6 +76,16 @@ def _paddle(text: str) -> Paddle:
         return Paddle(names[direction.lower()], float(at))
     except ValueError:
         raise argparse.ArgumentTypeError(f"bad time in {text!r}") from None
+
+
+def _grade(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a grade in %, got {text!r}") from None
+    if not -25.6 <= v <= 25.4:  # DRV_RoadGrade's range in the DBC
+        raise argparse.ArgumentTypeError(f"grade {v} % outside -25.6..25.4 %")
+    return v
 
 
 def _percent(text: str) -> float:
@@ -106,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--selector", choices=SELECTORS, default="D", help="selector position after --selector-delay (default: %(default)s)")
     p.add_argument("--throttle", type=_percent, default=25.0, metavar="PCT", help="accelerator pedal %% once it starts (default: %(default)s)")
     p.add_argument("--brake", type=_percent, default=0.0, metavar="PCT", help="brake pedal %%, held the whole run (default: %(default)s)")
+    p.add_argument("--grade", type=_grade, default=0.0, metavar="PCT",
+                   help="road grade in %% (rise over run, positive uphill), held the whole run (default: %(default)s)")
     p.add_argument("--duration", type=_nonneg, default=8.0, metavar="S", help="seconds to run before stopping (default: %(default)s)")
     p.add_argument("--selector-delay", type=_nonneg, default=0.5, metavar="S", help="seconds in P before moving to --selector (default: %(default)s)")
     p.add_argument(
@@ -155,31 +171,67 @@ class _Stop:
         self.signame = signal.Signals(signum).name
 
 
-def run(bus: Any, db: Any, plan: Plan, duration: float, late_s: float, verbose: bool = False,
-        stop: _Stop | None = None, clock=time.monotonic, sleep=time.sleep) -> Stats:
-    """Send DRV_Inputs until ``duration`` or ``stop``; returns the timing statistics."""
-    import can  # local: lets the plan be tested without python-can
+def signal_defaults(msg: Any) -> dict[str, Any]:
+    """Every signal of ``msg`` at its DBC initial value (else 0, clipped to its range).
 
-    msg = db.get_message_by_name(MESSAGE)
-    period = msg.cycle_time / 1000.0
-    stop = stop or _Stop()
-    stats = Stats()
-    counter = 0
-    last_state: dict[str, Any] | None = None
+    Why: cantools' strict encoding needs every signal, and a sender should not
+    break when the DBC gains one (DRV_RoadGrade was added after dct-drive).
+    """
+    out: dict[str, Any] = {}
+    for sig in msg.signals:
+        value = sig.initial if sig.initial is not None else 0
+        if sig.minimum is not None:
+            value = max(value, sig.minimum)
+        if sig.maximum is not None:
+            value = min(value, sig.maximum)
+        out[sig.name] = value
+    return out
+
+
+class E2ESender:
+    """Encodes and sends one E2E-protected message, owning its alive counter.
+
+    Signals not given to ``send`` take their DBC defaults (``signal_defaults``).
+    Send errors are counted in ``stats``, never raised: one lost frame must not
+    end a drive.
+    """
+
+    def __init__(self, bus: Any, db: Any, stats: Stats, message: str = MESSAGE) -> None:
+        self.bus, self.db, self.stats, self.message = bus, db, stats, message
+        self.msg = db.get_message_by_name(message)
+        self.defaults = signal_defaults(self.msg)
+        self.counter = 0
+        import can  # local: lets the plan be tested without python-can
+
+        self._can = can
+
+    def encode(self, values: dict[str, Any], counter: int) -> bytes:
+        return e2e.encode_protected(self.db, self.message, {**self.defaults, **values}, counter)
+
+    def send(self, values: dict[str, Any]) -> None:
+        can = self._can
+        data = self.encode(values, self.counter)
+        self.counter = e2e.next_counter(self.counter)
+        try:
+            self.bus.send(can.Message(arbitration_id=self.msg.frame_id, is_extended_id=self.msg.is_extended_frame, data=data))
+            self.stats.sent += 1
+        except (can.CanError, OSError) as exc:
+            self.stats.send_errors += 1
+            self.stats.last_error = str(exc)
+
+
+def deadline_loop(period: float, duration: float, tick: Callable[[float], None], stats: Stats, late_s: float,
+                  stop: _Stop, clock: Callable[[], float] = time.monotonic,
+                  sleep: Callable[[float], None] = time.sleep) -> float:
+    """Call ``tick(t)`` at the absolute deadlines t = k * period for t < ``duration``.
+
+    Sleeps to ``t0 + k * period`` so lateness never accumulates; a wake-up more
+    than a period late drops the missed slots (counted in ``stats.skipped``)
+    instead of bursting.  ``t`` is the scheduled time from the first slot.
+    Returns ``t0`` (the clock at the first slot) so callers can relate times.
+    """
     t0 = clock()
     k = 0
-
-    def send(values: dict[str, Any]) -> None:
-        nonlocal counter
-        data = e2e.encode_protected(db, MESSAGE, values, counter)
-        counter = e2e.next_counter(counter)
-        try:
-            bus.send(can.Message(arbitration_id=msg.frame_id, is_extended_id=msg.is_extended_frame, data=data))
-            stats.sent += 1
-        except (can.CanError, OSError) as exc:
-            stats.send_errors += 1
-            stats.last_error = str(exc)
-
     while not stop.requested:
         deadline = t0 + k * period
         if deadline - t0 >= duration:
@@ -200,16 +252,32 @@ def run(bus: Any, db: Any, plan: Plan, duration: float, late_s: float, verbose: 
         if lateness > late_s:
             stats.late += 1
         stats.max_late = max(stats.max_late, lateness)
-        values = plan.signals(deadline - t0)
-        if verbose and values != last_state:
-            print(f"t={deadline - t0:7.3f}s {values}", flush=True)
-        last_state = values
-        send(values)
+        tick(deadline - t0)
         k += 1
+    return t0
+
+
+def run(bus: Any, db: Any, plan: Plan, duration: float, late_s: float, verbose: bool = False,
+        stop: _Stop | None = None, clock=time.monotonic, sleep=time.sleep) -> Stats:
+    """Send DRV_Inputs until ``duration`` or ``stop``; returns the timing statistics."""
+    period = db.get_message_by_name(MESSAGE).cycle_time / 1000.0
+    stop = stop or _Stop()
+    stats = Stats()
+    sender = E2ESender(bus, db, stats)
+    last_state: list[dict[str, Any] | None] = [None]
+
+    def tick(t: float) -> None:
+        values = plan.signals(t)
+        if verbose and values != last_state[0]:
+            print(f"t={t:7.3f}s {values}", flush=True)
+        last_state[0] = values
+        sender.send(values)
+
+    t0 = deadline_loop(period, duration, tick, stats, late_s, stop, clock, sleep)
     final = plan.signals(clock() - t0)
     final["DRV_ThrottlePedal"] = 0.0
     final["DRV_ShiftRequest"] = "None"
-    send(final)
+    sender.send(final)
     return stats
 
 
@@ -219,7 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import can
 
     plan = Plan(args.selector, args.throttle, args.brake, args.selector_delay, args.throttle_delay,
-                tuple(args.paddle), args.paddle_hold)
+                tuple(args.paddle), args.paddle_hold, args.grade)
     try:
         bus = can.Bus(interface=args.interface, channel=args.channel)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:

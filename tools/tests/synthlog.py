@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import random
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 from dct_tools import candump, e2e
 
@@ -89,13 +89,17 @@ def make_frames(
     wrong_sign: Iterable[int] = (),
     corrupt_crc: str | None = None,
     seed: int = 1,
+    overrides: dict[str, Callable[[float], dict[str, Any]]] | None = None,
+    duration: float = DURATION,
 ) -> list[candump.Frame]:
     """Frames of the scenario, time ordered.
 
     drop: messages left out; gap: (message, at s, frames removed); period_scale:
     message -> factor on its cycle time; phase_order: shift phases as run;
     force_delay: clutch -> extra reported-force delay (s); wrong_sign: clutches
-    whose reported force is inverted; corrupt_crc: message with one bad checksum.
+    whose reported force is inverted; corrupt_crc: message with one bad checksum;
+    overrides: message -> f(t) giving signal values that replace the scenario's
+    (e.g. a vehicle speed profile); duration: seconds of log.
     """
     from dct_tools import load_db
 
@@ -118,14 +122,15 @@ def make_frames(
         actual, target = sc.gear(t)
         if name == "DRV_Inputs":
             return {"DRV_Selector": "P" if t < 0.5 else "D", "DRV_ThrottlePedal": 0.0 if t < 1.0 else 25.0,
-                    "DRV_BrakePedal": 0.0, "DRV_ShiftRequest": "None"}
+                    "DRV_BrakePedal": 0.0, "DRV_ShiftRequest": "None",
+                    "DRV_RoadGrade": 0.0}
         if name == "TCU_ClutchCmd":
             return {"TCU_C1_Mode": m1, "TCU_C2_Mode": m2, "TCU_C1_ForceTarget": round(f1), "TCU_C2_ForceTarget": round(f2),
                     "TCU_C1_PositionTarget": 0.0, "TCU_C2_PositionTarget": 10.0 if m2 == "Position" else 0.0}
         if name == "TCU_GearCmd":
             return {"TCU_OddGearTarget": "Gear1" if t >= 0.5 else "None", "TCU_EvenGearTarget": "Gear2" if t >= 0.5 else "None"}
         if name == "TCU_Status":
-            return {"TCU_GearActual": actual, "TCU_GearTarget": target, "TCU_ShiftPhase": sc.phase(t), "TCU_FaultActive": 0,
+            return {"TCU_GearActual": actual, "TCU_GearTarget": target, "TCU_ShiftPhase": sc.phase(t), "TCU_FaultActive": 0, "TCU_ShiftRefused": 0,
                     "TCU_ActiveDtc": 0, "TCU_EngineTorqueLimit": 400.0}
         if name in ("ACT1_Status", "ACT2_Status"):
             n = int(name[3])
@@ -135,11 +140,15 @@ def make_frames(
             reported = max(0.0, 3000.0 - force[n]) if n in wrong_sign else force[n]
             return {f"ACT{n}_MotorAngle": force[n] / 200.0, f"ACT{n}_MotorCurrent": 0.5, f"ACT{n}_MotorSpeed": 0.0,
                     f"ACT{n}_NormalForce": round(reported * 2) / 2}
+        if name == "ACT_Power":
+            return {"ACT1_ElecPower": 1.0, "ACT2_ElecPower": 1.0}
         if name == "ENG_Status":
             return {"ENG_Speed": 800.0 if t < 1.0 else 2000.0, "ENG_Torque": 50.0, "ENG_ThrottleActual": 25.0}
         if name == "DCT_Status":
             return {"DCT_InputSpeed1": 0.0, "DCT_InputSpeed2": 0.0, "DCT_OutputSpeed": 0.0, "DCT_VehicleSpeed": 10.0,
                     "DCT_OddGearEngaged": "Gear1", "DCT_EvenGearEngaged": "Gear2", "DCT_OutputTorque": 100.0}
+        if name == "ACT_Power":
+            return {"ACT1_ElecPower": 0.0, "ACT2_ElecPower": 0.0}
         if name in ("TCU_Diag", "PLANT_Diag"):
             # Diagnostic counters: all zero in a clean run.
             return {sig.name: 0 for sig in db.get_message_by_name(name).signals}
@@ -156,10 +165,12 @@ def make_frames(
             first = int(round((gap[1] - t) / period))
             removed = set(range(first, first + gap[2]))
         bad_crc_at = int(round((2.0 - t) / period)) if corrupt_crc == msg.name else None
-        while t + k * period < DURATION:
+        while t + k * period < duration:
             tk = t + k * period
             ts = tk + rnd.uniform(-0.0002, 0.0002)
             vals = values(msg.name, tk)
+            if overrides and msg.name in overrides:
+                vals.update(overrides[msg.name](tk))
             if e2e.is_protected(msg):
                 c = counters.get(msg.name, 0)
                 data = bytearray(e2e.encode_protected(db, msg.name, vals, c))

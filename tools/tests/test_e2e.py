@@ -63,7 +63,8 @@ def test_protected_messages_come_from_dbc(db):
 
 
 def test_encode_and_check(db):
-    sig = {"DRV_Selector": "D", "DRV_ThrottlePedal": 25.0, "DRV_BrakePedal": 0.0, "DRV_ShiftRequest": "None"}
+    sig = {"DRV_Selector": "D", "DRV_ThrottlePedal": 25.0, "DRV_BrakePedal": 0.0, "DRV_ShiftRequest": "None",
+           "DRV_RoadGrade": 0.0}
     data = e2e.encode_protected(db, "DRV_Inputs", sig, 3)
     raw = db.decode_message("DRV_Inputs", data, decode_choices=False, scaling=False)
     assert raw["DRV_Inputs_AliveCounter"] == 3

@@ -38,6 +38,12 @@ pub struct DrivelineParams {
     /// First-order lag of the combustion torque behind the pedal: 0.2 s (Simscape DCT
     /// example).
     pub torque_lag_s: f64,
+    /// Pedal progression n: the torque demand is the fraction 1 - (1 - pedal)^n of the
+    /// range from closed throttle to full load. 2 (chosen): drive-by-wire pedal maps are
+    /// progressive in normal modes, and 25 % pedal then asks for 44 % of the range; with
+    /// n = 1 (linear) 25 % pedal nets under 45 Nm above 2000 rpm, too little to
+    /// reach 100 km/h, which any car with this 100 kW engine does at a quarter pedal.
+    pub pedal_progression: f64,
     /// Fuel cut above 7000 rpm (Simscape DCT example: 7000 rpm maximum).
     pub cutoff_rpm: f64,
     /// Below 300 rpm the engine does not fire (stalled; only its friction acts). Chosen:
@@ -131,9 +137,12 @@ pub struct DrivelineParams {
     /// All four wheels' inertia: 2.0 kg m^2 (Simscape DCT example: 0.5 each). Front
     /// wheels sit behind the half shafts; the rear ones roll with the car; no tyre slip.
     pub wheel_inertia: f64,
-    /// Aerodynamic drag coefficient: 0.4 (Simscape DCT example).
+    /// Aerodynamic drag coefficient: 0.31, a C-segment hatchback like the cars the
+    /// 6DCT250 went into (Ford Focus III: about 0.30). The Simscape DCT example's 0.4 with
+    /// 3 m^2 is a van's drag area (1.2 m^2, twice a hatchback's), which leaves a quarter
+    /// pedal short of 100 km/h.
     pub cd: f64,
-    /// Frontal area: 3 m^2 (Simscape DCT example).
+    /// Frontal area: 2.3 m^2 (C-segment hatchback, as `cd`).
     pub frontal_area_m2: f64,
     /// Air density: 1.2 kg/m^3 (20 degC, sea level).
     pub air_density: f64,
@@ -168,6 +177,7 @@ impl Default for DrivelineParams {
             idle_ki: 1.0,
             idle_max_nm: 60.0,
             torque_lag_s: 0.2,
+            pedal_progression: 1.5,
             cutoff_rpm: 7000.0,
             stall_rpm: 300.0,
             torque_limit_nm: None,
@@ -194,8 +204,8 @@ impl Default for DrivelineParams {
             mass_kg: 1600.0,
             tyre_radius_m: 0.312,
             wheel_inertia: 2.0,
-            cd: 0.4,
-            frontal_area_m2: 3.0,
+            cd: 0.31,
+            frontal_area_m2: 2.3,
             air_density: 1.2,
             rolling: 0.012,
             max_brake_nm: 0.8 * 1600.0 * G * 0.312,
