@@ -20,7 +20,13 @@ use std::time::Duration;
 pub struct DriverScript {
     /// (from, selector raw value as in the DBC, throttle %, brake %), sorted by time.
     pub steps: Vec<(Duration, u8, f64, f64)>,
+    /// Paddle requests (instant, DBC `DRV_ShiftRequest` raw value: 1 Up, 2 Down), each
+    /// held for [`PADDLE_HOLD`].
+    pub paddles: Vec<(Duration, u8)>,
 }
+
+/// How long a scripted paddle request is held on the bus (ten `DRV_Inputs` frames).
+pub const PADDLE_HOLD: Duration = Duration::from_millis(100);
 
 impl DriverScript {
     /// The paper's manoeuvre: P, then D at 0.5 s, then `throttle` % from 1.0 s.
@@ -31,7 +37,16 @@ impl DriverScript {
                 (Duration::from_millis(500), 3, 0.0, 0.0),
                 (Duration::from_millis(1000), 3, throttle_pct, 0.0),
             ],
+            paddles: Vec::new(),
         }
+    }
+
+    /// Paddle request held at `t` (0 = none).
+    fn paddle_at(&self, t: Duration) -> u8 {
+        self.paddles
+            .iter()
+            .find(|(at, _)| *at <= t && t < *at + PADDLE_HOLD)
+            .map_or(0, |(_, r)| *r)
     }
 
     fn at(&self, t: Duration) -> (u8, f64, f64) {
@@ -80,6 +95,7 @@ impl Node for ScriptedDriver {
         // Scripts are checked against the DBC ranges when they are built; saturate anyway.
         let _ = m.set_drv_throttle_pedal_saturating(thr);
         let _ = m.set_drv_brake_pedal_saturating(brk);
+        m.set_drv_shift_request_raw_val(self.script.paddle_at(now));
         e2e::protect(&mut m, self.counter.next_value());
         self.tx.push_back(Frame::from_frame(&m));
     }

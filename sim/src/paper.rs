@@ -57,6 +57,10 @@ pub struct Sample {
     /// Torque in the half shafts [Nm].
     pub output_torque_nm: f64,
     pub vehicle_mps: f64,
+    /// `TCU_ShiftRefused` (raw).
+    pub refused: u8,
+    /// Gears the synchronisers hold (odd, even shaft).
+    pub engaged: [u8; 2],
 }
 
 /// A closed-loop run.
@@ -97,6 +101,7 @@ pub fn paper_calibration(variant: Variant) -> Calibration {
         end_time: Duration::from_millis(300),
         off_release_by_position: true,
         off_release_time: Duration::from_millis(240),
+        off_release_undershoot_rad: 1.0,
         ..Calibration::default()
     }
 }
@@ -140,6 +145,31 @@ pub fn run_upshift_with(
     Ok(Trace { variant, samples })
 }
 
+/// Runs `script` with the paper plant of `variant` and the TCU calibrated by `cal`
+/// until `duration`, sampling every `every` (the plant integrates at its own step).
+pub fn run_script(
+    variant: Variant,
+    cal: Calibration,
+    script: DriverScript,
+    duration: Duration,
+    every: Duration,
+) -> Result<Trace, BusError> {
+    let mut plant = paper_plant(variant);
+    let mut tcu = dct_tcu::Tcu::new(cal);
+    let mut driver = ScriptedDriver::new(script);
+    let mut ls = Lockstep::new(3);
+    let mut now = Duration::ZERO;
+    let mut samples =
+        Vec::with_capacity((duration.as_nanos() / every.as_nanos().max(1)) as usize + 1);
+    while now < duration {
+        now += every;
+        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})?;
+        plant.handle_timeout(now);
+        samples.push(sample(now, &tcu, &plant));
+    }
+    Ok(Trace { variant, samples })
+}
+
 fn sample(now: Duration, tcu: &dct_tcu::Tcu, plant: &PaperPlant) -> Sample {
     let out = tcu.strategy().outputs();
     let d = plant.driveline();
@@ -154,6 +184,8 @@ fn sample(now: Duration, tcu: &dct_tcu::Tcu, plant: &PaperPlant) -> Sample {
         output_torque_nm: d.output_torque_nm,
         clutch_torque_nm: d.clutch_torque_nm,
         vehicle_mps: plant.driveline_model().vehicle_speed_mps(),
+        refused: out.refused.raw(),
+        engaged: d.engaged,
         ..Sample::default()
     };
     for k in 0..2 {

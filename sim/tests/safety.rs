@@ -174,7 +174,7 @@ proptest! {
         let mut plant = Silenced { inner: dct_plant::SimplePlant::simple(), windows, now: Duration::ZERO };
         let mut tcu = dct_tcu::Tcu::default();
         let mut mon = Monitor::default();
-        dct_sim::run_scenario(dct_sim::DriverScript { steps }, &mut tcu, &mut plant, end, |t, f| mon.frame(t, f))
+        dct_sim::run_scenario(dct_sim::DriverScript { steps, paddles: Vec::new() }, &mut tcu, &mut plant, end, |t, f| mon.frame(t, f))
             .unwrap();
         prop_assert!(mon.violations.is_empty(), "{:?}", &mon.violations[..mon.violations.len().min(5)]);
     }

@@ -8,6 +8,7 @@
 #![forbid(unsafe_code)]
 
 pub mod dtc;
+pub mod schedule;
 pub mod strategy;
 
 use dct_bus::supervision::{RxMonitor, Transition};
@@ -16,7 +17,7 @@ use dct_dbc::e2e::{self, AliveCounter, Verdict};
 use dct_dbc::*;
 use dtc::{Dtc, DtcMemory};
 use std::collections::VecDeque;
-use strategy::{Calibration, ClutchCmd, Inputs, Selector, Strategy};
+use strategy::{Calibration, ClutchCmd, Inputs, Selector, ShiftRequest, Strategy};
 
 /// What this node counted of the frames it received.
 pub use dct_dbc::RxStats;
@@ -136,6 +137,7 @@ impl Tcu {
                 self.dtc.raise(Dtc::DriverInputsLost, now, &detail);
                 // Substitute values: no throttle, no new shifts.
                 self.inputs.throttle_pct = 0.0;
+                self.inputs.shift_request = ShiftRequest::None;
                 self.inputs.driver_ok = false;
                 self.drv_e2e.resync();
             } else {
@@ -180,6 +182,12 @@ impl Tcu {
                 };
                 i.throttle_pct = f64::from(m.drv_throttle_pedal());
                 i.brake_pct = f64::from(m.drv_brake_pedal());
+                i.shift_request = match m.drv_shift_request() {
+                    DrvInputsDrvShiftRequest::Up => ShiftRequest::Up,
+                    DrvInputsDrvShiftRequest::Down => ShiftRequest::Down,
+                    // None, and values outside the table: no request.
+                    _ => ShiftRequest::None,
+                };
             }
             Messages::EngStatus(m) => {
                 i.engine_rpm = f64::from(m.eng_speed());
@@ -251,9 +259,10 @@ impl Tcu {
         st.set_tcu_gear_target_raw_val(out.gear_target);
         st.set_tcu_shift_phase_raw_val(out.phase.raw());
         st.set_tcu_fault_active_raw_val(u8::from(self.dtc.any_active()));
+        st.set_tcu_shift_refused_raw_val(out.refused.raw());
         st.set_tcu_active_dtc_raw_val(self.dtc.active_code());
-        // No torque reduction yet: report the "no limit" value of the DBC.
-        let _ = st.set_tcu_engine_torque_limit_nearest(400.0);
+        // 400 Nm is the DBC's "no limit".
+        let _ = st.set_tcu_engine_torque_limit_saturating(out.torque_limit_nm.unwrap_or(400.0));
         self.tx.push_back(Frame::from_frame(&st));
     }
 

@@ -10,6 +10,19 @@
 //!   along a planned slip trajectory;
 //! - **End**: the on-coming clutch is clamped to its holding force; the off-going
 //!   shaft is free to preselect the next gear.
+//!
+//! Downshifts run the same phases in the order the torque flow needs:
+//! - **power-on** (throttle pressed; kick-down): Fill, then **Inertia first** (the
+//!   off-going clutch slips and lets the engine speed up to the lower gear's speed
+//!   along a planned trajectory), then Torque (hand-over), End;
+//! - **coast** (throttle released, the wheels drag the engine): Fill, Torque (the
+//!   on-coming clutch takes over the drag torque), Inertia (it pulls the engine up
+//!   to the lower gear's speed), End.
+//!
+//! In M the schedule is off: Up and Down requests (`DRV_ShiftRequest`) are taken when
+//! the engine speed after the shift stays inside its band, and refused with a reason
+//! otherwise ([`Refusal`]); only a lugging engine still downshifts by itself.
+use crate::schedule::Schedule;
 use std::time::Duration;
 
 /// A gear as the TCU counts it: 0 is neutral, 1..=6 forward, 7 reverse (the DBC's values).
@@ -58,6 +71,53 @@ impl Phase {
             Phase::End => 4,
         }
     }
+}
+
+/// Paddle request (DBC `DRV_ShiftRequest`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ShiftRequest {
+    #[default]
+    None,
+    Up,
+    Down,
+}
+
+/// Why a manual request was refused (DBC `TCU_ShiftRefused`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Refusal {
+    #[default]
+    None,
+    /// The engine would exceed its highest speed after the downshift.
+    OverRev,
+    /// The engine would drop below its lowest pulling speed after the upshift.
+    Lug,
+    /// Requests are honoured in M only.
+    NotInManual,
+    /// A shift is running; one request at a time.
+    ShiftInProgress,
+    /// No gear above 6th or below 1st (or none engaged).
+    NoGear,
+}
+
+impl Refusal {
+    pub fn raw(self) -> u8 {
+        match self {
+            Refusal::None => 0,
+            Refusal::OverRev => 1,
+            Refusal::Lug => 2,
+            Refusal::NotInManual => 3,
+            Refusal::ShiftInProgress => 4,
+            Refusal::NoGear => 5,
+        }
+    }
+}
+
+/// Which way the torque flows through a shift (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Up,
+    PowerDown,
+    CoastDown,
 }
 
 /// Actuator controller command for one clutch (DBC `TCU_Cn_Mode` and targets).
@@ -116,14 +176,48 @@ pub struct Calibration {
     /// torque phase, less the off-going actuator's lag behind its ramp, so that the
     /// off-going clutch is open when the inertia phase starts.
     pub off_release_time: Duration,
+    /// That release ends this far short of the kiss point [rad]: the position loop
+    /// lags, and aiming at the kiss point itself leaves the plates touching (a few
+    /// hundred newtons) when the inertia phase starts; at full throttle the off-going
+    /// clutch then still holds the engine for a moment (torque on two gears).
+    pub off_release_undershoot_rad: f64,
     /// Slip below which a clutch counts as synchronised [rpm].
     pub sync_slip_rpm: f64,
     /// Slip controller gain in the inertia phase and at launch [Nm per rpm].
     pub slip_gain: f64,
-    /// Upshift vehicle speed at 0 % and at 100 % throttle for each gear n -> n+1 [km/h].
-    pub upshift_kmh: [(f64, f64); 5],
-    /// Downshift vehicle speed n -> n-1, below the upshift lines for hysteresis [km/h].
-    pub downshift_kmh: [f64; 5],
+    /// Up and down lines over throttle and vehicle speed (`config/shift_schedule.toml`).
+    pub schedule: Schedule,
+    /// Gear times final drive for gears 1..6 and reverse [-]: the paper plant's 6DCT250
+    /// ratios on its two final drives (3.89 for 1, 2, 5, 6; 4.35 for 3, 4, R), to
+    /// predict the engine speed in another gear from the current gear's.
+    pub overall_ratio: [f64; 7],
+    /// Highest engine speed a downshift may lead to [rpm]: 1000 rpm under the plant's
+    /// 7000 rpm fuel cut-off, room for the flare of a power-on downshift.
+    pub max_rpm_after_downshift: f64,
+    /// Lowest engine speed an upshift may lead to [rpm]: below ~1100 rpm a 2 l engine
+    /// lugs (full-load torque falls, the DMF nears its resonance).
+    pub min_rpm_after_upshift: f64,
+    /// In M, below this engine speed the TCU downshifts by itself [rpm] (lug guard).
+    pub manual_min_rpm: f64,
+    /// A coast downshift is skipped when the engine would turn slower than this in the
+    /// lower gear [rpm]: braking hard, it would end near the stall guard; the clutch
+    /// opens at the stall guard instead and the TCU restarts from 1st.
+    pub coast_down_min_rpm: f64,
+    /// Throttle above which a downshift is a power-on one (inertia phase first) [%].
+    pub power_downshift_throttle_pct: f64,
+    /// Share of the upshift's inertia torque (what slows the engine down to the new
+    /// gear's speed) taken off the engine by a torque limit during the inertia phase
+    /// [-]: the on-coming clutch then carries about the engine torque of before the
+    /// shift instead of that plus the inertia torque, so the output torque does not
+    /// rise into the synchronisation (the usual torque hump and its jerk).
+    pub upshift_torque_reduction: f64,
+    /// Planned inertia phase of a downshift [s]: the engine speeds up by a few hundred
+    /// rpm, a shorter plan than the upshift's (a kick-down should feel prompt).
+    pub down_inertia_time: Duration,
+    /// The idle shaft holds the gear below once the speed is in the lowest part of
+    /// the band between the down and the up line of the current gear (this fraction),
+    /// the gear above otherwise.
+    pub preselect_down_fraction: f64,
     /// Engine speed the launch aims for at 0 and 100 % throttle [rpm].
     pub launch_rpm: (f64, f64),
     /// Clutch torque that makes the car creep with the brake released [Nm].
@@ -155,18 +249,27 @@ impl Default for Calibration {
             fill_kiss_tol_rad: 0.3,
             off_release_by_position: false,
             off_release_time: Duration::from_millis(300),
+            off_release_undershoot_rad: 0.0,
             sync_slip_rpm: 40.0,
             slip_gain: 0.3,
-            // Lines chosen for a 1600 kg car with a 250 Nm engine: shift near 2600 rpm
-            // at light throttle and near 5500 rpm at full throttle.
-            upshift_kmh: [
-                (10.0, 45.0),
-                (25.0, 75.0),
-                (42.0, 110.0),
-                (60.0, 140.0),
-                (80.0, 170.0),
+            schedule: Schedule::builtin(),
+            overall_ratio: [
+                3.917 * 3.89,
+                2.429 * 3.89,
+                1.436 * 4.35,
+                1.021 * 4.35,
+                0.867 * 3.89,
+                0.702 * 3.89,
+                3.508 * 4.35,
             ],
-            downshift_kmh: [8.0, 18.0, 30.0, 45.0, 60.0],
+            max_rpm_after_downshift: 6000.0,
+            min_rpm_after_upshift: 1100.0,
+            manual_min_rpm: 1000.0,
+            power_downshift_throttle_pct: 5.0,
+            coast_down_min_rpm: 1200.0,
+            upshift_torque_reduction: 1.0,
+            down_inertia_time: Duration::from_millis(400),
+            preselect_down_fraction: 0.3,
             launch_rpm: (1100.0, 3500.0),
             creep_torque_nm: 15.0,
             stall_guard_rpm: 700.0,
@@ -196,6 +299,8 @@ pub struct Inputs {
     /// `DRV_Inputs` is being received; while it is not, throttle is zero and no new
     /// shift starts.
     pub driver_ok: bool,
+    /// Paddle request, acted on at its rising edge.
+    pub shift_request: ShiftRequest,
 }
 
 /// What the strategy commands.
@@ -207,18 +312,26 @@ pub struct Outputs {
     pub gear_actual: Gear,
     pub gear_target: Gear,
     pub phase: Phase,
+    /// Why the last manual request was refused (None once one is honoured).
+    pub refused: Refusal,
+    /// Engine torque limit requested from the engine [Nm] (`TCU_EngineTorqueLimit`);
+    /// None: no limit.
+    pub torque_limit_nm: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
 struct Shift {
     from: Gear,
     to: Gear,
+    kind: Kind,
     phase: Phase,
     phase_start: Duration,
     /// Off-going force at the start of the torque phase [N].
     off_force0: f64,
     /// Slip at the start of the inertia phase [rpm].
     slip0: f64,
+    /// Engine torque at the start of the inertia phase [Nm].
+    te0: f64,
     /// The fill has dropped its target back from the boost to the kiss point.
     braking: bool,
     /// When the shift started (the fill) and the off-going motor angle then [rad].
@@ -236,6 +349,12 @@ pub struct Strategy {
     locked: bool,
     shift: Option<Shift>,
     out: Outputs,
+    /// The request seen in the previous step (for the rising edge).
+    last_request: ShiftRequest,
+    /// A manual request accepted and waiting for its gear to be preselected.
+    manual_target: Option<Gear>,
+    /// The idle shaft holds the gear below (else the gear above).
+    pre_down: bool,
 }
 
 fn rpm_to_torque_ramp(t: Duration, total: Duration) -> f64 {
@@ -269,6 +388,31 @@ impl Strategy {
     /// One control step at `now` (called every TCU cycle).
     pub fn step(&mut self, now: Duration, i: &Inputs) -> Outputs {
         let frac = (i.throttle_pct / 100.0).clamp(0.0, 1.0);
+        let request = (i.shift_request != ShiftRequest::None
+            && i.shift_request != self.last_request)
+            .then_some(i.shift_request);
+        self.last_request = i.shift_request;
+        let mut refused = self.out.refused;
+        if i.selector != Selector::M {
+            self.manual_target = None;
+            if request.is_some() {
+                refused = Refusal::NotInManual;
+            }
+        }
+        self.out.refused = refused;
+        self.out.torque_limit_nm = None;
+        self.step_selector(now, i, frac, request);
+        self.out
+    }
+
+    fn step_selector(
+        &mut self,
+        now: Duration,
+        i: &Inputs,
+        frac: f64,
+        request: Option<ShiftRequest>,
+    ) {
+        let refused = self.out.refused;
         match i.selector {
             Selector::P | Selector::N => {
                 self.shift = None;
@@ -281,7 +425,8 @@ impl Strategy {
                 if i.selector == Selector::P {
                     self.out.preselect = [0, 0];
                 }
-                return self.out;
+                self.out.refused = refused;
+                return;
             }
             Selector::R if self.gear != REVERSE && i.vehicle_kmh > self.cal.reverse_max_kmh => {
                 // Reverse is refused while the car rolls faster than walking speed:
@@ -291,9 +436,10 @@ impl Strategy {
                 self.locked = false;
                 self.out = Outputs {
                     preselect: [1, 0],
+                    refused,
                     ..Outputs::default()
                 };
-                return self.out;
+                return;
             }
             Selector::R => {
                 if self.gear != REVERSE {
@@ -319,7 +465,13 @@ impl Strategy {
             self.out.gear_target = self.gear;
             self.out.gear_actual = self.gear;
             self.out.phase = Phase::Idle;
-            return self.out;
+            if request.is_some() {
+                self.out.refused = Refusal::NoGear;
+            }
+            return;
+        }
+        if let (Selector::M, Some(r)) = (i.selector, request) {
+            self.out.refused = self.manual_request(i, r);
         }
 
         if let Some(s) = self.shift {
@@ -330,11 +482,118 @@ impl Strategy {
         self.out.gear_actual = self.shift.map_or(self.gear, |s| s.from);
         self.out.gear_target = self.shift.map_or(self.gear, |s| s.to);
         self.out.phase = self.shift.map_or(Phase::Idle, |s| s.phase);
-        self.out
+    }
+
+    /// Engine speed [rpm] in gear `to` at the current road speed, from the speed of
+    /// the current gear's input shaft.
+    fn rpm_in(&self, i: &Inputs, to: Gear) -> f64 {
+        let (Some(k), Some(from), Some(to)) = (
+            clutch_of(self.gear),
+            usize::from(self.gear).checked_sub(1),
+            usize::from(to).checked_sub(1),
+        ) else {
+            return 0.0;
+        };
+        let r = &self.cal.overall_ratio;
+        match (r.get(from), r.get(to)) {
+            (Some(a), Some(b)) if *a > 0.0 => i.input_rpm[k] * b / a,
+            _ => 0.0,
+        }
+    }
+
+    /// A manual Up or Down request in M: accepted (the target is preselected and the
+    /// shift starts once its synchroniser is in) or refused with the reason.
+    fn manual_request(&mut self, i: &Inputs, r: ShiftRequest) -> Refusal {
+        if self.shift.is_some() || self.manual_target.is_some() {
+            return Refusal::ShiftInProgress;
+        }
+        let g = self.gear;
+        let to = match r {
+            ShiftRequest::Up => g + 1,
+            ShiftRequest::Down => g.saturating_sub(1),
+            ShiftRequest::None => return self.out.refused,
+        };
+        if !(1..=6).contains(&g) || !(1..=6).contains(&to) {
+            return Refusal::NoGear;
+        }
+        let rpm = self.rpm_in(i, to);
+        if to > g && rpm < self.cal.min_rpm_after_upshift {
+            return Refusal::Lug;
+        }
+        if to < g && rpm > self.cal.max_rpm_after_downshift {
+            return Refusal::OverRev;
+        }
+        self.manual_target = Some(to);
+        Refusal::None
+    }
+
+    /// The gear the TCU wants next: the schedule's in D (an over-revving downshift is
+    /// never due), the accepted request or the lug guard's in M.
+    fn due(&self, i: &Inputs, frac: f64) -> Option<Gear> {
+        let g = self.gear;
+        if !(1..=6).contains(&g) {
+            return None;
+        }
+        let down_ok = |to: Gear| self.rpm_in(i, to) <= self.cal.max_rpm_after_downshift;
+        if i.selector == Selector::M {
+            if self.manual_target.is_some() {
+                return self.manual_target;
+            }
+            let lugging = g > 1 && self.locked && i.engine_rpm < self.cal.manual_min_rpm;
+            return (lugging && down_ok(g - 1)).then(|| g - 1);
+        }
+        let sch = &self.cal.schedule;
+        if sch.up_at(g, frac).is_some_and(|up| i.vehicle_kmh > up) {
+            return Some(g + 1);
+        }
+        let coast = i.throttle_pct <= self.cal.power_downshift_throttle_pct;
+        if sch.down_at(g, frac).is_some_and(|d| i.vehicle_kmh < d)
+            && down_ok(g - 1)
+            && !(coast && self.rpm_in(i, g - 1) < self.cal.coast_down_min_rpm)
+        {
+            return Some(g - 1);
+        }
+        None
+    }
+
+    /// What the idle shaft should hold next to `gear` (forward gears).
+    fn preselect_next(&mut self, i: &Inputs, frac: f64) -> Gear {
+        let g = self.gear;
+        if let Some(t) = self.due(i, frac) {
+            return t;
+        }
+        let sch = &self.cal.schedule;
+        let (Some(up), Some(down)) = (sch.up_at(g, frac), sch.down_at(g, frac)) else {
+            return if g <= 1 { 2 } else { g - 1 };
+        };
+        // Where the speed sits between the lines, with a little hysteresis so the
+        // synchroniser does not hunt.
+        let p = (i.vehicle_kmh - down) / (up - down).max(1.0);
+        let f = self.cal.preselect_down_fraction;
+        if self.pre_down && p > f + 0.05 {
+            self.pre_down = false;
+        } else if !self.pre_down && p < f - 0.05 {
+            self.pre_down = true;
+        }
+        if self.pre_down {
+            g - 1
+        } else {
+            g + 1
+        }
     }
 
     /// No shift in progress: launch, creep, hold, and decide on the next shift.
     fn step_drive(&mut self, now: Duration, i: &Inputs, frac: f64) {
+        let slow = self
+            .cal
+            .schedule
+            .down_at(2, 0.0)
+            .is_some_and(|v| i.vehicle_kmh < v);
+        if !self.locked && (2..=6).contains(&self.gear) && slow {
+            // Rolling slowly with the clutch released (the stall guard let go): start
+            // again from 1st, as from a standstill.
+            self.gear = 1;
+        }
         let Some(k) = clutch_of(self.gear) else {
             return;
         };
@@ -344,9 +603,7 @@ impl Strategy {
         // The idle shaft holds the next gear up, or reverse's neighbour, ready.
         pre[other] = match self.gear {
             REVERSE => 1,
-            1 => 2,
-            g if g < 6 => g + 1,
-            g => g - 1,
+            _ => self.preselect_next(i, frac),
         };
         self.out.preselect = pre;
         self.out.clutch[other] = ClutchCmd::Open;
@@ -405,39 +662,154 @@ impl Strategy {
             return;
         }
         let g = self.gear;
-        if !(1..=6).contains(&g) {
+        let Some(to) = self.due(i, frac) else { return };
+        let (Some(k), Some(kn)) = (clutch_of(g), clutch_of(to)) else {
             return;
-        }
-        let idx = usize::from(g - 1);
-        let to = if g < 6 {
-            let (lo, hi) = self.cal.upshift_kmh[idx];
-            if i.vehicle_kmh > lo + frac * (hi - lo) {
-                Some(g + 1)
-            } else {
-                None
-            }
-        } else {
-            None
         };
-        let to = to
-            .or_else(|| (g > 1 && i.vehicle_kmh < self.cal.downshift_kmh[idx - 1]).then(|| g - 1));
-        let Some(to) = to else { return };
-        let Some(kn) = clutch_of(to) else { return };
         if i.engaged[kn] != to {
             return; // wait for the synchroniser
         }
-        let k = clutch_of(g).unwrap_or(0);
+        if self.manual_target == Some(to) {
+            self.manual_target = None;
+        }
+        let kind = if to > g {
+            Kind::Up
+        } else if i.throttle_pct > self.cal.power_downshift_throttle_pct {
+            Kind::PowerDown
+        } else {
+            Kind::CoastDown
+        };
         self.shift = Some(Shift {
             from: g,
             to,
+            kind,
             phase: Phase::Fill,
             phase_start: now,
-            off_force0: i.normal_force_n[k].max(self.force_for(i.engine_torque_nm)),
+            off_force0: i.normal_force_n[k].max(self.force_for(i.engine_torque_nm.abs())),
             slip0: 0.0,
+            te0: 0.0,
             braking: false,
             start: now,
             off_angle0: i.motor_angle_rad[k],
         });
+    }
+
+    /// The fill's on-coming command (position profile to the kiss point, see the
+    /// calibration); true once the motor is at the kiss point.
+    fn fill_on_coming(&mut self, s: &mut Shift, i: &Inputs, on: usize) -> bool {
+        let kiss = self.cal.kiss_angle_rad;
+        if i.motor_angle_rad[on] >= kiss - self.cal.fill_brake_rad {
+            s.braking = true;
+        }
+        let aim = if s.braking {
+            kiss
+        } else {
+            kiss + self.cal.fill_boost_rad
+        };
+        self.out.clutch[on] = ClutchCmd::Position(aim);
+        i.motor_angle_rad[on] >= kiss - self.cal.fill_kiss_tol_rad
+    }
+
+    /// Planned slip of a half cosine from `slip0` to zero over `total`, and the
+    /// clutch torque [Nm] that changes the engine speed along it (positive: speeds the
+    /// engine up when `slip0` < 0).
+    fn slip_plan(&self, t: Duration, total: Duration, slip0: f64) -> (f64, f64) {
+        let pi = std::f64::consts::PI;
+        let r = rpm_to_torque_ramp(t, total);
+        let slip_ref = slip0 * 0.5 * (1.0 + (pi * r).cos());
+        let rate = if r < 1.0 {
+            0.5 * pi * (pi * r).sin()
+        } else {
+            0.0
+        };
+        // d(slip_ref)/dt in rad/s^2 times the engine inertia; -slip0: the engine speed
+        // rises when the slip goes from negative to zero.
+        let torque = self.cal.engine_inertia * (-slip0 * pi / 30.0) * rate / total.as_secs_f64();
+        (slip_ref, torque)
+    }
+
+    /// Downshifts (see the module docs): power-on with the inertia phase first, coast
+    /// with the torque phase first.
+    fn step_downshift(&mut self, now: Duration, i: &Inputs, mut s: Shift, off: usize, on: usize) {
+        let t = now.saturating_sub(s.phase_start);
+        let te = i.engine_torque_nm;
+        let slip = i.engine_rpm - i.input_rpm[on];
+        let power = s.kind == Kind::PowerDown;
+        let total = self.cal.down_inertia_time;
+        let mut next = None;
+        match s.phase {
+            Phase::Fill => {
+                // Off-going: down to just above what it carries, so it can slip.
+                let r = rpm_to_torque_ramp(t, self.cal.fill_time);
+                let target = (self.force_for(te.abs()) * 1.1)
+                    .max(self.cal.interlock_force_n * 2.0)
+                    .min(s.off_force0);
+                let off_cmd = s.off_force0 + (target - s.off_force0) * r * r;
+                self.out.clutch[off] = ClutchCmd::Force(off_cmd);
+                let at_kiss = self.fill_on_coming(&mut s, i, on);
+                if (at_kiss && t >= self.cal.fill_time) || t >= self.cal.fill_timeout {
+                    s.off_force0 = off_cmd;
+                    s.slip0 = slip.min(0.0);
+                    next = Some(if power { Phase::Inertia } else { Phase::Torque });
+                }
+            }
+            Phase::Inertia if power => {
+                // The off-going clutch slips and lets the engine run up along the plan;
+                // the on-coming one waits at the kiss point.
+                self.out.clutch[on] = ClutchCmd::Position(self.cal.kiss_angle_rad);
+                let (slip_ref, accel) = self.slip_plan(t, total, s.slip0);
+                let t_off = te - accel + self.cal.slip_gain * (slip - slip_ref);
+                let f = self.force_for(t_off.max(0.0));
+                self.out.clutch[off] = ClutchCmd::Force(f);
+                if slip > -self.cal.sync_slip_rpm || t >= total * 2 {
+                    s.off_force0 = f;
+                    next = Some(Phase::Torque);
+                }
+            }
+            Phase::Torque => {
+                let r = rpm_to_torque_ramp(t, self.cal.torque_time);
+                // Power-on: the on-coming clutch takes the engine torque; coast: it takes
+                // the drag torque (its slip is negative, it pulls the engine along).
+                self.out.clutch[on] = ClutchCmd::Force(self.force_for(te.abs()) * r);
+                self.out.clutch[off] = ClutchCmd::Force(s.off_force0 * (1.0 - r));
+                // Over only once the off-going clutch has let go (its actuator lags its
+                // ramp), so both never carry torque beyond this overlap.
+                let released = i.normal_force_n[off] < self.cal.interlock_force_n;
+                if t >= self.cal.torque_time && (released || t >= self.cal.torque_time * 2) {
+                    s.slip0 = slip.min(0.0);
+                    next = Some(if power { Phase::End } else { Phase::Inertia });
+                }
+            }
+            Phase::Inertia => {
+                // Coast: the on-coming clutch pulls the engine up to the lower gear's speed.
+                self.out.clutch[off] = ClutchCmd::Open;
+                let (slip_ref, accel) = self.slip_plan(t, total, s.slip0);
+                let t_on = -te + accel + self.cal.slip_gain * (slip_ref - slip);
+                self.out.clutch[on] = ClutchCmd::Force(self.force_for(t_on.max(0.0)));
+                if slip > -self.cal.sync_slip_rpm || t >= total * 2 {
+                    next = Some(Phase::End);
+                }
+            }
+            Phase::End => {
+                self.out.clutch[off] = ClutchCmd::Open;
+                let r = rpm_to_torque_ramp(t, self.cal.end_time);
+                let carry = self.force_for(te.abs());
+                let f = carry + (self.cal.hold_force_n - carry) * r;
+                self.out.clutch[on] = ClutchCmd::Force(f);
+                if t >= self.cal.end_time {
+                    self.gear = s.to;
+                    self.locked = true;
+                    self.shift = None;
+                    return;
+                }
+            }
+            Phase::Idle => {}
+        }
+        if let Some(p) = next {
+            s.phase = p;
+            s.phase_start = now;
+        }
+        self.shift = Some(s);
     }
 
     fn step_shift(&mut self, now: Duration, i: &Inputs, mut s: Shift) {
@@ -445,13 +817,17 @@ impl Strategy {
             self.shift = None;
             return;
         };
+        if s.kind != Kind::Up {
+            self.step_downshift(now, i, s, off, on);
+            return;
+        }
         let t = now.saturating_sub(s.phase_start);
         let carry = self.force_for(i.engine_torque_nm.max(0.0));
         let mut next = None;
         // Off-going release in position mode (see the calibration), over fill + torque.
         let release = {
             let r = rpm_to_torque_ramp(now.saturating_sub(s.start), self.cal.off_release_time);
-            let kiss = self.cal.kiss_angle_rad;
+            let kiss = self.cal.kiss_angle_rad - self.cal.off_release_undershoot_rad;
             ClutchCmd::Position(s.off_angle0.max(kiss) + (kiss - s.off_angle0.max(kiss)) * r)
         };
         let by_position = self.cal.off_release_by_position;
@@ -470,17 +846,7 @@ impl Strategy {
                 } else {
                     ClutchCmd::Force(off_cmd)
                 };
-                let kiss = self.cal.kiss_angle_rad;
-                if i.motor_angle_rad[on] >= kiss - self.cal.fill_brake_rad {
-                    s.braking = true;
-                }
-                let aim = if s.braking {
-                    kiss
-                } else {
-                    kiss + self.cal.fill_boost_rad
-                };
-                self.out.clutch[on] = ClutchCmd::Position(aim);
-                let at_kiss = i.motor_angle_rad[on] >= kiss - self.cal.fill_kiss_tol_rad;
+                let at_kiss = self.fill_on_coming(&mut s, i, on);
                 if (at_kiss && t >= self.cal.fill_time) || t >= self.cal.fill_timeout {
                     // Ramp the off-going clutch out from where it is: if its actuator
                     // is still on the way down, a jump to the target would overshoot.
@@ -499,6 +865,7 @@ impl Strategy {
                 if t >= self.cal.torque_time {
                     next = Some(Phase::Inertia);
                     s.slip0 = i.engine_rpm - i.input_rpm[on];
+                    s.te0 = i.engine_torque_nm;
                 }
             }
             Phase::Inertia => {
@@ -520,6 +887,10 @@ impl Strategy {
                 };
                 let inertia_torque =
                     self.cal.engine_inertia * dw * rate / self.cal.inertia_time.as_secs_f64();
+                if s.te0 > 0.0 && self.cal.upshift_torque_reduction > 0.0 {
+                    let cut = self.cal.upshift_torque_reduction * inertia_torque.max(0.0);
+                    self.out.torque_limit_nm = Some((s.te0 - cut).max(0.0));
+                }
                 let torque =
                     i.engine_torque_nm + inertia_torque + self.cal.slip_gain * (slip - slip_ref);
                 self.out.clutch[on] = ClutchCmd::Force(self.force_for(torque.max(0.0)));
