@@ -120,6 +120,27 @@ def genuine(db, name: str, data: bytes) -> bool:
 
 _MASKS: dict[str, int] = {}
 
+# The Diag messages use (almost) every bit, so a random flood frame on their ID has the
+# right length and no unused bit set 1 time in 9 (or 9 * 128). Their counters only grow
+# while the sender lives (saturating), the DTC count stays tiny and timeouts come a few
+# at a time: a random frame that passes all of that is a 1-in-10^4 event.
+DIAG_COUNTERS = {
+    "TCU_Diag": ("TCU_Diag_E2eDropped", "TCU_Diag_Malformed", "TCU_Diag_Unknown", "TCU_Diag_Timeouts"),
+    "PLANT_Diag": ("PLANT_Diag_E2eDropped", "PLANT_Diag_Malformed", "PLANT_Diag_Unknown", "PLANT_Diag_Timeouts"),
+}
+
+
+def plausible_diag(name: str, accepted: list[Msg], t: float, sig: dict) -> bool:
+    if name == "TCU_Diag" and sig["TCU_Diag_DtcStored"] > 2:
+        return False
+    if not accepted or t - accepted[-1].t > 0.3:
+        return True  # the first frame of a (re)started sender
+    prev = accepted[-1].sig
+    keys = DIAG_COUNTERS[name]
+    if any(sig[k] < prev[k] for k in keys):
+        return False
+    return sig[keys[3]] - prev[keys[3]] <= 10
+
 
 def _used_mask(msg) -> int:
     if msg.name not in _MASKS:
@@ -150,6 +171,8 @@ def load(out: Path) -> Campaign:
         if name is None or f.is_extended or not genuine(db, name, f.data):
             continue
         sig = db.decode_message(f.arbitration_id, f.data, decode_choices=False)
+        if name in DIAG_COUNTERS and not plausible_diag(name, msgs[name], f.timestamp, sig):
+            continue
         msgs[name].append(Msg(f.timestamp, name, bytes(f.data), sig))
     events = []
     for line in (out / "events.txt").read_text().splitlines():
