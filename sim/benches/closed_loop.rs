@@ -37,7 +37,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     for (throttle, secs) in [(100.0, 10u64), (25.0, 66)] {
         g.bench_function(
-            &format!("launch to 100 km/h at {throttle} % ({secs} s simulated)"),
+            format!("launch to 100 km/h at {throttle} % ({secs} s simulated)"),
             |b| b.iter(|| black_box(launch(throttle, secs))),
         );
     }
