@@ -129,3 +129,25 @@ def test_commanded_and_reported_forces_agree(analysis):
 def test_e2e_values_on_the_bus_are_correct(analysis):
     for r in analysis["frames"]:
         assert r.passed, r.failures
+
+
+@pytest.mark.vcan
+def test_shift_phases_match_the_closed_loop_run_within_two_cycles(analysis):
+    """The same 1 -> 2 upshift without a bus (dct-sim: TCU core and plant core stepped
+    together in virtual time, the same driver at 25 %) has the same phase durations as
+    the two processes on vcan0, within two CAN cycles (20 ms) each."""
+    sim = REPO / "target" / "release" / "dct-sim"
+    assert sim.exists(), "build first (cargo build --release --bins)"
+    log = OUT / "closed_loop.log"
+    run = subprocess.run([str(sim), "--duration", "9", "--out", str(log)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    db = load_db()
+    frames, _ = candump.read_log(log)
+    ref = upshift_check.analyse(db, frames, upshift_check.Options(skip_start=0.0))["upshift"]
+    assert ref.passed, ref.failures
+    bus = analysis["upshift"].data["phase_ms"]
+    loop = ref.data["phase_ms"]
+    print(f"phase durations [ms]: vcan0 {bus}, closed loop {loop}")
+    assert list(bus) == list(loop)
+    for phase, ms in loop.items():
+        assert abs(bus[phase] - ms) <= 20.0, f"{phase}: {bus[phase]} ms on vcan0, {ms} ms in the closed loop"

@@ -1,9 +1,8 @@
 //! The force-aided lever actuator of `dct-actuator` behind the plant's
 //! [`ClutchActuator`] trait, and the plant built from it and the 4-DOF driveline.
 //!
-//! The `plant` binary still runs the simple models; this is the plant the
-//! driveline-and-shift work moves the binary to, and what the closed-loop tests of
-//! the paper's shift use today.
+//! This is the `plant` binary's default model (`--model paper`) and what the
+//! closed-loop tests of the paper's shift and of whole drives use.
 use crate::driveline::FourDofDriveline;
 use crate::model::{ActuatorCommand, ActuatorState, ClutchActuator};
 use crate::{Plant, PHYSICS_STEP};

@@ -1,14 +1,15 @@
 //! `plant`: the plant core on a SocketCAN interface, in real time; and the paper's
 //! actuator figures (`plant paper`).
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// The simulated clutch actuators, engine and dual-clutch driveline.
 ///
-/// Without a subcommand: reads TCU_ClutchCmd, TCU_GearCmd and DRV_Inputs, integrates
-/// the physics at a 1 ms step, and sends ACT1_Status, ACT2_Status, ENG_Status,
-/// DCT_Status and PLANT_Diag at their DBC cycle times. Logs go to standard error,
+/// Without a subcommand: reads TCU_ClutchCmd, TCU_GearCmd, TCU_Status (the engine
+/// torque limit) and DRV_Inputs, integrates the physics at a 1 ms step, and sends
+/// ACT1_Status, ACT2_Status, ACT_Power, ENG_Status, DCT_Status and PLANT_Diag at their
+/// DBC cycle times. Logs go to standard error,
 /// filtered by RUST_LOG. SIGINT or SIGTERM stop it cleanly.
 #[derive(Parser, Debug)]
 #[command(version)]
@@ -16,8 +17,20 @@ struct Args {
     /// SocketCAN interface to use (vcan0 for a virtual bus, can0 on a bench).
     #[arg(long, default_value = "vcan0")]
     iface: String,
+    /// Physics: the paper's (two force-aided lever actuators, 4-DOF driveline) or the
+    /// simple first-order models (run `tcu --actuator` to match).
+    #[arg(long, value_enum, default_value_t = Model::Paper)]
+    model: Model,
     #[command(subcommand)]
     cmd: Option<Cmd>,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Model {
+    /// Force-aided lever actuators and the 4-DOF driveline (`tcu --actuator force-aided`).
+    Paper,
+    /// First-order actuators and a rigid driveline (`tcu --actuator simple`).
+    Simple,
 }
 
 #[derive(Subcommand, Debug)]
@@ -38,7 +51,16 @@ enum Cmd {
 fn main() -> ExitCode {
     let args = Args::parse();
     match args.cmd {
-        None => dct_bus::shell::serve("plant", &args.iface, dct_plant::SimplePlant::simple()),
+        None => match args.model {
+            Model::Paper => dct_bus::shell::serve(
+                "plant",
+                &args.iface,
+                dct_plant::force_aided::paper_plant(dct_actuator::Variant::ForceAided),
+            ),
+            Model::Simple => {
+                dct_bus::shell::serve("plant", &args.iface, dct_plant::SimplePlant::simple())
+            }
+        },
         Some(Cmd::Paper { out, params }) => match paper(&out, params.as_deref()) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {

@@ -2,7 +2,7 @@
 //! time, written as a candump log; `dct-sim paper-shift --out DIR` writes the paper's
 //! Figures 21 and 22 (CSV + PNG) from the closed loop with the paper plant.
 use anyhow::Context;
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use dct_bus::candump::LogWriter;
 use std::io::BufWriter;
 use std::path::PathBuf;
@@ -27,8 +27,19 @@ struct Args {
     /// Interface name written into the log lines.
     #[arg(long, default_value = "vcan0")]
     iface: String,
+    /// Plant physics (and the TCU calibration that goes with it), as `plant --model`.
+    #[arg(long, value_enum, default_value_t = Model::Paper)]
+    model: Model,
     #[command(subcommand)]
     cmd: Option<Cmd>,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Model {
+    /// Force-aided lever actuators and the 4-DOF driveline.
+    Paper,
+    /// First-order actuators and a rigid driveline.
+    Simple,
 }
 
 #[derive(Subcommand, Debug)]
@@ -71,9 +82,35 @@ fn main() -> anyhow::Result<()> {
                 .with_context(|| format!("cannot create {}", args.out.display()))?,
         )
     };
-    let mut log = LogWriter::new(BufWriter::new(out), &args.iface);
-    let mut tcu = dct_tcu::Tcu::default();
-    let mut plant = dct_plant::SimplePlant::simple();
+    let log = LogWriter::new(BufWriter::new(out), &args.iface);
+    let variant = dct_actuator::Variant::ForceAided;
+    match args.model {
+        Model::Paper => simulate(
+            &args,
+            log,
+            dct_tcu::Tcu::new(dct_sim::paper::paper_calibration(variant)),
+            dct_plant::force_aided::paper_plant(variant),
+        ),
+        Model::Simple => simulate(
+            &args,
+            log,
+            dct_tcu::Tcu::default(),
+            dct_plant::SimplePlant::simple(),
+        ),
+    }
+}
+
+fn simulate<A, D, W>(
+    args: &Args,
+    mut log: LogWriter<W>,
+    mut tcu: dct_tcu::Tcu,
+    mut plant: dct_plant::Plant<A, D>,
+) -> anyhow::Result<()>
+where
+    A: dct_plant::model::ClutchActuator,
+    D: dct_plant::model::Driveline,
+    W: std::io::Write,
+{
     let mut err = None;
     let mut phases = Vec::new();
     let mut last_phase = (0u8, 0u8, 0u8);

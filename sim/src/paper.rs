@@ -73,7 +73,9 @@ pub struct Trace {
 /// The TCU calibration for the paper plant: the default one, with
 /// - the fill aimed at the force-aided actuator's kiss point (8.29 rad, not the simple
 ///   actuator's 8 rad), with a profile: aim 3 rad beyond it until the motor is within
-///   4 rad of it, then at it. The position loop then runs at its 8 A limit through the
+///   4.7 rad of it (its reported angle extrapolated to now with its reported speed, so
+///   the braking point does not depend on the phase of the plant's status within the
+///   TCU's cycle), then at it. The position loop then runs at its 8 A limit through the
 ///   clearance and brakes (negative current) before the plates touch, as the paper
 ///   describes; aiming at the kiss point from the start lets the loop creep in and
 ///   the fill takes 140 ms, and aiming beyond it for longer makes the plates touch hard.
@@ -95,14 +97,7 @@ pub fn paper_calibration(variant: Variant) -> Calibration {
             .kiss_angle_rad();
     Calibration {
         kiss_angle_rad: kiss,
-        fill_boost_rad: 3.0,
-        fill_brake_rad: 6.0,
-        inertia_time: Duration::from_millis(700),
-        end_time: Duration::from_millis(300),
-        off_release_by_position: true,
-        off_release_time: Duration::from_millis(240),
-        off_release_undershoot_rad: 1.0,
-        ..Calibration::default()
+        ..Calibration::force_aided()
     }
 }
 

@@ -176,7 +176,7 @@ fn braking_to_a_stop_downshifts_to_first_and_opens_before_the_engine_stalls() {
         .iter()
         .map(|s| s.engine_rpm)
         .fold(f64::MAX, f64::min);
-    assert!(lo > 550.0, "engine down to {lo:.0} rpm while braking");
+    assert!(lo > 650.0, "engine down to {lo:.0} rpm while braking");
     assert!(
         (end.engine_rpm - 800.0).abs() < 50.0,
         "engine {:.0} rpm at standstill",
@@ -321,6 +321,11 @@ fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
         Some(3)
     );
     assert_eq!(refusal_after(&tr, 16.5), NOT_IN_MANUAL);
+    println!(
+        "Down refused in 3rd at {:.0} km/h, {:.0} rpm",
+        kmh(&s12),
+        s12.engine_rpm
+    );
 }
 
 #[test]
@@ -342,4 +347,32 @@ fn manual_down_request_is_honoured_with_the_gear_below_not_preselected() {
         .expect("back in 1st");
     assert!(done <= 1.5, "Down honoured after {done:.2} s");
     assert_eq!(refusal_after(&tr, 6.5), 0);
+}
+
+#[test]
+fn stop_and_go_at_40_percent_braking_keeps_the_engine_above_600_rpm() {
+    // tools/scenarios/stop_and_go.yaml, one cycle: 30 % for 5 s, brake 40 % to a stop.
+    let tr = run(
+        vec![
+            (ms(0), P, 0.0, 0.0),
+            (ms(500), D, 0.0, 0.0),
+            (ms(1000), D, 30.0, 0.0),
+            (ms(6000), D, 0.0, 0.0),
+            (ms(6500), D, 0.0, 40.0),
+            (ms(11000), D, 0.0, 0.0),
+        ],
+        vec![],
+        13,
+    );
+    let s = after(&tr, 6.0);
+    let (lo, at) = s
+        .iter()
+        .map(|x| (x.engine_rpm, x.t))
+        .fold((f64::MAX, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+    println!(
+        "stop and go: gears {:?}, engine down to {lo:.0} rpm at {at:.2} s",
+        gears(s)
+    );
+    assert!(lo > 600.0, "engine down to {lo:.0} rpm at {at:.2} s");
+    assert_eq!(after(&tr, 10.8)[0].gear_actual, 1);
 }

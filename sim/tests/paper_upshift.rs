@@ -85,3 +85,13 @@ fn paper_plant_upshifts_through_all_four_phases() {
         r.phases
     );
 }
+
+#[test]
+fn the_tcu_s_force_aided_kiss_point_is_the_actuator_s() {
+    let model = plant_kiss(Variant::ForceAided);
+    let tcu = dct_tcu::strategy::FORCE_AIDED_KISS_RAD;
+    assert!(
+        (model - tcu).abs() < 0.01,
+        "actuator {model:.4} rad, TCU {tcu} rad"
+    );
+}

@@ -36,6 +36,8 @@ const DRV: usize = 0;
 pub struct Tcu {
     strategy: Strategy,
     inputs: Inputs,
+    /// When the last ACT1_Status and ACT2_Status arrived.
+    act_rx: [Timestamp; 2],
     next_control: Timestamp,
     next_status: Timestamp,
     next_gear_cmd: Timestamp,
@@ -54,6 +56,7 @@ impl Tcu {
         Tcu {
             strategy: Strategy::new(cal),
             inputs: Inputs::default(),
+            act_rx: [Timestamp::ZERO; 2],
             next_control: Timestamp::ZERO,
             next_status: Timestamp::ZERO,
             next_gear_cmd: Timestamp::ZERO,
@@ -206,10 +209,14 @@ impl Tcu {
             }
             Messages::Act1Status(m) => {
                 i.motor_angle_rad[0] = f64::from(m.act1_motor_angle());
+                i.motor_speed_rad_s[0] = f64::from(m.act1_motor_speed());
+                self.act_rx[0] = now;
                 i.normal_force_n[0] = f64::from(m.act1_normal_force());
             }
             Messages::Act2Status(m) => {
                 i.motor_angle_rad[1] = f64::from(m.act2_motor_angle());
+                i.motor_speed_rad_s[1] = f64::from(m.act2_motor_speed());
+                self.act_rx[1] = now;
                 i.normal_force_n[1] = f64::from(m.act2_normal_force());
             }
             _ => self.rx.ignored += 1,
@@ -217,6 +224,9 @@ impl Tcu {
     }
 
     fn send_control(&mut self, now: Timestamp) {
+        for k in 0..2 {
+            self.inputs.motor_age[k] = now.saturating_sub(self.act_rx[k]);
+        }
         let out = self.strategy.step(now, &self.inputs);
         let mut cmd = TcuClutchCmd::zeroed();
         for (k, c) in out.clutch.iter().enumerate() {

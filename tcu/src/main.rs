@@ -1,21 +1,61 @@
 //! `tcu`: the TCU core on a SocketCAN interface, in real time.
-use clap::Parser;
+use clap::{Parser, ValueEnum};
+use dct_tcu::schedule::Schedule;
+use dct_tcu::strategy::Calibration;
+use std::path::PathBuf;
+use std::process::ExitCode;
 
 /// The dual-clutch transmission control unit emulator.
 ///
 /// Reads DRV_Inputs and the plant's ACT1/ACT2/ENG/DCT status frames, runs the shift
-/// strategy every TCU_ClutchCmd cycle, and sends TCU_ClutchCmd, TCU_GearCmd and
-/// TCU_Status at their DBC cycle times. Logs go to standard error, filtered by
-/// RUST_LOG (for example RUST_LOG=debug). SIGINT or SIGTERM stop it cleanly.
+/// strategy every TCU_ClutchCmd cycle, and sends TCU_ClutchCmd, TCU_GearCmd,
+/// TCU_Status and TCU_Diag at their DBC cycle times. Logs go to standard error,
+/// filtered by RUST_LOG (for example RUST_LOG=debug). SIGINT or SIGTERM stop it cleanly.
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
     /// SocketCAN interface to use (vcan0 for a virtual bus, can0 on a bench).
     #[arg(long, default_value = "vcan0")]
     iface: String,
+    /// Which clutch actuators the plant has: the calibration of the fill, the release
+    /// and the kiss point follows them (run `plant --model` to match).
+    #[arg(long, value_enum, default_value_t = Actuator::ForceAided)]
+    actuator: Actuator,
+    /// Shift schedule (TOML, the layout of tcu/config/shift_schedule.toml); default:
+    /// the compiled-in copy of that file.
+    #[arg(long)]
+    schedule: Option<PathBuf>,
 }
 
-fn main() -> std::process::ExitCode {
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Actuator {
+    /// The paper's force-aided lever actuators (`plant --model paper`).
+    ForceAided,
+    /// The plant's simple first-order actuators (`plant --model simple`).
+    Simple,
+}
+
+fn main() -> ExitCode {
     let args = Args::parse();
-    dct_bus::shell::serve("tcu", &args.iface, dct_tcu::Tcu::default())
+    let mut cal = match args.actuator {
+        Actuator::ForceAided => Calibration::force_aided(),
+        Actuator::Simple => Calibration::default(),
+    };
+    if let Some(path) = &args.schedule {
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("tcu: cannot read the schedule {}: {e}", path.display());
+                return ExitCode::from(2);
+            }
+        };
+        match Schedule::from_toml(&text) {
+            Ok(s) => cal.schedule = s,
+            Err(e) => {
+                eprintln!("tcu: bad schedule {}: {e}", path.display());
+                return ExitCode::from(2);
+            }
+        }
+    }
+    dct_bus::shell::serve("tcu", &args.iface, dct_tcu::Tcu::new(cal))
 }

@@ -38,7 +38,17 @@ impl Schedule {
     /// (or flat) with throttle; each down line below its up line at 0 and at 100 %
     /// (so at every throttle: both are linear); the up lines rising with the gear.
     pub fn from_toml(text: &str) -> Result<Schedule, ScheduleError> {
-        let s: Schedule = toml::from_str(text).map_err(|e| ScheduleError(e.to_string()))?;
+        let s: Schedule = toml::from_str(text).map_err(|e| {
+            // One line: "line N: what is wrong" (toml's own text spans several).
+            let line = e
+                .span()
+                .map(|r| text[..r.start.min(text.len())].matches('\n').count() + 1);
+            let what = e.message().trim().to_string();
+            ScheduleError(match line {
+                Some(n) => format!("line {n}: {what}"),
+                None => what,
+            })
+        })?;
         s.check()?;
         Ok(s)
     }

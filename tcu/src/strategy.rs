@@ -224,11 +224,40 @@ pub struct Calibration {
     pub creep_torque_nm: f64,
     /// Engine speed below which the clutch opens to avoid a stall [rpm].
     pub stall_guard_rpm: f64,
+    /// How long a closed clutch takes to open [s]: the stall guard opens that much
+    /// earlier when the engine speed is falling (braking hard), so the engine is not
+    /// dragged far under the guard while the actuator travels back (the force-aided
+    /// actuator needs about 0.12 s from its holding force to the kiss point).
+    pub stall_release_s: f64,
     /// Normal force above which a clutch counts as still closed [N]: the force a
     /// released clutch has left at its kiss point is far below 50 N.
     pub interlock_force_n: f64,
     /// Highest vehicle speed at which reverse may be engaged [km/h]: walking speed.
     pub reverse_max_kmh: f64,
+}
+
+/// Motor angle at which the force-aided actuator's plates touch [rad]: its force
+/// lookup leaves zero there (dct-actuator with the default parameters, upward
+/// diaphragm; `sim/tests/paper_upshift.rs` checks it against the model).
+pub const FORCE_AIDED_KISS_RAD: f64 = 8.29;
+
+impl Calibration {
+    /// The calibration for the paper plant's force-aided lever actuators (the `plant`
+    /// binary's default model); the reasons for each value are in
+    /// `dct_sim::paper::paper_calibration`, which uses it.
+    pub fn force_aided() -> Self {
+        Calibration {
+            kiss_angle_rad: FORCE_AIDED_KISS_RAD,
+            fill_boost_rad: 3.0,
+            fill_brake_rad: 4.7,
+            inertia_time: Duration::from_millis(700),
+            end_time: Duration::from_millis(300),
+            off_release_by_position: true,
+            off_release_time: Duration::from_millis(240),
+            off_release_undershoot_rad: 1.0,
+            ..Calibration::default()
+        }
+    }
 }
 
 impl Default for Calibration {
@@ -273,6 +302,7 @@ impl Default for Calibration {
             launch_rpm: (1100.0, 3500.0),
             creep_torque_nm: 15.0,
             stall_guard_rpm: 700.0,
+            stall_release_s: 0.15,
             reverse_max_kmh: 5.0,
             interlock_force_n: 50.0,
         }
@@ -293,6 +323,11 @@ pub struct Inputs {
     /// Gears the synchronisers have engaged (0 = none) on the odd and the even shaft.
     pub engaged: [Gear; 2],
     pub motor_angle_rad: [f64; 2],
+    /// Motor speeds [rad/s] and how old the `ACTn_Status` they came from is: the fill
+    /// extrapolates the angle to now, so its braking point does not depend on where
+    /// the plant's status falls within the TCU's cycle.
+    pub motor_speed_rad_s: [f64; 2],
+    pub motor_age: [Duration; 2],
     pub normal_force_n: [f64; 2],
     /// Every plant status message is being received (none timed out).
     pub plant_ok: bool,
@@ -355,6 +390,9 @@ pub struct Strategy {
     manual_target: Option<Gear>,
     /// The idle shaft holds the gear below (else the gear above).
     pre_down: bool,
+    /// Engine speed and when it was seen, and its filtered rate of change [rpm/s].
+    last_rpm: Option<(Duration, f64)>,
+    rpm_rate: f64,
 }
 
 fn rpm_to_torque_ramp(t: Duration, total: Duration) -> f64 {
@@ -392,6 +430,16 @@ impl Strategy {
             && i.shift_request != self.last_request)
             .then_some(i.shift_request);
         self.last_request = i.shift_request;
+        if let Some((t0, r0)) = self.last_rpm {
+            let dt = now.saturating_sub(t0).as_secs_f64();
+            if dt > 0.0 {
+                // First-order filter, 50 ms: ENG_Speed is fine-grained, but one cycle's
+                // difference jumps when a clutch grabs.
+                let a = (dt / 0.05).min(1.0);
+                self.rpm_rate += a * ((i.engine_rpm - r0) / dt - self.rpm_rate);
+            }
+        }
+        self.last_rpm = Some((now, i.engine_rpm));
         let mut refused = self.out.refused;
         if i.selector != Selector::M {
             self.manual_target = None;
@@ -622,7 +670,8 @@ impl Strategy {
             self.locked = false;
             return;
         }
-        if i.engine_rpm < self.cal.stall_guard_rpm && frac < 0.01 {
+        let guard = self.cal.stall_guard_rpm + (-self.rpm_rate).max(0.0) * self.cal.stall_release_s;
+        if i.engine_rpm < guard && frac < 0.01 {
             // Rolling to a stop: open before the engine stalls.
             self.out.clutch[k] = ClutchCmd::Open;
             self.locked = false;
@@ -698,7 +747,9 @@ impl Strategy {
     /// calibration); true once the motor is at the kiss point.
     fn fill_on_coming(&mut self, s: &mut Shift, i: &Inputs, on: usize) -> bool {
         let kiss = self.cal.kiss_angle_rad;
-        if i.motor_angle_rad[on] >= kiss - self.cal.fill_brake_rad {
+        let age = i.motor_age[on].min(Duration::from_millis(20)).as_secs_f64();
+        let angle_now = i.motor_angle_rad[on] + i.motor_speed_rad_s[on] * age;
+        if angle_now >= kiss - self.cal.fill_brake_rad {
             s.braking = true;
         }
         let aim = if s.braking {

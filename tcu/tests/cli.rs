@@ -27,3 +27,37 @@ fn help_explains_the_interface_option() {
         "{text}"
     );
 }
+
+#[test]
+fn a_bad_schedule_file_is_a_one_line_error_naming_the_file_and_the_fault() {
+    let dir = std::env::temp_dir().join(format!("tcu-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let builtin = include_str!("../config/shift_schedule.toml");
+    for (name, text, want) in [
+        ("syntax.toml", "up_kmh = 1\n".to_string(), "line 1"),
+        (
+            "hysteresis.toml",
+            builtin.replace("[12.0, 30.0]", "[16.0, 30.0]"),
+            "hysteresis",
+        ),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_tcu"))
+            .arg("--schedule")
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(name) && err.contains(want), "{err}");
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_tcu"))
+        .args(["--schedule", "/nonexistent/schedule.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read the schedule"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
