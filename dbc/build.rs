@@ -71,11 +71,13 @@ fn main() {
         };
         let ty = msg.name.to_upper_camel_case();
         let cycle = attr_int(&dbc, msg.id, "GenMsgCycleTime").unwrap_or(0);
+        // GenMsgSendType is an enum attribute: index 0 is "Cyclic".
+        let cyclic = attr_int(&dbc, msg.id, "GenMsgSendType") == Some(0);
         let data_id = attr_int(&dbc, msg.id, "E2E_DataID").filter(|v| *v != 0);
         let sender = msg.transmitter.clone().unwrap_or_default();
 
         // Metadata table entry.
-        writeln!(table, "    MessageSpec {{ name: {:?}, id: {raw_id:#x}, dlc: {}, cycle_time_ms: {cycle}, sender: {sender:?}, e2e_data_id: {:?}, signals: &[", msg.name, msg.size, data_id).unwrap();
+        writeln!(table, "    MessageSpec {{ name: {:?}, id: {raw_id:#x}, dlc: {}, cycle_time_ms: {cycle}, cyclic: {cyclic}, sender: {sender:?}, e2e_data_id: {:?}, signals: &[", msg.name, msg.size, data_id).unwrap();
         for s in &msg.signals {
             let choices = dbc.value_descriptions_for_signal(msg.id, &s.name);
             let choices_src = match choices {

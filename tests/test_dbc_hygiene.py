@@ -35,7 +35,11 @@ CHOICE_SIGNALS = ["DRV_Selector", "DRV_ShiftRequest", "TCU_C1_Mode", "TCU_C2_Mod
 # Unitless signals that are none of choice/counter/checksum/flag, each with the reason.
 # Signals allowed without a unit although they are no choice, counter, checksum or flag
 # (none today: TCU_ActiveDtc has a VAL_ table of its codes).
-UNITLESS_OK: dict[str, str] = {}
+UNITLESS_OK: dict[str, str] = {
+    "SIM_StepNumber": "a step count (virtual time is the step number times SIM_StepSize)",
+    "SIM_TcuAckStep": "the step number acknowledged",
+    "SIM_PlantAckStep": "the step number acknowledged",
+}
 
 
 @pytest.fixture(scope="module")

@@ -103,7 +103,7 @@ def analysis():
 @pytest.mark.vcan
 def test_every_message_at_its_cycle_time(analysis):
     names = {r.data["message"] for r in analysis["periods"]}
-    assert names == {m.name for m in load_db().messages}
+    assert names == {m.name for m in load_db().messages if m.cycle_time}
     for r in analysis["periods"]:
         assert r.passed, r.failures
         assert abs(r.data["median_ms"] - r.data["cycle_ms"]) <= 0.05 * r.data["cycle_ms"]

@@ -76,6 +76,121 @@ pub async fn realtime<N: Node, T: Transport>(
     stats
 }
 
+/// A lockstep control frame, as the binary decodes it from the DBC (this crate knows
+/// no frame layouts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    /// `SIM_Step`: step `number` of `size` (virtual time `number * size`), the turn of
+    /// node `turn`.
+    Step {
+        number: u32,
+        size: Duration,
+        turn: u8,
+    },
+    /// Any other lockstep frame (another node's acknowledgement): not for the node.
+    Other,
+}
+
+/// Tells the lockstep control frames (`Some`) from every other frame (`None`).
+pub type Classify = Box<dyn Fn(&Frame) -> Option<Control>>;
+/// Builds this node's acknowledgement of step n.
+pub type Ack = Box<dyn Fn(u32) -> Frame>;
+
+/// How a node takes part in lockstep time over a real bus.
+pub struct LockstepProtocol {
+    pub classify: Classify,
+    /// This node's turn code in `SIM_Step`.
+    pub me: u8,
+    pub ack: Ack,
+}
+
+/// Runs `node` on `transport` in lockstep virtual time until `shutdown` completes:
+/// time advances only when the driver sends a step, never with the wall clock.
+///
+/// Every frame is tagged with the step during which it arrived (the last `SIM_Step`
+/// seen on the bus) and handed to the node at its first turn of a later step, stamped
+/// with that step's time, so a node computes step n from what was sent up to step
+/// n - 1, never from what a node ahead of it in the same step sent. That is the
+/// in-process [`Lockstep`]'s order (all nodes compute at an instant, then exchange),
+/// and it makes the frames on the bus, and their order, the same on every run: each
+/// node sends only in its turn, and acknowledges once it has sent everything.
+pub async fn lockstep<N: Node, T: Transport>(
+    node: &mut N,
+    transport: &mut T,
+    proto: &LockstepProtocol,
+    shutdown: impl Future<Output = ()>,
+) -> RunStats {
+    let mut stats = RunStats::default();
+    let mut last_error_log: Option<tokio::time::Instant> = None;
+    let mut tag: (u32, Timestamp) = (0, Duration::ZERO);
+    let mut pending: std::collections::VecDeque<(u32, Timestamp, Frame)> = Default::default();
+    let mut done: Option<u32> = None;
+    tokio::pin!(shutdown);
+    loop {
+        let f = tokio::select! {
+            biased;
+            _ = &mut shutdown => break,
+            r = transport.recv() => match r {
+                Ok(f) => f,
+                Err(e) => {
+                    stats.receive_errors += 1;
+                    log_rate_limited(&mut last_error_log, &e);
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                    continue;
+                }
+            },
+        };
+        stats.received += 1;
+        let (number, size, turn) = match (proto.classify)(&f) {
+            None => {
+                pending.push_back((tag.0, tag.1, f));
+                continue;
+            }
+            Some(Control::Other) => continue,
+            Some(Control::Step { number, size, turn }) => (number, size, turn),
+        };
+        let t = size.saturating_mul(number);
+        tag = (number, t);
+        if turn != proto.me {
+            continue;
+        }
+        if done.is_some_and(|d| number <= d) {
+            tracing::warn!("lockstep: step {number} after step {done:?}: ignored");
+            continue;
+        }
+        while pending.front().is_some_and(|(k, _, _)| *k < number) {
+            if let Some((_, at, frame)) = pending.pop_front() {
+                node.handle_frame(at, &frame);
+            }
+        }
+        // Every deadline up to the step's time, at that time (a node moves its deadline
+        // past `t` once it has handled it; the bound only guards against one that doesn't).
+        let mut guard = 0;
+        while node.poll_timeout().is_some_and(|d| d <= t) && guard < 1000 {
+            node.handle_timeout(t);
+            guard += 1;
+        }
+        while let Some(out) = node.poll_transmit() {
+            match transport.send(&out).await {
+                Ok(()) => stats.sent += 1,
+                Err(e) => {
+                    stats.send_errors += 1;
+                    log_rate_limited(&mut last_error_log, &e);
+                }
+            }
+        }
+        match transport.send(&(proto.ack)(number)).await {
+            Ok(()) => stats.sent += 1,
+            Err(e) => {
+                stats.send_errors += 1;
+                log_rate_limited(&mut last_error_log, &e);
+            }
+        }
+        done = Some(number);
+    }
+    stats
+}
+
 fn log_rate_limited(last: &mut Option<tokio::time::Instant>, e: &BusError) {
     let now = tokio::time::Instant::now();
     if last.is_none_or(|t| now - t > Duration::from_secs(1)) {

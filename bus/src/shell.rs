@@ -1,5 +1,5 @@
 //! The shell of a node binary: logging, signals, and serving a node on an interface.
-use crate::run::realtime;
+use crate::run::{lockstep, realtime, LockstepProtocol};
 use crate::Node;
 
 /// Completes at SIGINT or SIGTERM, so a binary can stop cleanly (flush, log stats).
@@ -34,10 +34,23 @@ pub fn init_logging() {
         .try_init();
 }
 
+/// Which clock drives a node binary.
+pub enum Clock {
+    /// The wall clock (the default).
+    Realtime,
+    /// Virtual time, stepped by the driver over the bus ([`lockstep`]).
+    Lockstep(LockstepProtocol),
+}
+
 /// The whole life of a node binary on a SocketCAN interface: open it (or explain why
 /// not), run in real time until SIGINT/SIGTERM, log what happened.
 #[cfg(feature = "socketcan")]
-pub fn serve<N: Node>(name: &str, iface: &str, mut node: N) -> std::process::ExitCode {
+pub fn serve<N: Node>(
+    name: &str,
+    iface: &str,
+    mut node: N,
+    clock: Clock,
+) -> std::process::ExitCode {
     init_logging();
     let rt = match tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -57,8 +70,16 @@ pub fn serve<N: Node>(name: &str, iface: &str, mut node: N) -> std::process::Exi
                 return std::process::ExitCode::from(2);
             }
         };
-        tracing::info!("{name} running on {iface}");
-        let stats = realtime(&mut node, &mut transport, shutdown_signal()).await;
+        let stats = match &clock {
+            Clock::Realtime => {
+                tracing::info!("{name} running on {iface}");
+                realtime(&mut node, &mut transport, shutdown_signal()).await
+            }
+            Clock::Lockstep(p) => {
+                tracing::info!("{name} running on {iface} in lockstep time (waiting for SIM_Step)");
+                lockstep(&mut node, &mut transport, p, shutdown_signal()).await
+            }
+        };
         tracing::info!(
             received = stats.received,
             sent = stats.sent,

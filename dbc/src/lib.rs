@@ -16,6 +16,7 @@
 #![forbid(unsafe_code)]
 
 pub mod e2e;
+pub mod lockstep;
 
 /// Generated message types (dbc-codegen) and the extras of `build.rs`.
 #[allow(clippy::all, missing_docs, dead_code)]
@@ -67,8 +68,10 @@ pub struct MessageSpec {
     pub name: &'static str,
     pub id: u16,
     pub dlc: u64,
-    /// `GenMsgCycleTime`; every message of this matrix is cyclic.
+    /// `GenMsgCycleTime` (0 for event-sent messages: the lockstep control frames).
     pub cycle_time_ms: i64,
+    /// `GenMsgSendType` is Cyclic.
+    pub cyclic: bool,
     pub sender: &'static str,
     /// `E2E_DataID` for E2E-protected messages.
     pub e2e_data_id: Option<i64>,
@@ -222,8 +225,14 @@ mod tests {
         );
         assert_eq!(spec.e2e_data_id, Some(TcuClutchCmd::E2E_DATA_ID as i64));
         for m in MESSAGES {
-            assert!(m.cycle_time_ms > 0, "{} has no cycle time", m.name);
+            assert_eq!(
+                m.cyclic,
+                m.cycle_time_ms > 0,
+                "{}: cycle time and send type",
+                m.name
+            );
         }
+        assert!(!MessageSpec::by_name("SIM_Step").unwrap().cyclic);
     }
 
     #[test]

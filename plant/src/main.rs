@@ -21,8 +21,18 @@ struct Args {
     /// simple first-order models (run `tcu --actuator` to match).
     #[arg(long, value_enum, default_value_t = Model::Paper)]
     model: Model,
+    /// Realtime: the wall clock. Lockstep: virtual time, advanced by the driver's
+    /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.
+    #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
+    clock: ClockArg,
     #[command(subcommand)]
     cmd: Option<Cmd>,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ClockArg {
+    Realtime,
+    Lockstep,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -50,16 +60,26 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    let clock = || match args.clock {
+        ClockArg::Realtime => dct_bus::shell::Clock::Realtime,
+        ClockArg::Lockstep => dct_bus::shell::Clock::Lockstep(dct_dbc::lockstep::protocol(
+            dct_dbc::lockstep::Participant::Plant,
+        )),
+    };
     match args.cmd {
         None => match args.model {
             Model::Paper => dct_bus::shell::serve(
                 "plant",
                 &args.iface,
                 dct_plant::force_aided::paper_plant(dct_actuator::Variant::ForceAided),
+                clock(),
             ),
-            Model::Simple => {
-                dct_bus::shell::serve("plant", &args.iface, dct_plant::SimplePlant::simple())
-            }
+            Model::Simple => dct_bus::shell::serve(
+                "plant",
+                &args.iface,
+                dct_plant::SimplePlant::simple(),
+                clock(),
+            ),
         },
         Some(Cmd::Paper { out, params }) => match paper(&out, params.as_deref()) {
             Ok(()) => ExitCode::SUCCESS,

@@ -25,6 +25,16 @@ struct Args {
     /// the compiled-in copy of that file.
     #[arg(long)]
     schedule: Option<PathBuf>,
+    /// Realtime: the wall clock. Lockstep: virtual time, advanced by the driver's
+    /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.
+    #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
+    clock: ClockArg,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ClockArg {
+    Realtime,
+    Lockstep,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -57,5 +67,11 @@ fn main() -> ExitCode {
             }
         }
     }
-    dct_bus::shell::serve("tcu", &args.iface, dct_tcu::Tcu::new(cal))
+    let clock = match args.clock {
+        ClockArg::Realtime => dct_bus::shell::Clock::Realtime,
+        ClockArg::Lockstep => dct_bus::shell::Clock::Lockstep(dct_dbc::lockstep::protocol(
+            dct_dbc::lockstep::Participant::Tcu,
+        )),
+    };
+    dct_bus::shell::serve("tcu", &args.iface, dct_tcu::Tcu::new(cal), clock)
 }

@@ -416,7 +416,7 @@ def replay(sc: Scenario, db: Any, tx_bus: Any, rx_bus: Any, channel: str, sender
 
 def summary(sc: Scenario, res: Result, log: str | None) -> list[str]:
     s, d = res.stats, res.drv
-    how = ("deadline loop" if res.sender == "deadline" else "kernel BCM")
+    how = {"deadline": "deadline loop", "bcm": "kernel BCM", "lockstep": "lockstep time"}.get(res.sender, res.sender)
     lines = [
         f"{PROG}: {sc.name}: {s.sent} DRV_Inputs frames sent ({how}; {s.late} late slots, max lateness "
         f"{s.max_late * 1e3:.2f} ms, {s.skipped} skipped, {s.send_errors} send errors"
@@ -464,6 +464,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="before t = 0, hold the scenario's start values until the TCU reports 20 fault-free "
                         "TCU_Status frames in a row, for at most S s (default: 0, start at once)")
     p.add_argument("--check", action="store_true", help="only validate the scenario file, send nothing")
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                   help="realtime (default): DRV_Inputs on the wall clock; lockstep: this script is the clock of "
+                        "tcu and plant started with --clock lockstep (SIM_Step frames, virtual timestamps in the "
+                        "log, the same frames on every run; see dct_tools/lockstep.py)")
+    p.add_argument("--step-ms", type=float, default=10.0, metavar="MS",
+                   help="lockstep: the step, a divisor of every cycle time (default: %(default)s)")
+    p.add_argument("--ack-timeout", type=float, default=5.0, metavar="S",
+                   help="lockstep: how long to wait for a node's acknowledgement of a step (default: %(default)s)")
     return p
 
 
@@ -478,6 +486,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.check:
         print(f"{PROG}: {args.scenario}: ok ({sc.name}, {sc.duration:g} s, {len(sc.expectations)} expectations)")
         return 0
+    if args.clock == "lockstep":
+        return main_lockstep(args, db, sc)
     if args.sender == "bcm" and args.interface != "socketcan":
         print(f"{PROG}: --sender bcm needs --interface socketcan, not {args.interface}", file=sys.stderr)
         return 2
@@ -537,6 +547,67 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{PROG}: cannot write {args.png}: {exc.strerror or exc}", file=sys.stderr)
                 return 2
     return 0 if res.passed and not res.stats.send_errors else 1
+
+
+def main_lockstep(args: argparse.Namespace, db: Any, sc: Scenario) -> int:
+    """dct-replay --clock lockstep: one bus, no lead-in, virtual time."""
+    import can
+
+    from . import lockstep, report
+
+    if not 0 < args.step_ms <= 65.535:
+        print(f"{PROG}: --step-ms must be in (0, 65.535], got {args.step_ms:g}", file=sys.stderr)
+        return 2
+    try:
+        bus = can.Bus(interface=args.interface, channel=args.channel)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+        print(f"{PROG}: cannot open {args.interface} channel {args.channel}: {exc}", file=sys.stderr)
+        return 2
+    import signal
+
+    stop = _Stop()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        frames, stats, wall = lockstep.run(db, bus, args.channel, sc.duration, sc.signals,
+                                           lambda t: final_values(sc, t), args.step_ms / 1000.0, stop,
+                                           args.ack_timeout, sys.stderr)
+    except ValueError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
+    except lockstep.LockstepError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
+    except (can.CanError, OSError) as exc:
+        print(f"{PROG}: lockstep on {args.channel}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        bus.shutdown()
+    res = Result(stats, "lockstep", frames=frames, stopped_by=stop.signame)
+    res.evaluated, t0 = evaluation_window(db, frames)
+    res.drv = drv_check(db, frames)
+    res.outcomes = evaluate(sc.expectations, report.analyse(db, res.evaluated, t0=t0))
+    if args.log:
+        try:
+            candump.write_log(args.log, frames)
+        except OSError as exc:
+            print(f"{PROG}: cannot write {args.log}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+    print("\n".join(summary(sc, res, args.log)))
+    print(f"{PROG}: lockstep: {sc.duration:g} s of virtual time in {wall:.2f} s of wall time "
+          f"({sc.duration / wall if wall else float('inf'):.1f}x real time), {len(frames)} frames")
+    if args.report or args.png:
+        a = report.analyse(db, frames)
+        if args.report:
+            print(report.render(a))
+        if args.png:
+            try:
+                report.plot(a, args.png, title=f"{sc.name} ({Path(args.scenario).name}, lockstep)")
+            except OSError as exc:
+                print(f"{PROG}: cannot write {args.png}: {exc.strerror or exc}", file=sys.stderr)
+                return 2
+    return 0 if res.passed and not stats.send_errors else 1
 
 
 if __name__ == "__main__":

@@ -138,9 +138,11 @@ def _percentile(values: Sequence[float], q: float) -> float:
 
 
 def check_periods(db: Any, series: dict[str, Series], t_ref: float, opt: Options) -> list[Result]:
-    """Presence and period of every DBC message, measured from its own first frame."""
+    """Presence and period of every cyclic DBC message, measured from its own first frame."""
     results = []
     for msg in db.messages:
+        if not msg.cycle_time:
+            continue  # event-sent (the lockstep control frames)
         r = Result(f"period {msg.name}")
         s = series[msg.name]
         cycle = msg.cycle_time

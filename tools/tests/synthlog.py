@@ -155,8 +155,8 @@ def make_frames(
         raise KeyError(name)
 
     for msg in db.messages:
-        if msg.name in drop:
-            continue
+        if msg.name in drop or not msg.cycle_time:
+            continue  # dropped, or event-sent (the lockstep frames are not in a real-time log)
         period = msg.cycle_time / 1000.0 * scale.get(msg.name, 1.0)
         t = START[msg.senders[0]]
         k = 0

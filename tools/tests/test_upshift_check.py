@@ -50,7 +50,7 @@ def test_cli_pass_and_json(db, tmp_path, capsys):
     data = json.loads(js.read_text())
     assert data["pass"] is True
     assert data["parse"]["remote"] == 1 and len(data["parse"]["bad_lines"]) == 1
-    assert {p["message"] for p in data["periods"]} == {m.name for m in db.messages}
+    assert {p["message"] for p in data["periods"]} == {m.name for m in db.messages if m.cycle_time}
     assert data["clutches"][1]["lag_ms"] is not None and "mae_n" in data["clutches"][0]
 
 
@@ -76,7 +76,7 @@ def test_gap_of_four_periods(db):
     out, fails = run(db, gap=("DCT_Status", 2.0, 3))
     hit = only(fails, "DCT_Status", "gap of 4")
     assert "exceeds 3 periods" in hit[0]
-    assert out["periods"][[m.name for m in db.messages].index("DCT_Status")].data["max_gap_ms"] == pytest.approx(40, abs=1)
+    assert out["periods"][[m.name for m in db.messages if m.cycle_time].index("DCT_Status")].data["max_gap_ms"] == pytest.approx(40, abs=1)
     assert len(fails) == 1
 
 

@@ -1,0 +1,88 @@
+//! The lockstep protocol's frames (`SIM_Step`, `SIM_TcuAck`, `SIM_PlantAck`) for the
+//! node binaries' `--clock lockstep` ([`dct_bus::run::lockstep`]).
+use crate::{decode, Messages, SimPlantAck, SimStep, SimStepSimStepNode, SimTcuAck};
+use dct_bus::run::{Ack, Control, LockstepProtocol};
+use dct_bus::Frame;
+use embedded_can::Frame as _;
+use std::time::Duration;
+
+/// Which node takes part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Participant {
+    Tcu,
+    Plant,
+}
+
+fn classify(f: &Frame) -> Option<Control> {
+    let embedded_can::Id::Standard(id) = f.id() else {
+        return None;
+    };
+    match id.as_raw() {
+        SimStep::RAW_ID => match decode(f.id(), f.data()) {
+            Ok(Messages::SimStep(m)) => Some(Control::Step {
+                number: m.sim_step_number(),
+                size: Duration::from_micros(u64::from(m.sim_step_size())),
+                turn: m.sim_step_node_raw_val(),
+            }),
+            // A SIM_Step with a wrong length: no step, and not a frame for the node.
+            _ => Some(Control::Other),
+        },
+        SimTcuAck::RAW_ID | SimPlantAck::RAW_ID => Some(Control::Other),
+        _ => None,
+    }
+}
+
+/// The protocol as `who` speaks it.
+pub fn protocol(who: Participant) -> LockstepProtocol {
+    let me = match who {
+        Participant::Tcu => SimStepSimStepNode::Tcu,
+        Participant::Plant => SimStepSimStepNode::Plant,
+    };
+    let ack: Ack = match who {
+        Participant::Tcu => Box::new(|n| {
+            let mut m = SimTcuAck::zeroed();
+            m.set_sim_tcu_ack_step_raw_val(n);
+            Frame::from_frame(&m)
+        }),
+        Participant::Plant => Box::new(|n| {
+            let mut m = SimPlantAck::zeroed();
+            m.set_sim_plant_ack_step_raw_val(n);
+            Frame::from_frame(&m)
+        }),
+    };
+    LockstepProtocol {
+        classify: Box::new(classify),
+        me: u8::from(me),
+        ack,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_are_decoded_and_acks_carry_the_step_number() {
+        let p = protocol(Participant::Plant);
+        let mut m = SimStep::zeroed();
+        m.set_sim_step_number_raw_val(42);
+        m.set_sim_step_size_raw_val(10_000);
+        m.set_sim_step_node_raw_val(2);
+        assert_eq!(
+            (p.classify)(&Frame::from_frame(&m)),
+            Some(Control::Step {
+                number: 42,
+                size: Duration::from_millis(10),
+                turn: p.me
+            })
+        );
+        let ack = (p.ack)(42);
+        match decode(ack.id(), ack.data()) {
+            Ok(Messages::SimPlantAck(a)) => assert_eq!(a.sim_plant_ack_step(), 42),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!((p.classify)(&ack), Some(Control::Other));
+        let drv = Frame::from_frame(&crate::DrvInputs::zeroed());
+        assert_eq!((p.classify)(&drv), None);
+    }
+}

@@ -1,0 +1,48 @@
+#!/bin/sh
+# Lockstep time on a real vcan0: `plant` and `tcu` started with --clock lockstep,
+# dct-replay --clock lockstep as their clock. Per scenario given (default: the paper's
+# 1 -> 2 upshift) it runs `runs` times (default 1) with fresh nodes each time and
+# writes OUT/<name>.<k>.log (virtual timestamps), OUT/<name>.<k>.out (summary, speed).
+# Run it where vcan0 is up (tools/with-vcan0 makes sure of that):
+#   tools/with-vcan0 -- tests/lockstep_vcan.sh OUT [RUNS] [SCENARIO...]
+# Exit status 1 when any run's expectations failed.
+set -u
+out=${1:?usage: lockstep_vcan.sh OUT [RUNS] [SCENARIO...]}
+shift
+runs=1
+case "${1:-}" in [0-9]*) runs=$1; shift ;; esac
+repo=$(cd "$(dirname "$0")/.." && pwd)
+bin=${DCT_BIN:-$repo/target/release}
+py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
+[ $# -gt 0 ] || set -- "$repo/tools/scenarios/paper_upshift.yaml"
+mkdir -p "$out"
+ip link show vcan0 >/dev/null || exit 2
+status=0
+for sc in "$@"; do
+    name=$(basename "$sc" .yaml)
+    k=1
+    while [ "$k" -le "$runs" ]; do
+        RUST_LOG=${RUST_LOG:-info} "$bin/plant" --iface vcan0 --clock lockstep 2> "$out/$name.$k.plant.log" &
+        plant=$!
+        RUST_LOG=${RUST_LOG:-info} "$bin/tcu" --iface vcan0 --clock lockstep 2> "$out/$name.$k.tcu.log" &
+        tcu=$!
+        # both nodes must be listening before the first step (they wait for it)
+        i=0
+        until grep -q "lockstep time" "$out/$name.$k.plant.log" 2>/dev/null && grep -q "lockstep time" "$out/$name.$k.tcu.log" 2>/dev/null; do
+            i=$((i + 1)); [ $i -gt 300 ] && { echo "lockstep: nodes did not start" >&2; exit 1; }
+            sleep 0.1
+        done
+        live=$(mktemp -p /dev/shm "$name.XXXXXX" 2>/dev/null || mktemp)
+        rc=0
+        "$py/dct-replay" "$sc" --interface socketcan --channel vcan0 --clock lockstep --log "$live" \
+            > "$out/$name.$k.out" 2> "$out/$name.$k.err" || rc=$?
+        kill -TERM "$tcu" "$plant" 2>/dev/null || true
+        wait "$tcu" 2>/dev/null || true
+        wait "$plant" 2>/dev/null || true
+        cp "$live" "$out/$name.$k.log" && rm -f "$live"
+        echo "lockstep: $name run $k: exit $rc; $(grep -h 'expectations passed\|x real time' "$out/$name.$k.out" | tr '\n' ' ')$(tail -n 1 "$out/$name.$k.err")"
+        [ "$rc" -eq 0 ] || status=1
+        k=$((k + 1))
+    done
+done
+exit "$status"

@@ -1,0 +1,88 @@
+"""Every scenario of tools/scenarios/ on a real vcan0 (issue 5), in real time and in
+lockstep time, with fresh `plant` and `tcu` processes per run.
+
+Real time: tools/scenarios/run-on-vcan.sh (dct-replay on the wall clock). Lockstep:
+tests/lockstep_vcan.sh (`plant`/`tcu` --clock lockstep, dct-replay --clock lockstep as
+their clock), the paper's 1 -> 2 scenario twice: the two logs must be identical, byte
+for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
+fails is run once more (the emulated VM can still stall all processes at once for
+tens of ms, which the TCU rightly reports as a lost message); a product fault fails
+both runs. Logs and summaries: out/scenarios/{realtime,lockstep}/.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+OUT = Path(os.environ.get("DCT_SCENARIOS_OUT", REPO / "out" / "scenarios"))
+SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
+NAMES = [p.stem for p in SCENARIOS]
+
+
+def vm(script: str, out: Path, *args: str) -> subprocess.CompletedProcess:
+    for b in ("tcu", "plant"):
+        assert (REPO / "target" / "release" / b).exists(), "build first (cargo build --release --bins)"
+    out.mkdir(parents=True, exist_ok=True)
+    run = subprocess.run([str(REPO / "tools" / "with-vcan0"), "--", str(REPO / script), str(out), *args],
+                         cwd=REPO, capture_output=True, text=True, timeout=1500)
+    print(run.stdout)
+    print(run.stderr[-3000:])
+    return run
+
+
+def passed(out: Path, name: str) -> bool:
+    f = out / name
+    return f.exists() and "expectations passed" in f.read_text() and "FAILED" not in f.read_text()
+
+
+@pytest.fixture(scope="module")
+def realtime() -> Path:
+    out = OUT / "realtime"
+    vm("tools/scenarios/run-on-vcan.sh", out, "deadline", *map(str, SCENARIOS))
+    again = [p for p in SCENARIOS if not passed(out, f"{p.stem}.out")]
+    if again:
+        print(f"running again: {[p.stem for p in again]}")
+        for p in again:
+            (out / f"{p.stem}.out").rename(out / f"{p.stem}.first.out")
+        vm("tools/scenarios/run-on-vcan.sh", out, "deadline", *map(str, again))
+    return out
+
+
+@pytest.fixture(scope="module")
+def lockstep() -> Path:
+    out = OUT / "lockstep"
+    paper = REPO / "tools" / "scenarios" / "paper_upshift.yaml"
+    others = [p for p in SCENARIOS if p != paper]
+    vm("tests/lockstep_vcan.sh", out, "2", str(paper))
+    vm("tests/lockstep_vcan.sh", out, "1", *map(str, others))
+    return out
+
+
+@pytest.mark.vcan
+@pytest.mark.parametrize("name", NAMES)
+def test_scenario_passes_in_real_time(realtime, name):
+    out = (realtime / f"{name}.out").read_text()
+    assert passed(realtime, f"{name}.out"), out
+
+
+@pytest.mark.vcan
+@pytest.mark.parametrize("name", NAMES)
+def test_scenario_passes_in_lockstep(lockstep, name):
+    out = (lockstep / f"{name}.1.out").read_text()
+    assert passed(lockstep, f"{name}.1.out"), out + (lockstep / f"{name}.1.err").read_text()[-2000:]
+
+
+@pytest.mark.vcan
+def test_two_lockstep_runs_give_identical_logs(lockstep):
+    a = (lockstep / "paper_upshift.1.log").read_bytes()
+    b = (lockstep / "paper_upshift.2.log").read_bytes()
+    assert len(a) > 100_000, "the lockstep log is nearly empty"
+    if a != b:
+        la, lb = a.decode().splitlines(), b.decode().splitlines()
+        first = next((i for i, (x, y) in enumerate(zip(la, lb)) if x != y), min(len(la), len(lb)))
+        pytest.fail(f"logs differ from line {first + 1}: {la[first:first + 1]} vs {lb[first:first + 1]} "
+                    f"({len(la)} and {len(lb)} lines)")

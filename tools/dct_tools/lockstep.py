@@ -1,0 +1,119 @@
+"""Lockstep time over a real bus: dct-replay as the clock of `tcu` and `plant`.
+
+With ``--clock lockstep`` the nodes never look at the wall clock: time is the
+step number times the step size, and it advances only when the driver says so,
+with the DBC's SIM_Step frame.  One step n (virtual time t = n * step):
+
+  1. ``SIM_Step(n, Tcu)``, then our DRV_Inputs of t (at its DBC cycle time);
+  2. the TCU hands itself every frame tagged with an earlier step (a frame is
+     tagged with the last SIM_Step seen before it), runs its timers up to t,
+     sends its frames and ``SIM_TcuAck(n)``;
+  3. ``SIM_Step(n, Plant)``: the plant does the same and sends ``SIM_PlantAck(n)``.
+
+So a node computes step n from what was sent up to step n - 1 (the order of the
+in-process lockstep of dct-sim), only one node sends at a time, and everything
+it sends comes before its acknowledgement: the frames, their bytes and their
+order are the same on every run.  The recording carries virtual timestamps
+(t of the step a frame belongs to), our own frames logged as we send them,
+everyone else's in arrival order.  Nothing waits for the wall clock: the run
+takes as long as the nodes and this script need per step.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import IO, Any, Callable
+
+from . import candump
+from .drive import MESSAGE, E2ESender, Stats, _Stop
+
+STEP = "SIM_Step"
+ACKS = (("Tcu", "SIM_TcuAck", "SIM_TcuAckStep"), ("Plant", "SIM_PlantAck", "SIM_PlantAckStep"))
+
+
+class LockstepError(Exception):
+    """A node did not acknowledge a step (not running, or not with --clock lockstep)."""
+
+
+class _Logged(E2ESender):
+    """E2ESender that also appends what it sent to the recording."""
+
+    def __init__(self, bus: Any, db: Any, stats: Stats, frames: list[candump.Frame], channel: str) -> None:
+        super().__init__(bus, db, stats)
+        self.frames, self.channel, self.t = frames, channel, 0.0
+
+    def send(self, values: dict[str, Any]) -> None:
+        can = self._can
+        data = self.encode(values, self.counter)
+        self.counter = self._next(self.counter)
+        try:
+            self.bus.send(can.Message(arbitration_id=self.msg.frame_id, is_extended_id=self.msg.is_extended_frame, data=data))
+            self.stats.sent += 1
+            self.frames.append(candump.Frame(self.t, self.channel, self.msg.frame_id, self.msg.is_extended_frame, data))
+        except (can.CanError, OSError) as exc:
+            self.stats.send_errors += 1
+            self.stats.last_error = str(exc)
+
+    @staticmethod
+    def _next(c: int) -> int:
+        from . import e2e
+
+        return e2e.next_counter(c)
+
+
+def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],
+        final: Callable[[float], dict[str, Any]], step_s: float = 0.01, stop: _Stop | None = None,
+        ack_timeout: float = 5.0, progress: IO[str] | None = None) -> tuple[list[candump.Frame], Stats, float]:
+    """Step the bus from t = 0 to ``duration``; returns (recording, sender stats, wall seconds).
+
+    ``signals(t)`` are the DRV_Inputs values at t; the last DRV_Inputs frame carries
+    ``final(t)`` (foot off), as the real-time replay ends.  Raises LockstepError when a
+    node does not acknowledge within ``ack_timeout`` s (wall clock)."""
+    import can
+
+    stop = stop or _Stop()
+    step_msg = db.get_message_by_name(STEP)
+    period = db.get_message_by_name(MESSAGE).cycle_time / 1000.0
+    per = round(period / step_s)
+    if per < 1 or abs(per * step_s - period) > 1e-9:
+        raise ValueError(f"the step ({step_s * 1e3:g} ms) must divide {MESSAGE}'s cycle time ({period * 1e3:g} ms)")
+    size_us = int(round(step_s * 1e6))
+    acks = [(turn, db.get_message_by_name(name), sig) for turn, name, sig in ACKS]
+    frames: list[candump.Frame] = []
+    stats = Stats()
+    drv = _Logged(bus, db, stats, frames, channel)
+    last = int(round(duration / step_s))
+    wall0 = time.monotonic()
+    next_progress = wall0 + 1.0
+    for n in range(last + 1):
+        if stop.requested:
+            break
+        t = n * step_s
+        drv.t = t
+        for turn, ack, sig in acks:
+            data = step_msg.encode({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": turn}, strict=True)
+            bus.send(can.Message(arbitration_id=step_msg.frame_id, is_extended_id=False, data=data))
+            frames.append(candump.Frame(t, channel, step_msg.frame_id, False, bytes(data)))
+            if turn == "Tcu" and n % per == 0:
+                drv.send(final(t) if n + per > last else signals(t))
+            deadline = time.monotonic() + ack_timeout
+            while True:
+                msg = bus.recv(timeout=max(0.0, deadline - time.monotonic()))
+                if msg is None:
+                    raise LockstepError(f"no {ack.name} for step {n} (t = {t:.3f} s) within {ack_timeout:g} s: "
+                                        f"is the {turn.lower()} running with --clock lockstep on {channel}?")
+                if msg.is_error_frame or msg.is_remote_frame:
+                    continue
+                data = bytes(msg.data)
+                frames.append(candump.Frame(t, channel, msg.arbitration_id, msg.is_extended_id, data))
+                if msg.arbitration_id == ack.frame_id and len(data) == ack.length \
+                        and ack.decode(data, decode_choices=False)[sig] == n:
+                    break
+        if progress is not None and time.monotonic() >= next_progress:
+            wall = time.monotonic() - wall0
+            print(f"\rlockstep t = {t:6.2f} s of {duration:g} s, {t / wall if wall else 0:.1f}x real time ",
+                  end="", file=progress, flush=True)
+            next_progress += 1.0
+    if progress is not None:
+        print(file=progress)
+    return frames, stats, time.monotonic() - wall0

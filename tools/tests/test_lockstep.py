@@ -1,0 +1,101 @@
+"""dct-replay's lockstep clock (dct_tools/lockstep.py) against fake nodes on python-can's
+virtual bus: the step protocol's order, virtual timestamps, identical runs, and a clear
+error when a node does not answer."""
+from __future__ import annotations
+
+import threading
+
+import can
+import pytest
+
+from dct_tools import load_db, lockstep
+
+db = load_db()
+
+
+class FakeNode(threading.Thread):
+    """Answers its SIM_Step turns like tcu/plant --clock lockstep: one status frame, then the ack."""
+
+    def __init__(self, channel: str, turn: str, status: str, ack: str, ack_sig: str) -> None:
+        super().__init__(daemon=True)
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.turn, self.status, self.ack, self.ack_sig = turn, db.get_message_by_name(status), db.get_message_by_name(ack), ack_sig
+        self.stop = threading.Event()
+        self.seen_drv = 0
+
+    def run(self) -> None:
+        step = db.get_message_by_name("SIM_Step")
+        while not self.stop.is_set():
+            m = self.bus.recv(timeout=0.05)
+            if m is None:
+                continue
+            if m.arbitration_id == db.get_message_by_name("DRV_Inputs").frame_id:
+                self.seen_drv += 1
+            if m.arbitration_id != step.frame_id:
+                continue
+            d = step.decode(m.data)
+            if str(d["SIM_StepNode"]) != self.turn:
+                continue
+            n = d["SIM_StepNumber"]
+            self.bus.send(can.Message(arbitration_id=self.status.frame_id, is_extended_id=False,
+                                      data=bytes([n % 256]) + bytes(self.status.length - 1)))
+            self.bus.send(can.Message(arbitration_id=self.ack.frame_id, is_extended_id=False,
+                                      data=self.ack.encode({self.ack_sig: n})))
+
+    def close(self) -> None:
+        self.stop.set()
+        self.join(timeout=1)
+        self.bus.shutdown()
+
+
+def one_run(channel: str):
+    nodes = [FakeNode(channel, "Tcu", "TCU_Status", "SIM_TcuAck", "SIM_TcuAckStep"),
+             FakeNode(channel, "Plant", "DCT_Status", "SIM_PlantAck", "SIM_PlantAckStep")]
+    for n in nodes:
+        n.start()
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        frames, stats, _ = lockstep.run(db, bus, channel, 0.05, lambda t: {"DRV_ThrottlePedal": 25.0, "DRV_Selector": "D"},
+                                        lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01)
+    finally:
+        bus.shutdown()
+        for n in nodes:
+            n.close()
+    return frames, stats
+
+
+def test_every_step_runs_tcu_then_plant_with_virtual_timestamps():
+    frames, stats = one_run("ls-order")
+    names = [db.get_message_by_frame_id(f.arbitration_id).name for f in frames]
+    per_step = ["SIM_Step", "DRV_Inputs", "TCU_Status", "SIM_TcuAck", "SIM_Step", "DCT_Status", "SIM_PlantAck"]
+    assert names == per_step * 6  # steps 0..5 for 0.05 s at 10 ms
+    assert [f.timestamp for f in frames[::7]] == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
+    assert stats.sent == 6 and stats.send_errors == 0
+    drv = [db.decode_message("DRV_Inputs", f.data) for f, n in zip(frames, names) if n == "DRV_Inputs"]
+    assert [d["DRV_ThrottlePedal"] for d in drv] == [25.0] * 5 + [0.0]  # the last frame: foot off
+    assert [d["DRV_Inputs_AliveCounter"] for d in drv] == [0, 1, 2, 3, 4, 5]
+
+
+def test_two_runs_give_the_same_frames_in_the_same_order():
+    a, _ = one_run("ls-repeat-a")
+    b, _ = one_run("ls-repeat-b")
+    strip = [(f.timestamp, f.arbitration_id, f.data) for f in a]
+    assert strip == [(f.timestamp, f.arbitration_id, f.data) for f in b]
+
+
+def test_a_missing_node_is_a_clear_error():
+    bus = can.Bus(interface="virtual", channel="ls-nobody")
+    try:
+        with pytest.raises(lockstep.LockstepError, match=r"no SIM_TcuAck for step 0 .*--clock lockstep"):
+            lockstep.run(db, bus, "ls-nobody", 0.05, lambda t: {}, lambda t: {}, step_s=0.01, ack_timeout=0.2)
+    finally:
+        bus.shutdown()
+
+
+def test_the_step_must_divide_the_driver_cycle():
+    bus = can.Bus(interface="virtual", channel="ls-bad-step")
+    try:
+        with pytest.raises(ValueError, match="must divide"):
+            lockstep.run(db, bus, "ls-bad-step", 0.05, lambda t: {}, lambda t: {}, step_s=0.003)
+    finally:
+        bus.shutdown()
