@@ -71,6 +71,13 @@ impl Controller {
     }
 
     /// One controller period: returns the bridge voltage, V. `omega` is the measured speed.
+    /// Drops the part of the position integral that pushes into the open stop: with
+    /// the reference on the stop (Open) the error is zero there and the integral would
+    /// otherwise keep the motor stalled against the stop at full current.
+    pub fn unwind_at_open_stop(&mut self) {
+        self.pos_int = self.pos_int.max(0.0);
+    }
+
     pub fn update(&mut self, theta_ref: f64, theta: f64, omega: f64, current: f64) -> f64 {
         // position loop (PID, derivative on the measurement), output = current reference
         let e = theta_ref - theta;
@@ -178,8 +185,12 @@ impl ActuatorWithController {
         let n = (total / t + 1e-9).floor();
         self.pending_s = (total - n * t).max(0.0);
         self.act.use_configured_substep();
+        let open = matches!(cmd, Command::Open);
         for _ in 0..n as u64 {
             let st = self.act.drive_state();
+            if open && st.theta <= 0.0 {
+                self.ctl.unwind_at_open_stop();
+            }
             let u = self
                 .ctl
                 .update(self.theta_ref, st.theta, st.omega, st.current);

@@ -321,3 +321,38 @@ fn open_command_releases_the_clutch() {
     }
     assert!(a.normal_force_n() < 1.0 && a.motor_angle_rad() < 0.5);
 }
+
+/// Released (Open) after holding 3000 N, the motor rests on the open stop without
+/// current: the position integral that pushed it there does not stay wound up
+/// (before, the released actuator drew its 8 A limit for good, 8.6 W in the winding).
+#[test]
+fn an_open_actuator_draws_no_current_at_its_stop() {
+    use dct_actuator::{ActuatorParams, ActuatorWithController, Command, Diaphragm, Variant};
+    for v in [Variant::ForceAided, Variant::NoSpring] {
+        let mut a = ActuatorWithController::new(ActuatorParams::default(), v, Diaphragm::Upward);
+        for _ in 0..1000 {
+            a.step(
+                1e-3,
+                &Command::Force {
+                    normal_force_n: 3000.0,
+                },
+            );
+        }
+        assert!(a.normal_force_n() > 2900.0);
+        for _ in 0..1000 {
+            a.step(1e-3, &Command::Open);
+        }
+        assert!(
+            a.motor_angle_rad() < 0.05,
+            "{}: angle {}",
+            v.name(),
+            a.motor_angle_rad()
+        );
+        assert!(
+            a.motor_current_a().abs() < 0.1,
+            "{}: {} A at the open stop",
+            v.name(),
+            a.motor_current_a()
+        );
+    }
+}

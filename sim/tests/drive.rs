@@ -25,13 +25,12 @@ const SHIFT_IN_PROGRESS: u8 = 4;
 /// cut-off.
 const IDLE_MIN_RPM: f64 = 0.9 * 800.0;
 const REDLINE_RPM: f64 = 7000.0;
-/// Torque both clutches may carry at once outside a torque phase [Nm]. The fill ends
-/// with the on-coming plates touching: the force-aided actuator holds about 200 N at
-/// its kiss point, 15 Nm of drag (0.3 x 0.13 m x 2 faces x 200 N). A tie-up, both gears
-/// driving against each other, is the off-going clutch still holding the engine: far
-/// more (27 Nm at the start of a full-throttle inertia phase before the off-going
+/// Torque both clutches may carry at once outside a torque phase [Nm]: a clutch at
+/// its kiss point drags a little (1.6 Nm measured at the end of a fill); a tie-up, both
+/// gears driving against each other, is the off-going clutch still holding the engine:
+/// far more (27 Nm at the start of a full-throttle inertia phase before the off-going
 /// release was made to end short of the kiss point).
-const TIE_UP_NM: f64 = 20.0;
+const TIE_UP_NM: f64 = 10.0;
 
 fn ms(v: u64) -> Duration {
     Duration::from_millis(v)

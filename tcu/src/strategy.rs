@@ -746,13 +746,22 @@ impl Strategy {
     /// The fill's on-coming command (position profile to the kiss point, see the
     /// calibration); true once the motor is at the kiss point.
     fn fill_on_coming(&mut self, s: &mut Shift, i: &Inputs, on: usize) -> bool {
-        let kiss = self.cal.kiss_angle_rad;
+        // A power-on downshift's on-coming clutch waits through the inertia phase
+        // first: its fill ends just short of touching, so it drags on no second gear.
+        let kiss = if s.kind == Kind::PowerDown {
+            self.cal.kiss_angle_rad - 2.0 * self.cal.fill_kiss_tol_rad
+        } else {
+            self.cal.kiss_angle_rad
+        };
         let age = i.motor_age[on].min(Duration::from_millis(20)).as_secs_f64();
         let angle_now = i.motor_angle_rad[on] + i.motor_speed_rad_s[on] * age;
         if angle_now >= kiss - self.cal.fill_brake_rad {
             s.braking = true;
         }
-        let aim = if s.braking {
+        // (The boost-and-brake profile overshoots by about one TCU cycle of travel;
+        // the power-on downshift aims straight at its point and lets the position loop
+        // slow the motor down: a few tens of ms more, no contact.)
+        let aim = if s.braking || s.kind == Kind::PowerDown {
             kiss
         } else {
             kiss + self.cal.fill_boost_rad
@@ -806,8 +815,10 @@ impl Strategy {
             }
             Phase::Inertia if power => {
                 // The off-going clutch slips and lets the engine run up along the plan;
-                // the on-coming one waits at the kiss point.
-                self.out.clutch[on] = ClutchCmd::Position(self.cal.kiss_angle_rad);
+                // the on-coming one waits just short of the kiss point (touching, it
+                // would drag the engine up on a second gear).
+                self.out.clutch[on] =
+                    ClutchCmd::Position(self.cal.kiss_angle_rad - 2.0 * self.cal.fill_kiss_tol_rad);
                 let (slip_ref, accel) = self.slip_plan(t, total, s.slip0);
                 let t_off = te - accel + self.cal.slip_gain * (slip - slip_ref);
                 let f = self.force_for(t_off.max(0.0));
