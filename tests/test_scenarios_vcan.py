@@ -23,11 +23,11 @@ SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 NAMES = [p.stem for p in SCENARIOS]
 
 
-def vm(script: str, out: Path, *args: str) -> subprocess.CompletedProcess:
+def vm(script: str, out: Path, *args: str, smp: int = 2) -> subprocess.CompletedProcess:
     for b in ("tcu", "plant"):
         assert (REPO / "target" / "release" / b).exists(), "build first (cargo build --release --bins)"
     out.mkdir(parents=True, exist_ok=True)
-    run = subprocess.run([str(REPO / "tools" / "with-vcan0"), "--", str(REPO / script), str(out), *args],
+    run = subprocess.run([str(REPO / "tools" / "with-vcan0"), "--smp", str(smp), "--", str(REPO / script), str(out), *args],
                          cwd=REPO, capture_output=True, text=True, timeout=1500)
     print(run.stdout)
     print(run.stderr[-3000:])
@@ -57,8 +57,10 @@ def lockstep() -> Path:
     out = OUT / "lockstep"
     paper = REPO / "tools" / "scenarios" / "paper_upshift.yaml"
     others = [p for p in SCENARIOS if p != paper]
-    vm("tests/lockstep_vcan.sh", out, "2", str(paper))
-    vm("tests/lockstep_vcan.sh", out, "1", *map(str, others))
+    # One vCPU: in lockstep the processes take turns, and with one emulated CPU a
+    # wake-up is a context switch, not a wait for the other vCPU's time slice.
+    vm("tests/lockstep_vcan.sh", out, "2", str(paper), smp=1)
+    vm("tests/lockstep_vcan.sh", out, "1", *map(str, others), smp=1)
     return out
 
 

@@ -41,6 +41,18 @@ class _Logged(E2ESender):
     def __init__(self, bus: Any, db: Any, stats: Stats, frames: list[candump.Frame], channel: str) -> None:
         super().__init__(bus, db, stats)
         self.frames, self.channel, self.t = frames, channel, 0.0
+        self._cache: dict[Any, bytes] = {}
+
+    def encode(self, values: dict[str, Any], counter: int) -> bytes:
+        # Inputs hold still for many steps and the counter cycles through 15 values:
+        # the encodings repeat (cantools and the CRC cost most of a step in the VM).
+        key = (tuple(sorted(values.items())), counter)
+        data = self._cache.get(key)
+        if data is None:
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            data = self._cache[key] = super().encode(values, counter)
+        return data
 
     def send(self, values: dict[str, Any]) -> None:
         can = self._can
@@ -61,6 +73,44 @@ class _Logged(E2ESender):
         return e2e.next_counter(c)
 
 
+def _receiver(bus: Any) -> Callable[[float], tuple[int, bool, bytes] | None]:
+    """recv(timeout) -> (id, extended, data) of the next data frame, or None on timeout.
+
+    On socketcan it reads the bus's socket with python-can's own frame decoding
+    (``dissect_can_frame``) and skips the Message object, the timestamp's ancillary
+    data and the filter loop of ``Bus.recv``: a step receives a dozen frames, and in
+    the emulated VM that bookkeeping was a third of a step's time."""
+    import select
+
+    sock = getattr(bus, "socket", None)
+    try:
+        from can.interfaces.socketcan import constants as k
+        from can.interfaces.socketcan.socketcan import dissect_can_frame
+    except ImportError:
+        sock = None
+    if sock is None:
+        def slow(timeout: float) -> tuple[int, bool, bytes] | None:
+            msg = bus.recv(timeout=timeout)
+            if msg is None:
+                return None
+            if msg.is_error_frame or msg.is_remote_frame:
+                return (-1, False, b"")
+            return (msg.arbitration_id, msg.is_extended_id, bytes(msg.data))
+        return slow
+
+    def fast(timeout: float) -> tuple[int, bool, bytes] | None:
+        ready, _, _ = select.select([sock], [], [], timeout)
+        if not ready:
+            return None
+        can_id, length, _flags, data = dissect_can_frame(sock.recv(72))
+        if can_id & (k.CAN_ERR_FLAG | k.CAN_RTR_FLAG):
+            return (-1, False, b"")
+        ext = bool(can_id & k.CAN_EFF_FLAG)
+        # linux/can.h: CAN_EFF_MASK 0x1FFFFFFF, CAN_SFF_MASK 0x7FF
+        return (can_id & (0x1FFFFFFF if ext else 0x7FF), ext, bytes(data[:length]))
+    return fast
+
+
 def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],
         final: Callable[[float], dict[str, Any]], step_s: float = 0.01, stop: _Stop | None = None,
         ack_timeout: float = 5.0, progress: IO[str] | None = None) -> tuple[list[candump.Frame], Stats, float]:
@@ -79,10 +129,12 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
         raise ValueError(f"the step ({step_s * 1e3:g} ms) must divide {MESSAGE}'s cycle time ({period * 1e3:g} ms)")
     size_us = int(round(step_s * 1e6))
     acks = [(turn, db.get_message_by_name(name), sig) for turn, name, sig in ACKS]
+    turn_raw = {str(v): k for k, v in step_msg.get_signal_by_name("SIM_StepNode").choices.items()}
     frames: list[candump.Frame] = []
     stats = Stats()
     drv = _Logged(bus, db, stats, frames, channel)
     last = int(round(duration / step_s))
+    recv = _receiver(bus)
     wall0 = time.monotonic()
     next_progress = wall0 + 1.0
     for n in range(last + 1):
@@ -91,23 +143,24 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
         t = n * step_s
         drv.t = t
         for turn, ack, sig in acks:
-            data = step_msg.encode({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": turn}, strict=True)
+            data = step_msg.encode({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": turn_raw[turn]},
+                                   scaling=False, strict=False)
+            expect = bytes(ack.encode({sig: n}, scaling=False, strict=False))
             bus.send(can.Message(arbitration_id=step_msg.frame_id, is_extended_id=False, data=data))
             frames.append(candump.Frame(t, channel, step_msg.frame_id, False, bytes(data)))
             if turn == "Tcu" and n % per == 0:
                 drv.send(final(t) if n + per > last else signals(t))
             deadline = time.monotonic() + ack_timeout
             while True:
-                msg = bus.recv(timeout=max(0.0, deadline - time.monotonic()))
-                if msg is None:
+                got = recv(max(0.0, deadline - time.monotonic()))
+                if got is None:
                     raise LockstepError(f"no {ack.name} for step {n} (t = {t:.3f} s) within {ack_timeout:g} s: "
                                         f"is the {turn.lower()} running with --clock lockstep on {channel}?")
-                if msg.is_error_frame or msg.is_remote_frame:
-                    continue
-                data = bytes(msg.data)
-                frames.append(candump.Frame(t, channel, msg.arbitration_id, msg.is_extended_id, data))
-                if msg.arbitration_id == ack.frame_id and len(data) == ack.length \
-                        and ack.decode(data, decode_choices=False)[sig] == n:
+                can_id, ext, data = got
+                if can_id < 0:
+                    continue  # error or remote frame: not recorded (as candump -L shows data frames)
+                frames.append(candump.Frame(t, channel, can_id, ext, data))
+                if can_id == ack.frame_id and not ext and data == expect:
                     break
         if progress is not None and time.monotonic() >= next_progress:
             wall = time.monotonic() - wall0
