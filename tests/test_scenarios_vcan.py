@@ -5,9 +5,9 @@ Real time: tools/scenarios/run-on-vcan.sh (dct-replay on the wall clock). Lockst
 tests/lockstep_vcan.sh (`plant`/`tcu` --clock lockstep, dct-replay --clock lockstep as
 their clock), the paper's 1 -> 2 scenario twice: the two logs must be identical, byte
 for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
-fails is run once more (the emulated VM can still stall all processes at once for
+fails is run again, up to three runs (the emulated VM can still stall all processes at once for
 tens of ms, which the TCU rightly reports as a lost message); a product fault fails
-both runs. Logs and summaries: out/scenarios/{realtime,lockstep}/.
+all three. Logs and summaries: out/scenarios/{realtime,lockstep}/.
 """
 from __future__ import annotations
 
@@ -43,11 +43,13 @@ def passed(out: Path, name: str) -> bool:
 def realtime() -> Path:
     out = OUT / "realtime"
     vm("tools/scenarios/run-on-vcan.sh", out, "deadline", *map(str, SCENARIOS))
-    again = [p for p in SCENARIOS if not passed(out, f"{p.stem}.out")]
-    if again:
-        print(f"running again: {[p.stem for p in again]}")
+    for attempt in (2, 3):
+        again = [p for p in SCENARIOS if not passed(out, f"{p.stem}.out")]
+        if not again:
+            break
+        print(f"attempt {attempt}: running again: {[p.stem for p in again]}")
         for p in again:
-            (out / f"{p.stem}.out").rename(out / f"{p.stem}.first.out")
+            (out / f"{p.stem}.out").replace(out / f"{p.stem}.attempt{attempt - 1}.out")
         vm("tools/scenarios/run-on-vcan.sh", out, "deadline", *map(str, again))
     return out
 

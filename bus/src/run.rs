@@ -43,6 +43,24 @@ pub async fn realtime<N: Node, T: Transport>(
             biased;
             _ = &mut shutdown => break,
             _ = sleep => {
+                // Frames already queued arrived before this (late) wake-up: hand them
+                // over first, so that a process that was not scheduled for a while does
+                // not take the queue it has not read yet for a silent bus. Bounded, so
+                // a flood cannot hold the timer back.
+                for _ in 0..64 {
+                    let ready = tokio::select! {
+                        biased;
+                        r = transport.recv() => Some(r),
+                        _ = std::future::ready(()) => None,
+                    };
+                    match ready {
+                        Some(Ok(f)) => {
+                            stats.received += 1;
+                            node.handle_frame(start.elapsed(), &f);
+                        }
+                        _ => break,
+                    }
+                }
                 let now = start.elapsed();
                 if let Some(d) = deadline {
                     stats.max_lateness = stats.max_lateness.max(tokio::time::Instant::now() - d);
@@ -87,6 +105,9 @@ pub enum Control {
         size: Duration,
         turn: u8,
     },
+    /// This node's turn in step `number`, of the size the last `Step` gave (the plant
+    /// takes its turn on the TCU's acknowledgement, without a round trip to the driver).
+    Go { number: u32 },
     /// Any other lockstep frame (another node's acknowledgement): not for the node.
     Other,
 }
@@ -125,6 +146,7 @@ pub async fn lockstep<N: Node, T: Transport>(
     let mut tag: (u32, Timestamp) = (0, Duration::ZERO);
     let mut pending: std::collections::VecDeque<(u32, Timestamp, Frame)> = Default::default();
     let mut done: Option<u32> = None;
+    let mut step_size = Duration::ZERO;
     tokio::pin!(shutdown);
     loop {
         let f = tokio::select! {
@@ -147,7 +169,11 @@ pub async fn lockstep<N: Node, T: Transport>(
                 continue;
             }
             Some(Control::Other) => continue,
-            Some(Control::Step { number, size, turn }) => (number, size, turn),
+            Some(Control::Step { number, size, turn }) => {
+                step_size = size;
+                (number, size, turn)
+            }
+            Some(Control::Go { number }) => (number, step_size, proto.me),
         };
         let t = size.saturating_mul(number);
         tag = (number, t);

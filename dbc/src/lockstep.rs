@@ -13,7 +13,7 @@ pub enum Participant {
     Plant,
 }
 
-fn classify(f: &Frame) -> Option<Control> {
+fn classify(who: Participant, f: &Frame) -> Option<Control> {
     let embedded_can::Id::Standard(id) = f.id() else {
         return None;
     };
@@ -25,6 +25,13 @@ fn classify(f: &Frame) -> Option<Control> {
                 turn: m.sim_step_node_raw_val(),
             }),
             // A SIM_Step with a wrong length: no step, and not a frame for the node.
+            _ => Some(Control::Other),
+        },
+        // The plant's turn follows the TCU's, on its acknowledgement.
+        SimTcuAck::RAW_ID if who == Participant::Plant => match decode(f.id(), f.data()) {
+            Ok(Messages::SimTcuAck(m)) => Some(Control::Go {
+                number: m.sim_tcu_ack_step(),
+            }),
             _ => Some(Control::Other),
         },
         SimTcuAck::RAW_ID | SimPlantAck::RAW_ID => Some(Control::Other),
@@ -51,7 +58,7 @@ pub fn protocol(who: Participant) -> LockstepProtocol {
         }),
     };
     LockstepProtocol {
-        classify: Box::new(classify),
+        classify: Box::new(move |f| classify(who, f)),
         me: u8::from(me),
         ack,
     }
@@ -82,6 +89,12 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!((p.classify)(&ack), Some(Control::Other));
+        let mut tcu_ack = SimTcuAck::zeroed();
+        tcu_ack.set_sim_tcu_ack_step_raw_val(42);
+        let tcu_ack = Frame::from_frame(&tcu_ack);
+        assert_eq!((p.classify)(&tcu_ack), Some(Control::Go { number: 42 }));
+        let t = protocol(Participant::Tcu);
+        assert_eq!((t.classify)(&tcu_ack), Some(Control::Other));
         let drv = Frame::from_frame(&crate::DrvInputs::zeroed());
         assert_eq!((p.classify)(&drv), None);
     }

@@ -8,7 +8,8 @@ with the DBC's SIM_Step frame.  One step n (virtual time t = n * step):
   2. the TCU hands itself every frame tagged with an earlier step (a frame is
      tagged with the last SIM_Step seen before it), runs its timers up to t,
      sends its frames and ``SIM_TcuAck(n)``;
-  3. ``SIM_Step(n, Plant)``: the plant does the same and sends ``SIM_PlantAck(n)``.
+  3. on that acknowledgement the plant does the same and sends ``SIM_PlantAck(n)``,
+     which ends the step (the plant's turn needs no round trip through Python).
 
 So a node computes step n from what was sent up to step n - 1 (the order of the
 in-process lockstep of dct-sim), only one node sends at a time, and everything
@@ -28,7 +29,7 @@ from . import candump
 from .drive import MESSAGE, E2ESender, Stats, _Stop
 
 STEP = "SIM_Step"
-ACKS = (("Tcu", "SIM_TcuAck", "SIM_TcuAckStep"), ("Plant", "SIM_PlantAck", "SIM_PlantAckStep"))
+END_ACK = ("SIM_PlantAck", "SIM_PlantAckStep")
 
 
 class LockstepError(Exception):
@@ -128,40 +129,48 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
     if per < 1 or abs(per * step_s - period) > 1e-9:
         raise ValueError(f"the step ({step_s * 1e3:g} ms) must divide {MESSAGE}'s cycle time ({period * 1e3:g} ms)")
     size_us = int(round(step_s * 1e6))
-    acks = [(turn, db.get_message_by_name(name), sig) for turn, name, sig in ACKS]
+    ack, sig = db.get_message_by_name(END_ACK[0]), END_ACK[1]
+    tcu_ack_id = db.get_message_by_name("SIM_TcuAck").frame_id
     turn_raw = {str(v): k for k, v in step_msg.get_signal_by_name("SIM_StepNode").choices.items()}
     frames: list[candump.Frame] = []
     stats = Stats()
     drv = _Logged(bus, db, stats, frames, channel)
     last = int(round(duration / step_s))
     recv = _receiver(bus)
-    wall0 = time.monotonic()
+    # Locals for the loop below (a dozen frames per step, and the VM's CPU is slow).
+    append, Frame, mono, Message, send = frames.append, candump.Frame, time.monotonic, can.Message, bus.send
+    enc_step, enc_ack, step_id, ack_id = step_msg.encode, ack.encode, step_msg.frame_id, ack.frame_id
+    tcu_turn = turn_raw["Tcu"]
+    wall0 = mono()
     next_progress = wall0 + 1.0
     for n in range(last + 1):
         if stop.requested:
             break
         t = n * step_s
         drv.t = t
-        for turn, ack, sig in acks:
-            data = step_msg.encode({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": turn_raw[turn]},
-                                   scaling=False, strict=False)
-            expect = bytes(ack.encode({sig: n}, scaling=False, strict=False))
-            bus.send(can.Message(arbitration_id=step_msg.frame_id, is_extended_id=False, data=data))
-            frames.append(candump.Frame(t, channel, step_msg.frame_id, False, bytes(data)))
-            if turn == "Tcu" and n % per == 0:
-                drv.send(final(t) if n + per > last else signals(t))
-            deadline = time.monotonic() + ack_timeout
-            while True:
-                got = recv(max(0.0, deadline - time.monotonic()))
-                if got is None:
-                    raise LockstepError(f"no {ack.name} for step {n} (t = {t:.3f} s) within {ack_timeout:g} s: "
-                                        f"is the {turn.lower()} running with --clock lockstep on {channel}?")
-                can_id, ext, data = got
-                if can_id < 0:
-                    continue  # error or remote frame: not recorded (as candump -L shows data frames)
-                frames.append(candump.Frame(t, channel, can_id, ext, data))
-                if can_id == ack.frame_id and not ext and data == expect:
-                    break
+        data = bytes(enc_step({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": tcu_turn},
+                              scaling=False, strict=False))
+        expect = bytes(enc_ack({sig: n}, scaling=False, strict=False))
+        send(Message(arbitration_id=step_id, is_extended_id=False, data=data))
+        append(Frame(t, channel, step_id, False, data))
+        if n % per == 0:
+            drv.send(final(t) if n + per > last else signals(t))
+        deadline = mono() + ack_timeout
+        tcu_acked = False
+        while True:
+            got = recv(max(0.0, deadline - mono()))
+            if got is None:
+                who = "plant" if tcu_acked else "tcu"
+                raise LockstepError(f"no {'SIM_PlantAck' if tcu_acked else 'SIM_TcuAck'} for step {n} (t = {t:.3f} s) "
+                                    f"within {ack_timeout:g} s: is the {who} running with --clock lockstep on {channel}?")
+            can_id, ext, data = got
+            if can_id < 0:
+                continue  # error or remote frame: not recorded (as candump -L shows data frames)
+            append(Frame(t, channel, can_id, ext, data))
+            if can_id == tcu_ack_id and not ext:
+                tcu_acked = True
+            elif can_id == ack_id and not ext and data == expect:
+                break
         if progress is not None and time.monotonic() >= next_progress:
             wall = time.monotonic() - wall0
             print(f"\rlockstep t = {t:6.2f} s of {duration:g} s, {t / wall if wall else 0:.1f}x real time ",

@@ -1,7 +1,7 @@
 #!/bin/sh
 # Replay scenarios on a real vcan0 against fresh plant and tcu processes.
 # Run it where vcan0 is up, e.g. in the VM:
-#   DCT_VM_ICOUNT=shift=0,sleep=on tools/with-vcan0 -- tools/scenarios/run-on-vcan.sh OUT [SENDER] [SCENARIO...]
+#   tools/with-vcan0 -- tools/scenarios/run-on-vcan.sh OUT [SENDER] [SCENARIO...]
 # SENDER is dct-replay's --sender (deadline or bcm; default deadline); SCENARIO
 # defaults to tools/scenarios/paper_upshift.yaml.  Per scenario it writes
 # OUT/<name>.log (the candump log, from the scenario's t = 0), OUT/<name>.out

@@ -31,12 +31,15 @@ class FakeNode(threading.Thread):
                 continue
             if m.arbitration_id == db.get_message_by_name("DRV_Inputs").frame_id:
                 self.seen_drv += 1
-            if m.arbitration_id != step.frame_id:
+            if self.turn == "Tcu" and m.arbitration_id == step.frame_id:
+                d = step.decode(m.data)
+                if str(d["SIM_StepNode"]) != "Tcu":
+                    continue
+                n = d["SIM_StepNumber"]
+            elif self.turn == "Plant" and m.arbitration_id == db.get_message_by_name("SIM_TcuAck").frame_id:
+                n = db.decode_message("SIM_TcuAck", m.data)["SIM_TcuAckStep"]  # the plant follows the TCU
+            else:
                 continue
-            d = step.decode(m.data)
-            if str(d["SIM_StepNode"]) != self.turn:
-                continue
-            n = d["SIM_StepNumber"]
             self.bus.send(can.Message(arbitration_id=self.status.frame_id, is_extended_id=False,
                                       data=bytes([n % 256]) + bytes(self.status.length - 1)))
             self.bus.send(can.Message(arbitration_id=self.ack.frame_id, is_extended_id=False,
@@ -67,9 +70,9 @@ def one_run(channel: str):
 def test_every_step_runs_tcu_then_plant_with_virtual_timestamps():
     frames, stats = one_run("ls-order")
     names = [db.get_message_by_frame_id(f.arbitration_id).name for f in frames]
-    per_step = ["SIM_Step", "DRV_Inputs", "TCU_Status", "SIM_TcuAck", "SIM_Step", "DCT_Status", "SIM_PlantAck"]
+    per_step = ["SIM_Step", "DRV_Inputs", "TCU_Status", "SIM_TcuAck", "DCT_Status", "SIM_PlantAck"]
     assert names == per_step * 6  # steps 0..5 for 0.05 s at 10 ms
-    assert [f.timestamp for f in frames[::7]] == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
+    assert [f.timestamp for f in frames[::6]] == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
     assert stats.sent == 6 and stats.send_errors == 0
     drv = [db.decode_message("DRV_Inputs", f.data) for f, n in zip(frames, names) if n == "DRV_Inputs"]
     assert [d["DRV_ThrottlePedal"] for d in drv] == [25.0] * 5 + [0.0]  # the last frame: foot off
