@@ -1,7 +1,8 @@
 """Every scenario of tools/scenarios/ on a real vcan0 (issue 5), in real time and in
 lockstep time, with fresh `plant` and `tcu` processes per run.
 
-Real time: tools/scenarios/run-on-vcan.sh (dct-replay on the wall clock). Lockstep:
+Real time: tools/scenarios/run-on-vcan.sh (dct-replay on the wall clock, DRV_Inputs timed by
+the kernel's broadcast manager). Lockstep:
 tests/lockstep_vcan.sh (`plant`/`tcu` --clock lockstep, dct-replay --clock lockstep as
 their clock), the paper's 1 -> 2 scenario twice: the two logs must be identical, byte
 for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
@@ -42,7 +43,7 @@ def passed(out: Path, name: str) -> bool:
 @pytest.fixture(scope="module")
 def realtime() -> Path:
     out = OUT / "realtime"
-    vm("tools/scenarios/run-on-vcan.sh", out, "deadline", *map(str, SCENARIOS))
+    vm("tools/scenarios/run-on-vcan.sh", out, "auto", *map(str, SCENARIOS))
     for attempt in (2, 3):
         again = [p for p in SCENARIOS if not passed(out, f"{p.stem}.out")]
         if not again:
@@ -50,7 +51,7 @@ def realtime() -> Path:
         print(f"attempt {attempt}: running again: {[p.stem for p in again]}")
         for p in again:
             (out / f"{p.stem}.out").replace(out / f"{p.stem}.attempt{attempt - 1}.out")
-        vm("tools/scenarios/run-on-vcan.sh", out, "deadline", *map(str, again))
+        vm("tools/scenarios/run-on-vcan.sh", out, "auto", *map(str, again))
     return out
 
 

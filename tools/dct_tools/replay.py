@@ -18,7 +18,8 @@ What it does, in order:
      later rightly to losing the driver, DTC 0xC140), prints a summary, exit 1
      when one fails.
 
-Sender: deadline loop (default) or the kernel's broadcast manager (--sender bcm).
+Sender: the kernel's broadcast manager on socketcan (the default, --sender auto),
+else our deadline loop (--sender deadline forces it).
 The BCM variant hands the kernel 15 copies of DRV_Inputs, one per alive counter
 value 0..14, to cycle through; a change of the inputs rewrites all 15 with
 TX_SETUP without SETTIMER/STARTTIMER/TX_RESET_MULTI_IDX, so the kernel keeps its
@@ -42,6 +43,12 @@ absolute deadlines, so its mean period is exact and lateness never accumulates;
 its cost is an occasional late frame when Python is descheduled.  Hence the
 deadline loop is the default everywhere and BCM an option (on real hardware
 its latency is microseconds and it frees the frames from Python's scheduling).
+
+Measured again once the VM's guest clock counted instructions and skipped idle time
+(tools/with-vcan0's default icount shift=0,sleep=off, 2026-12-12): BCM 1001 frames in
+10 s, median 10.00 ms, mean 10.01 ms, max gap 10.24 ms, 0 counter jumps (paper_upshift;
+kickdown: 2000 frames, max gap 10.21 ms). The drift was the emulator's wake-up latency,
+not the BCM's, so the BCM is now the default on socketcan, as a real bench would use it.
 
 Exit status: 0 all expectations passed; 1 an expectation failed or frames could
 not be sent; 2 bad usage, a bad scenario file, the DBC or the bus could not be opened.
@@ -455,9 +462,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", action="store_true", help="print the dct-report of the recording at the end")
     p.add_argument("--png", metavar="OUT.png", default=None, help="also write the dct-report plot of the recording")
     p.add_argument("--dbc", default=None, help=f"CAN matrix (default: $DCT_DBC, else {dbc_path(None)})")
-    p.add_argument("--sender", choices=("deadline", "bcm"), default="deadline",
-                   help="who times the frames: our deadline loop (default) or the kernel's broadcast manager "
-                        "(socketcan only; see the module docstring for the measurement)")
+    p.add_argument("--sender", choices=("auto", "deadline", "bcm"), default="auto",
+                   help="who times the frames: the kernel's broadcast manager (bcm, socketcan only) or our "
+                        "deadline loop; auto (default): bcm on socketcan, else deadline (see the module docstring "
+                        "for the measurements)")
     p.add_argument("--late-ms", type=float, default=2.0, metavar="MS",
                    help="a slot served more than this after its deadline counts as late (default: %(default)s)")
     p.add_argument("--wait-tcu", type=float, default=0.0, metavar="S",
@@ -488,6 +496,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.clock == "lockstep":
         return main_lockstep(args, db, sc)
+    if args.sender == "auto":
+        args.sender = "bcm" if args.interface == "socketcan" else "deadline"
     if args.sender == "bcm" and args.interface != "socketcan":
         print(f"{PROG}: --sender bcm needs --interface socketcan, not {args.interface}", file=sys.stderr)
         return 2

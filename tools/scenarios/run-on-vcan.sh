@@ -2,7 +2,7 @@
 # Replay scenarios on a real vcan0 against fresh plant and tcu processes.
 # Run it where vcan0 is up, e.g. in the VM:
 #   tools/with-vcan0 -- tools/scenarios/run-on-vcan.sh OUT [SENDER] [SCENARIO...]
-# SENDER is dct-replay's --sender (deadline or bcm; default deadline); SCENARIO
+# SENDER is dct-replay's --sender (auto, deadline or bcm; default auto: bcm); SCENARIO
 # defaults to tools/scenarios/paper_upshift.yaml.  Per scenario it writes
 # OUT/<name>.log (the candump log, from the scenario's t = 0), OUT/<name>.out
 # (dct-replay's summary and report) and the nodes' logs; exit status 1 when any
@@ -13,10 +13,10 @@
 # seconds in the emulated VM and the TCU meanwhile flags the driver as lost.
 # Every process runs SCHED_FIFO at one priority, as in tests/e2e_vcan.sh.
 set -u
-out=${1:?usage: run-on-vcan.sh OUT [deadline|bcm] [SCENARIO...]}
+out=${1:?usage: run-on-vcan.sh OUT [auto|deadline|bcm] [SCENARIO...]}
 shift
-sender=deadline
-if [ $# -gt 0 ] && { [ "$1" = deadline ] || [ "$1" = bcm ]; }; then sender=$1; shift; fi
+sender=auto
+if [ $# -gt 0 ] && { [ "$1" = auto ] || [ "$1" = deadline ] || [ "$1" = bcm ]; }; then sender=$1; shift; fi
 repo=$(cd "$(dirname "$0")/../.." && pwd)
 bin=${DCT_BIN:-$repo/target/release}
 py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
