@@ -13,7 +13,7 @@ bin=${DCT_BIN:-$repo/target/release}
 py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 mkdir -p "$out"
 ip link show vcan0 >/dev/null
-rt() { prio=$1; shift; if chrt -f "$prio" true 2>/dev/null; then exec chrt -f "$prio" "$@"; else exec "$@"; fi; }
+. "$repo/tests/vcan-common.sh"
 nodes() {
     RUST_LOG=info rt 60 "$bin/plant" --iface vcan0 2> "$out/$1.plant.log" &
     plant=$!

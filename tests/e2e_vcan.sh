@@ -19,9 +19,7 @@ bin=${DCT_BIN:-$repo/target/release}
 py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 mkdir -p "$out"
 ip link show vcan0 >/dev/null
-# Runs a command SCHED_FIFO when allowed. Started as `rt PRIO CMD &`, it runs in a
-# subshell that exec replaces, so $! is the command itself and kill reaches it.
-rt() { prio=$1; shift; if chrt -f "$prio" true 2>/dev/null; then exec chrt -f "$prio" "$@"; else exec "$@"; fi; }
+. "$repo/tests/vcan-common.sh" # rt: SCHED_FIFO when allowed
 
 # The log goes to the VM's memory first: writes to the shared host folder cost the
 # emulated CPU far more, and are copied once at the end.
@@ -32,12 +30,7 @@ dump=$!
 rt 60 "$py/dct-drive" --interface socketcan --channel vcan0 --selector D --throttle 25 \
     --selector-delay 3 --throttle-delay 0.5 --duration 15 > "$out/drive.log" 2>&1 &
 drive=$!
-i=0
-until grep -q ' 100#' "$live" 2>/dev/null; do
-    i=$((i + 1))
-    if [ $i -gt 600 ]; then echo "e2e: the driver sent nothing in 60 s" >&2; cat "$out/drive.log" >&2; exit 1; fi
-    sleep 0.1
-done
+wait_for_driver e2e "$live" "$out/drive.log" || exit 1
 RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 2> "$out/plant.log" &
 plant=$!
 RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 2> "$out/tcu.log" &

@@ -28,7 +28,7 @@ flood_s=${DCT_FLOOD_S:-30}
 mkdir -p "$out"
 rm -f "$out"/bus.log "$out"/events.txt "$out"/*.log "$out"/alive.txt
 ip link show vcan0 >/dev/null
-rt() { prio=$1; shift; if chrt -f "$prio" true 2>/dev/null; then exec chrt -f "$prio" "$@"; else exec "$@"; fi; }
+. "$repo/tests/vcan-common.sh"
 
 shm=$(mktemp -d -p /dev/shm faults.XXXXXX 2>/dev/null || mktemp -d)
 live=$shm/bus.log
@@ -56,12 +56,7 @@ rt 60 "$py/dct-drive" --interface socketcan --channel vcan0 --selector D --throt
     --selector-delay 3 --throttle-delay 0.5 --duration 900 >"$out/drive.log" 2>&1 &
 drive=$!
 ev driver_started pid=$drive
-i=0
-until grep -q ' 100#' "$live" 2>/dev/null; do
-    i=$((i + 1))
-    if [ $i -gt 600 ]; then echo "faults: the driver sent nothing in 60 s" >&2; cat "$out/drive.log" >&2; exit 1; fi
-    sleep 0.1
-done
+wait_for_driver faults "$live" "$out/drive.log" || exit 1
 t_drv=$(now_us)
 ev driver_sending
 start_plant

@@ -7,6 +7,7 @@
 //! band (0.72 rad, about 60 N of normal force at 3000 N) is where the clutch force is usable.
 
 use crate::controller::{ActuatorWithController, Command};
+use crate::model::Outputs;
 use crate::model::{Diaphragm, Variant};
 use crate::params::ActuatorParams;
 
@@ -48,6 +49,27 @@ pub struct Sample {
     pub disturbance: f64,
 }
 
+impl Sample {
+    /// The sample at `t` of what the actuator outputs now.
+    fn of(t: f64, theta_ref: f64, o: &Outputs, force_cmd: f64, disturbance: f64) -> Sample {
+        Sample {
+            t,
+            theta_ref,
+            theta: o.motor_angle_rad,
+            omega: o.motor_speed_rad_s,
+            current: o.motor_current_a,
+            torque: o.motor_torque_nm,
+            power: o.electrical_power_w,
+            voltage: o.voltage_v,
+            piston_mm: o.piston_travel_m * 1e3,
+            piston_force: o.piston_force_n,
+            normal_force: o.normal_force_n,
+            force_cmd,
+            disturbance,
+        }
+    }
+}
+
 /// A time series.
 pub type Trace = Vec<Sample>;
 
@@ -65,25 +87,17 @@ pub fn run(
         let t = k as f64 * LOG_DT_S;
         let c = cmd(t);
         awc.disturb_piston(dist(t));
-        let o = awc.outputs();
-        out.push(Sample {
+        let force_cmd = match c {
+            Command::Force { normal_force_n } => normal_force_n,
+            _ => f64::NAN,
+        };
+        out.push(Sample::of(
             t,
-            theta_ref: awc.reference(&c),
-            theta: o.motor_angle_rad,
-            omega: o.motor_speed_rad_s,
-            current: o.motor_current_a,
-            torque: o.motor_torque_nm,
-            power: o.electrical_power_w,
-            voltage: o.voltage_v,
-            piston_mm: o.piston_travel_m * 1e3,
-            piston_force: o.piston_force_n,
-            normal_force: o.normal_force_n,
-            force_cmd: match c {
-                Command::Force { normal_force_n } => normal_force_n,
-                _ => f64::NAN,
-            },
-            disturbance: awc.actuator().piston_disturbance_n(),
-        });
+            awc.reference(&c),
+            &awc.outputs(),
+            force_cmd,
+            awc.actuator().piston_disturbance_n(),
+        ));
         if k < n {
             awc.step(LOG_DT_S, &c);
         }
@@ -136,22 +150,13 @@ pub fn step_response(p: &ActuatorParams, variant: Variant, diaphragm: Diaphragm)
     };
     let mut trace = Vec::with_capacity(n + 1);
     for k in 0..=n {
-        let o = awc.outputs();
-        trace.push(Sample {
-            t: k as f64 * LOG_DT_S,
-            theta_ref: STEP_TARGET_RAD,
-            theta: o.motor_angle_rad,
-            omega: o.motor_speed_rad_s,
-            current: o.motor_current_a,
-            torque: o.motor_torque_nm,
-            power: o.electrical_power_w,
-            voltage: o.voltage_v,
-            piston_mm: o.piston_travel_m * 1e3,
-            piston_force: o.piston_force_n,
-            normal_force: o.normal_force_n,
-            force_cmd: f64::NAN,
-            disturbance: 0.0,
-        });
+        trace.push(Sample::of(
+            k as f64 * LOG_DT_S,
+            STEP_TARGET_RAD,
+            &awc.outputs(),
+            f64::NAN,
+            0.0,
+        ));
         if k < n {
             awc.step(LOG_DT_S, &cmd);
             if awc.controller().current_ref_a.abs() >= lim - 1e-9 {

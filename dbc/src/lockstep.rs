@@ -64,6 +64,15 @@ pub fn protocol(who: Participant) -> LockstepProtocol {
     }
 }
 
+/// The clock of a node binary: the wall clock, or lockstep time as `who`.
+pub fn clock(lockstep: bool, who: Participant) -> dct_bus::shell::Clock {
+    if lockstep {
+        dct_bus::shell::Clock::Lockstep(protocol(who))
+    } else {
+        dct_bus::shell::Clock::Realtime
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -60,11 +60,11 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let clock = || match args.clock {
-        ClockArg::Realtime => dct_bus::shell::Clock::Realtime,
-        ClockArg::Lockstep => dct_bus::shell::Clock::Lockstep(dct_dbc::lockstep::protocol(
+    let clock = || {
+        dct_dbc::lockstep::clock(
+            matches!(args.clock, ClockArg::Lockstep),
             dct_dbc::lockstep::Participant::Plant,
-        )),
+        )
     };
     match args.cmd {
         None => match args.model {

@@ -67,11 +67,9 @@ fn main() -> ExitCode {
             }
         }
     }
-    let clock = match args.clock {
-        ClockArg::Realtime => dct_bus::shell::Clock::Realtime,
-        ClockArg::Lockstep => dct_bus::shell::Clock::Lockstep(dct_dbc::lockstep::protocol(
-            dct_dbc::lockstep::Participant::Tcu,
-        )),
-    };
+    let clock = dct_dbc::lockstep::clock(
+        matches!(args.clock, ClockArg::Lockstep),
+        dct_dbc::lockstep::Participant::Tcu,
+    );
     dct_bus::shell::serve("tcu", &args.iface, dct_tcu::Tcu::new(cal), clock)
 }

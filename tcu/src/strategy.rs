@@ -853,20 +853,35 @@ impl Strategy {
                 }
             }
             Phase::End => {
-                self.out.clutch[off] = ClutchCmd::Open;
-                let r = rpm_to_torque_ramp(t, self.cal.end_time);
                 let carry = self.force_for(te.abs());
-                let f = carry + (self.cal.hold_force_n - carry) * r;
-                self.out.clutch[on] = ClutchCmd::Force(f);
-                if t >= self.cal.end_time {
-                    self.gear = s.to;
-                    self.locked = true;
-                    self.shift = None;
+                if self.end_phase(t, &s, off, on, carry) {
                     return;
                 }
             }
             Phase::Idle => {}
         }
+        self.keep_shift(now, s, next);
+    }
+
+    /// The end phase, the same for every kind of shift: the off-going clutch open,
+    /// the on-coming one clamped from what it `carry`s to its holding force. True
+    /// once the shift is over (the new gear is in).
+    fn end_phase(&mut self, t: Duration, s: &Shift, off: usize, on: usize, carry: f64) -> bool {
+        self.out.clutch[off] = ClutchCmd::Open;
+        let r = rpm_to_torque_ramp(t, self.cal.end_time);
+        let f = carry + (self.cal.hold_force_n - carry) * r;
+        self.out.clutch[on] = ClutchCmd::Force(f);
+        if t >= self.cal.end_time {
+            self.gear = s.to;
+            self.locked = true;
+            self.shift = None;
+            return true;
+        }
+        false
+    }
+
+    /// Stores the shift, moved on to phase `next` at `now` if one is given.
+    fn keep_shift(&mut self, now: Duration, mut s: Shift, next: Option<Phase>) {
         if let Some(p) = next {
             s.phase = p;
             s.phase_start = now;
@@ -961,24 +976,13 @@ impl Strategy {
                 }
             }
             Phase::End => {
-                self.out.clutch[off] = ClutchCmd::Open;
-                let r = rpm_to_torque_ramp(t, self.cal.end_time);
-                let f = carry + (self.cal.hold_force_n - carry) * r;
-                self.out.clutch[on] = ClutchCmd::Force(f);
-                if t >= self.cal.end_time {
-                    self.gear = s.to;
-                    self.locked = true;
-                    self.shift = None;
+                if self.end_phase(t, &s, off, on, carry) {
                     return;
                 }
             }
             Phase::Idle => {}
         }
-        if let Some(p) = next {
-            s.phase = p;
-            s.phase_start = now;
-        }
-        self.shift = Some(s);
+        self.keep_shift(now, s, next);
     }
 }
 

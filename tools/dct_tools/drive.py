@@ -23,8 +23,9 @@ import argparse
 import signal
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from . import dbc_path, e2e, load_db_or_exit
 
@@ -281,25 +282,41 @@ def run(bus: Any, db: Any, plan: Plan, duration: float, late_s: float, verbose: 
     return stats
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    db = load_db_or_exit(args.dbc, "dct-drive")
+def open_bus(prog: str, interface: str, channel: str) -> Any:
+    """A python-can bus, or None after a one-line error naming the interface."""
     import can
 
-    plan = Plan(args.selector, args.throttle, args.brake, args.selector_delay, args.throttle_delay,
-                tuple(args.paddle), args.paddle_hold, args.grade)
     try:
-        bus = can.Bus(interface=args.interface, channel=args.channel)
+        return can.Bus(interface=interface, channel=channel)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
-        print(f"dct-drive: cannot open {args.interface} channel {args.channel}: {exc}", file=sys.stderr)
-        return 2
+        print(f"{prog}: cannot open {interface} channel {channel}: {exc}", file=sys.stderr)
+        return None
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[_Stop]:
+    """A _Stop that SIGINT and SIGTERM set while the block runs (old handlers back after)."""
     stop = _Stop()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        stats = run(bus, db, plan, args.duration, args.late_ms / 1000.0, args.verbose, stop)
+        yield stop
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    db = load_db_or_exit(args.dbc, "dct-drive")
+    plan = Plan(args.selector, args.throttle, args.brake, args.selector_delay, args.throttle_delay,
+                tuple(args.paddle), args.paddle_hold, args.grade)
+    bus = open_bus("dct-drive", args.interface, args.channel)
+    if bus is None:
+        return 2
+    try:
+        with stop_on_signals() as stop:
+            stats = run(bus, db, plan, args.duration, args.late_ms / 1000.0, args.verbose, stop)
+    finally:
         bus.shutdown()
     period = db.get_message_by_name(MESSAGE).cycle_time / 1000.0
     print(stats.summary(period) + (f" (stopped by {stop.signame})" if stop.signame else ""))

@@ -67,7 +67,7 @@ from pathlib import Path
 from typing import IO, Any, Callable, Sequence
 
 from . import candump, dbc_path, e2e, load_db_or_exit
-from .drive import MESSAGE, E2ESender, Stats, _Stop, deadline_loop
+from .drive import MESSAGE, E2ESender, Stats, _Stop, deadline_loop, open_bus, stop_on_signals
 from .scenario import Outcome, Scenario, ScenarioError, evaluate, load
 
 PROG = "dct-replay"
@@ -501,30 +501,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.sender == "bcm" and args.interface != "socketcan":
         print(f"{PROG}: --sender bcm needs --interface socketcan, not {args.interface}", file=sys.stderr)
         return 2
-    import can
-
+    # The BCM sends through the kernel itself: one bus, to record.
     opened = []
-    try:
-        for _ in range(1 if args.sender == "bcm" else 2):
-            opened.append(can.Bus(interface=args.interface, channel=args.channel))
-        if args.sender == "bcm":
-            opened.insert(0, None)
-    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
-        print(f"{PROG}: cannot open {args.interface} channel {args.channel}: {exc}", file=sys.stderr)
-        for b in opened:
-            if b is not None:
+    for _ in range(1 if args.sender == "bcm" else 2):
+        bus = open_bus(PROG, args.interface, args.channel)
+        if bus is None:
+            for b in opened:
                 b.shutdown()
-        return 2
-    tx, rx = opened
+            return 2
+        opened.append(bus)
+    tx, rx = (None, opened[0]) if args.sender == "bcm" else opened
     # The recorder thread must not keep the sender waiting for the GIL for long.
     sys.setswitchinterval(0.0005)
-    import signal
-
-    stop = _Stop()
-    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        res = replay(sc, db, tx, rx, args.channel, args.sender, args.late_ms / 1000.0, stop, sys.stderr,
-                     wait_tcu=args.wait_tcu)
+        with stop_on_signals() as stop:
+            res = replay(sc, db, tx, rx, args.channel, args.sender, args.late_ms / 1000.0, stop, sys.stderr,
+                         wait_tcu=args.wait_tcu)
     except NoTcu:
         print(f"{PROG}: no fault-free TCU_Status on {args.channel} within --wait-tcu {args.wait_tcu:g} s", file=sys.stderr)
         return 1
@@ -532,27 +524,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: {args.sender} sender on {args.channel}: {exc}", file=sys.stderr)
         return 2
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        for b in (tx, rx):
-            if b is not None:
-                b.shutdown()
+        for b in opened:
+            b.shutdown()
+    return finish(args, db, sc, res, title=f"{sc.name} ({Path(args.scenario).name})")
+
+
+def finish(args: argparse.Namespace, db: Any, sc: Scenario, res: Result, title: str,
+           extra: Sequence[str] = ()) -> int:
+    """The end of a replay in either clock: the log, the summary (and ``extra`` lines),
+    the report and the plot when asked for; the exit status."""
+    from . import report
+
     if args.log:
         try:
             candump.write_log(args.log, res.frames)
         except OSError as exc:
             print(f"{PROG}: cannot write {args.log}: {exc.strerror or exc}", file=sys.stderr)
             return 2
-    print("\n".join(summary(sc, res, args.log)))
+    print("\n".join([*summary(sc, res, args.log), *extra]))
     if args.report or args.png:
-        from . import report
-
         a = report.analyse(db, res.frames)
         if args.report:
             print(report.render(a))
         if args.png:
             try:
-                report.plot(a, args.png, title=f"{sc.name} ({Path(args.scenario).name})")
+                report.plot(a, args.png, title=title)
             except OSError as exc:
                 print(f"{PROG}: cannot write {args.png}: {exc.strerror or exc}", file=sys.stderr)
                 return 2
@@ -568,19 +564,14 @@ def main_lockstep(args: argparse.Namespace, db: Any, sc: Scenario) -> int:
     if not 0 < args.step_ms <= 65.535:
         print(f"{PROG}: --step-ms must be in (0, 65.535], got {args.step_ms:g}", file=sys.stderr)
         return 2
-    try:
-        bus = can.Bus(interface=args.interface, channel=args.channel)
-    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
-        print(f"{PROG}: cannot open {args.interface} channel {args.channel}: {exc}", file=sys.stderr)
+    bus = open_bus(PROG, args.interface, args.channel)
+    if bus is None:
         return 2
-    import signal
-
-    stop = _Stop()
-    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        frames, stats, wall = lockstep.run(db, bus, args.channel, sc.duration, sc.signals,
-                                           lambda t: final_values(sc, t), args.step_ms / 1000.0, stop,
-                                           args.ack_timeout, sys.stderr)
+        with stop_on_signals() as stop:
+            frames, stats, wall = lockstep.run(db, bus, args.channel, sc.duration, sc.signals,
+                                               lambda t: final_values(sc, t), args.step_ms / 1000.0, stop,
+                                               args.ack_timeout, sys.stderr)
     except ValueError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
@@ -591,33 +582,14 @@ def main_lockstep(args: argparse.Namespace, db: Any, sc: Scenario) -> int:
         print(f"{PROG}: lockstep on {args.channel}: {exc}", file=sys.stderr)
         return 1
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
         bus.shutdown()
     res = Result(stats, "lockstep", frames=frames, stopped_by=stop.signame)
     res.evaluated, t0 = evaluation_window(db, frames)
     res.drv = drv_check(db, frames)
     res.outcomes = evaluate(sc.expectations, report.analyse(db, res.evaluated, t0=t0))
-    if args.log:
-        try:
-            candump.write_log(args.log, frames)
-        except OSError as exc:
-            print(f"{PROG}: cannot write {args.log}: {exc.strerror or exc}", file=sys.stderr)
-            return 2
-    print("\n".join(summary(sc, res, args.log)))
-    print(f"{PROG}: lockstep: {sc.duration:g} s of virtual time in {wall:.2f} s of wall time "
-          f"({sc.duration / wall if wall else float('inf'):.1f}x real time), {len(frames)} frames")
-    if args.report or args.png:
-        a = report.analyse(db, frames)
-        if args.report:
-            print(report.render(a))
-        if args.png:
-            try:
-                report.plot(a, args.png, title=f"{sc.name} ({Path(args.scenario).name}, lockstep)")
-            except OSError as exc:
-                print(f"{PROG}: cannot write {args.png}: {exc.strerror or exc}", file=sys.stderr)
-                return 2
-    return 0 if res.passed and not stats.send_errors else 1
+    speed = (f"{PROG}: lockstep: {sc.duration:g} s of virtual time in {wall:.2f} s of wall time "
+             f"({sc.duration / wall if wall else float('inf'):.1f}x real time), {len(frames)} frames")
+    return finish(args, db, sc, res, title=f"{sc.name} ({Path(args.scenario).name}, lockstep)", extra=[speed])
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 [ $# -gt 0 ] || set -- "$repo/tools/scenarios/paper_upshift.yaml"
 mkdir -p "$out"
 ip link show vcan0 >/dev/null || exit 2
-rt() { prio=$1; shift; if chrt -f "$prio" true 2>/dev/null; then exec chrt -f "$prio" "$@"; else exec "$@"; fi; }
+. "$repo/tests/vcan-common.sh"
 status=0
 for sc in "$@"; do
     name=$(basename "$sc" .yaml)

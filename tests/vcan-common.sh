@@ -1,0 +1,17 @@
+# Sourced by the scripts that run nodes on vcan0 (tests/*_vcan.sh, tools/scenarios/run-on-vcan.sh).
+#
+# rt PRIO CMD...: runs CMD SCHED_FIFO at PRIO when allowed (root in the VM), else as is.
+# It execs: started as `rt PRIO CMD &` it runs in a subshell that exec replaces, so $!
+# is the command itself and kill reaches it; in the foreground, wrap it in ( ).
+rt() { prio=$1; shift; if chrt -f "$prio" true 2>/dev/null; then exec chrt -f "$prio" "$@"; else exec "$@"; fi; }
+
+# wait_for_driver NAME LIVE_LOG DRIVER_LOG: waits until the candump log LIVE_LOG holds a
+# DRV_Inputs frame (0x100); after 600 tries (about 60 s) says so and shows DRIVER_LOG.
+wait_for_driver() {
+    i=0
+    until grep -q ' 100#' "$2" 2>/dev/null; do
+        i=$((i + 1))
+        if [ $i -gt 600 ]; then echo "$1: the driver sent nothing in 60 s" >&2; cat "$3" >&2; return 1; fi
+        sleep 0.1
+    done
+}
