@@ -617,8 +617,20 @@ def analyse(c: Campaign) -> dict:
              f"missing for 25 ms (DTC {hex(int(unexplained[0].sig['TCU_ActiveDtc']))})")
     if p6["timeouts"] and not justified:
         fail(f"injection: TCU_Diag_Timeouts +{p6['timeouts']} with no monitored message missing for 25 ms")
-    if len(gset) != 1:
-        fail(f"injection: the gear changed during the injection ({sorted(gset)})")
+    # The car still accelerates at the campaign's steady throttle (the paper plant reaches
+    # its top gear only after about a minute), so the schedule may upshift meanwhile; the
+    # injected frames must cause no other gear change: every (actual, target) state moves
+    # up by at most one gear, and never down.
+    seq = []
+    for m in ist:
+        g = (int(m.sig["TCU_GearActual"]), int(m.sig["TCU_GearTarget"]))
+        if not seq or seq[-1] != g:
+            seq.append(g)
+    p6["gear_sequence"] = seq
+    bad = [(a, b) for a, b in zip(seq, seq[1:])
+           if not (b[0] >= a[0] and b[1] >= a[1] and b[1] - b[0] in (0, 1) and b[0] - a[0] <= 1)]
+    if bad:
+        fail(f"injection: a gear change other than a schedule upshift during the injection ({seq})")
     r["inject"] = p6
     return r
 
