@@ -8,19 +8,89 @@ use crate::model::{ActuatorCommand, ActuatorState, ClutchActuator};
 use crate::{Plant, PHYSICS_STEP};
 use dct_actuator::{ActuatorParams, ActuatorWithController, Command, Diaphragm, Variant};
 
-/// One clutch actuator with its controller (the paper's cascade).
+/// One clutch actuator with its controller (the paper's cascade), fed from the bus.
+///
+/// The TCU sends a new target every `TCU_ClutchCmd` cycle (10 ms), so a force or
+/// position ramp arrives as a staircase. Fed straight to the position loop, each step
+/// of it is a jump that the loop chases at its 8 A limit and then brakes: the motor
+/// runs in 10 ms current pulses (measured: +7.8 A / -1.5 A alternating through the
+/// end phase's clamp), which wastes copper losses and hides what the assist spring
+/// saves. Drives that take set points from a cyclic bus interpolate between them
+/// (CANopen CiA 402 "interpolated position mode", linear interpolation over one
+/// communication cycle), and so does this one for force commands: on a new force
+/// target, the motor angle reference moves linearly from where it is to the
+/// target's angle over one `TCU_ClutchCmd` cycle, one cycle of delay on a ramp.
+/// Position commands are targets to reach as fast as the current limit allows
+/// (CiA 402's "profile position mode"), as the fill needs: the TCU brakes the motor
+/// by switching its target just before the kiss point, and a cycle of delay there
+/// makes the plates touch (measured: 184 N on the on-coming clutch during the
+/// fill, a tie-up). `Open` is a safety reaction (lost commands, P, N) and is not
+/// interpolated either.
 #[derive(Debug, Clone)]
-pub struct ForceAidedActuator(pub ActuatorWithController);
+pub struct ForceAidedActuator {
+    pub inner: ActuatorWithController,
+    setpoint: Interpolator,
+}
+
+/// Linear set-point interpolation over one command cycle.
+#[derive(Debug, Clone, Copy)]
+struct Interpolator {
+    /// The reference now [rad].
+    now_rad: f64,
+    /// The last target received [rad].
+    target_rad: f64,
+    /// Reference rate towards the target [rad/s].
+    rate_rad_s: f64,
+}
+
+impl Interpolator {
+    /// Length of the interpolation: one `TCU_ClutchCmd` cycle [s] (from the DBC).
+    fn cycle_s() -> f64 {
+        dct_dbc::TcuClutchCmd::MESSAGE_CYCLE_TIME_MS as f64 * 1e-3
+    }
+
+    /// The reference after `dt_s`, given the latest target.
+    fn advance(&mut self, dt_s: f64, target_rad: f64) -> f64 {
+        if target_rad != self.target_rad {
+            self.target_rad = target_rad;
+            self.rate_rad_s = (target_rad - self.now_rad) / Self::cycle_s();
+        }
+        let next = self.now_rad + self.rate_rad_s * dt_s;
+        // Stop on the target, from either side.
+        self.now_rad = if (target_rad - next) * self.rate_rad_s <= 0.0 {
+            target_rad
+        } else {
+            next
+        };
+        self.now_rad
+    }
+
+    /// Jump to `rad` (the reference of a position command or of `Open`).
+    fn reset(&mut self, rad: f64) {
+        *self = Interpolator {
+            now_rad: rad,
+            target_rad: rad,
+            rate_rad_s: 0.0,
+        };
+    }
+}
 
 impl ForceAidedActuator {
     pub fn new(params: ActuatorParams, variant: Variant, diaphragm: Diaphragm) -> Self {
-        ForceAidedActuator(ActuatorWithController::new(params, variant, diaphragm))
+        ForceAidedActuator {
+            inner: ActuatorWithController::new(params, variant, diaphragm),
+            setpoint: Interpolator {
+                now_rad: 0.0,
+                target_rad: 0.0,
+                rate_rad_s: 0.0,
+            },
+        }
     }
 
     /// Motor angle at which the plates touch [rad]: the end of the clearance, where the
     /// force lookup leaves zero. The TCU's fill phase aims here.
     pub fn kiss_angle_rad(&self) -> f64 {
-        self.0.angle_for_force(1.0)
+        self.inner.angle_for_force(1.0)
     }
 }
 
@@ -29,18 +99,27 @@ impl ClutchActuator for ForceAidedActuator {
         let c = match cmd {
             ActuatorCommand::Open => Command::Open,
             ActuatorCommand::Position(a) => Command::Position { motor_angle_rad: a },
-            ActuatorCommand::Force(f) => Command::Force { normal_force_n: f },
+            ActuatorCommand::Force(f) => {
+                let target_rad = self.inner.angle_for_force(f);
+                Command::Position {
+                    motor_angle_rad: self.setpoint.advance(dt, target_rad),
+                }
+            }
         };
-        self.0.step(dt, &c);
+        if !matches!(cmd, ActuatorCommand::Force(_)) {
+            // The next force ramp starts from where the loop is aiming now.
+            self.setpoint.reset(self.inner.reference(&c));
+        }
+        self.inner.step(dt, &c);
     }
 
     fn state(&self) -> ActuatorState {
         ActuatorState {
-            motor_angle_rad: self.0.motor_angle_rad(),
-            motor_current_a: self.0.motor_current_a(),
-            motor_speed_rad_s: self.0.motor_speed_rad_s(),
-            normal_force_n: self.0.normal_force_n(),
-            electrical_power_w: self.0.electrical_power_w(),
+            motor_angle_rad: self.inner.motor_angle_rad(),
+            motor_current_a: self.inner.motor_current_a(),
+            motor_speed_rad_s: self.inner.motor_speed_rad_s(),
+            normal_force_n: self.inner.normal_force_n(),
+            electrical_power_w: self.inner.electrical_power_w(),
         }
     }
 }
@@ -53,4 +132,53 @@ pub type PaperPlant = Plant<ForceAidedActuator, FourDofDriveline>;
 pub fn paper_plant(variant: Variant) -> PaperPlant {
     let a = ForceAidedActuator::new(ActuatorParams::default(), variant, Diaphragm::Upward);
     Plant::new([a.clone(), a], FourDofDriveline::default(), PHYSICS_STEP)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Mean electrical power |u i| [W] of the on-coming actuator while the TCU ramps
+    /// the force from 800 N to 3000 N in 0.3 s, a new set point every 10 ms (the end
+    /// phase's clamp), stepped at the plant's 1 ms, until 50 ms after the ramp;
+    /// `interpolate: false` feeds the staircase as position targets, as the plant did
+    /// before.
+    fn clamp_mean_power_w(interpolate: bool) -> f64 {
+        let mut a = ForceAidedActuator::new(
+            ActuatorParams::default(),
+            Variant::ForceAided,
+            Diaphragm::Upward,
+        );
+        let dt = PHYSICS_STEP.as_secs_f64();
+        let mut cmd = ActuatorCommand::Force(800.0);
+        let (mut sum, mut n) = (0.0, 0.0);
+        for ms in 0..800 {
+            if (300..=600).contains(&ms) && ms % 10 == 0 {
+                let f = 800.0 + 2200.0 * f64::from(ms - 300) / 300.0;
+                cmd = if interpolate {
+                    ActuatorCommand::Force(f)
+                } else {
+                    ActuatorCommand::Position(a.inner.angle_for_force(f))
+                };
+            }
+            a.step(dt, cmd);
+            if (300..650).contains(&ms) {
+                sum += a.state().electrical_power_w.abs();
+                n += 1.0;
+            }
+        }
+        let s = a.state();
+        assert!((s.normal_force_n - 3000.0).abs() < 30.0, "{s:?}");
+        sum / n
+    }
+
+    #[test]
+    fn force_set_points_are_interpolated_so_a_ramp_costs_no_current_pulses() {
+        let smooth = clamp_mean_power_w(true);
+        let staircase = clamp_mean_power_w(false);
+        eprintln!(
+            "mean |u i| over the clamp: {smooth:.2} W interpolated, {staircase:.2} W staircase"
+        );
+        assert!(smooth < 0.6 * staircase, "{smooth} W vs {staircase} W");
+    }
 }

@@ -185,7 +185,7 @@ fn sample(now: Duration, tcu: &dct_tcu::Tcu, plant: &PaperPlant) -> Sample {
     };
     for k in 0..2 {
         if let Some(a) = plant.actuator_model(k) {
-            let a = &a.0;
+            let a = &a.inner;
             s.angle_ref_rad[k] = a.motor_angle_ref_rad();
             s.angle_rad[k] = a.motor_angle_rad();
             s.current_a[k] = a.motor_current_a();

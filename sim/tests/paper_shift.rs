@@ -137,10 +137,18 @@ fn a_50_w_motor_suffices() {
     );
 }
 
-/// The spring lowers the on-coming motor's power: mean |u i| over the shift (fill start
-/// to the end of the End phase) is lower with the spring than without.
+/// The spring lowers the on-coming motor's power by the paper's ~30 %, within 5
+/// points: mean |u i| over the shift (fill start to the end of the End phase), with
+/// vs without the spring, the normal force following the same TCU profile in both.
+/// The fill (clearance travel at the current limit, where the spring's moment is
+/// still near zero) costs the same in both and dilutes the saving; after the fill
+/// it is about 50 % (copper losses go with the square of the holding current).
 #[test]
-fn the_spring_lowers_the_on_coming_motor_power() {
+fn the_spring_lowers_the_on_coming_motor_power_by_30_percent() {
     let (_, _, s) = runs();
-    assert!(s.power_saving() > 0.0, "{s}");
+    let saving = 100.0 * s.power_saving();
+    assert!(
+        (25.0..=35.0).contains(&saving),
+        "saving {saving:.1} %, paper ~30 %: {s}"
+    );
 }
