@@ -14,20 +14,9 @@ py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 mkdir -p "$out"
 ip link show vcan0 >/dev/null
 . "$repo/tests/vcan-common.sh"
-nodes() {
-    RUST_LOG=info rt 60 "$bin/plant" --iface vcan0 2> "$out/$1.plant.log" &
-    plant=$!
-    RUST_LOG=info rt 60 "$bin/tcu" --iface vcan0 2> "$out/$1.tcu.log" &
-    tcu=$!
-}
-stop_nodes() {
-    kill -TERM "$tcu" "$plant" 2>/dev/null || true
-    wait "$tcu" 2>/dev/null || true
-    wait "$plant" 2>/dev/null || true
-}
 
 # 1. the original run
-nodes original
+start_nodes "$out/original"
 live=$(mktemp -p /dev/shm orig.XXXXXX 2>/dev/null || mktemp)
 (rt 60 "$py/dct-replay" "$sc" --interface socketcan --channel vcan0 --wait-tcu 60 --log "$live") \
     > "$out/original.out" 2>&1 || true
@@ -36,7 +25,7 @@ cp "$live" "$out/original.log" && rm -f "$live"
 
 # 2. its DRV_Inputs frames only, through canplayer (same timing as recorded)
 grep ' 100#' "$out/original.log" > "$out/drv_only.log"
-nodes replayed
+start_nodes "$out/replayed"
 sleep 2 # let both nodes start before the driver's first frame (as --wait-tcu did)
 live=$(mktemp -p /dev/shm repl.XXXXXX 2>/dev/null || mktemp)
 rt 60 candump -L vcan0 > "$live" &

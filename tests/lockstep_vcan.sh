@@ -17,6 +17,7 @@ py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 [ $# -gt 0 ] || set -- "$repo/tools/scenarios/paper_upshift.yaml"
 mkdir -p "$out"
 ip link show vcan0 >/dev/null || exit 2
+. "$repo/tests/vcan-common.sh" # stop_nodes
 status=0
 for sc in "$@"; do
     name=$(basename "$sc" .yaml)
@@ -36,9 +37,7 @@ for sc in "$@"; do
         rc=0
         "$py/dct-replay" "$sc" --interface socketcan --channel vcan0 --clock lockstep --log "$live" \
             > "$out/$name.$k.out" 2> "$out/$name.$k.err" || rc=$?
-        kill -TERM "$tcu" "$plant" 2>/dev/null || true
-        wait "$tcu" 2>/dev/null || true
-        wait "$plant" 2>/dev/null || true
+        stop_nodes
         cp "$live" "$out/$name.$k.log" && rm -f "$live"
         echo "lockstep: $name run $k: exit $rc; $(grep -h 'expectations passed\|x real time' "$out/$name.$k.out" | tr '\n' ' ')$(tail -n 1 "$out/$name.$k.err")"
         [ "$rc" -eq 0 ] || status=1

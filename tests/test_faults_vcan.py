@@ -207,6 +207,16 @@ def run_campaign(out: Path) -> None:
 
 
 # ------------------------------------------------------------ the analysis
+def gear_states(status: list[Msg]) -> list[tuple[int, int]]:
+    """The TCU's (actual, target) gears in TCU_Status frames, without repeats."""
+    out: list[tuple[int, int]] = []
+    for m in status:
+        g = (int(m.sig["TCU_GearActual"]), int(m.sig["TCU_GearTarget"]))
+        if not out or out[-1] != g:
+            out.append(g)
+    return out
+
+
 def modes(m: Msg) -> tuple[int, int]:
     return int(m.sig["TCU_C1_Mode"]), int(m.sig["TCU_C2_Mode"])
 
@@ -258,8 +268,6 @@ def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, co
 def analyse(c: Campaign) -> dict:
     r: dict = {"failures": [], "period_failures": [], "rows": []}
     fail = r["failures"].append
-    cmd = c.msgs["TCU_ClutchCmd"]
-    st = c.msgs["TCU_Status"]
 
     # --- 2. plant killed
     t_kill, t_rs = c.ev("kill_plant"), c.ev("restart_plant")
@@ -487,12 +495,7 @@ def analyse(c: Campaign) -> dict:
     p5["fault_frames"] = sum(1 for m in fl_st if m.sig["TCU_FaultActive"])
     p5["status_frames"] = len(fl_st)
     p5["dtcs"] = sorted({hex(int(m.sig["TCU_ActiveDtc"])) for m in fl_st if m.sig["TCU_FaultActive"]})
-    gears = []
-    for m in fl_st:
-        g = (int(m.sig["TCU_GearActual"]), int(m.sig["TCU_GearTarget"]))
-        if not gears or gears[-1] != g:
-            gears.append(g)
-    p5["gears"] = gears
+    p5["gears"] = gear_states(fl_st)
     r["flood"] = p5
 
     # --- 6. injection
@@ -565,8 +568,8 @@ def analyse(c: Campaign) -> dict:
     ist = c.between("TCU_Status", t0, t1)
     faults = [m for m in ist if m.sig["TCU_FaultActive"]]
     p6["dtcs"] = sorted({hex(int(m.sig["TCU_ActiveDtc"])) for m in faults})
-    gset = {(int(m.sig["TCU_GearActual"]), int(m.sig["TCU_GearTarget"])) for m in ist}
-    p6["gears"] = sorted(gset)
+    seq = gear_states(ist)
+    p6["gears"] = sorted(set(seq))
     p6["fault_frames"] = len(faults)
     p6["timeouts"] = int(marks[-1].sig["TCU_Diag_Timeouts"] - base.sig["TCU_Diag_Timeouts"])
     p6["modes"] = sorted({modes(m) for m in c.between("TCU_ClutchCmd", t0, t1)})
@@ -621,11 +624,6 @@ def analyse(c: Campaign) -> dict:
     # its top gear only after about a minute), so the schedule may upshift meanwhile; the
     # injected frames must cause no other gear change: every (actual, target) state moves
     # up by at most one gear, and never down.
-    seq = []
-    for m in ist:
-        g = (int(m.sig["TCU_GearActual"]), int(m.sig["TCU_GearTarget"]))
-        if not seq or seq[-1] != g:
-            seq.append(g)
     p6["gear_sequence"] = seq
     bad = [(a, b) for a, b in zip(seq, seq[1:])
            if not (b[0] >= a[0] and b[1] >= a[1] and b[1] - b[0] in (0, 1) and b[0] - a[0] <= 1)]

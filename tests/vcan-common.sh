@@ -1,4 +1,5 @@
 # Sourced by the scripts that run nodes on vcan0 (tests/*_vcan.sh, tools/scenarios/run-on-vcan.sh).
+# They set $bin (the directory of the plant and tcu binaries) before calling start_nodes.
 #
 # rt PRIO CMD...: runs CMD SCHED_FIFO at PRIO when allowed (root in the VM), else as is.
 # It execs: started as `rt PRIO CMD &` it runs in a subshell that exec replaces, so $!
@@ -14,4 +15,20 @@ wait_for_driver() {
         if [ $i -gt 600 ]; then echo "$1: the driver sent nothing in 60 s" >&2; cat "$3" >&2; return 1; fi
         sleep 0.1
     done
+}
+
+# start_nodes PREFIX: starts plant and tcu on vcan0, SCHED_FIFO 60 (see rt), logging to
+# PREFIX.plant.log and PREFIX.tcu.log; their pids in $plant and $tcu.
+start_nodes() {
+    RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 2> "$1.plant.log" &
+    plant=$!
+    RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 2> "$1.tcu.log" &
+    tcu=$!
+}
+
+# stop_nodes: SIGTERM to $tcu and $plant, and waits for both, whatever their status.
+stop_nodes() {
+    kill -TERM "$tcu" "$plant" 2>/dev/null || true
+    wait "$tcu" 2>/dev/null || true
+    wait "$plant" 2>/dev/null || true
 }

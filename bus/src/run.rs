@@ -82,13 +82,7 @@ pub async fn realtime<N: Node, T: Transport>(
             },
         }
         while let Some(f) = node.poll_transmit() {
-            match transport.send(&f).await {
-                Ok(()) => stats.sent += 1,
-                Err(e) => {
-                    stats.send_errors += 1;
-                    log_rate_limited(&mut last_error_log, &e);
-                }
-            }
+            send_counted(transport, &f, &mut stats, &mut last_error_log).await;
         }
     }
     stats
@@ -197,24 +191,29 @@ pub async fn lockstep<N: Node, T: Transport>(
             guard += 1;
         }
         while let Some(out) = node.poll_transmit() {
-            match transport.send(&out).await {
-                Ok(()) => stats.sent += 1,
-                Err(e) => {
-                    stats.send_errors += 1;
-                    log_rate_limited(&mut last_error_log, &e);
-                }
-            }
+            send_counted(transport, &out, &mut stats, &mut last_error_log).await;
         }
-        match transport.send(&(proto.ack)(number)).await {
-            Ok(()) => stats.sent += 1,
-            Err(e) => {
-                stats.send_errors += 1;
-                log_rate_limited(&mut last_error_log, &e);
-            }
-        }
+        let ack = (proto.ack)(number);
+        send_counted(transport, &ack, &mut stats, &mut last_error_log).await;
         done = Some(number);
     }
     stats
+}
+
+/// Sends `frame`, counting it as sent or as a send error (logged at most once a second).
+async fn send_counted<T: Transport>(
+    transport: &mut T,
+    frame: &Frame,
+    stats: &mut RunStats,
+    last_error_log: &mut Option<tokio::time::Instant>,
+) {
+    match transport.send(frame).await {
+        Ok(()) => stats.sent += 1,
+        Err(e) => {
+            stats.send_errors += 1;
+            log_rate_limited(last_error_log, &e);
+        }
+    }
 }
 
 fn log_rate_limited(last: &mut Option<tokio::time::Instant>, e: &BusError) {

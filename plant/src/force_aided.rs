@@ -65,13 +65,13 @@ impl Interpolator {
         self.now_rad
     }
 
-    /// Jump to `rad` (the reference of a position command or of `Open`).
-    fn reset(&mut self, rad: f64) {
-        *self = Interpolator {
+    /// At rest on `rad` (the reference of a position command or of `Open`).
+    fn at(rad: f64) -> Self {
+        Interpolator {
             now_rad: rad,
             target_rad: rad,
             rate_rad_s: 0.0,
-        };
+        }
     }
 }
 
@@ -79,11 +79,7 @@ impl ForceAidedActuator {
     pub fn new(params: ActuatorParams, variant: Variant, diaphragm: Diaphragm) -> Self {
         ForceAidedActuator {
             inner: ActuatorWithController::new(params, variant, diaphragm),
-            setpoint: Interpolator {
-                now_rad: 0.0,
-                target_rad: 0.0,
-                rate_rad_s: 0.0,
-            },
+            setpoint: Interpolator::at(0.0),
         }
     }
 
@@ -96,9 +92,17 @@ impl ForceAidedActuator {
 
 impl ClutchActuator for ForceAidedActuator {
     fn step(&mut self, dt: f64, cmd: ActuatorCommand) {
+        // After an Open or a position command, the next force ramp starts from where
+        // the loop was aiming.
         let c = match cmd {
-            ActuatorCommand::Open => Command::Open,
-            ActuatorCommand::Position(a) => Command::Position { motor_angle_rad: a },
+            ActuatorCommand::Open => {
+                self.setpoint = Interpolator::at(0.0);
+                Command::Open
+            }
+            ActuatorCommand::Position(a) => {
+                self.setpoint = Interpolator::at(a);
+                Command::Position { motor_angle_rad: a }
+            }
             ActuatorCommand::Force(f) => {
                 let target_rad = self.inner.angle_for_force(f);
                 Command::Position {
@@ -106,10 +110,6 @@ impl ClutchActuator for ForceAidedActuator {
                 }
             }
         };
-        if !matches!(cmd, ActuatorCommand::Force(_)) {
-            // The next force ramp starts from where the loop is aiming now.
-            self.setpoint.reset(self.inner.reference(&c));
-        }
         self.inner.step(dt, &c);
     }
 

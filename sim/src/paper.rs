@@ -115,29 +115,20 @@ pub fn run_upshift_with(
     after: Duration,
     max: Duration,
 ) -> Result<Trace, BusError> {
-    let mut plant = paper_plant(variant);
-    let mut tcu = dct_tcu::Tcu::new(cal);
-    let mut driver = ScriptedDriver::new(DriverScript::upshift(25.0));
-    let mut ls = Lockstep::new(3);
-    let step = Duration::from_millis(1);
-    let mut now = Duration::ZERO;
-    let mut samples = Vec::with_capacity(max.as_millis() as usize + 1);
     let mut done_at: Option<Duration> = None;
-    while now < max {
-        now += step;
-        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})?;
-        // Bring the physics to `now` (the plant integrates lazily, at its events).
-        plant.handle_timeout(now);
-        let s = sample(now, &tcu, &plant);
-        if done_at.is_none() && s.gear_actual == 2 && s.phase == Phase::Idle.raw() {
-            done_at = Some(now);
-        }
-        samples.push(s);
-        if done_at.is_some_and(|d| now >= d + after) {
-            break;
-        }
-    }
-    Ok(Trace { variant, samples })
+    run_sampled(
+        variant,
+        cal,
+        DriverScript::upshift(25.0),
+        Duration::from_millis(1),
+        max,
+        |now, s| {
+            if done_at.is_none() && s.gear_actual == 2 && s.phase == Phase::Idle.raw() {
+                done_at = Some(now);
+            }
+            done_at.is_some_and(|d| now >= d + after)
+        },
+    )
 }
 
 /// Runs `script` with the paper plant of `variant` and the TCU calibrated by `cal`
@@ -149,18 +140,35 @@ pub fn run_script(
     duration: Duration,
     every: Duration,
 ) -> Result<Trace, BusError> {
+    run_sampled(variant, cal, script, every, duration, |_, _| false)
+}
+
+/// The closed loop (driver, TCU, paper plant in lockstep), sampled every `every` until
+/// `max` or until `stop` says so after a sample.
+fn run_sampled(
+    variant: Variant,
+    cal: Calibration,
+    script: DriverScript,
+    every: Duration,
+    max: Duration,
+    mut stop: impl FnMut(Duration, &Sample) -> bool,
+) -> Result<Trace, BusError> {
     let mut plant = paper_plant(variant);
     let mut tcu = dct_tcu::Tcu::new(cal);
     let mut driver = ScriptedDriver::new(script);
     let mut ls = Lockstep::new(3);
     let mut now = Duration::ZERO;
-    let mut samples =
-        Vec::with_capacity((duration.as_nanos() / every.as_nanos().max(1)) as usize + 1);
-    while now < duration {
+    let mut samples = Vec::with_capacity((max.as_nanos() / every.as_nanos().max(1)) as usize + 1);
+    while now < max {
         now += every;
         ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})?;
+        // Bring the physics to `now` (the plant integrates lazily, at its events).
         plant.handle_timeout(now);
-        samples.push(sample(now, &tcu, &plant));
+        let s = sample(now, &tcu, &plant);
+        samples.push(s);
+        if stop(now, &s) {
+            break;
+        }
     }
     Ok(Trace { variant, samples })
 }

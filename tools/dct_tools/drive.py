@@ -219,6 +219,11 @@ class E2ESender:
         except (can.CanError, OSError) as exc:
             self.stats.send_errors += 1
             self.stats.last_error = str(exc)
+            return
+        self.sent(data)
+
+    def sent(self, data: bytes) -> None:
+        """Called with each frame's payload once the bus took it (a hook: nothing here)."""
 
 
 def deadline_loop(period: float, duration: float, tick: Callable[[float], None], stats: Stats, late_s: float,

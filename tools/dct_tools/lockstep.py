@@ -55,23 +55,8 @@ class _Logged(E2ESender):
             data = self._cache[key] = super().encode(values, counter)
         return data
 
-    def send(self, values: dict[str, Any]) -> None:
-        can = self._can
-        data = self.encode(values, self.counter)
-        self.counter = self._next(self.counter)
-        try:
-            self.bus.send(can.Message(arbitration_id=self.msg.frame_id, is_extended_id=self.msg.is_extended_frame, data=data))
-            self.stats.sent += 1
-            self.frames.append(candump.Frame(self.t, self.channel, self.msg.frame_id, self.msg.is_extended_frame, data))
-        except (can.CanError, OSError) as exc:
-            self.stats.send_errors += 1
-            self.stats.last_error = str(exc)
-
-    @staticmethod
-    def _next(c: int) -> int:
-        from . import e2e
-
-        return e2e.next_counter(c)
+    def sent(self, data: bytes) -> None:
+        self.frames.append(candump.Frame(self.t, self.channel, self.msg.frame_id, self.msg.is_extended_frame, data))
 
 
 def _receiver(bus: Any) -> Callable[[float], tuple[int, bool, bytes] | None]:

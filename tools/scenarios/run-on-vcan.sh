@@ -27,19 +27,14 @@ ip link show vcan0 >/dev/null || exit 2
 status=0
 for sc in "$@"; do
     name=$(basename "$sc" .yaml)
-    RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 2> "$out/$name.plant.log" &
-    plant=$!
-    RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 2> "$out/$name.tcu.log" &
-    tcu=$!
+    start_nodes "$out/$name"
     rc=0
     # The log goes to the VM's memory first (writes to the 9p share are slow), then is copied.
     live=$(mktemp -p /dev/shm "$name.XXXXXX" 2>/dev/null || mktemp)
     # In a subshell: rt execs, and must not replace this script.
     (rt 60 "$py/dct-replay" "$sc" --interface socketcan --channel vcan0 --sender "$sender" --wait-tcu 60 \
         --log "$live" --report) > "$out/$name.out" 2> "$out/$name.err" || rc=$?
-    kill -TERM "$tcu" "$plant" 2>/dev/null || true
-    wait "$tcu" 2>/dev/null || true
-    wait "$plant" 2>/dev/null || true
+    stop_nodes
     cp "$live" "$out/$name.log" 2>/dev/null && rm -f "$live"
     echo "run-on-vcan: $name ($sender): exit $rc; $(grep 'expectations passed' "$out/$name.out" || tail -n 1 "$out/$name.err")"
     [ "$rc" -eq 0 ] || status=1
