@@ -335,19 +335,24 @@ def drv_check(db: Any, frames: Sequence[candump.Frame]) -> dict[str, Any]:
 
 
 def evaluation_window(db: Any, frames: Sequence[candump.Frame], start_wall: float | None = None) -> tuple[list[candump.Frame], float | None]:
-    """(frames from the scenario's first DRV_Inputs frame up to, not including, the final one; t0).
+    """(frames from the scenario's t = 0 up to, not including, the final DRV_Inputs frame; t0).
 
-    ``start_wall``: time.time() just before the scenario's first slot; the
-    frames before it are the lead-in's (socketcan and the virtual bus both
-    stamp frames with the wall clock, a frame sent after it is stamped after it).
+    ``start_wall``: time.time() just before the scenario's first slot (real time).
+    It is t = 0: the scenario's values change on that clock, and the frames that
+    carry a change go out at the sender's next slot, never before.  With the
+    kernel's broadcast manager those slots keep the timer's phase from the lead-in,
+    unrelated to ``start_wall``, so t = 0 at the first frame after it would put
+    the frame of a change at 4 s up to one cycle before t = 4 s (seen on vcan0: a
+    paddle shift asked for at 4 s starting at 3.999 s).  Frames stamped before it
+    are the lead-in's (socketcan and the virtual bus both stamp frames with the
+    wall clock).  Without it (lockstep, a log): the first DRV_Inputs frame.
     See the module docstring, step 5.
     """
     msg = db.get_message_by_name(MESSAGE)
     drv = [f.timestamp for f in frames if f.arbitration_id == msg.frame_id and f.is_extended == msg.is_extended_frame]
     if not drv:
         return list(frames), None
-    lo = start_wall if start_wall is not None else drv[0]
-    t0 = min((t for t in drv if t >= lo), default=drv[0])
+    t0 = start_wall if start_wall is not None and any(t >= start_wall for t in drv) else drv[0]
     end = max(drv)  # the final frame (foot off): what the nodes do after it is not the scenario's
     return [f for f in frames if t0 <= f.timestamp < end], t0
 

@@ -13,7 +13,7 @@ The schema is documented in ``tools/scenarios/README.md``.  In short::
     description: ...
     duration: 12          # s of replay
     start: {selector: P, throttle: 0, brake: 0, grade: 0}      # optional
-    events:               # in time order; t = 0 at the first DRV_Inputs frame
+    events:               # in time order; t = 0: the replay's start (tools/scenarios/README.md)
       - {at: 0.5, selector: D}
       - {at: 1.0, throttle: 25}                 # a step
       - {at: 4.0, throttle: {to: 100, over: 1}} # a linear ramp from the value then

@@ -204,3 +204,22 @@ def test_bad_usage(tmp_path, capsys):
         replay.main([])
     assert exc.value.code == 2
     assert replay.main([path, "--check"]) == 0
+
+
+def test_real_time_starts_at_the_replay_start_not_at_the_first_frame(db):
+    # BCM slots keep the lead-in's timer phase: here they fall 7 ms after each
+    # 10 ms mark of the replay's start (100.0), so the first frame of the scenario is
+    # at 100.007 s. t = 0 is the start, not that frame: a value set at 4 s, which goes
+    # out in the slot at 104.007 s, is then at t = 4.007 s, never before 4 s.
+    msg = db.get_message_by_name(replay.MESSAGE)
+    drv = [candump.Frame(100.007 + 0.01 * k - 0.5, "vcan0", msg.frame_id, False, bytes(8)) for k in range(600)]
+    other = [candump.Frame(99.99, "vcan0", 0x120, False, bytes(8)), candump.Frame(100.003, "vcan0", 0x120, False, bytes(8))]
+    frames = sorted(drv + other, key=lambda f: f.timestamp)
+    window, t0 = replay.evaluation_window(db, frames, start_wall=100.0)
+    assert t0 == 100.0
+    assert all(f.timestamp >= 100.0 for f in window)
+    assert any(f.timestamp == 100.003 for f in window)  # another node's frame before our first one
+    assert min(f.timestamp for f in window if f.arbitration_id == msg.frame_id) == pytest.approx(100.007)
+    # Without a start (lockstep, a log): the first DRV_Inputs frame.
+    _, t0 = replay.evaluation_window(db, [f for f in frames if f.timestamp >= 100.0])
+    assert t0 == pytest.approx(100.007)
