@@ -113,6 +113,19 @@ pub enum Verdict {
     InvalidCounter,
 }
 
+impl Verdict {
+    /// The verdict's name, for logs and events.
+    pub fn name(self) -> &'static str {
+        match self {
+            Verdict::Ok => "Ok",
+            Verdict::WrongCrc => "WrongCrc",
+            Verdict::Repeated => "Repeated",
+            Verdict::Jump => "Jump",
+            Verdict::InvalidCounter => "InvalidCounter",
+        }
+    }
+}
+
 /// Counts of a receiver's verdicts.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct RxCounts {

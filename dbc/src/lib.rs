@@ -16,7 +16,6 @@
 #![forbid(unsafe_code)]
 
 pub mod e2e;
-pub mod lockstep;
 
 /// Generated message types (dbc-codegen) and the extras of `build.rs`.
 #[allow(clippy::all, missing_docs, dead_code)]

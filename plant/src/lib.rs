@@ -1,10 +1,14 @@
 //! The plant core: clutch actuators and the dual-clutch driveline behind CAN frames.
 //!
-//! [`Plant`] implements [`dct_bus::Node`]. It reads `TCU_ClutchCmd`, `TCU_GearCmd`
-//! and `DRV_Inputs`, integrates its models at a fixed physics step, and reports
-//! `ACT1_Status`, `ACT2_Status`, `ENG_Status` and `DCT_Status` at their DBC cycle
-//! times. The physics sits behind the traits of [`model`]; the models of this
-//! version are the deliberately simple ones of [`simple`].
+//! [`Plant`] implements [`dct_core::Node`]. It reads `TCU_ClutchCmd`, `TCU_GearCmd`,
+//! `TCU_Status` (the engine torque limit) and `DRV_Inputs`, integrates its models at
+//! a fixed physics step, and reports `ACT1_Status`, `ACT2_Status`, `ACT_Power`,
+//! `ENG_Status`, `DCT_Status` and `PLANT_Diag` at their DBC cycle times; losses and
+//! E2E drops come out as [`dct_core::Event`]s. The physics sits behind the traits of
+//! [`model`]: the paper's models are [`force_aided`] (the force-aided lever
+//! actuators of `dct-actuator`) and [`driveline`] (the 4-DOF driveline); [`simple`]
+//! holds first-order models for fast tests. No sockets, threads, clocks or logging:
+//! the `plant` binary (crate dct-nodes) owns those.
 #![forbid(unsafe_code)]
 
 pub mod driveline;
@@ -12,8 +16,9 @@ pub mod force_aided;
 pub mod model;
 pub mod simple;
 
-use dct_bus::supervision::{RxMonitor, Transition};
-use dct_bus::{Frame, Node, Timestamp};
+use dct_core::supervision::{Link, RxMonitor, Transition};
+use dct_core::timer::{Timer, TimerTable};
+use dct_core::{Event, EventKind, EventQueue, Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, Verdict};
 use dct_dbc::*;
 use model::*;
@@ -39,6 +44,45 @@ const CLUTCH: usize = 0;
 const GEAR: usize = 1;
 const DRIVER: usize = 2;
 
+/// The plant's status frames, each at its DBC cycle time, sent in this order when due
+/// at the same instant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Tx {
+    Act1Status,
+    Act2Status,
+    EngStatus,
+    DctStatus,
+    Diag,
+    Power,
+}
+
+impl Timer for Tx {
+    const ALL: &'static [Self] = &[
+        Tx::Act1Status,
+        Tx::Act2Status,
+        Tx::EngStatus,
+        Tx::DctStatus,
+        Tx::Diag,
+        Tx::Power,
+    ];
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl Tx {
+    fn cycle(self) -> Duration {
+        match self {
+            Tx::Act1Status => Act1Status::CYCLE,
+            Tx::Act2Status => Act2Status::CYCLE,
+            Tx::EngStatus => EngStatus::CYCLE,
+            Tx::DctStatus => DctStatus::CYCLE,
+            Tx::Diag => PlantDiag::CYCLE,
+            Tx::Power => ActPower::CYCLE,
+        }
+    }
+}
+
 /// The plant node, generic over its physics.
 pub struct Plant<A: ClutchActuator, D: Driveline> {
     actuators: [A; 2],
@@ -48,12 +92,13 @@ pub struct Plant<A: ClutchActuator, D: Driveline> {
     step: Duration,
     /// Physics time reached.
     sim_time: Timestamp,
-    next_status: [Timestamp; 6],
+    timers: TimerTable<Tx>,
     clutch_e2e: e2e::Receiver,
     gear_e2e: e2e::Receiver,
     monitors: [RxMonitor; 3],
     tx: VecDeque<Frame>,
     rx: RxStats,
+    events: EventQueue,
 }
 
 /// The plant with this version's simple models.
@@ -87,7 +132,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             inputs: DrivelineInputs::default(),
             step,
             sim_time: Timestamp::ZERO,
-            next_status: [Timestamp::ZERO; 6],
+            timers: TimerTable::all_at(Timestamp::ZERO),
             clutch_e2e: e2e::Receiver::default(),
             gear_e2e: e2e::Receiver::default(),
             monitors: [
@@ -97,6 +142,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             ],
             tx: VecDeque::new(),
             rx: RxStats::default(),
+            events: EventQueue::default(),
         }
     }
 
@@ -125,7 +171,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
 
     /// True while the clutch commands are lost and both actuators are held released.
     pub fn commands_lost(&self) -> bool {
-        self.monitors[CLUTCH].link() == dct_bus::supervision::Link::Lost
+        self.monitors[CLUTCH].link() == Link::Lost
     }
 
     /// Counts of the E2E checks of `TCU_ClutchCmd` and `TCU_GearCmd`.
@@ -136,10 +182,19 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
     /// A valid frame of supervised message `k`; false while it is still recovering.
     fn frame_ok(&mut self, now: Timestamp, k: usize) -> bool {
         match self.monitors[k].frame_ok(now) {
-            Some(Transition::Established) => tracing::info!("{} received", MONITORED[k]),
-            Some(Transition::Recovered) => {
-                tracing::info!("{} back: following it again", MONITORED[k])
-            }
+            Some(Transition::Established) => self.events.push(
+                now,
+                EventKind::LinkEstablished {
+                    message: MONITORED[k],
+                },
+            ),
+            Some(Transition::Recovered) => self.events.push(
+                now,
+                EventKind::LossHealed {
+                    message: MONITORED[k],
+                    reaction: "following it again",
+                },
+            ),
             _ => {}
         }
         self.monitors[k].is_ok()
@@ -150,20 +205,30 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             if self.monitors[k].poll(now) != Some(Transition::Lost) {
                 continue;
             }
+            let reaction = match k {
+                CLUTCH => "releasing both clutches",
+                GEAR => "holding the engaged gears",
+                _ => "no throttle",
+            };
+            self.events.push(
+                now,
+                EventKind::LossDetected {
+                    message: name,
+                    timeout: self.monitors[k].timeout(),
+                    reaction,
+                },
+            );
             match k {
                 CLUTCH => {
-                    tracing::warn!("{name} lost: releasing both clutches");
                     self.commands = [ActuatorCommand::Open; 2];
                     self.inputs.torque_limit_nm = None;
                     self.clutch_e2e.resync();
                 }
                 GEAR => {
-                    tracing::warn!("{name} lost: holding the engaged gears");
                     self.inputs.preselect = self.driveline.state().engaged;
                     self.gear_e2e.resync();
                 }
                 _ => {
-                    tracing::warn!("{name} lost: no throttle");
                     self.inputs.throttle_pct = 0.0;
                 }
             }
@@ -178,41 +243,33 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
     fn read(&mut self, now: Timestamp, msg: Messages) {
         match msg {
             Messages::TcuClutchCmd(m) => {
-                if self.clutch_e2e.check(&m) != Verdict::Ok {
-                    self.rx.e2e_dropped += 1;
+                let verdict = self.clutch_e2e.check(&m);
+                if verdict != Verdict::Ok {
+                    self.e2e_dropped(now, CLUTCH, verdict);
                     return;
                 }
                 if !self.frame_ok(now, CLUTCH) {
                     return;
                 }
-                let c1 = command(
-                    m.tcu_c1_mode_raw_val(),
-                    m.tcu_c1_force_target(),
-                    m.tcu_c1_position_target(),
-                );
-                let c2 = command(
-                    m.tcu_c2_mode_raw_val(),
-                    m.tcu_c2_force_target(),
-                    m.tcu_c2_position_target(),
-                );
-                self.commands = [c1, c2];
+                self.commands = clutch_commands(&m);
             }
             Messages::TcuGearCmd(m) => {
-                if self.gear_e2e.check(&m) != Verdict::Ok {
-                    self.rx.e2e_dropped += 1;
+                let verdict = self.gear_e2e.check(&m);
+                if verdict != Verdict::Ok {
+                    self.e2e_dropped(now, GEAR, verdict);
                     return;
                 }
                 if !self.frame_ok(now, GEAR) {
                     return;
                 }
-                let odd = m.tcu_odd_gear_target_raw_val();
-                let even = m.tcu_even_gear_target_raw_val();
-                // Values outside the tables mean "no gear" rather than a wrong one.
-                self.inputs.preselect[0] = if matches!(odd, 1 | 3 | 5) { odd } else { 0 };
-                self.inputs.preselect[1] = if matches!(even, 2 | 4 | 6 | 7) {
-                    even
-                } else {
-                    0
+                // Values outside the DBC's tables mean "no gear" rather than a wrong one.
+                self.inputs.preselect[0] = match m.tcu_odd_gear_target() {
+                    TcuGearCmdTcuOddGearTarget::_Other(_) => 0,
+                    g => u8::from(g),
+                };
+                self.inputs.preselect[1] = match m.tcu_even_gear_target() {
+                    TcuGearCmdTcuEvenGearTarget::_Other(_) => 0,
+                    g => u8::from(g),
                 };
             }
             Messages::TcuStatus(m) => {
@@ -251,32 +308,39 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
         }
     }
 
+    fn e2e_dropped(&mut self, now: Timestamp, k: usize, verdict: Verdict) {
+        self.rx.e2e_dropped += 1;
+        self.events.push(
+            now,
+            EventKind::E2eDropped {
+                message: MONITORED[k],
+                verdict: verdict.name(),
+            },
+        );
+    }
+
     fn report(&mut self, now: Timestamp) {
-        let cycles = [
-            Act1Status::CYCLE,
-            Act2Status::CYCLE,
-            EngStatus::CYCLE,
-            DctStatus::CYCLE,
-            PlantDiag::CYCLE,
-            ActPower::CYCLE,
-        ];
-        for (i, cycle) in cycles.iter().enumerate() {
-            if now < self.next_status[i] {
+        for &timer in Tx::ALL {
+            if !self.timers.is_due(timer, now) {
                 continue;
             }
-            while self.next_status[i] <= now {
-                self.next_status[i] += *cycle;
-            }
-            let frame = match i {
-                0 | 1 => self.actuator_frame(i),
-                2 => self.engine_frame(),
-                3 => self.gearbox_frame(),
-                4 => Ok(self.diag_frame()),
-                _ => self.power_frame(),
+            self.timers.advance_past(timer, now, timer.cycle());
+            let frame = match timer {
+                Tx::Act1Status => self.actuator_frame(0),
+                Tx::Act2Status => self.actuator_frame(1),
+                Tx::EngStatus => self.engine_frame(),
+                Tx::DctStatus => self.gearbox_frame(),
+                Tx::Diag => Ok(self.diag_frame()),
+                Tx::Power => self.power_frame(),
             };
             match frame {
                 Ok(f) => self.tx.push_back(f),
-                Err(e) => tracing::warn!("status frame {i} not encoded: {e:?}"),
+                Err(e) => self.events.push(
+                    now,
+                    EventKind::EncodeFailed {
+                        detail: format!("{timer:?} not encoded: {e:?}"),
+                    },
+                ),
             }
         }
     }
@@ -342,13 +406,24 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
     }
 }
 
-fn command(mode: u8, force: f32, position: f32) -> ActuatorCommand {
-    match mode {
-        1 => ActuatorCommand::Position(f64::from(position)),
-        2 => ActuatorCommand::Force(f64::from(force)),
-        // Open, and any invalid mode: the safe reaction is to release.
-        _ => ActuatorCommand::Open,
-    }
+/// Both actuators' commands of a `TCU_ClutchCmd`. Open, and any mode outside the
+/// DBC's table: the safe reaction is to release.
+fn clutch_commands(m: &TcuClutchCmd) -> [ActuatorCommand; 2] {
+    let c1 = match m.tcu_c1_mode() {
+        TcuClutchCmdTcuC1Mode::Position => {
+            ActuatorCommand::Position(f64::from(m.tcu_c1_position_target()))
+        }
+        TcuClutchCmdTcuC1Mode::Force => ActuatorCommand::Force(f64::from(m.tcu_c1_force_target())),
+        TcuClutchCmdTcuC1Mode::Open | TcuClutchCmdTcuC1Mode::_Other(_) => ActuatorCommand::Open,
+    };
+    let c2 = match m.tcu_c2_mode() {
+        TcuClutchCmdTcuC2Mode::Position => {
+            ActuatorCommand::Position(f64::from(m.tcu_c2_position_target()))
+        }
+        TcuClutchCmdTcuC2Mode::Force => ActuatorCommand::Force(f64::from(m.tcu_c2_force_target())),
+        TcuClutchCmdTcuC2Mode::Open | TcuClutchCmdTcuC2Mode::_Other(_) => ActuatorCommand::Open,
+    };
+    [c1, c2]
 }
 
 impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
@@ -373,9 +448,12 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
     }
 
     fn poll_timeout(&self) -> Option<Timestamp> {
-        let report = self.next_status.iter().min().copied();
         let deadlines = self.monitors.iter().filter_map(|m| m.deadline());
-        deadlines.chain(report).min()
+        deadlines.chain(self.timers.next()).min()
+    }
+
+    fn poll_event(&mut self) -> Option<Event> {
+        self.events.pop()
     }
 }
 
@@ -480,6 +558,41 @@ mod tests {
     }
 
     #[test]
+    fn a_loss_and_its_end_are_events_with_the_reaction() {
+        let mut b = Bench::new();
+        b.run(500 * MS, Some((2, 2000.0)));
+        let first: Vec<_> = std::iter::from_fn(|| b.p.poll_event()).collect();
+        assert_eq!(
+            first.iter().map(|e| (e.at, &e.kind)).collect::<Vec<_>>(),
+            [(
+                Duration::ZERO,
+                &EventKind::LinkEstablished {
+                    message: "TCU_ClutchCmd"
+                }
+            )]
+        );
+        let last = b.now;
+        b.run(last + 100 * MS, None);
+        b.run(last + 1000 * MS, Some((2, 1500.0)));
+        let ev: Vec<_> = std::iter::from_fn(|| b.p.poll_event()).collect();
+        let kinds: Vec<_> = ev.iter().map(|e| e.kind.name()).collect();
+        assert_eq!(kinds, ["LossDetected", "LossHealed"], "{ev:?}");
+        assert_eq!(
+            ev[0].at,
+            last + 25 * MS,
+            "2.5 cycles of 10 ms after the last frame"
+        );
+        assert!(matches!(
+            ev[0].kind,
+            EventKind::LossDetected {
+                message: "TCU_ClutchCmd",
+                reaction: "releasing both clutches",
+                ..
+            }
+        ));
+    }
+
+    #[test]
     fn wrong_crc_and_repeated_counters_are_dropped_and_counted() {
         let mut b = Bench::new();
         b.run(100 * MS, Some((2, 1000.0)));
@@ -495,6 +608,16 @@ mod tests {
         assert_eq!(b.p.rx_stats().e2e_dropped, 2);
         let c = b.p.command_e2e()[0];
         assert_eq!((c.wrong_crc, c.repeated), (1, 1));
+        let drops: Vec<_> = std::iter::from_fn(|| b.p.poll_event())
+            .filter_map(|e| match e.kind {
+                EventKind::E2eDropped { message, verdict } => Some((message, verdict)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            drops,
+            [("TCU_ClutchCmd", "WrongCrc"), ("TCU_ClutchCmd", "Repeated")]
+        );
     }
 
     #[test]

@@ -8,10 +8,11 @@
 
 pub mod paper;
 
-use dct_bus::run::Lockstep;
-use dct_bus::{BusError, Frame, Node, Timestamp};
+use dct_core::{Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, AliveCounter};
 use dct_dbc::DrvInputs;
+use dct_io::run::Lockstep;
+use dct_io::BusError;
 use std::collections::VecDeque;
 use std::time::Duration;
 

@@ -3,7 +3,7 @@
 //! Figures 21 and 22 (CSV + PNG) from the closed loop with the paper plant.
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
-use dct_bus::candump::LogWriter;
+use dct_io::candump::LogWriter;
 use std::io::BufWriter;
 use std::path::PathBuf;
 use std::time::Duration;

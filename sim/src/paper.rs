@@ -20,8 +20,9 @@
 //!   phase) with and without the assist spring.
 use crate::{DriverScript, ScriptedDriver};
 use dct_actuator::Variant;
-use dct_bus::run::Lockstep;
-use dct_bus::{BusError, Node};
+use dct_core::Node;
+use dct_io::run::Lockstep;
+use dct_io::BusError;
 use dct_plant::force_aided::{paper_plant, ForceAidedActuator, PaperPlant};
 use dct_tcu::strategy::{Calibration, Phase};
 use std::path::Path;

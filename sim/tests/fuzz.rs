@@ -6,7 +6,7 @@
 //! instants: 256 cases of 4000 frames, over a million frames a run. After every
 //! event, each node's output must decode, carry valid E2E values and stay in the
 //! DBC ranges, and the TCU must hold both clutches open while it hears no plant.
-use dct_bus::{extended_id, Frame, Node};
+use dct_core::{extended_id, Frame, Node};
 use dct_dbc::{decode, e2e, Messages, MESSAGES};
 use embedded_can::{Frame as _, Id, StandardId};
 use proptest::prelude::*;

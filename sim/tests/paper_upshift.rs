@@ -1,7 +1,7 @@
 //! The 1 -> 2 upshift at 25 % throttle with the paper's plant: two force-aided lever
 //! actuators and the 4-DOF driveline, in lockstep with the TCU core.
 use dct_actuator::Variant;
-use dct_bus::Frame;
+use dct_core::Frame;
 use dct_dbc::{decode, Messages};
 use embedded_can::Frame as _;
 use std::time::Duration;

@@ -7,7 +7,7 @@
 //! - no tie-up: both clutches carry force only around a shift's torque phase;
 //! - reverse is never engaged above walking speed;
 //! - no downshift whose new gear would over-rev the engine.
-use dct_bus::{Frame, Node, Timestamp};
+use dct_core::{Frame, Node, Timestamp};
 use dct_dbc::{decode, Messages};
 use dct_plant::simple::SimpleDrivelineParams;
 use embedded_can::Frame as _;

@@ -1,6 +1,6 @@
 //! The 1 -> 2 upshift at 25 % throttle in one process: TCU core + plant core + driver
 //! over the in-process bus in lockstep, checked from the frames alone.
-use dct_bus::Frame;
+use dct_core::Frame;
 use dct_dbc::{decode, Messages};
 use embedded_can::Frame as _;
 use std::time::Duration;

@@ -3,7 +3,7 @@
 //! The codes and their names are the `VAL_` table of `TCU_ActiveDtc` in the DBC
 //! (generated as [`Dtc`]); this module keeps, per code, whether it is active, whether
 //! it is stored, how often it occurred, and when.
-use dct_bus::Timestamp;
+use dct_core::Timestamp;
 pub use dct_dbc::TcuStatusTcuActiveDtc as Dtc;
 
 /// Status of one code.
@@ -28,7 +28,7 @@ pub struct DtcMemory {
 
 impl DtcMemory {
     /// Marks `code` active at `now`; true if it was not active before.
-    pub fn raise(&mut self, code: Dtc, now: Timestamp, detail: &str) -> bool {
+    pub fn raise(&mut self, code: Dtc, now: Timestamp) -> bool {
         let code = u16::from(code);
         let rec = match self.records.iter_mut().position(|r| r.code == code) {
             Some(i) => &mut self.records[i],
@@ -52,11 +52,6 @@ impl DtcMemory {
         rec.occurrences = rec.occurrences.saturating_add(1);
         rec.last_seen = now;
         self.active_order.push(code);
-        tracing::warn!(
-            dtc = format_args!("{code:#06X}"),
-            occurrences = rec.occurrences,
-            "DTC active: {detail}"
-        );
         true
     }
 
@@ -69,10 +64,6 @@ impl DtcMemory {
         rec.active = false;
         rec.last_seen = now;
         self.active_order.retain(|c| *c != code);
-        tracing::info!(
-            dtc = format_args!("{code:#06X}"),
-            "DTC healed (stays stored)"
-        );
         true
     }
 
@@ -104,18 +95,15 @@ mod tests {
     fn raise_heal_and_count_occurrences() {
         let mut m = DtcMemory::default();
         let t = Duration::from_millis;
-        assert!(m.raise(Dtc::PlantStatusLost, t(10), "test"));
-        assert!(
-            !m.raise(Dtc::PlantStatusLost, t(20), "again"),
-            "already active"
-        );
-        assert!(m.raise(Dtc::DriverInputsLost, t(30), "test"));
+        assert!(m.raise(Dtc::PlantStatusLost, t(10)));
+        assert!(!m.raise(Dtc::PlantStatusLost, t(20)), "already active");
+        assert!(m.raise(Dtc::DriverInputsLost, t(30)));
         assert_eq!(m.active_code(), 0xC140);
         assert!(m.heal(Dtc::DriverInputsLost, t(40)));
         assert_eq!(m.active_code(), 0xC100);
         assert!(m.heal(Dtc::PlantStatusLost, t(50)));
         assert!(!m.any_active());
-        m.raise(Dtc::PlantStatusLost, t(60), "test");
+        m.raise(Dtc::PlantStatusLost, t(60));
         let r = m.records().iter().find(|r| r.code == 0xC100).unwrap();
         assert_eq!(
             (r.active, r.stored, r.occurrences, r.first_seen, r.last_seen),

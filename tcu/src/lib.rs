@@ -1,18 +1,20 @@
 //! The TCU core: a deterministic state machine fed with time and frames.
 //!
-//! [`Tcu`] implements [`dct_bus::Node`]: it decodes `DRV_Inputs` and the plant's
+//! [`Tcu`] implements [`dct_core::Node`]: it decodes `DRV_Inputs` and the plant's
 //! status frames into [`strategy::Inputs`], runs the [`strategy::Strategy`] once per
 //! `TCU_ClutchCmd` cycle, and encodes the commands and its status into the frames of
-//! the DBC at their DBC cycle times. No sockets, threads or clocks: the `tcu` binary
-//! (src/main.rs) owns those.
+//! the DBC at their DBC cycle times. What it detects (losses, DTCs, phase changes,
+//! refused requests, E2E drops) comes out as [`dct_core::Event`]s. No sockets,
+//! threads, clocks or logging: the `tcu` binary (crate dct-nodes) owns those.
 #![forbid(unsafe_code)]
 
 pub mod dtc;
 pub mod schedule;
 pub mod strategy;
 
-use dct_bus::supervision::{RxMonitor, Transition};
-use dct_bus::{Frame, Node, Timestamp};
+use dct_core::supervision::{RxMonitor, Transition};
+use dct_core::timer::{Timer, TimerTable};
+use dct_core::{Event, EventKind, EventQueue, Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, AliveCounter, Verdict};
 use dct_dbc::*;
 use dtc::{Dtc, DtcMemory};
@@ -32,16 +34,31 @@ const MONITORED: [&str; 5] = [
 ];
 const DRV: usize = 0;
 
+/// The TCU's cyclic work, each at its message's DBC cycle time, handled in this order
+/// when due at the same instant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Tx {
+    /// A strategy step and `TCU_ClutchCmd`.
+    Control,
+    Status,
+    Diag,
+    GearCmd,
+}
+
+impl Timer for Tx {
+    const ALL: &'static [Self] = &[Tx::Control, Tx::Status, Tx::Diag, Tx::GearCmd];
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
 /// The TCU node.
 pub struct Tcu {
     strategy: Strategy,
     inputs: Inputs,
     /// When the last ACT1_Status and ACT2_Status arrived.
     act_rx: [Timestamp; 2],
-    next_control: Timestamp,
-    next_status: Timestamp,
-    next_gear_cmd: Timestamp,
-    next_diag: Timestamp,
+    timers: TimerTable<Tx>,
     clutch_counter: AliveCounter,
     gear_counter: AliveCounter,
     drv_e2e: e2e::Receiver,
@@ -49,6 +66,10 @@ pub struct Tcu {
     dtc: DtcMemory,
     tx: VecDeque<Frame>,
     rx: RxStats,
+    events: EventQueue,
+    /// (actual gear, target gear, phase) last reported as an event.
+    shift_state: (u8, u8, u8),
+    refused: u8,
 }
 
 impl Tcu {
@@ -57,10 +78,7 @@ impl Tcu {
             strategy: Strategy::new(cal),
             inputs: Inputs::default(),
             act_rx: [Timestamp::ZERO; 2],
-            next_control: Timestamp::ZERO,
-            next_status: Timestamp::ZERO,
-            next_gear_cmd: Timestamp::ZERO,
-            next_diag: Timestamp::ZERO,
+            timers: TimerTable::all_at(Timestamp::ZERO),
             clutch_counter: AliveCounter::default(),
             gear_counter: AliveCounter::default(),
             drv_e2e: e2e::Receiver::default(),
@@ -74,6 +92,9 @@ impl Tcu {
             dtc: DtcMemory::default(),
             tx: VecDeque::new(),
             rx: RxStats::default(),
+            events: EventQueue::default(),
+            shift_state: (0, 0, 0),
+            refused: 0,
         }
     }
 
@@ -107,13 +128,29 @@ impl Tcu {
     /// Book-keeping of a valid frame of monitored message `k`.
     fn frame_ok(&mut self, now: Timestamp, k: usize) {
         match self.monitors[k].frame_ok(now) {
-            Some(Transition::Established) => tracing::info!("{} received", MONITORED[k]),
+            Some(Transition::Established) => self.events.push(
+                now,
+                EventKind::LinkEstablished {
+                    message: MONITORED[k],
+                },
+            ),
             Some(Transition::Recovered) => {
-                tracing::info!("{} back", MONITORED[k]);
+                let reaction = if k == DRV {
+                    "following the driver again"
+                } else {
+                    "using the plant's status again"
+                };
+                self.events.push(
+                    now,
+                    EventKind::LossHealed {
+                        message: MONITORED[k],
+                        reaction,
+                    },
+                );
                 if k == DRV {
-                    self.dtc.heal(Dtc::DriverInputsLost, now);
+                    self.heal(Dtc::DriverInputsLost, now);
                 } else if self.plant_ok() {
-                    self.dtc.heal(Dtc::PlantStatusLost, now);
+                    self.heal(Dtc::PlantStatusLost, now);
                 }
             }
             _ => {}
@@ -132,22 +169,60 @@ impl Tcu {
             if self.monitors[k].poll(now) != Some(Transition::Lost) {
                 continue;
             }
-            let detail = format!(
-                "{name} lost (no valid frame for {:?})",
-                self.monitors[k].timeout()
+            let timeout = self.monitors[k].timeout();
+            let reaction = if k == DRV {
+                "no throttle, no new shift"
+            } else {
+                "both clutches open"
+            };
+            self.events.push(
+                now,
+                EventKind::LossDetected {
+                    message: name,
+                    timeout,
+                    reaction,
+                },
             );
+            let detail = format!("{name} lost (no valid frame for {timeout:?})");
             if k == DRV {
-                self.dtc.raise(Dtc::DriverInputsLost, now, &detail);
+                self.raise(Dtc::DriverInputsLost, now, detail);
                 // Substitute values: no throttle, no new shifts.
                 self.inputs.throttle_pct = 0.0;
                 self.inputs.shift_request = ShiftRequest::None;
                 self.inputs.driver_ok = false;
                 self.drv_e2e.resync();
             } else {
-                self.dtc.raise(Dtc::PlantStatusLost, now, &detail);
+                self.raise(Dtc::PlantStatusLost, now, detail);
                 self.inputs.plant_ok = false;
             }
-            self.next_control = self.next_control.min(now);
+            self.timers.pull_in(Tx::Control, now);
+        }
+    }
+
+    fn raise(&mut self, code: Dtc, now: Timestamp, detail: String) {
+        if self.dtc.raise(code, now) {
+            let code = u16::from(code);
+            let occurrences = self
+                .dtc
+                .records()
+                .iter()
+                .find(|r| r.code == code)
+                .map_or(1, |r| r.occurrences);
+            self.events.push(
+                now,
+                EventKind::DtcRaised {
+                    code,
+                    occurrences,
+                    detail,
+                },
+            );
+        }
+    }
+
+    fn heal(&mut self, code: Dtc, now: Timestamp) {
+        if self.dtc.heal(code, now) {
+            let code = u16::from(code);
+            self.events.push(now, EventKind::DtcHealed { code });
         }
     }
 
@@ -165,8 +240,16 @@ impl Tcu {
         let i = &mut self.inputs;
         match msg {
             Messages::DrvInputs(m) => {
-                if self.drv_e2e.check(&m) != Verdict::Ok {
+                let verdict = self.drv_e2e.check(&m);
+                if verdict != Verdict::Ok {
                     self.rx.e2e_dropped += 1;
+                    self.events.push(
+                        now,
+                        EventKind::E2eDropped {
+                            message: MONITORED[DRV],
+                            verdict: verdict.name(),
+                        },
+                    );
                     return;
                 }
                 self.frame_ok(now, DRV);
@@ -231,10 +314,13 @@ impl Tcu {
         let mut cmd = TcuClutchCmd::zeroed();
         for (k, c) in out.clutch.iter().enumerate() {
             let (mode, force, pos) = match *c {
-                ClutchCmd::Open => (0u8, 0.0, 0.0),
-                ClutchCmd::Position(a) => (1, 0.0, a),
-                ClutchCmd::Force(f) => (2, f, 0.0),
+                ClutchCmd::Open => (TcuClutchCmdTcuC1Mode::Open, 0.0, 0.0),
+                ClutchCmd::Position(a) => (TcuClutchCmdTcuC1Mode::Position, 0.0, a),
+                ClutchCmd::Force(f) => (TcuClutchCmdTcuC1Mode::Force, f, 0.0),
             };
+            // Both clutches' mode signals share one value table in the DBC.
+            let mode = u8::from(mode);
+            let open = u8::from(TcuClutchCmdTcuC1Mode::Open);
             // The strategy's values are already clamped to the DBC ranges; saturating
             // keeps an out-of-range calibration from turning into a missing frame.
             let ok = if k == 0 {
@@ -247,14 +333,19 @@ impl Tcu {
                     && cmd.set_tcu_c2_position_target_saturating(pos).is_ok()
             };
             if !ok {
-                tracing::warn!(
-                    "clutch {} command {c:?} is not a number; sending Open",
-                    k + 1
+                self.events.push(
+                    now,
+                    EventKind::EncodeFailed {
+                        detail: format!(
+                            "clutch {} command {c:?} is not a number; sending Open",
+                            k + 1
+                        ),
+                    },
                 );
                 if k == 0 {
-                    cmd.set_tcu_c1_mode_raw_val(0);
+                    cmd.set_tcu_c1_mode_raw_val(open);
                 } else {
-                    cmd.set_tcu_c2_mode_raw_val(0);
+                    cmd.set_tcu_c2_mode_raw_val(open);
                 }
             }
         }
@@ -262,7 +353,7 @@ impl Tcu {
         self.tx.push_back(Frame::from_frame(&cmd));
     }
 
-    fn send_status(&mut self) {
+    fn send_status(&mut self, now: Timestamp) {
         let out = *self.strategy.outputs();
         let mut st = TcuStatus::zeroed();
         st.set_tcu_gear_actual_raw_val(out.gear_actual);
@@ -274,6 +365,40 @@ impl Tcu {
         // 400 Nm is the DBC's "no limit".
         let _ = st.set_tcu_engine_torque_limit_saturating(out.torque_limit_nm.unwrap_or(400.0));
         self.tx.push_back(Frame::from_frame(&st));
+        self.report_shift_state(now, &st);
+    }
+
+    /// Events for what `TCU_Status` reports differently from the last frame: the shift
+    /// state, and a new refusal. Names are the DBC's value tables.
+    fn report_shift_state(&mut self, now: Timestamp, st: &TcuStatus) {
+        let state = (
+            st.tcu_gear_actual_raw_val(),
+            st.tcu_gear_target_raw_val(),
+            st.tcu_shift_phase_raw_val(),
+        );
+        if state != self.shift_state {
+            self.shift_state = state;
+            self.events.push(
+                now,
+                EventKind::PhaseChanged {
+                    gear_actual: state.0,
+                    gear_target: state.1,
+                    phase: value_name(TcuStatus::RAW_ID, "TCU_ShiftPhase", state.2),
+                },
+            );
+        }
+        let refused = st.tcu_shift_refused_raw_val();
+        if refused != self.refused {
+            self.refused = refused;
+            if refused != u8::from(TcuStatusTcuShiftRefused::None) {
+                self.events.push(
+                    now,
+                    EventKind::ShiftRefused {
+                        reason: value_name(TcuStatus::RAW_ID, "TCU_ShiftRefused", refused),
+                    },
+                );
+            }
+        }
     }
 
     fn send_diag(&mut self) {
@@ -300,6 +425,15 @@ impl Tcu {
     }
 }
 
+/// The DBC's name of a raw value of a signal with a value table ("?" for a value the
+/// table does not list).
+fn value_name(message_id: u16, signal: &str, raw: u8) -> &'static str {
+    MessageSpec::by_id(message_id)
+        .and_then(|m| m.signal(signal))
+        .and_then(|s| s.choice_name(i64::from(raw)))
+        .unwrap_or("?")
+}
+
 impl Default for Tcu {
     fn default() -> Self {
         Tcu::new(Calibration::default())
@@ -318,30 +452,29 @@ impl Node for Tcu {
     fn handle_timeout(&mut self, now: Timestamp) {
         self.supervise(now);
         // One control step per TcuClutchCmd cycle; status and gear command at their own.
-        // Deadlines advance by whole cycles so the mean period is exact.
-        if now >= self.next_control {
-            self.send_control(now);
-            while self.next_control <= now {
-                self.next_control += TcuClutchCmd::CYCLE;
+        for timer in Tx::ALL {
+            if !self.timers.is_due(*timer, now) {
+                continue;
             }
-        }
-        if now >= self.next_status {
-            self.send_status();
-            while self.next_status <= now {
-                self.next_status += TcuStatus::CYCLE;
-            }
-        }
-        if now >= self.next_diag {
-            self.send_diag();
-            while self.next_diag <= now {
-                self.next_diag += TcuDiag::CYCLE;
-            }
-        }
-        if now >= self.next_gear_cmd {
-            self.send_gear_cmd();
-            while self.next_gear_cmd <= now {
-                self.next_gear_cmd += TcuGearCmd::CYCLE;
-            }
+            let cycle = match timer {
+                Tx::Control => {
+                    self.send_control(now);
+                    TcuClutchCmd::CYCLE
+                }
+                Tx::Status => {
+                    self.send_status(now);
+                    TcuStatus::CYCLE
+                }
+                Tx::Diag => {
+                    self.send_diag();
+                    TcuDiag::CYCLE
+                }
+                Tx::GearCmd => {
+                    self.send_gear_cmd();
+                    TcuGearCmd::CYCLE
+                }
+            };
+            self.timers.advance_past(*timer, now, cycle);
         }
     }
 
@@ -352,13 +485,12 @@ impl Node for Tcu {
     fn poll_timeout(&self) -> Option<Timestamp> {
         // The schedule, and the supervision deadlines: a loss is acted on at the
         // instant it happens, not at the next cycle.
-        let schedule = self
-            .next_control
-            .min(self.next_status)
-            .min(self.next_gear_cmd)
-            .min(self.next_diag);
         let deadlines = self.monitors.iter().filter_map(|m| m.deadline());
-        Some(deadlines.fold(schedule, Timestamp::min))
+        deadlines.chain(self.timers.next()).min()
+    }
+
+    fn poll_event(&mut self) -> Option<Event> {
+        self.events.pop()
     }
 }
 
@@ -570,6 +702,88 @@ mod tests {
         r.run(700 * MS, true, true);
         assert!(r.tcu.inputs().driver_ok && r.tcu.inputs().throttle_pct == 30.0);
         assert!(!r.tcu.dtcs().is_active(Dtc::DriverInputsLost));
+    }
+
+    fn events(tcu: &mut Tcu) -> Vec<Event> {
+        std::iter::from_fn(|| tcu.poll_event()).collect()
+    }
+
+    #[test]
+    fn a_lost_driver_is_an_event_at_the_timeout_instant_and_heals_after_three_frames() {
+        let mut r = Rig::new();
+        r.run(500 * MS, true, true);
+        let start = events(&mut r.tcu);
+        let established: Vec<_> = start
+            .iter()
+            .filter_map(|e| match e.kind {
+                EventKind::LinkEstablished { message } => Some(message),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(established.len(), 5, "{start:?}");
+        assert!(established.contains(&"DRV_Inputs"));
+        r.run(600 * MS, true, false);
+        let lost = events(&mut r.tcu);
+        // The last driver frame came at 500 ms; 2.5 cycles of 10 ms later it is lost.
+        let loss = lost
+            .iter()
+            .find(|e| {
+                matches!(
+                    e.kind,
+                    EventKind::LossDetected {
+                        message: "DRV_Inputs",
+                        ..
+                    }
+                )
+            })
+            .expect("a LossDetected event");
+        assert_eq!(loss.at, 525 * MS);
+        let dtc = lost
+            .iter()
+            .find_map(|e| match &e.kind {
+                EventKind::DtcRaised {
+                    code, occurrences, ..
+                } => Some((e.at, *code, *occurrences)),
+                _ => None,
+            })
+            .expect("a DtcRaised event");
+        assert_eq!(dtc, (525 * MS, 0xC140, 1));
+        r.run(700 * MS, true, true);
+        let back = events(&mut r.tcu);
+        let healed: Vec<_> = back
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e.kind,
+                    EventKind::LossHealed {
+                        message: "DRV_Inputs",
+                        ..
+                    } | EventKind::DtcHealed { code: 0xC140 }
+                )
+            })
+            .map(|e| e.at)
+            .collect();
+        // Frames again from 600 ms; the third in a row (620 ms) ends the loss.
+        assert_eq!(healed, [620 * MS, 620 * MS], "{back:?}");
+    }
+
+    #[test]
+    fn a_driver_frame_with_a_bad_crc_is_an_e2e_drop_event() {
+        let mut r = Rig::new();
+        r.run(100 * MS, true, true);
+        events(&mut r.tcu);
+        let mut m = DrvInputs::zeroed();
+        e2e::protect(&mut m, 5);
+        m.set_drv_inputs_checksum_raw_val(m.drv_inputs_checksum_raw_val() ^ 0x55);
+        r.tcu.handle_frame(r.now, &Frame::from_frame(&m));
+        let ev = events(&mut r.tcu);
+        assert_eq!(
+            ev.iter().map(|e| &e.kind).collect::<Vec<_>>(),
+            [&EventKind::E2eDropped {
+                message: "DRV_Inputs",
+                verdict: "WrongCrc"
+            }]
+        );
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! and in lockstep virtual time over the in-process bus (tests, single-process runs).
 use crate::inproc::{InProcessBus, Port};
 use crate::{BusError, Frame, Node, Timestamp, Transport};
+use dct_core::Event;
 use std::future::Future;
 use std::time::Duration;
 
@@ -22,10 +23,14 @@ pub struct RunStats {
 /// push every later cycle back: the mean period stays exact. I/O errors (an
 /// interface that goes down, a full queue) are logged and counted, and the loop goes
 /// on, so a node survives `ip link set vcan0 down` and resumes when it comes back up.
+///
+/// Every event of the node goes to `on_event` as soon as the call that raised it
+/// returns.
 pub async fn realtime<N: Node, T: Transport>(
     node: &mut N,
     transport: &mut T,
     shutdown: impl Future<Output = ()>,
+    on_event: &mut impl FnMut(Event),
 ) -> RunStats {
     let start = tokio::time::Instant::now();
     let mut stats = RunStats::default();
@@ -84,6 +89,9 @@ pub async fn realtime<N: Node, T: Transport>(
         while let Some(f) = node.poll_transmit() {
             send_counted(transport, &f, &mut stats, &mut last_error_log).await;
         }
+        while let Some(e) = node.poll_event() {
+            on_event(e);
+        }
     }
     stats
 }
@@ -134,6 +142,7 @@ pub async fn lockstep<N: Node, T: Transport>(
     transport: &mut T,
     proto: &LockstepProtocol,
     shutdown: impl Future<Output = ()>,
+    on_event: &mut impl FnMut(Event),
 ) -> RunStats {
     let mut stats = RunStats::default();
     let mut last_error_log: Option<tokio::time::Instant> = None;
@@ -183,15 +192,20 @@ pub async fn lockstep<N: Node, T: Transport>(
                 node.handle_frame(at, &frame);
             }
         }
-        // Every deadline up to the step's time, at that time (a node moves its deadline
-        // past `t` once it has handled it; the bound only guards against one that doesn't).
-        let mut guard = 0;
-        while node.poll_timeout().is_some_and(|d| d <= t) && guard < 1000 {
+        // Every deadline up to the step's time, at that time. By the `Node` contract one
+        // call moves the deadline past `t`; a node that breaks it is reported, not looped on.
+        while node.poll_timeout().is_some_and(|d| d <= t) {
             node.handle_timeout(t);
-            guard += 1;
+            if !dct_core::deadline_moved_past(node, t) {
+                tracing::error!("lockstep: the node left its deadline at or before {t:?}, against the Node contract");
+                break;
+            }
         }
         while let Some(out) = node.poll_transmit() {
             send_counted(transport, &out, &mut stats, &mut last_error_log).await;
+        }
+        while let Some(e) = node.poll_event() {
+            on_event(e);
         }
         let ack = (proto.ack)(number);
         send_counted(transport, &ack, &mut stats, &mut last_error_log).await;
@@ -378,6 +392,7 @@ mod tests {
             &mut a,
             &mut port,
             tokio::time::sleep(Duration::from_millis(995)),
+            &mut |_| {},
         )
         .await;
         let mut n = 0;

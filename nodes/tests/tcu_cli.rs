@@ -32,7 +32,7 @@ fn help_explains_the_interface_option() {
 fn a_bad_schedule_file_is_a_one_line_error_naming_the_file_and_the_fault() {
     let dir = std::env::temp_dir().join(format!("tcu-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let builtin = include_str!("../config/shift_schedule.toml");
+    let builtin = include_str!("../../tcu/config/shift_schedule.toml");
     for (name, text, want) in [
         ("syntax.toml", "up_kmh = 1\n".to_string(), "line 1"),
         (

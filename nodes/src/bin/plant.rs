@@ -25,6 +25,11 @@ struct Args {
     /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.
     #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
     clock: ClockArg,
+    /// Also write every event (link established or lost, DTC raised or healed, phase
+    /// change, refused request, E2E drop) to FILE as JSON lines: `node`, `t` (node time
+    /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
+    #[arg(long, value_name = "FILE")]
+    events: Option<PathBuf>,
     #[command(subcommand)]
     cmd: Option<Cmd>,
 }
@@ -61,26 +66,41 @@ enum Cmd {
 fn main() -> ExitCode {
     let args = Args::parse();
     let clock = || {
-        dct_dbc::lockstep::clock(
+        dct_io::lockstep::clock(
             matches!(args.clock, ClockArg::Lockstep),
-            dct_dbc::lockstep::Participant::Plant,
+            dct_io::lockstep::Participant::Plant,
         )
     };
+    let events = || match dct_io::shell::EventSink::new("plant", args.events.as_deref()) {
+        Ok(e) => Ok(e),
+        Err(e) => {
+            eprintln!("plant: {e}");
+            Err(ExitCode::from(2))
+        }
+    };
     match args.cmd {
-        None => match args.model {
-            Model::Paper => dct_bus::shell::serve(
-                "plant",
-                &args.iface,
-                dct_plant::force_aided::paper_plant(dct_actuator::Variant::ForceAided),
-                clock(),
-            ),
-            Model::Simple => dct_bus::shell::serve(
-                "plant",
-                &args.iface,
-                dct_plant::SimplePlant::simple(),
-                clock(),
-            ),
-        },
+        None => {
+            let events = match events() {
+                Ok(e) => e,
+                Err(code) => return code,
+            };
+            match args.model {
+                Model::Paper => dct_io::shell::serve(
+                    "plant",
+                    &args.iface,
+                    dct_plant::force_aided::paper_plant(dct_actuator::Variant::ForceAided),
+                    clock(),
+                    events,
+                ),
+                Model::Simple => dct_io::shell::serve(
+                    "plant",
+                    &args.iface,
+                    dct_plant::SimplePlant::simple(),
+                    clock(),
+                    events,
+                ),
+            }
+        }
         Some(Cmd::Paper { out, params }) => match paper(&out, params.as_deref()) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {

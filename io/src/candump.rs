@@ -3,25 +3,8 @@
 //! Written by `candump -l`/`-L`, read by canplayer and by `cantools decode`. Logs of
 //! single-process runs carry virtual time (seconds since the start of the run).
 use crate::{Frame, Timestamp};
-use embedded_can::Frame as _;
+pub use dct_core::format_frame;
 use std::io::{self, Write};
-
-/// `ID#DATA` as candump prints it (`123#DEADBEEF`, `12345678#00`, `123#R`).
-pub fn format_frame(f: &Frame) -> String {
-    let mut s = if f.is_extended() {
-        format!("{:08X}#", f.raw_id())
-    } else {
-        format!("{:03X}#", f.raw_id())
-    };
-    if f.is_remote_frame() {
-        s.push('R');
-    } else {
-        for b in f.data() {
-            s.push_str(&format!("{b:02X}"));
-        }
-    }
-    s
-}
 
 /// One log line, newline included.
 pub fn format_line(t: Timestamp, iface: &str, f: &Frame) -> String {
@@ -73,9 +56,8 @@ mod tests {
         let f = Frame::standard(0x110, &[0xde, 0xad, 0x01]).unwrap();
         let line = format_line(Duration::from_micros(12_345_678), "vcan0", &f);
         assert_eq!(line, "(0000000012.345678) vcan0 110#DEAD01\n");
-        let e =
-            <Frame as embedded_can::Frame>::new(crate::frame::extended_id(0x1234567).unwrap(), &[])
-                .unwrap();
+        let e = <Frame as embedded_can::Frame>::new(dct_core::extended_id(0x1234567).unwrap(), &[])
+            .unwrap();
         assert_eq!(format_frame(&e), "01234567#");
     }
 }

@@ -102,8 +102,26 @@ impl embedded_can::Frame for Frame {
 
 impl core::fmt::Debug for Frame {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(&crate::candump::format_frame(self))
+        f.write_str(&format_frame(self))
     }
+}
+
+/// `ID#DATA` as candump prints it (`123#DEADBEEF`, `12345678#00`, `123#R`).
+pub fn format_frame(f: &Frame) -> String {
+    use embedded_can::Frame as _;
+    let mut s = if f.is_extended() {
+        format!("{:08X}#", f.raw_id())
+    } else {
+        format!("{:03X}#", f.raw_id())
+    };
+    if f.is_remote_frame() {
+        s.push('R');
+    } else {
+        for b in f.data() {
+            s.push_str(&format!("{b:02X}"));
+        }
+    }
+    s
 }
 
 /// An extended identifier, for frames of foreign traffic.

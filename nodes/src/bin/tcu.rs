@@ -1,4 +1,4 @@
-//! `tcu`: the TCU core on a SocketCAN interface, in real time.
+//! `tcu`: the TCU core on a SocketCAN interface, in real time or lockstep time.
 use clap::{Parser, ValueEnum};
 use dct_tcu::schedule::Schedule;
 use dct_tcu::strategy::Calibration;
@@ -29,6 +29,11 @@ struct Args {
     /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.
     #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
     clock: ClockArg,
+    /// Also write every event (link established or lost, DTC raised or healed, phase
+    /// change, refused request, E2E drop) to FILE as JSON lines: `node`, `t` (node time
+    /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
+    #[arg(long, value_name = "FILE")]
+    events: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -67,9 +72,16 @@ fn main() -> ExitCode {
             }
         }
     }
-    let clock = dct_dbc::lockstep::clock(
+    let clock = dct_io::lockstep::clock(
         matches!(args.clock, ClockArg::Lockstep),
-        dct_dbc::lockstep::Participant::Tcu,
+        dct_io::lockstep::Participant::Tcu,
     );
-    dct_bus::shell::serve("tcu", &args.iface, dct_tcu::Tcu::new(cal), clock)
+    let events = match dct_io::shell::EventSink::new("tcu", args.events.as_deref()) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("tcu: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    dct_io::shell::serve("tcu", &args.iface, dct_tcu::Tcu::new(cal), clock, events)
 }

@@ -1,8 +1,8 @@
 //! The lockstep protocol's frames (`SIM_Step`, `SIM_TcuAck`, `SIM_PlantAck`) for the
-//! node binaries' `--clock lockstep` ([`dct_bus::run::lockstep`]).
-use crate::{decode, Messages, SimPlantAck, SimStep, SimStepSimStepNode, SimTcuAck};
-use dct_bus::run::{Ack, Control, LockstepProtocol};
-use dct_bus::Frame;
+//! node binaries' `--clock lockstep` ([`crate::run::lockstep`]).
+use crate::run::{Ack, Control, LockstepProtocol};
+use crate::Frame;
+use dct_dbc::{decode, Messages, SimPlantAck, SimStep, SimStepSimStepNode, SimTcuAck};
 use embedded_can::Frame as _;
 use std::time::Duration;
 
@@ -65,11 +65,11 @@ pub fn protocol(who: Participant) -> LockstepProtocol {
 }
 
 /// The clock of a node binary: the wall clock, or lockstep time as `who`.
-pub fn clock(lockstep: bool, who: Participant) -> dct_bus::shell::Clock {
+pub fn clock(lockstep: bool, who: Participant) -> crate::shell::Clock {
     if lockstep {
-        dct_bus::shell::Clock::Lockstep(protocol(who))
+        crate::shell::Clock::Lockstep(protocol(who))
     } else {
-        dct_bus::shell::Clock::Realtime
+        crate::shell::Clock::Realtime
     }
 }
 
@@ -104,7 +104,7 @@ mod tests {
         assert_eq!((p.classify)(&tcu_ack), Some(Control::Go { number: 42 }));
         let t = protocol(Participant::Tcu);
         assert_eq!((t.classify)(&tcu_ack), Some(Control::Other));
-        let drv = Frame::from_frame(&crate::DrvInputs::zeroed());
+        let drv = Frame::from_frame(&dct_dbc::DrvInputs::zeroed());
         assert_eq!((p.classify)(&drv), None);
     }
 }

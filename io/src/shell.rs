@@ -1,0 +1,253 @@
+//! The shell of a node binary: logging, signals, events, and serving a node on an
+//! interface.
+use crate::run::{lockstep, realtime, LockstepProtocol};
+use crate::Node;
+use dct_core::{Event, EventKind};
+use std::io::Write;
+
+/// Completes at SIGINT or SIGTERM, so a binary can stop cleanly (flush, log stats).
+pub async fn shutdown_signal() {
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::warn!("cannot watch SIGTERM ({e}); only SIGINT stops this process");
+                std::future::pending::<()>().await
+            }
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => tracing::info!("SIGINT: stopping"),
+        _ = term => tracing::info!("SIGTERM: stopping"),
+    }
+}
+
+/// Logs to standard error, filtered by `RUST_LOG` (default `info`).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // Colours only for a person at a terminal, not in log files.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(ansi)
+        .try_init();
+}
+
+/// Which clock drives a node binary.
+pub enum Clock {
+    /// The wall clock (the default).
+    Realtime,
+    /// Virtual time, stepped by the driver over the bus ([`lockstep`]).
+    Lockstep(LockstepProtocol),
+}
+
+/// Logs one event of node `name` on standard error (faults as warnings).
+pub fn log_event(name: &str, e: &Event) {
+    let t = e.at.as_secs_f64();
+    match &e.kind {
+        EventKind::LinkEstablished { message } => tracing::info!(t, "{message} received"),
+        EventKind::LossDetected {
+            message,
+            timeout,
+            reaction,
+        } => tracing::warn!(
+            t,
+            "{message} lost (no valid frame for {timeout:?}): {reaction}"
+        ),
+        EventKind::LossHealed { message, reaction } => {
+            tracing::info!(t, "{message} back: {reaction}")
+        }
+        EventKind::DtcRaised {
+            code,
+            occurrences,
+            detail,
+        } => tracing::warn!(
+            t,
+            dtc = format_args!("{code:#06X}"),
+            occurrences,
+            "DTC active: {detail}"
+        ),
+        EventKind::DtcHealed { code } => tracing::info!(
+            t,
+            dtc = format_args!("{code:#06X}"),
+            "DTC healed (stays stored)"
+        ),
+        EventKind::PhaseChanged {
+            gear_actual,
+            gear_target,
+            phase,
+        } => tracing::info!(t, "gear {gear_actual} -> {gear_target}, phase {phase}"),
+        EventKind::ShiftRefused { reason } => tracing::info!(t, "shift request refused: {reason}"),
+        EventKind::E2eDropped { message, verdict } => {
+            tracing::debug!(t, "{message} dropped by the E2E check: {verdict}")
+        }
+        EventKind::EncodeFailed { detail } => tracing::warn!(t, "{detail}"),
+        EventKind::Overflow { dropped } => {
+            tracing::warn!(t, "{name}: {dropped} events dropped (queue full)")
+        }
+        other => tracing::info!(t, "{other:?}"),
+    }
+}
+
+/// One event as a JSON object on one line: `node`, `t` (node time, s), `wall` (Unix
+/// time, s, as the shell saw it: the axis of kernel timestamps in candump logs),
+/// `event` (the kind's name) and the kind's fields.
+pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
+    let mut o = serde_json::Map::new();
+    o.insert("node".into(), node.into());
+    o.insert("t".into(), e.at.as_secs_f64().into());
+    o.insert("wall".into(), wall.into());
+    o.insert("event".into(), e.kind.name().into());
+    let mut put = |k: &str, v: serde_json::Value| {
+        o.insert(k.into(), v);
+    };
+    match &e.kind {
+        EventKind::LinkEstablished { message } => put("message", (*message).into()),
+        EventKind::LossDetected {
+            message,
+            timeout,
+            reaction,
+        } => {
+            put("message", (*message).into());
+            put("timeout_ms", (timeout.as_secs_f64() * 1e3).into());
+            put("reaction", (*reaction).into());
+        }
+        EventKind::LossHealed { message, reaction } => {
+            put("message", (*message).into());
+            put("reaction", (*reaction).into());
+        }
+        EventKind::DtcRaised {
+            code,
+            occurrences,
+            detail,
+        } => {
+            put("code", (*code).into());
+            put("occurrences", (*occurrences).into());
+            put("detail", detail.as_str().into());
+        }
+        EventKind::DtcHealed { code } => put("code", (*code).into()),
+        EventKind::PhaseChanged {
+            gear_actual,
+            gear_target,
+            phase,
+        } => {
+            put("gear_actual", (*gear_actual).into());
+            put("gear_target", (*gear_target).into());
+            put("phase", (*phase).into());
+        }
+        EventKind::ShiftRefused { reason } => put("reason", (*reason).into()),
+        EventKind::E2eDropped { message, verdict } => {
+            put("message", (*message).into());
+            put("verdict", (*verdict).into());
+        }
+        EventKind::EncodeFailed { detail } => put("detail", detail.as_str().into()),
+        EventKind::Overflow { dropped } => put("dropped", (*dropped).into()),
+        other => put("debug", format!("{other:?}").into()),
+    }
+    serde_json::Value::Object(o).to_string()
+}
+
+/// Where a node binary's events go: always the log, and with `--events FILE` also a
+/// JSON-lines file (flushed per event, so a test reads it while the node runs and a
+/// `kill -9` loses nothing written before).
+pub struct EventSink {
+    node: String,
+    file: Option<std::fs::File>,
+    write_errors: u64,
+}
+
+impl EventSink {
+    /// Opens (truncates) `path` if given; the error names the file.
+    pub fn new(node: &str, path: Option<&std::path::Path>) -> Result<Self, String> {
+        let file = match path {
+            Some(p) => Some(
+                std::fs::File::create(p)
+                    .map_err(|e| format!("cannot create the events file {}: {e}", p.display()))?,
+            ),
+            None => None,
+        };
+        Ok(EventSink {
+            node: node.to_string(),
+            file,
+            write_errors: 0,
+        })
+    }
+
+    pub fn emit(&mut self, e: Event) {
+        log_event(&self.node, &e);
+        if let Some(f) = &mut self.file {
+            let wall = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
+            let line = event_json(&self.node, &e, wall) + "\n";
+            if f.write_all(line.as_bytes()).is_err() {
+                self.write_errors += 1;
+                if self.write_errors == 1 {
+                    tracing::warn!("cannot write the events file; events go to the log only");
+                }
+            }
+        }
+    }
+}
+
+/// The whole life of a node binary on a SocketCAN interface: open it (or explain why
+/// not), run until SIGINT/SIGTERM, log what happened.
+#[cfg(feature = "socketcan")]
+pub fn serve<N: Node>(
+    name: &str,
+    iface: &str,
+    mut node: N,
+    clock: Clock,
+    mut events: EventSink,
+) -> std::process::ExitCode {
+    init_logging();
+    let rt = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("{name}: cannot start the runtime: {e}");
+            return std::process::ExitCode::from(1);
+        }
+    };
+    rt.block_on(async {
+        let mut transport = match crate::socketcan::SocketCanTransport::open(iface) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("{name}: {e}");
+                return std::process::ExitCode::from(2);
+            }
+        };
+        let stats = match &clock {
+            Clock::Realtime => {
+                tracing::info!("{name} running on {iface}");
+                realtime(&mut node, &mut transport, shutdown_signal(), &mut |e| {
+                    events.emit(e)
+                })
+                .await
+            }
+            Clock::Lockstep(p) => {
+                tracing::info!("{name} running on {iface} in lockstep time (waiting for SIM_Step)");
+                lockstep(&mut node, &mut transport, p, shutdown_signal(), &mut |e| {
+                    events.emit(e)
+                })
+                .await
+            }
+        };
+        tracing::info!(
+            received = stats.received,
+            sent = stats.sent,
+            send_errors = stats.send_errors,
+            receive_errors = stats.receive_errors,
+            max_lateness_us = stats.max_lateness.as_micros() as u64,
+            error_frames = transport.error_frames(),
+            "{name} stopped"
+        );
+        std::process::ExitCode::SUCCESS
+    })
+}
