@@ -1,8 +1,9 @@
 //! The interfaces between the plant node and its physics.
 //!
 //! The plant node speaks CAN; the models behind these traits know nothing of frames.
-//! This models are deliberately simple ([`crate::simple`]); the force-aided
-//! lever actuator and the 4-DOF driveline fill in the same traits.
+//! The paper's models fill them in ([`crate::force_aided`]: the force-aided lever
+//! actuators; [`crate::driveline`]: the 4-DOF driveline), and so do the first-order
+//! models of [`crate::simple`], kept for fast tests of the node itself.
 
 /// Actuator controller command, as `TCU_Cn_Mode` and its targets say.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

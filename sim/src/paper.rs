@@ -2,7 +2,7 @@
 //! paper plant (two force-aided lever actuators + the 4-DOF driveline) stepped together
 //! in virtual time, sampled every millisecond, and the paper's Figures 21 and 22 from it.
 //!
-//! The two cores exchange their DBC frames in memory (the [`Lockstep`] of `dct-bus`,
+//! The two cores exchange their DBC frames in memory (the [`Lockstep`] of `dct-io`,
 //! no transport, no clock), so the TCU sees exactly the quantised values it would see
 //! on vcan0; the samples come straight from the models (motor angle reference,
 //! electrical power, vehicle speed at full precision), which the bus does not carry.

@@ -1,6 +1,6 @@
 //! The parameters of the 4-DOF driveline ([`super::FourDofDriveline`]): the one place
 //! they are set, each with its value, unit and source or reasoning. The model notes
-//! (`shared/reference/model-notes.md`) give the public values; the DMF, half-shaft,
+//! (`docs/model-notes.md`) give the public values; the DMF, half-shaft,
 //! synchroniser and governor values are not public and are chosen from typical
 //! literature ranges, as each field says.
 
