@@ -1,0 +1,189 @@
+//! The calibration: every number the strategy is tuned with, its unit and its reason.
+use crate::schedule::Schedule;
+use std::time::Duration;
+
+/// Calibration of the strategy. Every value: unit, and why.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// Clutch torque per newton of normal force [Nm/N]: mu * R_eff * z = 0.30 * 0.13 m * 2
+    /// surfaces (friction 0.30 and radius 130 mm from the Simscape DCT example; one
+    /// plate per clutch, two surfaces).
+    pub torque_per_newton: f64,
+    /// Motor angle at which the plates touch [rad]: the plant's actuator kiss point.
+    pub kiss_angle_rad: f64,
+    /// Normal force that holds a closed clutch [N]: the paper's full-engagement force.
+    pub hold_force_n: f64,
+    /// Engine plus primary flywheel inertia [kg m^2] (Simscape DCT example), used to
+    /// plan the inertia phase's extra clutch torque.
+    pub engine_inertia: f64,
+    /// Durations the paper reports for the 1 -> 2 upshift at 25 % throttle.
+    pub fill_time: Duration,
+    pub torque_time: Duration,
+    pub inertia_time: Duration,
+    pub end_time: Duration,
+    /// Longest the fill may wait for the kiss point before the torque phase starts anyway.
+    pub fill_timeout: Duration,
+    /// Fill profile [rad]: the fill first aims this far beyond the kiss point, so the
+    /// actuator's position loop runs at its current limit through the clearance instead
+    /// of creeping into the target; 0 aims at the kiss point from the start.
+    pub fill_boost_rad: f64,
+    /// Fill profile [rad]: once the motor angle is within this of the kiss point, the
+    /// target drops back to the kiss point and the position loop brakes the motor
+    /// before the plates touch (the paper's negative current at the end of the fill).
+    pub fill_brake_rad: f64,
+    /// The fill is complete once the motor angle is within this of the kiss point [rad].
+    pub fill_kiss_tol_rad: f64,
+    /// Release the off-going clutch in position mode, its motor angle moving at a
+    /// steady rate from where it is to the kiss point over the fill and torque phases,
+    /// instead of ramping its force. For an actuator whose travel from the holding force
+    /// to the kiss point is too long to cover in the fill with a force ramp (the
+    /// force-aided actuator: 36 -> 8.3 rad): a force ramp makes its position loop run
+    /// at the current limit and overshoot into the clearance, opening the off-going
+    /// clutch before the on-coming one holds the engine (a torque hole and an engine
+    /// flare). Its force stays above what it has to carry until the torque phase's end
+    /// (more is harmless while the on-coming clutch slips: no tie-up).
+    pub off_release_by_position: bool,
+    /// How long that release takes from the start of the fill [s]: the fill plus the
+    /// torque phase, less the off-going actuator's lag behind its ramp, so that the
+    /// off-going clutch is open when the inertia phase starts.
+    pub off_release_time: Duration,
+    /// That release ends this far short of the kiss point [rad]: the position loop
+    /// lags, and aiming at the kiss point itself leaves the plates touching (a few
+    /// hundred newtons) when the inertia phase starts; at full throttle the off-going
+    /// clutch then still holds the engine for a moment (torque on two gears).
+    pub off_release_undershoot_rad: f64,
+    /// Slip below which a clutch counts as synchronised [rpm].
+    pub sync_slip_rpm: f64,
+    /// Slip controller gain in the inertia phase and at launch [Nm per rpm].
+    pub slip_gain: f64,
+    /// Up and down lines over throttle and vehicle speed (`config/shift_schedule.toml`).
+    pub schedule: Schedule,
+    /// Gear times final drive for gears 1..6 and reverse [-]: the paper plant's 6DCT250
+    /// ratios on its two final drives (3.89 for 1, 2, 5, 6; 4.35 for 3, 4, R), to
+    /// predict the engine speed in another gear from the current gear's.
+    pub overall_ratio: [f64; 7],
+    /// Highest engine speed a downshift may lead to [rpm]: 1000 rpm under the plant's
+    /// 7000 rpm fuel cut-off, room for the flare of a power-on downshift.
+    pub max_rpm_after_downshift: f64,
+    /// Lowest engine speed an upshift may lead to [rpm]: below ~1100 rpm a 2 l engine
+    /// lugs (full-load torque falls, the DMF nears its resonance).
+    pub min_rpm_after_upshift: f64,
+    /// In M, below this engine speed the TCU downshifts by itself [rpm] (lug guard).
+    pub manual_min_rpm: f64,
+    /// A coast downshift is skipped when the engine would turn slower than this in the
+    /// lower gear [rpm]: braking hard, it would end near the stall guard; the clutch
+    /// opens at the stall guard instead and the TCU restarts from 1st.
+    pub coast_down_min_rpm: f64,
+    /// Throttle above which a downshift is a power-on one (inertia phase first) [%].
+    pub power_downshift_throttle_pct: f64,
+    /// Share of the upshift's inertia torque (what slows the engine down to the new
+    /// gear's speed) taken off the engine by a torque limit during the inertia phase
+    /// [-]: the on-coming clutch then carries about the engine torque of before the
+    /// shift instead of that plus the inertia torque, so the output torque does not
+    /// rise into the synchronisation (the usual torque hump and its jerk).
+    pub upshift_torque_reduction: f64,
+    /// Planned inertia phase of a downshift [s]: the engine speeds up by a few hundred
+    /// rpm, a shorter plan than the upshift's (a kick-down should feel prompt).
+    pub down_inertia_time: Duration,
+    /// The idle shaft holds the gear below once the speed is in the lowest part of
+    /// the band between the down and the up line of the current gear (this fraction),
+    /// the gear above otherwise.
+    pub preselect_down_fraction: f64,
+    /// Engine speed the launch aims for at 0 and 100 % throttle [rpm].
+    pub launch_rpm: (f64, f64),
+    /// Clutch torque that makes the car creep with the brake released [Nm].
+    pub creep_torque_nm: f64,
+    /// Engine speed below which the clutch opens to avoid a stall [rpm].
+    pub stall_guard_rpm: f64,
+    /// How long a closed clutch takes to open [s]: the stall guard opens that much
+    /// earlier when the engine speed is falling (braking hard), so the engine is not
+    /// dragged far under the guard while the actuator travels back (the force-aided
+    /// actuator needs about 0.12 s from its holding force to the kiss point).
+    pub stall_release_s: f64,
+    /// Normal force above which a clutch counts as still closed [N]: the force a
+    /// released clutch has left at its kiss point is far below 50 N.
+    pub interlock_force_n: f64,
+    /// Highest vehicle speed at which reverse may be engaged [km/h]: walking speed.
+    pub reverse_max_kmh: f64,
+}
+
+/// Motor angle at which the force-aided actuator's plates touch [rad]: its force
+/// lookup leaves zero there (dct-actuator with the default parameters, upward
+/// diaphragm; `sim/tests/paper_upshift.rs` checks it against the model).
+pub const FORCE_AIDED_KISS_RAD: f64 = 8.29;
+
+impl Calibration {
+    /// The calibration for the paper plant's force-aided lever actuators (the `plant`
+    /// binary's default model); the reasons for each value are in
+    /// `dct_sim::paper::paper_calibration`, which uses it.
+    pub fn force_aided() -> Self {
+        Calibration {
+            kiss_angle_rad: FORCE_AIDED_KISS_RAD,
+            fill_boost_rad: 3.0,
+            fill_brake_rad: 4.7,
+            inertia_time: Duration::from_millis(700),
+            end_time: Duration::from_millis(300),
+            off_release_by_position: true,
+            off_release_time: Duration::from_millis(240),
+            off_release_undershoot_rad: 1.0,
+            ..Calibration::default()
+        }
+    }
+}
+
+impl Default for Calibration {
+    fn default() -> Self {
+        Calibration {
+            torque_per_newton: 0.30 * 0.13 * 2.0,
+            kiss_angle_rad: 8.0,
+            hold_force_n: 3000.0,
+            engine_inertia: 0.2,
+            fill_time: Duration::from_millis(100),
+            torque_time: Duration::from_millis(200),
+            inertia_time: Duration::from_millis(600),
+            end_time: Duration::from_millis(100),
+            fill_timeout: Duration::from_millis(150),
+            // The simple actuator (a first-order lag) needs no profile.
+            fill_boost_rad: 0.0,
+            fill_brake_rad: 0.0,
+            fill_kiss_tol_rad: 0.3,
+            off_release_by_position: false,
+            off_release_time: Duration::from_millis(300),
+            off_release_undershoot_rad: 0.0,
+            sync_slip_rpm: 40.0,
+            slip_gain: 0.3,
+            schedule: Schedule::builtin(),
+            overall_ratio: [
+                3.917 * 3.89,
+                2.429 * 3.89,
+                1.436 * 4.35,
+                1.021 * 4.35,
+                0.867 * 3.89,
+                0.702 * 3.89,
+                3.508 * 4.35,
+            ],
+            max_rpm_after_downshift: 6000.0,
+            min_rpm_after_upshift: 1100.0,
+            manual_min_rpm: 1000.0,
+            power_downshift_throttle_pct: 5.0,
+            coast_down_min_rpm: 1200.0,
+            upshift_torque_reduction: 1.0,
+            down_inertia_time: Duration::from_millis(400),
+            preselect_down_fraction: 0.3,
+            launch_rpm: (1100.0, 3500.0),
+            creep_torque_nm: 15.0,
+            stall_guard_rpm: 700.0,
+            stall_release_s: 0.15,
+            reverse_max_kmh: 5.0,
+            interlock_force_n: 50.0,
+        }
+    }
+}
+
+impl Calibration {
+    /// Normal force [N] that lets a clutch carry `torque_nm`, within what the
+    /// actuator can hold.
+    pub fn force_for(&self, torque_nm: f64) -> f64 {
+        (torque_nm / self.torque_per_newton).clamp(0.0, self.hold_force_n)
+    }
+}

@@ -1,0 +1,107 @@
+//! Which gear comes next: the schedule in D, the lug guard in M, the preselection.
+use super::shift::{Route, Shift};
+use super::{clutch_of, Gear, Inputs, Selector, Strategy};
+use std::time::Duration;
+
+impl Strategy {
+    /// Engine speed [rpm] in gear `to` at the current road speed, from the speed of
+    /// the current gear's input shaft.
+    pub(super) fn rpm_in(&self, i: &Inputs, to: Gear) -> f64 {
+        let (Some(k), Some(from), Some(to)) = (
+            clutch_of(self.gear),
+            usize::from(self.gear).checked_sub(1),
+            usize::from(to).checked_sub(1),
+        ) else {
+            return 0.0;
+        };
+        let r = &self.cal.overall_ratio;
+        match (r.get(from), r.get(to)) {
+            (Some(a), Some(b)) if *a > 0.0 => i.input_rpm[k] * b / a,
+            _ => 0.0,
+        }
+    }
+
+    /// The gear the TCU wants next: the schedule's in D (an over-revving downshift is
+    /// never due), the accepted request or the lug guard's in M.
+    pub(super) fn due(&self, i: &Inputs, frac: f64) -> Option<Gear> {
+        let g = self.gear;
+        if !(1..=6).contains(&g) {
+            return None;
+        }
+        let down_ok = |to: Gear| self.rpm_in(i, to) <= self.cal.max_rpm_after_downshift;
+        if i.selector == Selector::M {
+            if self.manual_target.is_some() {
+                return self.manual_target;
+            }
+            let lugging = g > 1 && self.locked && i.engine_rpm < self.cal.manual_min_rpm;
+            return (lugging && down_ok(g - 1)).then(|| g - 1);
+        }
+        let sch = &self.cal.schedule;
+        if sch.up_at(g, frac).is_some_and(|up| i.vehicle_kmh > up) {
+            return Some(g + 1);
+        }
+        let coast = i.throttle_pct <= self.cal.power_downshift_throttle_pct;
+        if sch.down_at(g, frac).is_some_and(|d| i.vehicle_kmh < d)
+            && down_ok(g - 1)
+            && !(coast && self.rpm_in(i, g - 1) < self.cal.coast_down_min_rpm)
+        {
+            return Some(g - 1);
+        }
+        None
+    }
+
+    /// What the idle shaft should hold next to `gear` (forward gears).
+    pub(super) fn preselect_next(&mut self, i: &Inputs, frac: f64) -> Gear {
+        let g = self.gear;
+        if let Some(t) = self.due(i, frac) {
+            return t;
+        }
+        let sch = &self.cal.schedule;
+        let (Some(up), Some(down)) = (sch.up_at(g, frac), sch.down_at(g, frac)) else {
+            return if g <= 1 { 2 } else { g - 1 };
+        };
+        // Where the speed sits between the lines, with a little hysteresis so the
+        // synchroniser does not hunt.
+        let p = (i.vehicle_kmh - down) / (up - down).max(1.0);
+        let f = self.cal.preselect_down_fraction;
+        if self.pre_down && p > f + 0.05 {
+            self.pre_down = false;
+        } else if !self.pre_down && p < f - 0.05 {
+            self.pre_down = true;
+        }
+        if self.pre_down {
+            g - 1
+        } else {
+            g + 1
+        }
+    }
+
+    /// Starts the shift that is due once its gear is preselected.
+    pub(super) fn plan_shift(&mut self, now: Duration, i: &Inputs, frac: f64) {
+        if !i.driver_ok {
+            return;
+        }
+        let g = self.gear;
+        let Some(to) = self.due(i, frac) else { return };
+        let (Some(k), Some(kn)) = (clutch_of(g), clutch_of(to)) else {
+            return;
+        };
+        if i.engaged[kn] != to {
+            return; // wait for the synchroniser
+        }
+        if self.manual_target == Some(to) {
+            self.manual_target = None;
+        }
+        self.shift = Some(Shift::start(
+            Route {
+                from: g,
+                to,
+                off: k,
+                on: kn,
+            },
+            now,
+            i,
+            &self.cal,
+        ));
+    }
+}

@@ -1,0 +1,92 @@
+//! The selector lever: P, N, R (refused above walking speed), D and M, and the safe state.
+use super::{
+    ClutchCmd, Inputs, Outputs, Phase, Refusal, Selector, ShiftRequest, Strategy, NEUTRAL, REVERSE,
+};
+use std::time::Duration;
+
+impl Strategy {
+    pub(super) fn step_selector(
+        &mut self,
+        now: Duration,
+        i: &Inputs,
+        frac: f64,
+        request: Option<ShiftRequest>,
+    ) {
+        let refused = self.out.refused;
+        match i.selector {
+            Selector::P | Selector::N => {
+                self.shift = None;
+                self.gear = NEUTRAL;
+                self.locked = false;
+                self.out = Outputs {
+                    preselect: [1, 2],
+                    ..Outputs::default()
+                };
+                if i.selector == Selector::P {
+                    self.out.preselect = [0, 0];
+                }
+                self.out.refused = refused;
+                return;
+            }
+            Selector::R if self.gear != REVERSE && i.vehicle_kmh > self.cal.reverse_max_kmh => {
+                // Reverse is refused while the car rolls faster than walking speed:
+                // neutral (both clutches open) until it has slowed down.
+                self.shift = None;
+                self.gear = NEUTRAL;
+                self.locked = false;
+                self.out = Outputs {
+                    preselect: [1, 0],
+                    refused,
+                    ..Outputs::default()
+                };
+                return;
+            }
+            Selector::R => {
+                if self.gear != REVERSE {
+                    self.shift = None;
+                    self.gear = REVERSE;
+                    self.locked = false;
+                }
+            }
+            Selector::D | Selector::M => {
+                if self.gear == NEUTRAL || self.gear == REVERSE {
+                    self.gear = 1;
+                    self.locked = false;
+                    self.shift = None;
+                }
+            }
+        }
+        if !i.plant_ok {
+            // Safe state: the clutches are normally open, so opening both is safe
+            // whatever the plant does; the launch logic restarts when it is back.
+            self.out.clutch = [ClutchCmd::Open; 2];
+            self.shift = None;
+            self.locked = false;
+            self.out.gear_target = self.gear;
+            self.out.gear_actual = self.gear;
+            self.out.phase = Phase::Idle;
+            if request.is_some() {
+                self.out.refused = Refusal::NoGear;
+            }
+            return;
+        }
+        if let (Selector::M, Some(r)) = (i.selector, request) {
+            self.out.refused = self.manual_request(i, r);
+        }
+
+        if let Some(s) = self.shift.take() {
+            let to = s.route().to;
+            self.shift = s.step(now, i, &self.cal, &mut self.out);
+            if self.shift.is_none() {
+                // The end phase is over: the new gear is in.
+                self.gear = to;
+                self.locked = true;
+            }
+        } else {
+            self.step_drive(now, i, frac);
+        }
+        self.out.gear_actual = self.shift.map_or(self.gear, |s| s.route().from);
+        self.out.gear_target = self.shift.map_or(self.gear, |s| s.route().to);
+        self.out.phase = self.shift.map_or(Phase::Idle, |s| s.phase());
+    }
+}

@@ -1,0 +1,43 @@
+//! Time profiles of the shift phases: the linear ramp and the half-cosine slip plan.
+use std::time::Duration;
+
+/// Share of `total` that `t` has covered, 0..=1 (1 at once when `total` is zero, so a
+/// phase of zero length is a step).
+pub(crate) fn ramp(t: Duration, total: Duration) -> f64 {
+    if total.is_zero() {
+        1.0
+    } else {
+        (t.as_secs_f64() / total.as_secs_f64()).clamp(0.0, 1.0)
+    }
+}
+
+/// Planned slip of an inertia phase: a half cosine from `slip0` [rpm] to zero over
+/// `total`, so the slip rate (and the extra clutch torque that changes the engine
+/// speed) rises from zero and falls back to zero at the synchronisation: no step in
+/// output torque when the phase starts, and none when the clutch locks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SlipPlan {
+    /// Slip at the start of the phase [rpm].
+    pub(crate) slip0: f64,
+    pub(crate) total: Duration,
+}
+
+impl SlipPlan {
+    /// The planned slip [rpm] at `t` into the phase, and the clutch torque [Nm] that
+    /// changes the speed of an engine of `engine_inertia` [kg m^2] along it (positive:
+    /// speeds the engine up, as when `slip0` < 0).
+    pub(crate) fn at(&self, t: Duration, engine_inertia: f64) -> (f64, f64) {
+        let pi = std::f64::consts::PI;
+        let r = ramp(t, self.total);
+        let slip_ref = self.slip0 * 0.5 * (1.0 + (pi * r).cos());
+        let rate = if r < 1.0 {
+            0.5 * pi * (pi * r).sin()
+        } else {
+            0.0
+        };
+        // d(slip_ref)/dt in rad/s^2 times the engine inertia; -slip0: the engine speed
+        // rises when the slip goes from negative to zero.
+        let torque = engine_inertia * (-self.slip0 * pi / 30.0) * rate / self.total.as_secs_f64();
+        (slip_ref, torque)
+    }
+}
