@@ -105,6 +105,52 @@ pub struct Calibration {
     pub interlock_force_n: f64,
     /// Highest vehicle speed at which reverse may be engaged [km/h]: walking speed.
     pub reverse_max_kmh: f64,
+    /// Throttle below which the driver counts as off the pedal [-, share 0..1]: the
+    /// stall guard and creep act, and the launch clutch does not lock; 1 %, so a
+    /// pedal resting at its stop still counts as released.
+    pub pedal_off_frac: f64,
+    /// Brake pedal above which the car does not creep [%]: any press of the brake
+    /// beyond 1 % stops the creep torque (the driver wants to stand).
+    pub creep_brake_pct: f64,
+    /// The launch clutch locks only once the car rolls faster than this [km/h]: a
+    /// small slip at a standstill is no synchronisation to clamp on.
+    pub lock_min_kmh: f64,
+    /// In 1st with the pedal released, a locked clutch goes back to slip control below
+    /// the stall guard plus this [rpm], so the car creeps on instead of the guard
+    /// opening the clutch.
+    pub unlock_margin_rpm: f64,
+    /// Time constant of the engine speed's rate filter [s]: `ENG_Speed` is
+    /// fine-grained, but one cycle's difference jumps when a clutch grabs.
+    pub rpm_rate_filter_s: f64,
+    /// Hysteresis around `preselect_down_fraction` [-, share of the band], so the
+    /// synchroniser does not hunt between the gear below and the gear above.
+    pub preselect_hysteresis: f64,
+    /// Narrowest band between the down and the up line the preselection divides by
+    /// [km/h]: keeps the share finite where the lines meet.
+    pub preselect_min_band_kmh: f64,
+    /// The fill extrapolates the motor angle over at most this status age [s]: two
+    /// 10 ms `ACTn_Status` cycles; an older status (a lost frame) is not
+    /// extrapolated further.
+    pub motor_age_max: Duration,
+    /// A power-on downshift's on-coming clutch waits this many `fill_kiss_tol_rad`
+    /// short of the kiss point [-] through its fill and inertia phase: touching, it
+    /// would drag the engine on a second gear.
+    pub power_down_wait_tols: f64,
+    /// Upshift fill: the off-going force comes down to this times what the engine
+    /// torque needs [-]: just above it, so the clutch still holds but can let go.
+    pub up_off_margin: f64,
+    /// Downshift fill: the off-going force comes down to this times what it carries
+    /// [-]: just above it, so it can slip when the inertia phase starts.
+    pub down_off_margin: f64,
+    /// Downshift fill: the off-going force stays above this many `interlock_force_n`
+    /// [-], so a near-zero engine torque does not open the clutch before the hand-over.
+    pub down_off_floor_factor: f64,
+    /// An inertia phase ends after this many times its planned duration even when
+    /// the slip has not synchronised [-], so a shift never hangs.
+    pub inertia_timeout_factor: u32,
+    /// A downshift's torque phase waits at most this many `torque_time` for the
+    /// off-going clutch to let go [-], then ends anyway.
+    pub down_torque_timeout_factor: u32,
 }
 
 /// Motor angle at which the force-aided actuator's plates touch [rad]: its force
@@ -176,6 +222,20 @@ impl Default for Calibration {
             stall_release_s: 0.15,
             reverse_max_kmh: 5.0,
             interlock_force_n: 50.0,
+            pedal_off_frac: 0.01,
+            creep_brake_pct: 1.0,
+            lock_min_kmh: 2.0,
+            unlock_margin_rpm: 150.0,
+            rpm_rate_filter_s: 0.05,
+            preselect_hysteresis: 0.05,
+            preselect_min_band_kmh: 1.0,
+            motor_age_max: Duration::from_millis(20),
+            power_down_wait_tols: 2.0,
+            up_off_margin: 1.2,
+            down_off_margin: 1.1,
+            down_off_floor_factor: 2.0,
+            inertia_timeout_factor: 2,
+            down_torque_timeout_factor: 2,
         }
     }
 }

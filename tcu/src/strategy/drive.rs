@@ -44,14 +44,17 @@ impl Strategy {
             return;
         }
         let guard = self.cal.stall_guard_rpm + (-self.rpm_rate).max(0.0) * self.cal.stall_release_s;
-        if i.engine_rpm < guard && frac < 0.01 {
+        if i.engine_rpm < guard && frac < self.cal.pedal_off_frac {
             // Rolling to a stop: open before the engine stalls.
             self.out.clutch[k] = ClutchCmd::Open;
             self.locked = false;
             return;
         }
         if self.locked {
-            if i.engine_rpm < self.cal.stall_guard_rpm + 150.0 && self.gear == 1 && frac < 0.01 {
+            if i.engine_rpm < self.cal.stall_guard_rpm + self.cal.unlock_margin_rpm
+                && self.gear == 1
+                && frac < self.cal.pedal_off_frac
+            {
                 self.locked = false;
             } else {
                 self.out.clutch[k] = ClutchCmd::Force(self.cal.hold_force_n);
@@ -62,8 +65,8 @@ impl Strategy {
         // Launch or creep: hold the engine at a target speed by slipping the clutch.
         let target_rpm =
             self.cal.launch_rpm.0 + frac * (self.cal.launch_rpm.1 - self.cal.launch_rpm.0);
-        let torque = if frac < 0.01 {
-            if i.brake_pct > 1.0 {
+        let torque = if frac < self.cal.pedal_off_frac {
+            if i.brake_pct > self.cal.creep_brake_pct {
                 0.0
             } else {
                 self.cal.creep_torque_nm
@@ -71,7 +74,10 @@ impl Strategy {
         } else {
             (i.engine_torque_nm + self.cal.slip_gain * (i.engine_rpm - target_rpm)).max(0.0)
         };
-        if frac >= 0.01 && slip.abs() < self.cal.sync_slip_rpm && i.vehicle_kmh > 2.0 {
+        if frac >= self.cal.pedal_off_frac
+            && slip.abs() < self.cal.sync_slip_rpm
+            && i.vehicle_kmh > self.cal.lock_min_kmh
+        {
             self.locked = true;
             self.out.clutch[k] = ClutchCmd::Force(self.cal.hold_force_n);
         } else {

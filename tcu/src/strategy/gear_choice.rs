@@ -62,11 +62,11 @@ impl Strategy {
         };
         // Where the speed sits between the lines, with a little hysteresis so the
         // synchroniser does not hunt.
-        let p = (i.vehicle_kmh - down) / (up - down).max(1.0);
+        let p = (i.vehicle_kmh - down) / (up - down).max(self.cal.preselect_min_band_kmh);
         let f = self.cal.preselect_down_fraction;
-        if self.pre_down && p > f + 0.05 {
+        if self.pre_down && p > f + self.cal.preselect_hysteresis {
             self.pre_down = false;
-        } else if !self.pre_down && p < f - 0.05 {
+        } else if !self.pre_down && p < f - self.cal.preselect_hysteresis {
             self.pre_down = true;
         }
         if self.pre_down {

@@ -89,9 +89,9 @@ impl Strategy {
         if let Some((t0, r0)) = self.last_rpm {
             let dt = now.saturating_sub(t0).as_secs_f64();
             if dt > 0.0 {
-                // First-order filter, 50 ms: ENG_Speed is fine-grained, but one cycle's
+                // First-order filter (see the calibration): ENG_Speed is fine-grained, but one cycle's
                 // difference jumps when a clutch grabs.
-                let a = (dt / 0.05).min(1.0);
+                let a = (dt / self.cal.rpm_rate_filter_s).min(1.0);
                 self.rpm_rate += a * ((i.engine_rpm - r0) / dt - self.rpm_rate);
             }
         }

@@ -27,13 +27,13 @@ impl KissApproach {
         // A power-on downshift's fill ends just short of touching, so it drags on no
         // second gear.
         let kiss = if power {
-            cal.kiss_angle_rad - 2.0 * cal.fill_kiss_tol_rad
+            cal.kiss_angle_rad - cal.power_down_wait_tols * cal.fill_kiss_tol_rad
         } else {
             cal.kiss_angle_rad
         };
         // Extrapolated to now, so the braking point does not depend on where the
         // plant's status falls within the TCU's cycle.
-        let age = i.motor_age[on].min(Duration::from_millis(20)).as_secs_f64();
+        let age = i.motor_age[on].min(cal.motor_age_max).as_secs_f64();
         let angle_now = i.motor_angle_rad[on] + i.motor_speed_rad_s[on] * age;
         if angle_now >= kiss - cal.fill_brake_rad {
             self.braking = true;
@@ -97,7 +97,7 @@ impl UpFill {
         // at first, where the diaphragm is soft and a newton takes more motor travel,
         // so the actuator can follow it.
         let r = ramp(t, cal.fill_time);
-        let target = (carry * 1.2).min(self.off_force0);
+        let target = (carry * cal.up_off_margin).min(self.off_force0);
         let off_cmd = self.off_force0 + (target - self.off_force0) * r * r;
         out.clutch[off] = if cal.off_release_by_position {
             self.release.cmd(now, cal)
@@ -145,8 +145,8 @@ impl DownFill {
         let slip = i.engine_rpm - i.input_rpm[on];
         // Off-going: down to just above what it carries, so it can slip.
         let r = ramp(t, cal.fill_time);
-        let target = (cal.force_for(te.abs()) * 1.1)
-            .max(cal.interlock_force_n * 2.0)
+        let target = (cal.force_for(te.abs()) * cal.down_off_margin)
+            .max(cal.interlock_force_n * cal.down_off_floor_factor)
             .min(self.off_force0);
         let off_cmd = self.off_force0 + (target - self.off_force0) * r * r;
         out.clutch[off] = ClutchCmd::Force(off_cmd);

@@ -36,7 +36,7 @@ impl UpInertia {
         }
         let torque = i.engine_torque_nm + inertia_torque + cal.slip_gain * (slip - slip_ref);
         out.clutch[on] = ClutchCmd::Force(cal.force_for(torque.max(0.0)));
-        if slip.abs() < cal.sync_slip_rpm || t >= self.plan.total * 2 {
+        if slip.abs() < cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
             return Shift::End(End {
                 route: self.route,
                 since: now,
@@ -70,12 +70,14 @@ impl PowerInertia {
         let slip = i.engine_rpm - i.input_rpm[on];
         // The on-coming clutch waits just short of the kiss point (touching, it would
         // drag the engine up on a second gear).
-        out.clutch[on] = ClutchCmd::Position(cal.kiss_angle_rad - 2.0 * cal.fill_kiss_tol_rad);
+        out.clutch[on] = ClutchCmd::Position(
+            cal.kiss_angle_rad - cal.power_down_wait_tols * cal.fill_kiss_tol_rad,
+        );
         let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
         let t_off = te - accel + cal.slip_gain * (slip - slip_ref);
         let f = cal.force_for(t_off.max(0.0));
         out.clutch[off] = ClutchCmd::Force(f);
-        if slip > -cal.sync_slip_rpm || t >= self.plan.total * 2 {
+        if slip > -cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
             return Shift::DownTorque(DownTorque {
                 route: self.route,
                 since: now,
@@ -112,7 +114,7 @@ impl CoastInertia {
         let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
         let t_on = -te + accel + cal.slip_gain * (slip_ref - slip);
         out.clutch[on] = ClutchCmd::Force(cal.force_for(t_on.max(0.0)));
-        if slip > -cal.sync_slip_rpm || t >= self.plan.total * 2 {
+        if slip > -cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
             return Shift::End(End {
                 route: self.route,
                 since: now,

@@ -79,7 +79,9 @@ impl DownTorque {
         // Over only once the off-going clutch has let go (its actuator lags its ramp),
         // so both never carry torque beyond this overlap.
         let released = i.normal_force_n[off] < cal.interlock_force_n;
-        if t >= cal.torque_time && (released || t >= cal.torque_time * 2) {
+        if t >= cal.torque_time
+            && (released || t >= cal.torque_time * cal.down_torque_timeout_factor)
+        {
             return if self.power {
                 Shift::End(End {
                     route: self.route,
