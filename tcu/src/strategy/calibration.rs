@@ -247,3 +247,49 @@ impl Calibration {
         (torque_nm / self.torque_per_newton).clamp(0.0, self.hold_force_n)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_force_for_a_torque_is_limited_to_the_holding_force() {
+        let cal = Calibration::default();
+        // 0.30 * 0.13 m * 2 surfaces = 0.078 Nm/N.
+        assert!((cal.force_for(78.0) - 1000.0).abs() < 1e-9);
+        assert_eq!(cal.force_for(-10.0), 0.0);
+        assert_eq!(cal.force_for(1000.0), 3000.0);
+    }
+
+    #[test]
+    fn the_force_aided_calibration_changes_only_the_actuator_values() {
+        let (d, f) = (Calibration::default(), Calibration::force_aided());
+        assert_eq!((d.kiss_angle_rad, f.kiss_angle_rad), (8.0, 8.29));
+        assert_eq!(f.fill_boost_rad, 3.0);
+        assert_eq!(f.inertia_time, Duration::from_millis(700));
+        assert!(f.off_release_by_position && !d.off_release_by_position);
+        assert_eq!(f.hold_force_n, d.hold_force_n);
+        assert_eq!(f.fill_time, d.fill_time);
+        assert_eq!(f.up_off_margin, d.up_off_margin);
+    }
+
+    #[test]
+    fn the_tuning_defaults_are_the_values_the_baseline_was_captured_with() {
+        let c = Calibration::default();
+        assert_eq!((c.pedal_off_frac, c.creep_brake_pct), (0.01, 1.0));
+        assert_eq!((c.lock_min_kmh, c.unlock_margin_rpm), (2.0, 150.0));
+        assert_eq!(c.rpm_rate_filter_s, 0.05);
+        assert_eq!(
+            (c.preselect_hysteresis, c.preselect_min_band_kmh),
+            (0.05, 1.0)
+        );
+        assert_eq!(c.motor_age_max, Duration::from_millis(20));
+        assert_eq!(c.power_down_wait_tols, 2.0);
+        assert_eq!((c.up_off_margin, c.down_off_margin), (1.2, 1.1));
+        assert_eq!(c.down_off_floor_factor, 2.0);
+        assert_eq!(
+            (c.inertia_timeout_factor, c.down_torque_timeout_factor),
+            (2, 2)
+        );
+    }
+}

@@ -85,3 +85,94 @@ impl Strategy {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::{force, rolling};
+    use super::super::Selector;
+    use super::*;
+
+    /// Standing in D with 1st and 2nd engaged, engine at 1000 rpm.
+    fn standing() -> Inputs {
+        let mut i = rolling(Selector::D, 0.0);
+        i.engaged = [1, 2];
+        i.engine_rpm = 1000.0;
+        i
+    }
+
+    #[test]
+    fn a_clutch_waits_until_the_other_has_let_go() {
+        let mut s = Strategy::default();
+        let mut i = standing();
+        i.throttle_pct = 30.0;
+        i.normal_force_n = [0.0, 400.0];
+        let out = s.step(Duration::ZERO, &i);
+        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
+        i.normal_force_n = [0.0, 10.0];
+        let out = s.step(Duration::from_millis(10), &i);
+        // Launch: engine torque 0 plus 0.3 Nm/rpm below the 1820 rpm target: none.
+        assert_eq!(out.clutch[0], ClutchCmd::Force(0.0));
+        i.engine_rpm = 2320.0;
+        let out = s.step(Duration::from_millis(20), &i);
+        // 500 rpm above the target: 150 Nm, over 0.078 Nm/N.
+        assert!((force(out.clutch[0]) - 150.0 / 0.078).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_car_creeps_until_the_brake_is_pressed() {
+        let mut s = Strategy::default();
+        let mut i = standing();
+        let out = s.step(Duration::ZERO, &i);
+        assert!((force(out.clutch[0]) - 15.0 / 0.078).abs() < 1e-9);
+        assert_eq!(out.preselect, [1, 2]);
+        i.brake_pct = 1.5;
+        let out = s.step(Duration::from_millis(10), &i);
+        assert_eq!(out.clutch[0], ClutchCmd::Force(0.0));
+    }
+
+    #[test]
+    fn the_stall_guard_opens_early_when_the_engine_speed_falls() {
+        let at = |rpm: f64| {
+            let mut i = standing();
+            i.engine_rpm = rpm;
+            Strategy::default().step(Duration::ZERO, &i).clutch[0]
+        };
+        // Steady: the guard is at 700 rpm.
+        assert_eq!(at(699.0), ClutchCmd::Open);
+        assert!(force(at(701.0)) > 0.0);
+        assert!(force(at(840.0)) > 0.0);
+        // Falling at 1000 rpm/s, it rises by 0.15 s of that, to 850 rpm.
+        let mut s = Strategy::default();
+        let mut i = standing();
+        i.engine_rpm = 940.0;
+        s.step(Duration::ZERO, &i);
+        i.engine_rpm = 840.0;
+        let out = s.step(Duration::from_millis(100), &i);
+        assert!((s.rpm_rate + 1000.0).abs() < 1e-9, "{}", s.rpm_rate);
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+    }
+
+    #[test]
+    fn the_launch_clutch_locks_once_synchronised_and_rolling() {
+        let mut s = Strategy::default();
+        let mut i = standing();
+        i.throttle_pct = 30.0;
+        i.input_rpm = [1000.0 - 39.0, 0.0];
+        i.vehicle_kmh = 2.0;
+        let out = s.step(Duration::ZERO, &i);
+        assert_ne!(out.clutch[0], ClutchCmd::Force(3000.0), "not above 2 km/h");
+        i.vehicle_kmh = 2.1;
+        let out = s.step(Duration::from_millis(10), &i);
+        assert_eq!(out.clutch[0], ClutchCmd::Force(3000.0));
+        assert!(s.locked);
+        // In 1st with the pedal released, it slips again below 700 + 150 rpm (slowly
+        // enough that the stall guard stays near 700 rpm).
+        i.throttle_pct = 0.0;
+        i.engine_rpm = 851.0;
+        s.step(Duration::from_secs(1), &i);
+        assert!(s.locked);
+        i.engine_rpm = 849.0;
+        s.step(Duration::from_secs(2), &i);
+        assert!(!s.locked);
+    }
+}

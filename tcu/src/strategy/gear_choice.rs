@@ -105,3 +105,76 @@ impl Strategy {
         ));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::rolling;
+    use super::super::Calibration;
+    use super::*;
+
+    /// Locked in `gear` in D, its input shaft at `rpm`, at `kmh`.
+    fn in_gear(gear: Gear, rpm: f64, kmh: f64) -> (Strategy, Inputs) {
+        let s = Strategy {
+            gear,
+            locked: true,
+            ..Strategy::default()
+        };
+        let mut i = rolling(Selector::D, kmh);
+        i.input_rpm = [rpm, rpm];
+        i.engine_rpm = rpm;
+        (s, i)
+    }
+
+    #[test]
+    fn the_engine_speed_in_another_gear_follows_the_overall_ratios() {
+        let (s, i) = in_gear(3, 2000.0, 40.0);
+        let r = Calibration::default().overall_ratio;
+        assert_eq!(s.rpm_in(&i, 4), 2000.0 * r[3] / r[2]);
+        assert!((s.rpm_in(&i, 2) - 2000.0 * 2.429 * 3.89 / (1.436 * 4.35)).abs() < 1e-9);
+        assert_eq!(s.rpm_in(&i, 0), 0.0);
+    }
+
+    #[test]
+    fn the_schedule_makes_an_upshift_due_above_its_line() {
+        // 1 -> 2 at 0 % throttle: 15 km/h.
+        let (s, i) = in_gear(1, 2000.0, 15.0);
+        assert_eq!(s.due(&i, 0.0), None);
+        let (s, i) = in_gear(1, 2000.0, 15.1);
+        assert_eq!(s.due(&i, 0.0), Some(2));
+    }
+
+    #[test]
+    fn a_coast_downshift_is_skipped_when_the_engine_would_turn_too_slowly() {
+        // 3 -> 2 below 20 km/h at 0 % throttle; 2nd would turn 1.51 times faster.
+        let (s, i) = in_gear(3, 700.0, 19.0);
+        assert!((s.rpm_in(&i, 2) - 1058.9).abs() < 0.1);
+        assert_eq!(s.due(&i, 0.0), None);
+        let (s, i) = in_gear(3, 850.0, 19.0);
+        assert!((s.rpm_in(&i, 2) - 1285.8).abs() < 0.1);
+        assert_eq!(s.due(&i, 0.0), Some(2));
+    }
+
+    #[test]
+    fn the_lug_guard_downshifts_in_m_below_1000_rpm() {
+        let (s, mut i) = in_gear(3, 999.0, 30.0);
+        i.selector = Selector::M;
+        assert_eq!(s.due(&i, 0.0), Some(2));
+        i.engine_rpm = 1000.0;
+        assert_eq!(s.due(&i, 0.0), None);
+    }
+
+    #[test]
+    fn the_preselection_switches_with_hysteresis() {
+        // 3rd at 0 %: down line 20, up line 42 km/h; down below 0.25 of the band
+        // (25.5 km/h), up again above 0.35 (27.7 km/h).
+        let (mut s, mut i) = in_gear(3, 2000.0, 26.0);
+        let mut at = |kmh: f64| {
+            i.vehicle_kmh = kmh;
+            s.preselect_next(&i, 0.0)
+        };
+        assert_eq!(at(26.0), 4);
+        assert_eq!(at(25.4), 2);
+        assert_eq!(at(27.6), 2);
+        assert_eq!(at(27.8), 4);
+    }
+}

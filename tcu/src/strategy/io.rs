@@ -91,3 +91,36 @@ pub struct Outputs {
     /// None: no limit.
     pub torque_limit_nm: Option<f64>,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn odd_gears_run_on_clutch_1_and_even_gears_and_reverse_on_clutch_2() {
+        let k: Vec<_> = (0..=8).map(clutch_of).collect();
+        assert_eq!(
+            k,
+            [
+                None,
+                Some(0),
+                Some(1),
+                Some(0),
+                Some(1),
+                Some(0),
+                Some(1),
+                Some(1),
+                None
+            ]
+        );
+    }
+
+    #[test]
+    fn the_default_outputs_are_the_safe_state() {
+        let o = Outputs::default();
+        assert_eq!(o.clutch, [ClutchCmd::Open; 2]);
+        assert_eq!((o.preselect, o.gear_actual, o.gear_target), ([0, 0], 0, 0));
+        assert_eq!((o.phase, o.refused), (Phase::Idle, Refusal::None));
+        assert_eq!(o.torque_limit_nm, None);
+    }
+}

@@ -28,3 +28,55 @@ impl Strategy {
         Refusal::None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::rolling;
+    use super::super::{Gear, Selector};
+    use super::*;
+
+    /// In M, locked in `gear`, both input shafts at `rpm`.
+    fn in_m(gear: Gear, rpm: f64) -> (Strategy, Inputs) {
+        let s = Strategy {
+            gear,
+            locked: true,
+            ..Strategy::default()
+        };
+        let mut i = rolling(Selector::M, 50.0);
+        i.input_rpm = [rpm, rpm];
+        (s, i)
+    }
+
+    #[test]
+    fn an_upshift_that_would_lug_the_engine_is_refused() {
+        // 2nd -> 3rd: 2.429 * 3.89 -> 1.436 * 4.35, the engine speed times 0.661.
+        let (mut s, i) = in_m(2, 1600.0);
+        assert_eq!(s.manual_request(&i, ShiftRequest::Up), Refusal::Lug);
+        let (mut s, i) = in_m(2, 1700.0);
+        assert_eq!(s.manual_request(&i, ShiftRequest::Up), Refusal::None);
+        assert_eq!(s.manual_target, Some(3));
+        // One request at a time.
+        assert_eq!(
+            s.manual_request(&i, ShiftRequest::Down),
+            Refusal::ShiftInProgress
+        );
+    }
+
+    #[test]
+    fn a_downshift_that_would_over_rev_the_engine_is_refused() {
+        // 3rd -> 2nd: times 1.513; 6000 rpm is the limit.
+        let (mut s, i) = in_m(3, 4000.0);
+        assert_eq!(s.manual_request(&i, ShiftRequest::Down), Refusal::OverRev);
+        let (mut s, i) = in_m(3, 3900.0);
+        assert_eq!(s.manual_request(&i, ShiftRequest::Down), Refusal::None);
+        assert_eq!(s.manual_target, Some(2));
+    }
+
+    #[test]
+    fn there_is_no_gear_above_sixth_or_below_first() {
+        let (mut s, i) = in_m(6, 3000.0);
+        assert_eq!(s.manual_request(&i, ShiftRequest::Up), Refusal::NoGear);
+        let (mut s, i) = in_m(1, 3000.0);
+        assert_eq!(s.manual_request(&i, ShiftRequest::Down), Refusal::NoGear);
+    }
+}

@@ -111,46 +111,42 @@ impl Strategy {
 }
 
 #[cfg(test)]
+mod test_util;
+
+#[cfg(test)]
 mod tests {
+    use super::test_util::rolling;
     use super::*;
 
-    fn rolling(selector: Selector, kmh: f64) -> Inputs {
-        Inputs {
-            selector,
-            vehicle_kmh: kmh,
-            engine_rpm: 2000.0,
-            plant_ok: true,
-            driver_ok: true,
-            engaged: [3, 4],
-            ..Inputs::default()
-        }
+    #[test]
+    fn the_engine_speed_rate_is_filtered_over_50_ms() {
+        let mut s = Strategy::default();
+        let mut i = rolling(Selector::D, 30.0);
+        s.step(Duration::ZERO, &i);
+        assert_eq!(s.rpm_rate, 0.0);
+        // -100 rpm in 10 ms is -10000 rpm/s; the filter takes 10/50 of the step.
+        i.engine_rpm = 1900.0;
+        s.step(Duration::from_millis(10), &i);
+        assert!((s.rpm_rate + 2000.0).abs() < 1e-6, "{}", s.rpm_rate);
+        // A gap longer than the time constant takes the raw rate at once.
+        i.engine_rpm = 1800.0;
+        s.step(Duration::from_millis(110), &i);
+        assert!((s.rpm_rate + 1000.0).abs() < 1e-6, "{}", s.rpm_rate);
     }
 
     #[test]
-    fn reverse_is_refused_above_walking_speed_and_taken_below() {
+    fn a_request_outside_m_is_refused_once_at_its_rising_edge() {
         let mut s = Strategy::default();
-        let out = s.step(Duration::ZERO, &rolling(Selector::R, 30.0));
-        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
-        assert_ne!(out.preselect[1], REVERSE);
-        let out = s.step(Duration::from_millis(10), &rolling(Selector::R, 3.0));
-        assert_eq!(out.preselect[1], REVERSE);
-    }
-
-    #[test]
-    fn a_clutch_waits_until_the_other_has_let_go() {
-        let mut s = Strategy::default();
-        let mut i = rolling(Selector::D, 0.0);
-        i.engaged = [1, 2];
-        i.throttle_pct = 30.0;
-        i.normal_force_n = [0.0, 400.0];
+        let mut i = rolling(Selector::D, 30.0);
+        i.shift_request = ShiftRequest::Up;
         let out = s.step(Duration::ZERO, &i);
-        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
-        i.normal_force_n = [0.0, 10.0];
+        assert_eq!(out.refused, Refusal::NotInManual);
+        // The refusal is held while the paddle stays pulled, and after.
         let out = s.step(Duration::from_millis(10), &i);
-        assert!(
-            matches!(out.clutch[0], ClutchCmd::Force(f) if f > 0.0),
-            "{:?}",
-            out.clutch
-        );
+        assert_eq!(out.refused, Refusal::NotInManual);
+        i.shift_request = ShiftRequest::None;
+        let out = s.step(Duration::from_millis(20), &i);
+        assert_eq!(out.refused, Refusal::NotInManual);
+        assert_eq!(s.last_request, ShiftRequest::None);
     }
 }

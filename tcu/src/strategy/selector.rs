@@ -90,3 +90,42 @@ impl Strategy {
         self.out.phase = self.shift.map_or(Phase::Idle, |s| s.phase());
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::rolling;
+    use super::*;
+
+    #[test]
+    fn reverse_is_refused_above_walking_speed_and_taken_below() {
+        let mut s = Strategy::default();
+        let out = s.step(Duration::ZERO, &rolling(Selector::R, 30.0));
+        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
+        assert_eq!(out.preselect, [1, 0]);
+        // 5 km/h is the limit itself: still taken.
+        let out = s.step(Duration::from_millis(10), &rolling(Selector::R, 5.0));
+        assert_eq!(out.preselect[1], REVERSE);
+        assert_eq!(out.gear_actual, REVERSE);
+    }
+
+    #[test]
+    fn park_frees_both_shafts_and_neutral_preselects_first_and_second() {
+        let mut s = Strategy::default();
+        let out = s.step(Duration::ZERO, &rolling(Selector::P, 0.0));
+        assert_eq!((out.preselect, out.gear_actual), ([0, 0], NEUTRAL));
+        let out = s.step(Duration::from_millis(10), &rolling(Selector::N, 0.0));
+        assert_eq!((out.preselect, out.clutch), ([1, 2], [ClutchCmd::Open; 2]));
+    }
+
+    #[test]
+    fn a_lost_plant_opens_both_clutches_and_refuses_requests() {
+        let mut s = Strategy::default();
+        let mut i = rolling(Selector::M, 30.0);
+        i.plant_ok = false;
+        i.shift_request = ShiftRequest::Up;
+        let out = s.step(Duration::ZERO, &i);
+        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
+        assert_eq!(out.refused, Refusal::NoGear);
+        assert_eq!((out.gear_actual, out.phase), (1, Phase::Idle));
+    }
+}

@@ -41,3 +41,52 @@ impl SlipPlan {
         (slip_ref, torque)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ms(v: u64) -> Duration {
+        Duration::from_millis(v)
+    }
+
+    #[test]
+    fn the_ramp_runs_from_0_to_1_and_a_zero_length_is_a_step() {
+        assert_eq!(ramp(ms(50), ms(100)), 0.5);
+        assert_eq!(ramp(ms(150), ms(100)), 1.0);
+        assert_eq!(ramp(ms(0), ms(0)), 1.0);
+    }
+
+    #[test]
+    fn the_slip_follows_a_half_cosine_to_zero() {
+        let p = SlipPlan {
+            slip0: -400.0,
+            total: ms(400),
+        };
+        let (s0, t0) = p.at(ms(0), 0.2);
+        assert_eq!((s0, t0), (-400.0, 0.0));
+        let (s1, t1) = p.at(ms(200), 0.2);
+        assert!((s1 + 200.0).abs() < 1e-9, "{s1}");
+        // Peak rate at half-time: 0.2 kg m^2 * (400 rpm * pi / 30) * pi / 2 / 0.4 s.
+        let pi = std::f64::consts::PI;
+        assert!((t1 - 0.2 * (400.0 * pi / 30.0) * 0.5 * pi / 0.4).abs() < 1e-9);
+        assert!((t1 - 32.899).abs() < 1e-3, "{t1}");
+        let (s2, t2) = p.at(ms(400), 0.2);
+        assert_eq!((s2, t2), (0.0, 0.0));
+        assert_eq!(p.at(ms(800), 0.2), (0.0, 0.0));
+    }
+
+    #[test]
+    fn a_positive_slip_plans_a_torque_that_slows_the_engine_down() {
+        let p = SlipPlan {
+            slip0: 600.0,
+            total: ms(600),
+        };
+        let (s, t) = p.at(ms(150), 0.2);
+        assert!(
+            (s - 600.0 * 0.5 * (1.0 + 0.5f64.sqrt())).abs() < 1e-9,
+            "{s}"
+        );
+        assert!(t < 0.0, "{t}");
+    }
+}

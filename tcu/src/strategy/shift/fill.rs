@@ -173,3 +173,169 @@ impl DownFill {
         Shift::DownFill(self)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{steady, DOWN, UP};
+    use super::*;
+    use crate::strategy::test_util::{force, position};
+
+    fn ms(v: u64) -> Duration {
+        Duration::from_millis(v)
+    }
+
+    /// Where the approach aims, and whether it is at the kiss point, for the
+    /// on-coming motor (clutch 2) at `angle`, turning at `speed`, its status `age` old.
+    fn aim(a: &mut KissApproach, power: bool, angle: f64, speed: f64, age: u64) -> (f64, bool) {
+        let cal = Calibration::force_aided();
+        let mut i = steady(30.0);
+        i.motor_angle_rad[1] = angle;
+        i.motor_speed_rad_s[1] = speed;
+        i.motor_age[1] = ms(age);
+        let mut out = Outputs::default();
+        let at = a.step(power, &i, 1, &cal, &mut out);
+        (position(out.clutch[1]), at)
+    }
+
+    #[test]
+    fn the_fill_boosts_then_brakes_once_near_the_kiss_point() {
+        // Force-aided: kiss point 8.29 rad, boost 3 rad beyond, brake from 4.7 short.
+        let mut a = KissApproach::default();
+        assert_eq!(aim(&mut a, false, 0.0, 0.0, 0), (8.29 + 3.0, false));
+        // 3.0 rad and 100 rad/s for 10 ms: 4.0 rad now, past 8.29 - 4.7 = 3.59.
+        assert_eq!(aim(&mut a, false, 3.0, 100.0, 10), (8.29, false));
+        // Braking holds even if the angle falls back.
+        assert_eq!(aim(&mut a, false, 1.0, 0.0, 0), (8.29, false));
+        // At the kiss point within 0.3 rad.
+        assert_eq!(aim(&mut a, false, 8.0, 0.0, 0), (8.29, true));
+    }
+
+    #[test]
+    fn the_extrapolation_covers_at_most_20_ms_of_status_age() {
+        // 1.0 rad + 100 rad/s * 20 ms = 3.0 < 3.59: still boosting (50 ms would say 6.0).
+        let mut a = KissApproach::default();
+        assert_eq!(aim(&mut a, false, 1.0, 100.0, 50), (8.29 + 3.0, false));
+        assert_eq!(aim(&mut a, false, 1.0, 100.0, 26), (8.29 + 3.0, false));
+        let mut a = KissApproach::default();
+        assert_eq!(aim(&mut a, false, 1.6, 100.0, 50), (8.29, false));
+    }
+
+    #[test]
+    fn a_power_on_downshift_fills_to_short_of_the_kiss_point_without_boost() {
+        let mut a = KissApproach::default();
+        let (p, at) = aim(&mut a, true, 0.0, 0.0, 0);
+        assert!((p - (8.29 - 0.6)).abs() < 1e-12 && !at, "{p}");
+        let (_, at) = aim(&mut a, true, 7.4, 0.0, 0);
+        assert!(at);
+    }
+
+    #[test]
+    fn the_position_release_moves_steadily_to_the_kiss_point() {
+        let cal = Calibration::default();
+        let r = Release {
+            start: ms(0),
+            angle0: 20.0,
+        };
+        assert_eq!(position(r.cmd(ms(150), &cal)), 14.0);
+        assert_eq!(position(r.cmd(ms(300), &cal)), 8.0);
+        assert_eq!(position(r.cmd(ms(900), &cal)), 8.0);
+        // Already short of the kiss point: it stays at the kiss point.
+        let r = Release {
+            start: ms(0),
+            angle0: 5.0,
+        };
+        assert_eq!(position(r.cmd(ms(100), &cal)), 8.0);
+        // Force-aided: 1 rad short of 8.29, over 240 ms.
+        let r = Release {
+            start: ms(100),
+            angle0: 20.0,
+        };
+        let p = position(r.cmd(ms(340), &Calibration::force_aided()));
+        assert!((p - 7.29).abs() < 1e-12, "{p}");
+    }
+
+    fn up_fill() -> UpFill {
+        UpFill {
+            route: UP,
+            since: ms(0),
+            off_force0: 3000.0,
+            approach: KissApproach::default(),
+            release: Release {
+                start: ms(0),
+                angle0: 20.0,
+            },
+        }
+    }
+
+    #[test]
+    fn the_upshift_fill_ramps_the_off_going_force_down_to_1_2_times_the_need() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        i.motor_angle_rad[1] = 0.0;
+        // 78 Nm need 1000 N: the target is 1200 N, reached along r^2.
+        let next = up_fill().step(ms(50), &i, &cal, &mut out);
+        assert_eq!(force(out.clutch[0]), 3000.0 - 1800.0 * 0.25);
+        assert!(matches!(next, Shift::UpFill(_)));
+        up_fill().step(ms(100), &i, &cal, &mut out);
+        assert!((force(out.clutch[0]) - 1200.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_torque_phase_ramps_out_from_the_force_the_off_going_clutch_has() {
+        // A fill that times out at 50 ms, when the command is at 2550 N.
+        let cal = Calibration {
+            fill_timeout: ms(50),
+            ..Calibration::default()
+        };
+        let mut i = steady(30.0);
+        i.motor_angle_rad[1] = 0.0;
+        let mut from = |n: f64| {
+            i.normal_force_n[0] = n;
+            match up_fill().step(ms(50), &i, &cal, &mut Outputs::default()) {
+                Shift::UpTorque(t) => t.off_force0,
+                s => panic!("{s:?}"),
+            }
+        };
+        assert_eq!(from(2000.0), 2000.0);
+        assert_eq!(from(2600.0), 2550.0);
+        assert!((from(1000.0) - 1200.0).abs() < 1e-9);
+    }
+
+    fn down_fill(power: bool) -> DownFill {
+        DownFill {
+            route: DOWN,
+            since: ms(0),
+            off_force0: 3000.0,
+            approach: KissApproach::default(),
+            power,
+        }
+    }
+
+    #[test]
+    fn the_downshift_fill_keeps_twice_the_interlock_force_and_hands_on_its_slip() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(0.0);
+        i.engine_torque_nm = 0.0;
+        i.motor_angle_rad[1] = 0.0;
+        // No torque: the off-going force comes down to 2 * 50 N, not to zero.
+        let next = down_fill(false).step(ms(100), &i, &cal, &mut out);
+        assert!((force(out.clutch[0]) - 100.0).abs() < 1e-9);
+        assert!(
+            matches!(next, Shift::DownFill(_)),
+            "waits for the kiss point"
+        );
+        // Times out at 150 ms; coast: the torque phase, from the force commanded.
+        match down_fill(false).step(ms(150), &i, &cal, &mut out) {
+            Shift::DownTorque(t) => assert!((t.off_force0 - 100.0).abs() < 1e-9 && !t.power),
+            s => panic!("{s:?}"),
+        }
+        // Power-on: the inertia phase, planned from the slip (engine 500 rpm slow).
+        i.input_rpm[1] = 2500.0;
+        match down_fill(true).step(ms(150), &i, &cal, &mut out) {
+            Shift::PowerInertia(p) => assert_eq!((p.plan.slip0, p.plan.total), (-500.0, ms(400))),
+            s => panic!("{s:?}"),
+        }
+    }
+}

@@ -124,3 +124,130 @@ impl CoastInertia {
         Shift::CoastInertia(self)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{steady, DOWN, UP};
+    use super::*;
+    use crate::strategy::test_util::{close, force};
+    use crate::strategy::Phase;
+
+    fn ms(v: u64) -> Duration {
+        Duration::from_millis(v)
+    }
+
+    fn up_inertia(te0: f64) -> UpInertia {
+        UpInertia {
+            route: UP,
+            since: ms(0),
+            plan: SlipPlan {
+                slip0: 400.0,
+                total: ms(600),
+            },
+            te0,
+        }
+    }
+
+    #[test]
+    fn the_upshift_inertia_torque_is_taken_off_the_engine() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        // On plan at half-time: 200 rpm of slip left.
+        i.input_rpm[1] = 1800.0;
+        let next = up_inertia(100.0).step(ms(300), &i, &cal, &mut out);
+        assert_eq!(next.phase(), Phase::Inertia);
+        let pi = std::f64::consts::PI;
+        let inertia = 0.2 * (400.0 * pi / 30.0) * (0.5 * pi) / 0.6;
+        assert!((inertia - 21.9325).abs() < 1e-4, "{inertia}");
+        assert!(close(out.torque_limit_nm.unwrap(), 100.0 - inertia));
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+        assert!(close(force(out.clutch[1]), (78.0 + inertia) / 0.078));
+        // No limit when the engine was not pulling.
+        let mut out = Outputs::default();
+        up_inertia(0.0).step(ms(300), &i, &cal, &mut out);
+        assert_eq!(out.torque_limit_nm, None);
+    }
+
+    #[test]
+    fn the_upshift_inertia_phase_ends_at_sync_or_at_twice_its_plan() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        i.input_rpm[1] = 1960.0;
+        assert_eq!(
+            up_inertia(0.0).step(ms(10), &i, &cal, &mut out).phase(),
+            Phase::Inertia
+        );
+        i.input_rpm[1] = 1961.0;
+        assert_eq!(
+            up_inertia(0.0).step(ms(10), &i, &cal, &mut out).phase(),
+            Phase::End
+        );
+        i.input_rpm[1] = 1500.0;
+        assert_eq!(
+            up_inertia(0.0).step(ms(1190), &i, &cal, &mut out).phase(),
+            Phase::Inertia
+        );
+        assert_eq!(
+            up_inertia(0.0).step(ms(1200), &i, &cal, &mut out).phase(),
+            Phase::End
+        );
+    }
+
+    fn plan() -> SlipPlan {
+        SlipPlan {
+            slip0: -400.0,
+            total: ms(400),
+        }
+    }
+
+    #[test]
+    fn a_power_on_downshift_lets_the_off_going_clutch_slip_the_engine_up() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        i.input_rpm[1] = 2400.0;
+        let s = PowerInertia {
+            route: DOWN,
+            since: ms(0),
+            plan: plan(),
+        };
+        // On plan at the start: the off-going clutch carries the engine torque.
+        assert_eq!(s.step(ms(0), &i, &cal, &mut out).phase(), Phase::Inertia);
+        assert!(close(force(out.clutch[0]), 1000.0));
+        assert!(close(
+            crate::strategy::test_util::position(out.clutch[1]),
+            7.4
+        ));
+        // Synchronised within 40 rpm: the torque phase, from the force it had.
+        i.input_rpm[1] = 2039.0;
+        match s.step(ms(200), &i, &cal, &mut out) {
+            Shift::DownTorque(t) => {
+                assert!(t.power);
+                assert_eq!(ClutchCmd::Force(t.off_force0), out.clutch[0]);
+            }
+            s => panic!("{s:?}"),
+        }
+    }
+
+    #[test]
+    fn a_coast_downshift_pulls_the_engine_up_with_the_on_coming_clutch() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(0.0);
+        i.engine_torque_nm = -39.0;
+        i.input_rpm[1] = 2400.0;
+        let s = CoastInertia {
+            route: DOWN,
+            since: ms(0),
+            plan: plan(),
+        };
+        assert_eq!(s.step(ms(0), &i, &cal, &mut out).phase(), Phase::Inertia);
+        // 39 Nm of drag at the start of the plan: 500 N.
+        assert!(close(force(out.clutch[1]), 500.0));
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+        assert_eq!(s.step(ms(790), &i, &cal, &mut out).phase(), Phase::Inertia);
+        assert_eq!(s.step(ms(800), &i, &cal, &mut out).phase(), Phase::End);
+    }
+}

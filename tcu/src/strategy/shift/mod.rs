@@ -113,3 +113,122 @@ impl Shift {
         })
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::strategy::test_util::rolling;
+    use crate::strategy::Selector;
+
+    /// 1st -> 2nd: clutch 1 off, clutch 2 on.
+    pub(crate) const UP: Route = Route {
+        from: 1,
+        to: 2,
+        off: 0,
+        on: 1,
+    };
+    /// 3rd -> 2nd: clutch 1 off, clutch 2 on.
+    pub(crate) const DOWN: Route = Route {
+        from: 3,
+        to: 2,
+        off: 0,
+        on: 1,
+    };
+
+    /// A shift's inputs: both shafts and the engine at 2000 rpm (no slip), 78 Nm (1000 N
+    /// of clutch force), the on-coming motor at the kiss point, the off-going clutch
+    /// already open.
+    pub(crate) fn steady(throttle_pct: f64) -> Inputs {
+        let mut i = rolling(Selector::D, 30.0);
+        i.throttle_pct = throttle_pct;
+        i.input_rpm = [2000.0, 2000.0];
+        i.engine_torque_nm = 78.0;
+        i.motor_angle_rad = [20.0, 8.0];
+        i
+    }
+
+    /// Steps `s` every 10 ms until it is over: the phases with the time [ms] each began.
+    fn phases(mut s: Shift, i: &Inputs) -> Vec<(u64, Phase)> {
+        let cal = Calibration::default();
+        let mut seen = vec![(0, s.phase())];
+        let mut out = Outputs::default();
+        for ms in (10..3000).step_by(10) {
+            let Some(next) = s.step(Duration::from_millis(ms), i, &cal, &mut out) else {
+                seen.push((ms, Phase::Idle));
+                return seen;
+            };
+            if next.phase() != s.phase() {
+                seen.push((ms, next.phase()));
+            }
+            s = next;
+        }
+        panic!("the shift does not end: {seen:?}");
+    }
+
+    #[test]
+    fn an_upshift_runs_fill_torque_inertia_end() {
+        let i = steady(30.0);
+        let s = Shift::start(UP, Duration::ZERO, &i, &Calibration::default());
+        use Phase::*;
+        // 100 ms fill, 200 ms torque, inertia over at once (no slip), 100 ms end.
+        let want = [
+            (0, Fill),
+            (100, Torque),
+            (300, Inertia),
+            (310, End),
+            (410, Idle),
+        ];
+        assert_eq!(phases(s, &i), want);
+    }
+
+    #[test]
+    fn a_power_on_downshift_runs_the_inertia_phase_before_the_torque_phase() {
+        let i = steady(30.0);
+        let s = Shift::start(DOWN, Duration::ZERO, &i, &Calibration::default());
+        assert!(matches!(s, Shift::DownFill(DownFill { power: true, .. })));
+        use Phase::*;
+        let want = [
+            (0, Fill),
+            (100, Inertia),
+            (110, Torque),
+            (310, End),
+            (410, Idle),
+        ];
+        assert_eq!(phases(s, &i), want);
+    }
+
+    #[test]
+    fn a_coast_downshift_runs_the_torque_phase_before_the_inertia_phase() {
+        // 5 % is the power-on threshold itself: still coasting.
+        let i = steady(5.0);
+        let s = Shift::start(DOWN, Duration::ZERO, &i, &Calibration::default());
+        assert!(matches!(s, Shift::DownFill(DownFill { power: false, .. })));
+        use Phase::*;
+        let want = [
+            (0, Fill),
+            (100, Torque),
+            (300, Inertia),
+            (310, End),
+            (410, Idle),
+        ];
+        assert_eq!(phases(s, &i), want);
+    }
+
+    #[test]
+    fn the_fill_starts_from_the_larger_of_the_force_applied_and_the_force_needed() {
+        let cal = Calibration::default();
+        let mut i = steady(30.0);
+        i.normal_force_n = [500.0, 0.0];
+        i.engine_torque_nm = -156.0;
+        let Shift::UpFill(f) = Shift::start(UP, Duration::ZERO, &i, &cal) else {
+            panic!("an upshift starts with its fill");
+        };
+        assert!((f.off_force0 - 2000.0).abs() < 1e-9, "{}", f.off_force0);
+        assert_eq!(f.release.angle0, 20.0);
+        i.normal_force_n = [2500.0, 0.0];
+        let s = Shift::start(DOWN, Duration::ZERO, &i, &cal);
+        let Shift::DownFill(f) = s else { panic!() };
+        assert_eq!(f.off_force0, 2500.0);
+        assert_eq!((s.route(), s.phase()), (DOWN, Phase::Fill));
+    }
+}

@@ -102,3 +102,97 @@ impl DownTorque {
         Shift::DownTorque(self)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{steady, DOWN, UP};
+    use super::*;
+    use crate::strategy::test_util::force;
+
+    fn ms(v: u64) -> Duration {
+        Duration::from_millis(v)
+    }
+
+    fn up_torque() -> UpTorque {
+        UpTorque {
+            route: UP,
+            since: ms(0),
+            off_force0: 2000.0,
+            release: Release {
+                start: ms(0),
+                angle0: 20.0,
+            },
+        }
+    }
+
+    #[test]
+    fn the_upshift_hands_the_torque_over_along_a_ramp() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        i.input_rpm[1] = 1500.0;
+        let next = up_torque().step(ms(100), &i, &cal, &mut out);
+        // Halfway: 500 of the 1000 N on, 1000 of the 2000 N off.
+        assert_eq!(
+            out.clutch,
+            [ClutchCmd::Force(1000.0), ClutchCmd::Force(500.0)]
+        );
+        assert!(matches!(next, Shift::UpTorque(_)));
+        match up_torque().step(ms(200), &i, &cal, &mut out) {
+            Shift::UpInertia(s) => {
+                assert_eq!((s.plan.slip0, s.plan.total, s.te0), (500.0, ms(600), 78.0));
+            }
+            s => panic!("{s:?}"),
+        }
+        assert!((force(out.clutch[1]) - 1000.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn by_position_the_off_going_clutch_follows_the_release() {
+        let cal = Calibration::force_aided();
+        let mut out = Outputs::default();
+        up_torque().step(ms(120), &steady(30.0), &cal, &mut out);
+        // Half of the 240 ms release from 20 to 7.29 rad.
+        assert_eq!(
+            out.clutch[0],
+            ClutchCmd::Position(20.0 + (7.29 - 20.0) * 0.5)
+        );
+    }
+
+    fn down_torque(power: bool) -> DownTorque {
+        DownTorque {
+            route: DOWN,
+            since: ms(0),
+            off_force0: 1000.0,
+            power,
+        }
+    }
+
+    #[test]
+    fn the_downshift_torque_phase_waits_for_the_off_going_clutch_to_let_go() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        i.normal_force_n[0] = 100.0;
+        let step = |s: DownTorque, t: u64, i: &Inputs, out: &mut Outputs| {
+            s.step(ms(t), i, &cal, out).phase()
+        };
+        use crate::strategy::Phase::*;
+        assert_eq!(step(down_torque(true), 200, &i, &mut out), Torque);
+        assert_eq!(step(down_torque(true), 390, &i, &mut out), Torque);
+        // At twice the torque time it ends anyway.
+        assert_eq!(step(down_torque(true), 400, &i, &mut out), End);
+        i.normal_force_n[0] = 49.0;
+        assert_eq!(step(down_torque(true), 200, &i, &mut out), End);
+        assert_eq!(
+            out.clutch,
+            [ClutchCmd::Force(0.0), ClutchCmd::Force(1000.0)]
+        );
+        // Coast: the inertia phase next, planned from the (negative) slip.
+        i.engine_rpm = 1700.0;
+        match down_torque(false).step(ms(200), &i, &cal, &mut out) {
+            Shift::CoastInertia(c) => assert_eq!((c.plan.slip0, c.plan.total), (-300.0, ms(400))),
+            s => panic!("{s:?}"),
+        }
+    }
+}
