@@ -22,6 +22,17 @@
 //! In M the schedule is off: Up and Down requests (`DRV_ShiftRequest`) are taken when
 //! the engine speed after the shift stays inside its band, and refused with a reason
 //! otherwise ([`Refusal`]); only a lugging engine still downshifts by itself.
+//!
+//! The modules, one per concern:
+//! - `calibration`: every tuning value, its unit and its reason;
+//! - `io`: the inputs the strategy reads and the outputs it commands;
+//! - `status`: the phase and refusal values, coded by the DBC's value tables;
+//! - `selector`: P, R, N, D, M and the safe state when the plant is lost;
+//! - `drive`: launch, creep, hold, stall guard and interlock outside a shift;
+//! - `gear_choice`: the schedule, the lug guard, the preselection, the shift start;
+//! - `manual`: Up/Down requests in M and their refusals;
+//! - `slip_plan`: the ramps and the half-cosine slip plan of the inertia phases;
+//! - `shift`: the shift itself, one typed state per phase.
 
 mod calibration;
 mod drive;

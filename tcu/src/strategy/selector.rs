@@ -5,6 +5,8 @@ use super::{
 use std::time::Duration;
 
 impl Strategy {
+    /// The step after the request edge: the lever's position decides between
+    /// neutral, reverse and the forward gears; then a shift or driving in a gear.
     pub(super) fn step_selector(
         &mut self,
         now: Duration,
