@@ -1,0 +1,178 @@
+//! Driving in a gear without a shift: launch, creep, hold, stall guard and interlock.
+use super::{clutch_of, ClutchCmd, Inputs, Strategy, REVERSE};
+use std::time::Duration;
+
+impl Strategy {
+    /// No shift in progress: launch, creep, hold, and decide on the next shift.
+    pub(super) fn step_drive(&mut self, now: Duration, i: &Inputs, frac: f64) {
+        let slow = self
+            .cal
+            .schedule
+            .down_at(2, 0.0)
+            .is_some_and(|v| i.vehicle_kmh < v);
+        if !self.locked && (2..=6).contains(&self.gear) && slow {
+            // Rolling slowly with the clutch released (the stall guard let go): start
+            // again from 1st, as from a standstill.
+            self.gear = 1;
+        }
+        let Some(k) = clutch_of(self.gear) else {
+            return;
+        };
+        let other = 1 - k;
+        let mut pre = self.out.preselect;
+        pre[k] = self.gear;
+        // The idle shaft holds the next gear up, or reverse's neighbour, ready.
+        pre[other] = match self.gear {
+            REVERSE => 1,
+            _ => self.preselect_next(i, frac),
+        };
+        self.out.preselect = pre;
+        self.out.clutch[other] = ClutchCmd::Open;
+
+        let engaged = i.engaged[k] == self.gear;
+        let slip = i.engine_rpm - i.input_rpm[k];
+        // Interlock: outside a shift, a clutch closes only once the other one has let
+        // go (after R -> D, say), so the two gears never carry torque together.
+        if i.normal_force_n[other] > self.cal.interlock_force_n {
+            self.out.clutch[k] = ClutchCmd::Open;
+            self.locked = false;
+            return;
+        }
+        if !engaged {
+            self.out.clutch[k] = ClutchCmd::Open;
+            self.locked = false;
+            return;
+        }
+        let guard = self.cal.stall_guard_rpm + (-self.rpm_rate).max(0.0) * self.cal.stall_release_s;
+        if i.engine_rpm < guard && frac < self.cal.pedal_off_frac {
+            // Rolling to a stop: open before the engine stalls.
+            self.out.clutch[k] = ClutchCmd::Open;
+            self.locked = false;
+            return;
+        }
+        if self.locked {
+            if i.engine_rpm < self.cal.stall_guard_rpm + self.cal.unlock_margin_rpm
+                && self.gear == 1
+                && frac < self.cal.pedal_off_frac
+            {
+                self.locked = false;
+            } else {
+                self.out.clutch[k] = ClutchCmd::Force(self.cal.hold_force_n);
+                self.plan_shift(now, i, frac);
+                return;
+            }
+        }
+        // Launch or creep: hold the engine at a target speed by slipping the clutch.
+        let target_rpm =
+            self.cal.launch_rpm.0 + frac * (self.cal.launch_rpm.1 - self.cal.launch_rpm.0);
+        let torque = if frac < self.cal.pedal_off_frac {
+            if i.brake_pct > self.cal.creep_brake_pct {
+                0.0
+            } else {
+                self.cal.creep_torque_nm
+            }
+        } else {
+            (i.engine_torque_nm + self.cal.slip_gain * (i.engine_rpm - target_rpm)).max(0.0)
+        };
+        if frac >= self.cal.pedal_off_frac
+            && slip.abs() < self.cal.sync_slip_rpm
+            && i.vehicle_kmh > self.cal.lock_min_kmh
+        {
+            self.locked = true;
+            self.out.clutch[k] = ClutchCmd::Force(self.cal.hold_force_n);
+        } else {
+            self.out.clutch[k] = ClutchCmd::Force(self.cal.force_for(torque));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::{force, rolling};
+    use super::super::Selector;
+    use super::*;
+
+    /// Standing in D with 1st and 2nd engaged, engine at 1000 rpm.
+    fn standing() -> Inputs {
+        let mut i = rolling(Selector::D, 0.0);
+        i.engaged = [1, 2];
+        i.engine_rpm = 1000.0;
+        i
+    }
+
+    #[test]
+    fn a_clutch_waits_until_the_other_has_let_go() {
+        let mut s = Strategy::default();
+        let mut i = standing();
+        i.throttle_pct = 30.0;
+        i.normal_force_n = [0.0, 400.0];
+        let out = s.step(Duration::ZERO, &i);
+        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
+        i.normal_force_n = [0.0, 10.0];
+        let out = s.step(Duration::from_millis(10), &i);
+        // Launch: engine torque 0 plus 0.3 Nm/rpm below the 1820 rpm target: none.
+        assert_eq!(out.clutch[0], ClutchCmd::Force(0.0));
+        i.engine_rpm = 2320.0;
+        let out = s.step(Duration::from_millis(20), &i);
+        // 500 rpm above the target: 150 Nm, over 0.078 Nm/N.
+        assert!((force(out.clutch[0]) - 150.0 / 0.078).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_car_creeps_until_the_brake_is_pressed() {
+        let mut s = Strategy::default();
+        let mut i = standing();
+        let out = s.step(Duration::ZERO, &i);
+        assert!((force(out.clutch[0]) - 15.0 / 0.078).abs() < 1e-9);
+        assert_eq!(out.preselect, [1, 2]);
+        i.brake_pct = 1.5;
+        let out = s.step(Duration::from_millis(10), &i);
+        assert_eq!(out.clutch[0], ClutchCmd::Force(0.0));
+    }
+
+    #[test]
+    fn the_stall_guard_opens_early_when_the_engine_speed_falls() {
+        let at = |rpm: f64| {
+            let mut i = standing();
+            i.engine_rpm = rpm;
+            Strategy::default().step(Duration::ZERO, &i).clutch[0]
+        };
+        // Steady: the guard is at 700 rpm.
+        assert_eq!(at(699.0), ClutchCmd::Open);
+        assert!(force(at(701.0)) > 0.0);
+        assert!(force(at(840.0)) > 0.0);
+        // Falling at 1000 rpm/s, it rises by 0.15 s of that, to 850 rpm.
+        let mut s = Strategy::default();
+        let mut i = standing();
+        i.engine_rpm = 940.0;
+        s.step(Duration::ZERO, &i);
+        i.engine_rpm = 840.0;
+        let out = s.step(Duration::from_millis(100), &i);
+        assert!((s.rpm_rate + 1000.0).abs() < 1e-9, "{}", s.rpm_rate);
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+    }
+
+    #[test]
+    fn the_launch_clutch_locks_once_synchronised_and_rolling() {
+        let mut s = Strategy::default();
+        let mut i = standing();
+        i.throttle_pct = 30.0;
+        i.input_rpm = [1000.0 - 39.0, 0.0];
+        i.vehicle_kmh = 2.0;
+        let out = s.step(Duration::ZERO, &i);
+        assert_ne!(out.clutch[0], ClutchCmd::Force(3000.0), "not above 2 km/h");
+        i.vehicle_kmh = 2.1;
+        let out = s.step(Duration::from_millis(10), &i);
+        assert_eq!(out.clutch[0], ClutchCmd::Force(3000.0));
+        assert!(s.locked);
+        // In 1st with the pedal released, it slips again below 700 + 150 rpm (slowly
+        // enough that the stall guard stays near 700 rpm).
+        i.throttle_pct = 0.0;
+        i.engine_rpm = 851.0;
+        s.step(Duration::from_secs(1), &i);
+        assert!(s.locked);
+        i.engine_rpm = 849.0;
+        s.step(Duration::from_secs(2), &i);
+        assert!(!s.locked);
+    }
+}

@@ -1,0 +1,163 @@
+//! The shift strategy as a pure function of what the TCU knows: no frames, no time source.
+//!
+//! Clutch 1 drives the odd gears, clutch 2 the even gears and reverse. A shift hands
+//! the torque from the off-going to the on-coming clutch in four phases, as in the
+//! paper (Liu et al. 2017, section "Clutch-to-clutch upshift control strategy"):
+//! - **Fill**: the on-coming actuator is driven in position mode to the kiss point;
+//! - **Torque**: the on-coming force ramps up to carry the engine torque while the
+//!   off-going force ramps to zero: torque moves from one gear to the other;
+//! - **Inertia**: the on-coming clutch slips the engine down to the new gear's speed
+//!   along a planned slip trajectory;
+//! - **End**: the on-coming clutch is clamped to its holding force; the off-going
+//!   shaft is free to preselect the next gear.
+//!
+//! Downshifts run the same phases in the order the torque flow needs:
+//! - **power-on** (throttle pressed; kick-down): Fill, then **Inertia first** (the
+//!   off-going clutch slips and lets the engine speed up to the lower gear's speed
+//!   along a planned trajectory), then Torque (hand-over), End;
+//! - **coast** (throttle released, the wheels drag the engine): Fill, Torque (the
+//!   on-coming clutch takes over the drag torque), Inertia (it pulls the engine up
+//!   to the lower gear's speed), End.
+//!
+//! In M the schedule is off: Up and Down requests (`DRV_ShiftRequest`) are taken when
+//! the engine speed after the shift stays inside its band, and refused with a reason
+//! otherwise ([`Refusal`]); only a lugging engine still downshifts by itself.
+//!
+//! The modules, one per concern:
+//! - `calibration`: every tuning value, its unit and its reason;
+//! - `io`: the inputs the strategy reads and the outputs it commands;
+//! - `status`: the phase and refusal values, coded by the DBC's value tables;
+//! - `selector`: P, R, N, D, M and the safe state when the plant is lost;
+//! - `drive`: launch, creep, hold, stall guard and interlock outside a shift;
+//! - `gear_choice`: the schedule, the lug guard, the preselection, the shift start;
+//! - `manual`: Up/Down requests in M and their refusals;
+//! - `slip_plan`: the ramps and the half-cosine slip plan of the inertia phases;
+//! - `shift`: the shift itself, one typed state per phase.
+
+mod calibration;
+mod drive;
+mod gear_choice;
+mod io;
+mod manual;
+mod selector;
+mod shift;
+mod slip_plan;
+mod status;
+
+pub use calibration::{Calibration, FORCE_AIDED_KISS_RAD};
+pub use io::{
+    clutch_of, ClutchCmd, Gear, Inputs, Outputs, Selector, ShiftRequest, NEUTRAL, REVERSE,
+};
+pub use status::{Phase, Refusal};
+
+use shift::Shift;
+use std::time::Duration;
+
+/// The strategy's state.
+#[derive(Debug, Clone, Default)]
+pub struct Strategy {
+    cal: Calibration,
+    /// Gear whose clutch carries (or is about to carry) the torque.
+    gear: Gear,
+    /// True once the launch clutch is locked (no more slip control).
+    locked: bool,
+    shift: Option<Shift>,
+    out: Outputs,
+    /// The request seen in the previous step (for the rising edge).
+    last_request: ShiftRequest,
+    /// A manual request accepted and waiting for its gear to be preselected.
+    manual_target: Option<Gear>,
+    /// The idle shaft holds the gear below (else the gear above).
+    pre_down: bool,
+    /// Engine speed and when it was seen, and its filtered rate of change [rpm/s].
+    last_rpm: Option<(Duration, f64)>,
+    rpm_rate: f64,
+}
+
+impl Strategy {
+    pub fn new(cal: Calibration) -> Self {
+        Strategy {
+            cal,
+            ..Default::default()
+        }
+    }
+
+    pub fn calibration(&self) -> &Calibration {
+        &self.cal
+    }
+
+    pub fn outputs(&self) -> &Outputs {
+        &self.out
+    }
+
+    /// One control step at `now` (called every TCU cycle).
+    pub fn step(&mut self, now: Duration, i: &Inputs) -> Outputs {
+        let frac = (i.throttle_pct / 100.0).clamp(0.0, 1.0);
+        let request = (i.shift_request != ShiftRequest::None
+            && i.shift_request != self.last_request)
+            .then_some(i.shift_request);
+        self.last_request = i.shift_request;
+        if let Some((t0, r0)) = self.last_rpm {
+            let dt = now.saturating_sub(t0).as_secs_f64();
+            if dt > 0.0 {
+                // First-order filter (see the calibration): ENG_Speed is fine-grained, but one cycle's
+                // difference jumps when a clutch grabs.
+                let a = (dt / self.cal.rpm_rate_filter_s).min(1.0);
+                self.rpm_rate += a * ((i.engine_rpm - r0) / dt - self.rpm_rate);
+            }
+        }
+        self.last_rpm = Some((now, i.engine_rpm));
+        let mut refused = self.out.refused;
+        if i.selector != Selector::M {
+            self.manual_target = None;
+            if request.is_some() {
+                refused = Refusal::NotInManual;
+            }
+        }
+        self.out.refused = refused;
+        self.out.torque_limit_nm = None;
+        self.step_selector(now, i, frac, request);
+        self.out
+    }
+}
+
+#[cfg(test)]
+mod test_util;
+
+#[cfg(test)]
+mod tests {
+    use super::test_util::rolling;
+    use super::*;
+
+    #[test]
+    fn the_engine_speed_rate_is_filtered_over_50_ms() {
+        let mut s = Strategy::default();
+        let mut i = rolling(Selector::D, 30.0);
+        s.step(Duration::ZERO, &i);
+        assert_eq!(s.rpm_rate, 0.0);
+        // -100 rpm in 10 ms is -10000 rpm/s; the filter takes 10/50 of the step.
+        i.engine_rpm = 1900.0;
+        s.step(Duration::from_millis(10), &i);
+        assert!((s.rpm_rate + 2000.0).abs() < 1e-6, "{}", s.rpm_rate);
+        // A gap longer than the time constant takes the raw rate at once.
+        i.engine_rpm = 1800.0;
+        s.step(Duration::from_millis(110), &i);
+        assert!((s.rpm_rate + 1000.0).abs() < 1e-6, "{}", s.rpm_rate);
+    }
+
+    #[test]
+    fn a_request_outside_m_is_refused_once_at_its_rising_edge() {
+        let mut s = Strategy::default();
+        let mut i = rolling(Selector::D, 30.0);
+        i.shift_request = ShiftRequest::Up;
+        let out = s.step(Duration::ZERO, &i);
+        assert_eq!(out.refused, Refusal::NotInManual);
+        // The refusal is held while the paddle stays pulled, and after.
+        let out = s.step(Duration::from_millis(10), &i);
+        assert_eq!(out.refused, Refusal::NotInManual);
+        i.shift_request = ShiftRequest::None;
+        let out = s.step(Duration::from_millis(20), &i);
+        assert_eq!(out.refused, Refusal::NotInManual);
+        assert_eq!(s.last_request, ShiftRequest::None);
+    }
+}

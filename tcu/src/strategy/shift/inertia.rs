@@ -1,0 +1,253 @@
+//! The inertia phase: a slipping clutch brings the engine to the new gear's speed
+//! along the half-cosine slip plan.
+use super::{DownTorque, End, Route, Shift};
+use crate::strategy::slip_plan::SlipPlan;
+use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
+use std::time::Duration;
+
+/// The inertia phase of an upshift: the on-coming clutch slows the engine down.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct UpInertia {
+    pub(super) route: Route,
+    pub(super) since: Duration,
+    pub(super) plan: SlipPlan,
+    /// Engine torque at the start of the phase [Nm], what the torque limit cuts from.
+    pub(super) te0: f64,
+}
+
+impl UpInertia {
+    pub(super) fn step(
+        self,
+        now: Duration,
+        i: &Inputs,
+        cal: &Calibration,
+        out: &mut Outputs,
+    ) -> Shift {
+        let Route { off, on, .. } = self.route;
+        let t = now.saturating_sub(self.since);
+        out.clutch[off] = ClutchCmd::Open;
+        let slip = i.engine_rpm - i.input_rpm[on];
+        // Torque to slow the engine down along the plan, plus feedback.
+        let (slip_ref, speed_up) = self.plan.at(t, cal.engine_inertia);
+        let inertia_torque = -speed_up;
+        if self.te0 > 0.0 && cal.upshift_torque_reduction > 0.0 {
+            let cut = cal.upshift_torque_reduction * inertia_torque.max(0.0);
+            out.torque_limit_nm = Some((self.te0 - cut).max(0.0));
+        }
+        let torque = i.engine_torque_nm + inertia_torque + cal.slip_gain * (slip - slip_ref);
+        out.clutch[on] = ClutchCmd::Force(cal.force_for(torque.max(0.0)));
+        if slip.abs() < cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
+            return Shift::End(End {
+                route: self.route,
+                since: now,
+                up: true,
+            });
+        }
+        Shift::UpInertia(self)
+    }
+}
+
+/// The inertia phase of a power-on downshift, before the torque phase: the off-going
+/// clutch slips and lets the engine run up along the plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PowerInertia {
+    pub(super) route: Route,
+    pub(super) since: Duration,
+    pub(super) plan: SlipPlan,
+}
+
+impl PowerInertia {
+    pub(super) fn step(
+        self,
+        now: Duration,
+        i: &Inputs,
+        cal: &Calibration,
+        out: &mut Outputs,
+    ) -> Shift {
+        let Route { off, on, .. } = self.route;
+        let t = now.saturating_sub(self.since);
+        let te = i.engine_torque_nm;
+        let slip = i.engine_rpm - i.input_rpm[on];
+        // The on-coming clutch waits just short of the kiss point (touching, it would
+        // drag the engine up on a second gear).
+        out.clutch[on] = ClutchCmd::Position(
+            cal.kiss_angle_rad - cal.power_down_wait_tols * cal.fill_kiss_tol_rad,
+        );
+        let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
+        let t_off = te - accel + cal.slip_gain * (slip - slip_ref);
+        let f = cal.force_for(t_off.max(0.0));
+        out.clutch[off] = ClutchCmd::Force(f);
+        if slip > -cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
+            return Shift::DownTorque(DownTorque {
+                route: self.route,
+                since: now,
+                off_force0: f,
+                power: true,
+            });
+        }
+        Shift::PowerInertia(self)
+    }
+}
+
+/// The inertia phase of a coast downshift, after the torque phase: the on-coming
+/// clutch pulls the engine up to the lower gear's speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct CoastInertia {
+    pub(super) route: Route,
+    pub(super) since: Duration,
+    pub(super) plan: SlipPlan,
+}
+
+impl CoastInertia {
+    pub(super) fn step(
+        self,
+        now: Duration,
+        i: &Inputs,
+        cal: &Calibration,
+        out: &mut Outputs,
+    ) -> Shift {
+        let Route { off, on, .. } = self.route;
+        let t = now.saturating_sub(self.since);
+        let te = i.engine_torque_nm;
+        let slip = i.engine_rpm - i.input_rpm[on];
+        out.clutch[off] = ClutchCmd::Open;
+        let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
+        let t_on = -te + accel + cal.slip_gain * (slip_ref - slip);
+        out.clutch[on] = ClutchCmd::Force(cal.force_for(t_on.max(0.0)));
+        if slip > -cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
+            return Shift::End(End {
+                route: self.route,
+                since: now,
+                up: false,
+            });
+        }
+        Shift::CoastInertia(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{steady, DOWN, UP};
+    use super::*;
+    use crate::strategy::test_util::{close, force};
+    use crate::strategy::Phase;
+
+    fn ms(v: u64) -> Duration {
+        Duration::from_millis(v)
+    }
+
+    fn up_inertia(te0: f64) -> UpInertia {
+        UpInertia {
+            route: UP,
+            since: ms(0),
+            plan: SlipPlan {
+                slip0: 400.0,
+                total: ms(600),
+            },
+            te0,
+        }
+    }
+
+    #[test]
+    fn the_upshift_inertia_torque_is_taken_off_the_engine() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        // On plan at half-time: 200 rpm of slip left.
+        i.input_rpm[1] = 1800.0;
+        let next = up_inertia(100.0).step(ms(300), &i, &cal, &mut out);
+        assert_eq!(next.phase(), Phase::Inertia);
+        let pi = std::f64::consts::PI;
+        let inertia = 0.2 * (400.0 * pi / 30.0) * (0.5 * pi) / 0.6;
+        assert!((inertia - 21.9325).abs() < 1e-4, "{inertia}");
+        assert!(close(out.torque_limit_nm.unwrap(), 100.0 - inertia));
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+        assert!(close(force(out.clutch[1]), (78.0 + inertia) / 0.078));
+        // No limit when the engine was not pulling.
+        let mut out = Outputs::default();
+        up_inertia(0.0).step(ms(300), &i, &cal, &mut out);
+        assert_eq!(out.torque_limit_nm, None);
+    }
+
+    #[test]
+    fn the_upshift_inertia_phase_ends_at_sync_or_at_twice_its_plan() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        i.input_rpm[1] = 1960.0;
+        assert_eq!(
+            up_inertia(0.0).step(ms(10), &i, &cal, &mut out).phase(),
+            Phase::Inertia
+        );
+        i.input_rpm[1] = 1961.0;
+        assert_eq!(
+            up_inertia(0.0).step(ms(10), &i, &cal, &mut out).phase(),
+            Phase::End
+        );
+        i.input_rpm[1] = 1500.0;
+        assert_eq!(
+            up_inertia(0.0).step(ms(1190), &i, &cal, &mut out).phase(),
+            Phase::Inertia
+        );
+        assert_eq!(
+            up_inertia(0.0).step(ms(1200), &i, &cal, &mut out).phase(),
+            Phase::End
+        );
+    }
+
+    fn plan() -> SlipPlan {
+        SlipPlan {
+            slip0: -400.0,
+            total: ms(400),
+        }
+    }
+
+    #[test]
+    fn a_power_on_downshift_lets_the_off_going_clutch_slip_the_engine_up() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(30.0);
+        i.input_rpm[1] = 2400.0;
+        let s = PowerInertia {
+            route: DOWN,
+            since: ms(0),
+            plan: plan(),
+        };
+        // On plan at the start: the off-going clutch carries the engine torque.
+        assert_eq!(s.step(ms(0), &i, &cal, &mut out).phase(), Phase::Inertia);
+        assert!(close(force(out.clutch[0]), 1000.0));
+        assert!(close(
+            crate::strategy::test_util::position(out.clutch[1]),
+            7.4
+        ));
+        // Synchronised within 40 rpm: the torque phase, from the force it had.
+        i.input_rpm[1] = 2039.0;
+        match s.step(ms(200), &i, &cal, &mut out) {
+            Shift::DownTorque(t) => {
+                assert!(t.power);
+                assert_eq!(ClutchCmd::Force(t.off_force0), out.clutch[0]);
+            }
+            s => panic!("{s:?}"),
+        }
+    }
+
+    #[test]
+    fn a_coast_downshift_pulls_the_engine_up_with_the_on_coming_clutch() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(0.0);
+        i.engine_torque_nm = -39.0;
+        i.input_rpm[1] = 2400.0;
+        let s = CoastInertia {
+            route: DOWN,
+            since: ms(0),
+            plan: plan(),
+        };
+        assert_eq!(s.step(ms(0), &i, &cal, &mut out).phase(), Phase::Inertia);
+        // 39 Nm of drag at the start of the plan: 500 N.
+        assert!(close(force(out.clutch[1]), 500.0));
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+        assert_eq!(s.step(ms(790), &i, &cal, &mut out).phase(), Phase::Inertia);
+        assert_eq!(s.step(ms(800), &i, &cal, &mut out).phase(), Phase::End);
+    }
+}
