@@ -10,6 +10,7 @@
 // the equations than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 use crate::model::*;
+use dct_vehicle::{ActuatorKind, Vehicle};
 use std::f64::consts::PI;
 
 const RPM: f64 = 30.0 / PI; // rad/s -> rpm
@@ -18,11 +19,11 @@ const G: f64 = 9.81; // m/s^2
 /// Parameters of [`SimpleActuator`]. Values: unit, reason.
 #[derive(Debug, Clone)]
 pub struct SimpleActuatorParams {
-    /// Motor angle at which the plates touch [rad]. Chosen; the real actuator's
+    /// Motor angle at which the plates touch [rad]: the vehicle profile's simple actuator; the real actuator's
     /// clearance phase takes the same role.
     pub kiss_angle_rad: f64,
     /// Normal force per radian of motor angle past the kiss point [N/rad]: set so that
-    /// 36 rad gives 3000 N, the paper's calibration point: 3000 / (36 - 8).
+    /// 36 rad gives 3000 N, the paper's calibration point: 3000 / (36 - kiss).
     pub stiffness_n_per_rad: f64,
     /// Position loop time constant [s]: the paper's 36 rad step takes ~160 ms, so
     /// 160 ms is about four time constants plus the speed limit.
@@ -44,10 +45,19 @@ pub struct SimpleActuatorParams {
 }
 
 impl Default for SimpleActuatorParams {
+    /// The built-in vehicle's.
     fn default() -> Self {
+        SimpleActuatorParams::for_vehicle(&Vehicle::builtin())
+    }
+}
+
+impl SimpleActuatorParams {
+    /// The first-order actuator of `vehicle`: its kiss point from the profile.
+    pub fn for_vehicle(vehicle: &Vehicle) -> Self {
+        let kiss = vehicle.actuator(ActuatorKind::Simple).kiss_angle_rad;
         SimpleActuatorParams {
-            kiss_angle_rad: 8.0,
-            stiffness_n_per_rad: 3000.0 / 28.0,
+            kiss_angle_rad: kiss,
+            stiffness_n_per_rad: 3000.0 / (36.0 - kiss),
             time_constant_s: 0.025,
             max_speed_rad_s: 600.0,
             torque_per_newton: 6.0e-5,
@@ -134,16 +144,16 @@ pub struct SimpleDrivelineParams {
     pub idle_gain: f64,
     /// Torque build-up lag [s] (Simscape DCT example: 0.2 s).
     pub torque_lag_s: f64,
-    /// Gear ratios 1..6 and reverse (Getrag 6DCT250 / Ford DPS6).
+    /// Gear ratios 1..6 and reverse: the vehicle profile's gearbox.
     pub ratios: [f64; 7],
-    /// Final drive of each gear 1..6 and reverse: 3.89 for 1, 2, 5, 6; 4.35 for 3, 4, R.
+    /// Final drive of each gear 1..6 and reverse: the vehicle profile's.
     pub final_drive: [f64; 7],
     /// Input shaft inertias, odd and even [kg m^2] (Simscape DCT example).
     pub shaft_inertia: [f64; 2],
-    /// Clutch friction, kinetic and static (Simscape DCT example: 0.3, 0.31).
+    /// Clutch friction, kinetic and static: the vehicle profile's clutch.
     pub mu_kinetic: f64,
     pub mu_static: f64,
-    /// Clutch effective radius [m] (Simscape: 130 mm) and friction surfaces (one plate: 2).
+    /// Clutch effective radius [m] and friction surfaces: the vehicle profile's clutch.
     pub clutch_radius_m: f64,
     pub clutch_surfaces: f64,
     /// Synchroniser time to engage a gear on an open shaft [s]: typical DCT 0.1-0.3 s.
@@ -165,7 +175,16 @@ pub struct SimpleDrivelineParams {
 }
 
 impl Default for SimpleDrivelineParams {
+    /// The built-in vehicle's.
     fn default() -> Self {
+        SimpleDrivelineParams::for_vehicle(&Vehicle::builtin())
+    }
+}
+
+impl SimpleDrivelineParams {
+    /// The rigid driveline of `vehicle`: its gearbox and clutches from the profile.
+    pub fn for_vehicle(vehicle: &Vehicle) -> Self {
+        let c = &vehicle.clutch;
         SimpleDrivelineParams {
             engine_inertia: 0.2,
             full_load: [
@@ -180,13 +199,13 @@ impl Default for SimpleDrivelineParams {
             idle_rpm: 800.0,
             idle_gain: 0.5,
             torque_lag_s: 0.2,
-            ratios: [3.917, 2.429, 1.436, 1.021, 0.867, 0.702, 3.508],
-            final_drive: [3.89, 3.89, 4.35, 4.35, 3.89, 3.89, 4.35],
+            ratios: vehicle.gearbox.ratios,
+            final_drive: vehicle.final_drive_per_gear(),
             shaft_inertia: [0.0023, 0.0009],
-            mu_kinetic: 0.30,
-            mu_static: 0.31,
-            clutch_radius_m: 0.13,
-            clutch_surfaces: 2.0,
+            mu_kinetic: c.mu_kinetic,
+            mu_static: c.mu_static,
+            clutch_radius_m: c.radius_m,
+            clutch_surfaces: c.surfaces,
             sync_time_s: 0.15,
             mass_kg: 1600.0,
             tyre_radius_m: 0.312,

@@ -23,7 +23,7 @@ use dct_actuator::Variant;
 use dct_core::Node;
 use dct_io::run::Lockstep;
 use dct_io::BusError;
-use dct_plant::force_aided::{paper_plant, ForceAidedActuator, PaperPlant};
+use dct_plant::force_aided::{paper_plant, PaperPlant};
 use dct_tcu::strategy::{Calibration, Phase};
 use std::path::Path;
 use std::time::Duration;
@@ -92,14 +92,11 @@ pub struct Trace {
 /// - a 0.3 s end phase: clamping from ~1000 N to the 3000 N holding force (10 -> 36 rad)
 ///   in 0.1 s needs ~260 rad/s and draws ~56 W; over 0.3 s it stays under 50 W. The
 ///   paper's 0.9 s shift time does not include the end phase.
-pub fn paper_calibration(variant: Variant) -> Calibration {
-    let kiss =
-        ForceAidedActuator::new(Default::default(), variant, dct_actuator::Diaphragm::Upward)
-            .kiss_angle_rad();
-    Calibration {
-        kiss_angle_rad: kiss,
-        ..Calibration::force_aided()
-    }
+///
+/// The kiss point is the vehicle profile's, the one the `tcu` binary uses, for both
+/// variants: the TCU does not know whether the spring is fitted.
+pub fn paper_calibration(_variant: Variant) -> Calibration {
+    Calibration::force_aided()
 }
 
 /// Runs the paper's manoeuvre (P, D at 0.5 s, 25 % throttle from 1 s) with the

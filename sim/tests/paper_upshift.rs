@@ -13,9 +13,8 @@ struct Run {
 
 fn run(variant: Variant, secs: f64) -> Run {
     let mut plant = dct_plant::force_aided::paper_plant(variant);
-    let kiss = plant_kiss(variant);
     let cal = dct_tcu::strategy::Calibration {
-        kiss_angle_rad: kiss,
+        kiss_angle_rad: profile_kiss(),
         ..Default::default()
     };
     let mut tcu = dct_tcu::Tcu::new(cal);
@@ -59,6 +58,14 @@ fn run(variant: Variant, secs: f64) -> Run {
     }
 }
 
+/// The TCU's kiss point of the force-aided actuator, from the vehicle profile.
+fn profile_kiss() -> f64 {
+    dct_vehicle::Vehicle::builtin()
+        .actuator(dct_vehicle::ActuatorKind::ForceAided)
+        .kiss_angle_rad
+}
+
+/// Where the plant's physics puts the kiss point.
 fn plant_kiss(variant: Variant) -> f64 {
     dct_plant::force_aided::ForceAidedActuator::new(
         Default::default(),
@@ -87,9 +94,9 @@ fn paper_plant_upshifts_through_all_four_phases() {
 }
 
 #[test]
-fn the_tcu_s_force_aided_kiss_point_is_the_actuator_s() {
+fn the_profile_s_force_aided_kiss_point_is_the_actuator_s() {
     let model = plant_kiss(Variant::ForceAided);
-    let tcu = dct_tcu::strategy::FORCE_AIDED_KISS_RAD;
+    let tcu = profile_kiss();
     assert!(
         (model - tcu).abs() < 0.01,
         "actuator {model:.4} rad, TCU {tcu} rad"

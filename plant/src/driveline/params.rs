@@ -4,6 +4,8 @@
 //! synchroniser and governor values are not public and are chosen from typical
 //! literature ranges, as each field says.
 
+use dct_vehicle::Vehicle;
+
 /// Gravity [m/s^2].
 pub(super) const G: f64 = 9.81;
 
@@ -69,14 +71,13 @@ pub struct DrivelineParams {
     pub dmf_damping: f64,
 
     // --- Clutches ---
-    /// Kinetic friction coefficient: 0.30 (Simscape DCT example; dry clutches 0.2-0.4,
-    /// Modelica Clutch documentation).
+    /// Kinetic friction coefficient: the vehicle profile's clutch.
     pub mu_kinetic: f64,
-    /// Static friction coefficient: 0.31 (Simscape DCT example).
+    /// Static friction coefficient: the vehicle profile's clutch.
     pub mu_static: f64,
-    /// Effective torque radius: 0.13 m (Simscape DCT example).
+    /// Effective torque radius [m]: the vehicle profile's clutch.
     pub clutch_radius_m: f64,
-    /// Friction surfaces per clutch: 2. The Simscape example lists 4; each clutch of a
+    /// Friction surfaces per clutch: the vehicle profile's, 2. The Simscape example lists 4; each clutch of a
     /// dry DCT is a single disc (two faces), and 2 makes the paper's 3000 N give
     /// 0.31 * 0.13 * 2 * 3000 = 242 Nm static, matched to the 6DCT250's 250 Nm rating
     /// (with 4 it would be twice the rating); the simple model, which the TCU was tuned
@@ -90,13 +91,11 @@ pub struct DrivelineParams {
     pub shaft_drag: f64,
 
     // --- Gears and synchronisers ---
-    /// Gear ratios 1..6 and reverse: 3.917, 2.429, 1.436, 1.021, 0.867, 0.702, 3.508
-    /// (Getrag 6DCT250 / Ford DPS6, model notes).
+    /// Gear ratios 1..6 and reverse: the vehicle profile's gearbox.
     pub ratios: [f64; 7],
-    /// The two final drives (one per output shaft): 3.89 and 4.35 (6DCT250, model notes).
+    /// The two final drives (one per output shaft): the vehicle profile's.
     pub final_drive: [f64; 2],
-    /// Output shaft (final drive) of each gear 1..6 and reverse: 3.89 for 1, 2, 5, 6 and
-    /// 4.35 for 3, 4, R (model notes).
+    /// Output shaft (final drive) of each gear 1..6 and reverse: the vehicle profile's.
     pub gear_final_drive: [usize; 7],
     /// Synchroniser: time from a gear to neutral (selector fork travel out of the dog
     /// teeth): 0.05 s. Chosen; with `sync_engage_s` a gear-to-gear change on one shaft
@@ -160,7 +159,17 @@ pub struct DrivelineParams {
 }
 
 impl Default for DrivelineParams {
+    /// The built-in vehicle's driveline.
     fn default() -> Self {
+        DrivelineParams::for_vehicle(&Vehicle::builtin())
+    }
+}
+
+impl DrivelineParams {
+    /// The driveline of `vehicle`: its gearbox and clutches from the profile, the rest
+    /// as documented on each field.
+    pub fn for_vehicle(vehicle: &Vehicle) -> Self {
+        let (g, c) = (&vehicle.gearbox, &vehicle.clutch);
         DrivelineParams {
             primary_inertia: 0.13,
             full_load: [
@@ -184,15 +193,15 @@ impl Default for DrivelineParams {
             secondary_inertia: 0.07,
             dmf_stiffness: 600.0,
             dmf_damping: 2.0,
-            mu_kinetic: 0.30,
-            mu_static: 0.31,
-            clutch_radius_m: 0.13,
-            clutch_surfaces: 2.0,
+            mu_kinetic: c.mu_kinetic,
+            mu_static: c.mu_static,
+            clutch_radius_m: c.radius_m,
+            clutch_surfaces: c.surfaces,
             shaft_inertia: [0.0023, 0.0009],
             shaft_drag: 0.002,
-            ratios: [3.917, 2.429, 1.436, 1.021, 0.867, 0.702, 3.508],
-            final_drive: [3.89, 4.35],
-            gear_final_drive: [0, 0, 1, 1, 0, 0, 1],
+            ratios: g.ratios,
+            final_drive: g.final_drives,
+            gear_final_drive: g.gear_final_drive,
             sync_neutral_s: 0.05,
             sync_engage_s: 0.15,
             sync_torque_nm: 10.0,

@@ -1,15 +1,16 @@
 //! The calibration: every number the strategy is tuned with, its unit and its reason.
 use crate::schedule::Schedule;
+use dct_vehicle::{ActuatorKind, Vehicle};
 use std::time::Duration;
 
 /// Calibration of the strategy. Every value: unit, and why.
 #[derive(Debug, Clone)]
 pub struct Calibration {
-    /// Clutch torque per newton of normal force [Nm/N]: mu * R_eff * z = 0.30 * 0.13 m * 2
-    /// surfaces (friction 0.30 and radius 130 mm from the Simscape DCT example; one
-    /// plate per clutch, two surfaces).
+    /// Clutch torque per newton of normal force [Nm/N]: mu_kinetic * radius * surfaces
+    /// of the vehicle profile's clutch.
     pub torque_per_newton: f64,
-    /// Motor angle at which the plates touch [rad]: the plant's actuator kiss point.
+    /// Motor angle at which the plates touch [rad]: the vehicle profile's kiss point of
+    /// the car's actuator kind.
     pub kiss_angle_rad: f64,
     /// Normal force that holds a closed clutch [N]: the paper's full-engagement force.
     pub hold_force_n: f64,
@@ -58,9 +59,8 @@ pub struct Calibration {
     pub slip_gain: f64,
     /// Up and down lines over throttle and vehicle speed (`config/shift_schedule.toml`).
     pub schedule: Schedule,
-    /// Gear times final drive for gears 1..6 and reverse [-]: the paper plant's 6DCT250
-    /// ratios on its two final drives (3.89 for 1, 2, 5, 6; 4.35 for 3, 4, R), to
-    /// predict the engine speed in another gear from the current gear's.
+    /// Gear times final drive for gears 1..6 and reverse [-], from the vehicle profile,
+    /// to predict the engine speed in another gear from the current gear's.
     pub overall_ratio: [f64; 7],
     /// Highest engine speed a downshift may lead to [rpm]: 1000 rpm under the plant's
     /// 7000 rpm fuel cut-off, room for the flare of a power-on downshift.
@@ -153,18 +153,27 @@ pub struct Calibration {
     pub down_torque_timeout_factor: u32,
 }
 
-/// Motor angle at which the force-aided actuator's plates touch [rad]: its force
-/// lookup leaves zero there (dct-actuator with the default parameters, upward
-/// diaphragm; `sim/tests/paper_upshift.rs` checks it against the model).
-pub const FORCE_AIDED_KISS_RAD: f64 = 8.29;
-
 impl Calibration {
     /// The calibration for the paper plant's force-aided lever actuators (the `plant`
-    /// binary's default model); the reasons for each value are in
-    /// `dct_sim::paper::paper_calibration`, which uses it.
+    /// binary's default model) in the built-in vehicle; the reasons for each value are
+    /// in `dct_sim::paper::paper_calibration`.
     pub fn force_aided() -> Self {
+        Calibration::for_vehicle(&Vehicle::builtin(), ActuatorKind::ForceAided)
+    }
+
+    /// The calibration for `vehicle` with actuators of `kind`: the vehicle's values
+    /// (ratios, clutch, kiss point) and this kind's tuning.
+    pub fn for_vehicle(vehicle: &Vehicle, kind: ActuatorKind) -> Self {
+        let base = Calibration::simple_tuning(vehicle);
+        match kind {
+            ActuatorKind::Simple => base,
+            ActuatorKind::ForceAided => Calibration::force_aided_tuning(vehicle, base),
+        }
+    }
+
+    fn force_aided_tuning(vehicle: &Vehicle, base: Calibration) -> Self {
         Calibration {
-            kiss_angle_rad: FORCE_AIDED_KISS_RAD,
+            kiss_angle_rad: vehicle.actuator(ActuatorKind::ForceAided).kiss_angle_rad,
             fill_boost_rad: 3.0,
             fill_brake_rad: 4.7,
             inertia_time: Duration::from_millis(700),
@@ -172,16 +181,23 @@ impl Calibration {
             off_release_by_position: true,
             off_release_time: Duration::from_millis(240),
             off_release_undershoot_rad: 1.0,
-            ..Calibration::default()
+            ..base
         }
     }
 }
 
 impl Default for Calibration {
+    /// The calibration for the simple actuators in the built-in vehicle.
     fn default() -> Self {
+        Calibration::for_vehicle(&Vehicle::builtin(), ActuatorKind::Simple)
+    }
+}
+
+impl Calibration {
+    fn simple_tuning(vehicle: &Vehicle) -> Self {
         Calibration {
-            torque_per_newton: 0.30 * 0.13 * 2.0,
-            kiss_angle_rad: 8.0,
+            torque_per_newton: vehicle.clutch_torque_per_newton(),
+            kiss_angle_rad: vehicle.actuator(ActuatorKind::Simple).kiss_angle_rad,
             hold_force_n: 3000.0,
             engine_inertia: 0.2,
             fill_time: Duration::from_millis(100),
@@ -199,15 +215,7 @@ impl Default for Calibration {
             sync_slip_rpm: 40.0,
             slip_gain: 0.3,
             schedule: Schedule::builtin(),
-            overall_ratio: [
-                3.917 * 3.89,
-                2.429 * 3.89,
-                1.436 * 4.35,
-                1.021 * 4.35,
-                0.867 * 3.89,
-                0.702 * 3.89,
-                3.508 * 4.35,
-            ],
+            overall_ratio: std::array::from_fn(|i| vehicle.overall_ratio(i)),
             max_rpm_after_downshift: 6000.0,
             min_rpm_after_upshift: 1100.0,
             manual_min_rpm: 1000.0,

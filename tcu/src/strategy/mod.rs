@@ -44,7 +44,7 @@ mod shift;
 mod slip_plan;
 mod status;
 
-pub use calibration::{Calibration, FORCE_AIDED_KISS_RAD};
+pub use calibration::Calibration;
 pub use io::{
     clutch_of, ClutchCmd, Gear, Inputs, Outputs, Selector, ShiftRequest, NEUTRAL, REVERSE,
 };
