@@ -4,9 +4,9 @@
 use dct_actuator::experiments::*;
 use dct_actuator::*;
 
-fn main() -> anyhow::Result<()> {
+fn main() -> Result<(), Box<dyn std::error::Error>> {
     let p = match std::env::args().nth(1) {
-        Some(f) => ActuatorParams::from_toml_file(std::path::Path::new(&f))?,
+        Some(f) => ActuatorParams::from_toml_str(&std::fs::read_to_string(f)?)?,
         None => ActuatorParams::default(),
     };
     let mut res: Vec<f64> = Vec::new();

@@ -6,22 +6,23 @@
 //! "existing production actuator" with a moving pivot). No CAN, no clocks, no threads: the
 //! plant calls [`ActuatorWithController::step`] with its own time step and reads the outputs.
 //!
-//! * [`params`]: every number, loaded from `config/actuator.toml` (compiled in as default).
+//! * [`params`]: every number, parsed from `config/actuator.toml` (compiled in as default).
 //! * [`model`]: the mechanics (open loop, bridge voltage in).
 //! * [`controller`]: force lookup -> position PID -> current PI -> PWM, and the combination.
 //! * [`experiments`]: the paper's tests (step, engagement, disturbance) as functions.
 //! * [`stability`]: linearised closed-loop eigenvalues along the travel.
-//! * [`paper`]: reproduces the paper's Figures 13-20 (CSV + PNG) and the comparison table.
+//! * [`table`]: the piecewise-linear tables (diaphragm, force lookup).
+//!
+//! The figures, the comparison table and the CLI that writes them are in `dct-paper`; this
+//! crate stays free of plotting, file access and command-line parsing so the plant can embed it.
 
 pub mod controller;
 pub mod experiments;
 pub mod model;
-pub mod paper;
 pub mod params;
-pub mod plot;
 pub mod stability;
 pub mod table;
 
 pub use controller::{ActuatorWithController, Command, Controller};
 pub use model::{Actuator, Diaphragm, Outputs, Variant};
-pub use params::ActuatorParams;
+pub use params::{ActuatorParams, ParamsError};

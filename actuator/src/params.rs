@@ -4,12 +4,73 @@
 //! that file, which is the single source of the numbers: [`ActuatorParams::default`] parses the
 //! copy compiled into the crate, so the defaults always equal the file.
 
-use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::fmt;
 
 /// The TOML text compiled into the crate (the defaults).
 pub const DEFAULT_TOML: &str = include_str!("../config/actuator.toml");
+
+/// Why a parameter text was refused. Its `Display` is one line, so that a command line
+/// tool can print it as it is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamsError {
+    /// Not TOML, or not the layout of `config/actuator.toml` (line and column are 1-based).
+    Parse {
+        /// Line of the offending text, if the parser located it.
+        line: Option<usize>,
+        /// Column of the offending text, if the parser located it.
+        column: Option<usize>,
+        /// The parser's message.
+        message: String,
+    },
+    /// Parsed, but a value is out of its range or a table is malformed.
+    Invalid(String),
+}
+
+impl fmt::Display for ParamsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ParamsError::Parse {
+                line: Some(l),
+                column: Some(c),
+                message,
+            } => write!(
+                f,
+                "parsing actuator parameters: line {l}, column {c}: {message}"
+            ),
+            ParamsError::Parse { message, .. } => {
+                write!(f, "parsing actuator parameters: {message}")
+            }
+            ParamsError::Invalid(m) => write!(f, "invalid actuator parameters: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for ParamsError {}
+
+/// `Err(ParamsError::Invalid(..))` from a format string (the validation's early return).
+macro_rules! bail {
+    ($($arg:tt)*) => {
+        return Err(ParamsError::Invalid(format!($($arg)*)))
+    };
+}
+
+impl ParamsError {
+    fn parse(text: &str, e: &toml::de::Error) -> Self {
+        // toml's own Display quotes the source over several lines; a tool wants one.
+        let at = e.span().map(|s| {
+            let before = &text[..s.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            (line, column)
+        });
+        ParamsError::Parse {
+            line: at.map(|a| a.0),
+            column: at.map(|a| a.1),
+            message: e.message().trim().replace('\n', " "),
+        }
+    }
+}
 
 /// Electrical supply and the motor's current limit.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -181,22 +242,16 @@ impl Default for ActuatorParams {
 }
 
 impl ActuatorParams {
-    /// Parse and validate parameters from TOML text.
-    pub fn from_toml_str(text: &str) -> Result<Self> {
-        let p: ActuatorParams = toml::from_str(text).context("parsing actuator parameters")?;
+    /// Parse and validate parameters from TOML text (reading a file is the caller's job:
+    /// this crate does no I/O).
+    pub fn from_toml_str(text: &str) -> Result<Self, ParamsError> {
+        let p: ActuatorParams = toml::from_str(text).map_err(|e| ParamsError::parse(text, &e))?;
         p.validate()?;
         Ok(p)
     }
 
-    /// Load and validate parameters from a TOML file.
-    pub fn from_toml_file(path: &Path) -> Result<Self> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        Self::from_toml_str(&text).with_context(|| format!("in {}", path.display()))
-    }
-
     /// Check signs, ranges and table shapes.
-    pub fn validate(&self) -> Result<()> {
+    pub fn validate(&self) -> Result<(), ParamsError> {
         let pos = [
             ("supply.voltage_v", self.supply.voltage_v),
             ("supply.current_limit_a", self.supply.current_limit_a),
@@ -276,6 +331,9 @@ mod tests {
     #[test]
     fn bad_file_is_an_error_not_a_panic() {
         assert!(ActuatorParams::from_toml_str("[supply]\nvoltage_v = 12").is_err());
+        let e = ActuatorParams::from_toml_str("[supply]\nvoltage_v = =").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("line 2") && !msg.contains('\n'), "{msg}");
         let mut p = ActuatorParams::default();
         p.screw.efficiency_drive = 1.5;
         assert!(p.validate().is_err());

@@ -1,8 +1,8 @@
 //! `dct-sim`: the 1 -> 2 upshift at a given throttle, in one process and in virtual
-//! time, written as a candump log; `dct-sim paper-shift --out DIR` writes the paper's
-//! Figures 21 and 22 (CSV + PNG) from the closed loop with the paper plant.
+//! time, written as a candump log. (The paper's Figures 21 and 22 from the same closed
+//! loop: `dct-paper shift`.)
 use anyhow::Context;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, ValueEnum};
 use dct_io::candump::LogWriter;
 use std::io::BufWriter;
 use std::path::PathBuf;
@@ -30,8 +30,6 @@ struct Args {
     /// Plant physics (and the TCU calibration that goes with it), as `plant --model`.
     #[arg(long, value_enum, default_value_t = Model::Paper)]
     model: Model,
-    #[command(subcommand)]
-    cmd: Option<Cmd>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -40,18 +38,6 @@ enum Model {
     Paper,
     /// First-order actuators and a rigid driveline.
     Simple,
-}
-
-#[derive(Subcommand, Debug)]
-enum Cmd {
-    /// The paper's 1 -> 2 upshift at 25 % with the paper plant (force-aided actuators,
-    /// 4-DOF driveline), with and without the assist spring: writes Figures 21 and 22
-    /// (fig21_upshift.csv/.png, fig22_motor_power.csv/.png) and prints the numbers.
-    PaperShift {
-        /// Directory for the figures.
-        #[arg(long, default_value = "out/paper-shift")]
-        out: PathBuf,
-    },
 }
 
 fn pedal(s: &str) -> Result<f64, String> {
@@ -65,12 +51,6 @@ fn pedal(s: &str) -> Result<f64, String> {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    if let Some(Cmd::PaperShift { out }) = &args.cmd {
-        let sum = dct_sim::paper::write_figures(out)?;
-        println!("{sum}");
-        println!("figures in {}", out.display());
-        return Ok(());
-    }
     if !(args.duration > 0.0 && args.duration <= 3600.0) {
         anyhow::bail!("--duration must be in (0, 3600] s, got {}", args.duration);
     }

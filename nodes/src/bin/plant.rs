@@ -1,12 +1,12 @@
-//! `plant`: the plant core on a SocketCAN interface, in real time; and the paper's
-//! actuator figures (`plant paper`).
-use clap::{Parser, Subcommand, ValueEnum};
+//! `plant`: the plant core on a SocketCAN interface, in real time. (The paper's
+//! actuator figures: `dct-paper actuator`.)
+use clap::{Parser, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// The simulated clutch actuators, engine and dual-clutch driveline.
 ///
-/// Without a subcommand: reads TCU_ClutchCmd, TCU_GearCmd, TCU_Status (the engine
+/// Reads TCU_ClutchCmd, TCU_GearCmd, TCU_Status (the engine
 /// torque limit) and DRV_Inputs, integrates the physics at a 1 ms step, and sends
 /// ACT1_Status, ACT2_Status, ACT_Power, ENG_Status, DCT_Status and PLANT_Diag at their
 /// DBC cycle times. Logs go to standard error,
@@ -30,8 +30,6 @@ struct Args {
     /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
     #[arg(long, value_name = "FILE")]
     events: Option<PathBuf>,
-    #[command(subcommand)]
-    cmd: Option<Cmd>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -48,21 +46,6 @@ enum Model {
     Simple,
 }
 
-#[derive(Subcommand, Debug)]
-enum Cmd {
-    /// Regenerates the paper's actuator results (Figures 13-20 as CSV and PNG, the
-    /// stability scan, and the table of the paper's values against ours).
-    Paper {
-        /// Output folder, created if missing.
-        #[arg(long, default_value = "out/actuator-paper")]
-        out: PathBuf,
-        /// Actuator parameter file (TOML, the layout of actuator/config/actuator.toml);
-        /// default: the compiled-in copy of that file.
-        #[arg(long)]
-        params: Option<PathBuf>,
-    },
-}
-
 fn main() -> ExitCode {
     let args = Args::parse();
     let clock = || {
@@ -71,53 +54,27 @@ fn main() -> ExitCode {
             dct_io::lockstep::Participant::Plant,
         )
     };
-    let events = || match dct_io::shell::EventSink::new("plant", args.events.as_deref()) {
-        Ok(e) => Ok(e),
+    let events = match dct_io::shell::EventSink::new("plant", args.events.as_deref()) {
+        Ok(e) => e,
         Err(e) => {
             eprintln!("plant: {e}");
-            Err(ExitCode::from(2))
+            return ExitCode::from(2);
         }
     };
-    match args.cmd {
-        None => {
-            let events = match events() {
-                Ok(e) => e,
-                Err(code) => return code,
-            };
-            match args.model {
-                Model::Paper => dct_io::shell::serve(
-                    "plant",
-                    &args.iface,
-                    dct_plant::force_aided::paper_plant(dct_actuator::Variant::ForceAided),
-                    clock(),
-                    events,
-                ),
-                Model::Simple => dct_io::shell::serve(
-                    "plant",
-                    &args.iface,
-                    dct_plant::SimplePlant::simple(),
-                    clock(),
-                    events,
-                ),
-            }
-        }
-        Some(Cmd::Paper { out, params }) => match paper(&out, params.as_deref()) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("plant paper: {e:#}");
-                ExitCode::from(1)
-            }
-        },
+    match args.model {
+        Model::Paper => dct_io::shell::serve(
+            "plant",
+            &args.iface,
+            dct_plant::force_aided::paper_plant(dct_actuator::Variant::ForceAided),
+            clock(),
+            events,
+        ),
+        Model::Simple => dct_io::shell::serve(
+            "plant",
+            &args.iface,
+            dct_plant::SimplePlant::simple(),
+            clock(),
+            events,
+        ),
     }
-}
-
-fn paper(out: &std::path::Path, params: Option<&std::path::Path>) -> anyhow::Result<()> {
-    let p = match params {
-        Some(f) => dct_actuator::ActuatorParams::from_toml_file(f)?,
-        None => dct_actuator::ActuatorParams::default(),
-    };
-    let report = dct_actuator::paper::reproduce(out, &p)?;
-    print!("{report}");
-    println!("wrote {} files to {}", report.files.len(), out.display());
-    Ok(())
 }

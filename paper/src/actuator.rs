@@ -1,15 +1,15 @@
 //! Reproduction of the paper's actuator results (Figures 13-20) and the comparison table.
 //!
-//! [`reproduce`] runs every experiment with the given parameters, writes one CSV per figure
-//! (and a PNG when the font is available), and returns a [`Report`] whose rows are the paper's
-//! value, ours and the difference.
+//! [`reproduce`] runs every experiment of `dct_actuator::experiments` with the given
+//! parameters, writes one CSV per figure (and a PNG when the font is available), and returns a
+//! [`Report`] whose rows are the paper's value, ours and the difference. One function per
+//! figure; each pushes its rows of the table in the table's order.
 
-use crate::experiments::{self as ex, Trace};
-use crate::model::{Actuator, Diaphragm, Variant};
-use crate::params::ActuatorParams;
 use crate::plot::{self, Panel, Series};
-use crate::stability;
 use anyhow::{Context, Result};
+use dct_actuator::experiments::{self as ex, Trace};
+use dct_actuator::stability;
+use dct_actuator::{Actuator, ActuatorParams, Diaphragm, Variant};
 use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -212,8 +212,24 @@ pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
         out.png_error = Some(format!("{e:#}"));
     }
     let mut rows = Vec::new();
+    // The order of the calls is the order of the table's rows.
+    fig13(&mut out, p, &mut rows)?;
+    let steps = step_runs(p);
+    figs14_15(&mut out, &steps)?;
+    fig16(&mut out, &steps)?;
+    step_rows(p, &steps, &mut rows);
+    for (fig, d) in [(17, Diaphragm::Upward), (18, Diaphragm::Downward)] {
+        engagement_figure(&mut out, p, fig, d, &mut rows)?;
+    }
+    for (fig, d) in [(19, Diaphragm::Upward), (20, Diaphragm::Downward)] {
+        disturbance_figure(&mut out, p, fig, d, &mut rows)?;
+    }
+    let stab_lines = stability_scan(&mut out, p, &mut rows)?;
+    write_table(out, rows, stab_lines)
+}
 
-    // ---- Fig. 13: aiding force vs lever angle, preload and arm ----
+/// Fig. 13: aiding force vs lever angle, preload and arm.
+fn fig13(out: &mut Out, p: &ActuatorParams, rows: &mut Vec<Row>) -> Result<()> {
     let angles: Vec<f64> = (0..=60).map(|k| 0.3 * k as f64).collect();
     let preloads = [0.5, 0.75, 1.0, 1.25];
     let arms = [0.75, 1.0, 1.25];
@@ -285,15 +301,25 @@ pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
             "DIFFERS".into()
         },
     ));
+    Ok(())
+}
 
-    // ---- Figs. 14-16: step responses ----
+/// The 36 rad step per diaphragm, with and without the spring (Figs. 14-16 and their rows).
+type StepRuns = Vec<(Diaphragm, ex::StepResult, ex::StepResult)>;
+
+fn step_runs(p: &ActuatorParams) -> StepRuns {
     let mut steps = Vec::new();
     for d in [Diaphragm::Upward, Diaphragm::Downward] {
         let with = ex::step_response(p, Variant::ForceAided, d);
         let without = ex::step_response(p, Variant::NoSpring, d);
         steps.push((d, with, without));
     }
-    for (d, with, without) in &steps {
+    steps
+}
+
+/// Figs. 14-15: the force-aided step response, upward and downward diaphragm.
+fn figs14_15(out: &mut Out, steps: &StepRuns) -> Result<()> {
+    for (d, with, _without) in steps {
         let (fig, name) = match d {
             Diaphragm::Upward => (14, "upward"),
             Diaphragm::Downward => (15, "downward"),
@@ -335,48 +361,56 @@ pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
                 },
             ],
         );
-        let _ = without;
     }
-    {
-        let hdr = [
-            "t_s",
-            "ref_rad",
-            "up_with_rad",
-            "up_without_rad",
-            "down_with_rad",
-            "down_without_rad",
-        ];
-        let n = steps[0].1.trace.len();
-        out.csv(
-            "fig16_with_without_spring.csv",
-            &hdr,
-            (0..n).map(|k| {
-                vec![
-                    steps[0].1.trace[k].t,
-                    ex::STEP_TARGET_RAD,
-                    steps[0].1.trace[k].theta,
-                    steps[0].2.trace[k].theta,
-                    steps[1].1.trace[k].theta,
-                    steps[1].2.trace[k].theta,
-                ]
-            }),
-        )?;
-        let w = (0.0, 0.4);
-        let panel = |k: usize, name: &str| Panel {
-            y_label: format!("motor angle (rad), {name}"),
-            series: vec![
-                series("command", &steps[k].1.trace, |s| s.theta_ref, w),
-                series("with spring", &steps[k].1.trace, |s| s.theta, w),
-                series("without spring", &steps[k].2.trace, |s| s.theta, w),
-            ],
-        };
-        out.png(
-            "fig16_with_without_spring.png",
-            "Fig. 16: response with and without the assist spring",
-            "time (s)",
-            &[panel(0, "upward"), panel(1, "downward")],
-        );
-    }
+    Ok(())
+}
+
+/// Fig. 16: the step with and without the spring, both diaphragms.
+fn fig16(out: &mut Out, steps: &StepRuns) -> Result<()> {
+    let hdr = [
+        "t_s",
+        "ref_rad",
+        "up_with_rad",
+        "up_without_rad",
+        "down_with_rad",
+        "down_without_rad",
+    ];
+    let n = steps[0].1.trace.len();
+    out.csv(
+        "fig16_with_without_spring.csv",
+        &hdr,
+        (0..n).map(|k| {
+            vec![
+                steps[0].1.trace[k].t,
+                ex::STEP_TARGET_RAD,
+                steps[0].1.trace[k].theta,
+                steps[0].2.trace[k].theta,
+                steps[1].1.trace[k].theta,
+                steps[1].2.trace[k].theta,
+            ]
+        }),
+    )?;
+    let w = (0.0, 0.4);
+    let panel = |k: usize, name: &str| Panel {
+        y_label: format!("motor angle (rad), {name}"),
+        series: vec![
+            series("command", &steps[k].1.trace, |s| s.theta_ref, w),
+            series("with spring", &steps[k].1.trace, |s| s.theta, w),
+            series("without spring", &steps[k].2.trace, |s| s.theta, w),
+        ],
+    };
+    out.png(
+        "fig16_with_without_spring.png",
+        "Fig. 16: response with and without the assist spring",
+        "time (s)",
+        &[panel(0, "upward"), panel(1, "downward")],
+    );
+    Ok(())
+}
+
+/// The table's rows of the step test: response times, the spring's reduction, the current
+/// limit and the final force.
+fn step_rows(p: &ActuatorParams, steps: &StepRuns, rows: &mut Vec<Row>) {
     let paper_times = [(160.0, 205.0, 24.0), (180.0, 220.0, 19.0)];
     for ((d, with, without), (pw, pwo, pred)) in steps.iter().zip(paper_times) {
         let tw = with.response_time_s.map_or(f64::NAN, |t| t * 1e3);
@@ -418,198 +452,232 @@ pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
             rel(with.final_normal_force_n, 3000.0),
         ));
     }
+}
 
-    // ---- Figs. 17-18: engagement / disengagement torque ----
-    for (fig, d) in [(17, Diaphragm::Upward), (18, Diaphragm::Downward)] {
-        let with = ex::engagement(p, Variant::ForceAided, d);
-        let without = ex::engagement(p, Variant::NoSpring, d);
-        let n = d.name();
-        out.csv(
-            &format!("fig{fig}_engagement_{n}.csv"),
-            &[
-                "t_s",
-                "force_cmd_n",
-                "normal_with_n",
-                "normal_without_n",
-                "torque_with_nm",
-                "torque_without_nm",
-            ],
-            with.iter().zip(without.iter()).map(|(a, b)| {
-                vec![
-                    a.t,
-                    a.force_cmd,
-                    a.normal_force,
-                    b.normal_force,
-                    a.torque,
-                    b.torque,
-                ]
-            }),
-        )?;
-        let (we, wd) = (ex::ENGAGE_WINDOW, ex::DISENGAGE_WINDOW);
-        out.png(
-            &format!("fig{fig}_engagement_{n}.png"),
-            &format!("Fig. {fig}: engagement 0-1000-3000 N and disengagement, {n} diaphragm"),
-            "time (s)",
-            &[
-                Panel {
-                    y_label: "(a) normal force, engage (N)".into(),
-                    series: vec![
-                        series("command", &with, |s| s.force_cmd, we),
-                        series("with spring", &with, |s| s.normal_force, we),
-                        series("without spring", &without, |s| s.normal_force, we),
-                    ],
-                },
-                Panel {
-                    y_label: "(b) normal force, release (N)".into(),
-                    series: vec![
-                        series("command", &with, |s| s.force_cmd, wd),
-                        series("with spring", &with, |s| s.normal_force, wd),
-                        series("without spring", &without, |s| s.normal_force, wd),
-                    ],
-                },
-                Panel {
-                    y_label: "(c) motor torque, engage (N m)".into(),
-                    series: vec![
-                        series("with spring", &with, |s| s.torque, we),
-                        series("without spring", &without, |s| s.torque, we),
-                    ],
-                },
-                Panel {
-                    y_label: "(d) motor torque, release (N m)".into(),
-                    series: vec![
-                        series("with spring", &with, |s| s.torque, wd),
-                        series("without spring", &without, |s| s.torque, wd),
-                    ],
-                },
-            ],
-        );
-        let se = ex::torque_saving(&with, &without, we) * 100.0;
-        let sd = ex::torque_saving(&with, &without, wd) * 100.0;
-        rows.push(row(
-            &format!("motor torque saving, engagement, {n} (%)"),
-            "30",
-            format!("{se:.1}"),
-            format!("{:+.1} points", se - 30.0),
-        ));
-        rows.push(row(
-            &format!("motor torque saving, disengagement, {n} (%)"),
-            "30",
-            format!("{sd:.1}"),
-            format!("{:+.1} points", sd - 30.0),
-        ));
-        let d1 = ex::mean_abs_torque(&without, ex::PLATEAU_1000)
-            - ex::mean_abs_torque(&with, ex::PLATEAU_1000);
-        let d3 = ex::mean_abs_torque(&without, ex::PLATEAU_3000)
-            - ex::mean_abs_torque(&with, ex::PLATEAU_3000);
-        rows.push(row(
-            &format!("torque saved at 1000 N / 3000 N, {n} (mN m)"),
-            "grows with force",
-            format!("{:.1} / {:.1}", d1 * 1e3, d3 * 1e3),
-            if d3 > d1 && d1 > 0.0 {
-                "agrees".into()
-            } else {
-                "DIFFERS".into()
+/// Figs. 17-18: engagement / disengagement torque, with and without the spring.
+fn engagement_figure(
+    out: &mut Out,
+    p: &ActuatorParams,
+    fig: u32,
+    d: Diaphragm,
+    rows: &mut Vec<Row>,
+) -> Result<()> {
+    let with = ex::engagement(p, Variant::ForceAided, d);
+    let without = ex::engagement(p, Variant::NoSpring, d);
+    let n = d.name();
+    out.csv(
+        &format!("fig{fig}_engagement_{n}.csv"),
+        &[
+            "t_s",
+            "force_cmd_n",
+            "normal_with_n",
+            "normal_without_n",
+            "torque_with_nm",
+            "torque_without_nm",
+        ],
+        with.iter().zip(without.iter()).map(|(a, b)| {
+            vec![
+                a.t,
+                a.force_cmd,
+                a.normal_force,
+                b.normal_force,
+                a.torque,
+                b.torque,
+            ]
+        }),
+    )?;
+    let (we, wd) = (ex::ENGAGE_WINDOW, ex::DISENGAGE_WINDOW);
+    out.png(
+        &format!("fig{fig}_engagement_{n}.png"),
+        &format!("Fig. {fig}: engagement 0-1000-3000 N and disengagement, {n} diaphragm"),
+        "time (s)",
+        &[
+            Panel {
+                y_label: "(a) normal force, engage (N)".into(),
+                series: vec![
+                    series("command", &with, |s| s.force_cmd, we),
+                    series("with spring", &with, |s| s.normal_force, we),
+                    series("without spring", &without, |s| s.normal_force, we),
+                ],
             },
-        ));
-    }
+            Panel {
+                y_label: "(b) normal force, release (N)".into(),
+                series: vec![
+                    series("command", &with, |s| s.force_cmd, wd),
+                    series("with spring", &with, |s| s.normal_force, wd),
+                    series("without spring", &without, |s| s.normal_force, wd),
+                ],
+            },
+            Panel {
+                y_label: "(c) motor torque, engage (N m)".into(),
+                series: vec![
+                    series("with spring", &with, |s| s.torque, we),
+                    series("without spring", &without, |s| s.torque, we),
+                ],
+            },
+            Panel {
+                y_label: "(d) motor torque, release (N m)".into(),
+                series: vec![
+                    series("with spring", &with, |s| s.torque, wd),
+                    series("without spring", &without, |s| s.torque, wd),
+                ],
+            },
+        ],
+    );
+    engagement_rows(n, &with, &without, rows);
+    Ok(())
+}
 
-    // ---- Figs. 19-20: disturbance ----
-    for (fig, d) in [(19, Diaphragm::Upward), (20, Diaphragm::Downward)] {
-        let fa = ex::disturbance(p, Variant::ForceAided, d);
-        let exi = ex::disturbance(p, Variant::ExistingProduction, d);
-        let n = d.name();
-        out.csv(
-            &format!("fig{fig}_disturbance_{n}.csv"),
-            &[
-                "t_s",
-                "disturbance_n",
-                "fa_normal_n",
-                "fa_theta_rad",
-                "fa_current_a",
-                "ex_normal_n",
-                "ex_theta_rad",
-                "ex_current_a",
-            ],
-            fa.trace.iter().zip(exi.trace.iter()).map(|(a, b)| {
-                vec![
-                    a.t,
-                    a.disturbance,
-                    a.normal_force,
-                    a.theta,
-                    a.current,
-                    b.normal_force,
-                    b.theta,
-                    b.current,
-                ]
-            }),
-        )?;
-        let w = (0.0, ex::DISTURBANCE_DURATION_S);
-        out.png(
-            &format!("fig{fig}_disturbance_{n}.png"),
-            &format!("Fig. {fig}: piston disturbance, {n} diaphragm"),
-            "time (s)",
-            &[
-                Panel {
-                    y_label: "(a) disturbance (N)".into(),
-                    series: vec![series("", &fa.trace, |s| s.disturbance, w)],
-                },
-                Panel {
-                    y_label: "(b) normal force (N)".into(),
-                    series: vec![
-                        series("force-aided + PID", &fa.trace, |s| s.normal_force, w),
-                        series("existing + PID", &exi.trace, |s| s.normal_force, w),
-                    ],
-                },
-                Panel {
-                    y_label: "(c) motor angle (rad)".into(),
-                    series: vec![
-                        series("force-aided + PID", &fa.trace, |s| s.theta, w),
-                        series("existing + PID", &exi.trace, |s| s.theta, w),
-                    ],
-                },
-            ],
-        );
-        let paper_ex = if d == Diaphragm::Upward {
-            "recovers"
+/// The table's rows of one engagement figure: the torque savings and how they grow.
+fn engagement_rows(n: &str, with: &Trace, without: &Trace, rows: &mut Vec<Row>) {
+    let (we, wd) = (ex::ENGAGE_WINDOW, ex::DISENGAGE_WINDOW);
+    let se = ex::torque_saving(with, without, we) * 100.0;
+    let sd = ex::torque_saving(with, without, wd) * 100.0;
+    rows.push(row(
+        &format!("motor torque saving, engagement, {n} (%)"),
+        "30",
+        format!("{se:.1}"),
+        format!("{:+.1} points", se - 30.0),
+    ));
+    rows.push(row(
+        &format!("motor torque saving, disengagement, {n} (%)"),
+        "30",
+        format!("{sd:.1}"),
+        format!("{:+.1} points", sd - 30.0),
+    ));
+    let d1 = ex::mean_abs_torque(without, ex::PLATEAU_1000)
+        - ex::mean_abs_torque(with, ex::PLATEAU_1000);
+    let d3 = ex::mean_abs_torque(without, ex::PLATEAU_3000)
+        - ex::mean_abs_torque(with, ex::PLATEAU_3000);
+    rows.push(row(
+        &format!("torque saved at 1000 N / 3000 N, {n} (mN m)"),
+        "grows with force",
+        format!("{:.1} / {:.1}", d1 * 1e3, d3 * 1e3),
+        if d3 > d1 && d1 > 0.0 {
+            "agrees".into()
         } else {
-            "loses equilibrium"
-        };
-        let verdict = |r: &ex::DisturbanceResult| {
-            if r.recovered {
-                "recovers".to_string()
-            } else {
-                "loses equilibrium".to_string()
-            }
-        };
-        rows.push(row(
-            &format!("disturbance, force-aided + PID, {n}"),
-            "recovers",
-            verdict(&fa),
-            if fa.recovered {
-                "agrees".into()
-            } else {
-                "DIFFERS".into()
-            },
-        ));
-        let ex_ok = exi.recovered == (d == Diaphragm::Upward);
-        rows.push(row(
-            &format!("disturbance, existing + PID, {n}"),
-            paper_ex,
-            format!(
-                "{} (final {:.0} N of {:.0} N)",
-                verdict(&exi),
-                exi.final_force_n,
-                exi.equilibrium_force_n
-            ),
-            if ex_ok {
-                "agrees".into()
-            } else {
-                "DIFFERS".into()
-            },
-        ));
-    }
+            "DIFFERS".into()
+        },
+    ));
+}
 
-    // ---- stability scan ----
+/// Figs. 19-20: a piston disturbance, force-aided against the existing production actuator.
+fn disturbance_figure(
+    out: &mut Out,
+    p: &ActuatorParams,
+    fig: u32,
+    d: Diaphragm,
+    rows: &mut Vec<Row>,
+) -> Result<()> {
+    let fa = ex::disturbance(p, Variant::ForceAided, d);
+    let exi = ex::disturbance(p, Variant::ExistingProduction, d);
+    let n = d.name();
+    out.csv(
+        &format!("fig{fig}_disturbance_{n}.csv"),
+        &[
+            "t_s",
+            "disturbance_n",
+            "fa_normal_n",
+            "fa_theta_rad",
+            "fa_current_a",
+            "ex_normal_n",
+            "ex_theta_rad",
+            "ex_current_a",
+        ],
+        fa.trace.iter().zip(exi.trace.iter()).map(|(a, b)| {
+            vec![
+                a.t,
+                a.disturbance,
+                a.normal_force,
+                a.theta,
+                a.current,
+                b.normal_force,
+                b.theta,
+                b.current,
+            ]
+        }),
+    )?;
+    let w = (0.0, ex::DISTURBANCE_DURATION_S);
+    out.png(
+        &format!("fig{fig}_disturbance_{n}.png"),
+        &format!("Fig. {fig}: piston disturbance, {n} diaphragm"),
+        "time (s)",
+        &[
+            Panel {
+                y_label: "(a) disturbance (N)".into(),
+                series: vec![series("", &fa.trace, |s| s.disturbance, w)],
+            },
+            Panel {
+                y_label: "(b) normal force (N)".into(),
+                series: vec![
+                    series("force-aided + PID", &fa.trace, |s| s.normal_force, w),
+                    series("existing + PID", &exi.trace, |s| s.normal_force, w),
+                ],
+            },
+            Panel {
+                y_label: "(c) motor angle (rad)".into(),
+                series: vec![
+                    series("force-aided + PID", &fa.trace, |s| s.theta, w),
+                    series("existing + PID", &exi.trace, |s| s.theta, w),
+                ],
+            },
+        ],
+    );
+    disturbance_rows(n, d, &fa, &exi, rows);
+    Ok(())
+}
+
+/// The table's rows of one disturbance figure: which actuator recovers.
+fn disturbance_rows(
+    n: &str,
+    d: Diaphragm,
+    fa: &ex::DisturbanceResult,
+    exi: &ex::DisturbanceResult,
+    rows: &mut Vec<Row>,
+) {
+    let paper_ex = if d == Diaphragm::Upward {
+        "recovers"
+    } else {
+        "loses equilibrium"
+    };
+    let verdict = |r: &ex::DisturbanceResult| {
+        if r.recovered {
+            "recovers".to_string()
+        } else {
+            "loses equilibrium".to_string()
+        }
+    };
+    rows.push(row(
+        &format!("disturbance, force-aided + PID, {n}"),
+        "recovers",
+        verdict(fa),
+        if fa.recovered {
+            "agrees".into()
+        } else {
+            "DIFFERS".into()
+        },
+    ));
+    let ex_ok = exi.recovered == (d == Diaphragm::Upward);
+    rows.push(row(
+        &format!("disturbance, existing + PID, {n}"),
+        paper_ex,
+        format!(
+            "{} (final {:.0} N of {:.0} N)",
+            verdict(exi),
+            exi.final_force_n,
+            exi.equilibrium_force_n
+        ),
+        if ex_ok {
+            "agrees".into()
+        } else {
+            "DIFFERS".into()
+        },
+    ));
+}
+
+/// The stability scan along the travel (`stability.csv`/`.png`, one text line per variant
+/// and diaphragm) and the rows comparing the eigenvalues with the disturbance test.
+fn stability_scan(out: &mut Out, p: &ActuatorParams, rows: &mut Vec<Row>) -> Result<Vec<String>> {
     let mut stab_lines = Vec::new();
     let mut stab_rows: Vec<Vec<f64>> = Vec::new();
     let mut stab_panels = Vec::new();
@@ -630,23 +698,7 @@ pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
         .enumerate()
         {
             let pts = stability::scan(p, v, d);
-            let ranges = stability::stable_force_ranges(&pts);
-            let unstable = pts
-                .iter()
-                .filter(|e| !e.stable() && e.normal_force_n > 0.0)
-                .count();
-            let txt: Vec<String> = ranges
-                .iter()
-                .map(|(a, b)| format!("{a:.0}-{b:.0} N"))
-                .collect();
-            stab_lines.push(format!(
-                "stability {:<11} {:<8}: stable at {} ({} of {} equilibria with force > 0 unstable)",
-                v.name(),
-                d.name(),
-                if txt.is_empty() { "none".to_string() } else { txt.join(", ") },
-                unstable,
-                pts.iter().filter(|e| e.normal_force_n > 0.0).count()
-            ));
+            stab_lines.push(stability_line(v, d, &pts));
             for e in &pts {
                 stab_rows.push(vec![
                     vi as f64,
@@ -669,39 +721,7 @@ pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
             });
         }
         stab_panels.push(panel);
-        // agreement at the disturbance-test equilibrium
-        for v in [Variant::ForceAided, Variant::ExistingProduction] {
-            let awc = crate::ActuatorWithController::new(p.clone(), v, d);
-            let (th, phi) = ex::equilibrium_for_force(&awc, ex::disturbance_equilibrium_force(p));
-            let e = stability::linearise(awc.actuator(), th, phi);
-            let r = ex::disturbance(p, v, d);
-            let agree = e.stable() == r.recovered;
-            rows.push(row(
-                &format!(
-                    "eigenvalues at the {:.0} N equilibrium, {} {}",
-                    ex::disturbance_equilibrium_force(p),
-                    v.name(),
-                    d.name()
-                ),
-                if v == Variant::ExistingProduction && d == Diaphragm::Downward {
-                    "unstable"
-                } else {
-                    "stable"
-                },
-                format!(
-                    "max Re = {:.1} 1/s{}",
-                    e.max_real,
-                    r.growth_rate_per_s.map_or(String::new(), |g| format!(
-                        ", time-domain growth {g:.1} 1/s"
-                    ))
-                ),
-                if agree {
-                    "agrees with time domain".into()
-                } else {
-                    "DISAGREES with time domain".into()
-                },
-            ));
-        }
+        eigenvalue_rows(p, d, rows);
     }
     out.csv(
         "stability.csv",
@@ -722,11 +742,76 @@ pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
         "piston travel (mm)",
         &stab_panels,
     );
+    Ok(stab_lines)
+}
 
+/// One line of the report: where along the travel a variant is stable.
+fn stability_line(v: Variant, d: Diaphragm, pts: &[stability::EquilibriumPoint]) -> String {
+    let ranges = stability::stable_force_ranges(pts);
+    let unstable = pts
+        .iter()
+        .filter(|e| !e.stable() && e.normal_force_n > 0.0)
+        .count();
+    let txt: Vec<String> = ranges
+        .iter()
+        .map(|(a, b)| format!("{a:.0}-{b:.0} N"))
+        .collect();
+    format!(
+        "stability {:<11} {:<8}: stable at {} ({} of {} equilibria with force > 0 unstable)",
+        v.name(),
+        d.name(),
+        if txt.is_empty() {
+            "none".to_string()
+        } else {
+            txt.join(", ")
+        },
+        unstable,
+        pts.iter().filter(|e| e.normal_force_n > 0.0).count()
+    )
+}
+
+/// Agreement of the eigenvalues with the time domain at the disturbance-test equilibrium.
+fn eigenvalue_rows(p: &ActuatorParams, d: Diaphragm, rows: &mut Vec<Row>) {
+    for v in [Variant::ForceAided, Variant::ExistingProduction] {
+        let awc = dct_actuator::ActuatorWithController::new(p.clone(), v, d);
+        let (th, phi) = ex::equilibrium_for_force(&awc, ex::disturbance_equilibrium_force(p));
+        let e = stability::linearise(awc.actuator(), th, phi);
+        let r = ex::disturbance(p, v, d);
+        let agree = e.stable() == r.recovered;
+        rows.push(row(
+            &format!(
+                "eigenvalues at the {:.0} N equilibrium, {} {}",
+                ex::disturbance_equilibrium_force(p),
+                v.name(),
+                d.name()
+            ),
+            if v == Variant::ExistingProduction && d == Diaphragm::Downward {
+                "unstable"
+            } else {
+                "stable"
+            },
+            format!(
+                "max Re = {:.1} 1/s{}",
+                e.max_real,
+                r.growth_rate_per_s.map_or(String::new(), |g| format!(
+                    ", time-domain growth {g:.1} 1/s"
+                ))
+            ),
+            if agree {
+                "agrees with time domain".into()
+            } else {
+                "DISAGREES with time domain".into()
+            },
+        ));
+    }
+}
+
+/// `table.md`: the rows, then the stability lines (the report's `Display`).
+fn write_table(mut out: Out, rows: Vec<Row>, stability: Vec<String>) -> Result<Report> {
     let report = Report {
         rows,
         files: Vec::new(),
-        stability: stab_lines,
+        stability,
         png_skipped: out.png_error.clone(),
     };
     let table = out.dir.join("table.md");

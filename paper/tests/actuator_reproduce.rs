@@ -1,7 +1,8 @@
 //! The reproduction command's library function writes every figure's CSV and a table in which
 //! every qualitative row agrees with the paper.
 
-use dct_actuator::{paper, ActuatorParams};
+use dct_actuator::ActuatorParams;
+use dct_paper::actuator as paper;
 
 #[test]
 fn reproduce_writes_all_figures_and_the_table_agrees() {

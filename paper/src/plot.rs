@@ -1,4 +1,4 @@
-//! Shared by the actuator figures (13-20) and the shift figures of `dct-sim` (21, 22).
+//! Shared by the actuator figures (13-20) and the shift figures (21, 22).
 //!
 //! PNG figures with plotters' bitmap backend. Text needs a TrueType font, loaded once at run
 //! time from [`FONT_PATH`] (Debian package fonts-dejavu-core); without it no PNG is written.
