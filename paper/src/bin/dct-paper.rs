@@ -11,11 +11,14 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Reproduce the results of Liu et al. (2017), "Modeling and simulation study of a novel
-/// electromechanical clutch actuation system", from this workspace's models: CSV (and PNG,
-/// when /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf is installed) of every figure, and
-/// the numbers next to the paper's on standard output.
+/// electromechanical clutch actuation system", from this workspace's models.
+///
+/// Writes CSV of every figure (and PNG, when /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf
+/// is installed; otherwise the report says why not) and prints our numbers next to the
+/// paper's. An error (unreadable or invalid parameter file, unwritable folder) is one line
+/// on standard error and exit status 1.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version)]
 struct Args {
     #[command(subcommand)]
     cmd: Cmd,
@@ -28,7 +31,7 @@ enum Cmd {
     /// (table.md, also printed).
     Actuator {
         /// Output folder, created if missing.
-        #[arg(long, default_value = "out/actuator-paper")]
+        #[arg(long, value_name = "DIR", default_value = "out/actuator-paper")]
         out: PathBuf,
         /// Parameter file (TOML, same layout as actuator/config/actuator.toml); default:
         /// the compiled-in copy of that file.
@@ -40,13 +43,13 @@ enum Cmd {
     /// fig22_motor_power.csv/.png); prints the phase durations, jerk and motor power.
     Shift {
         /// Output folder, created if missing.
-        #[arg(long, default_value = "out/paper-shift")]
+        #[arg(long, value_name = "DIR", default_value = "out/paper-shift")]
         out: PathBuf,
     },
     /// Both, with the default parameters: DIR/actuator and DIR/shift.
     All {
         /// Output folder, created if missing.
-        #[arg(long, default_value = "out/paper")]
+        #[arg(long, value_name = "DIR", default_value = "out/paper")]
         out: PathBuf,
     },
 }
