@@ -6,7 +6,7 @@ use dct_paper::actuator as paper;
 
 #[test]
 fn reproduce_writes_all_figures_and_the_table_agrees() {
-    let dir = std::env::temp_dir().join(format!("dct-actuator-paper-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("dct-paper-actuator-{}", std::process::id()));
     let report = paper::reproduce(&dir, &ActuatorParams::default());
     let report = match report {
         Ok(r) => r,

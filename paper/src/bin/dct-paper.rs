@@ -31,7 +31,7 @@ enum Cmd {
     /// (table.md, also printed).
     Actuator {
         /// Output folder, created if missing.
-        #[arg(long, value_name = "DIR", default_value = "out/actuator-paper")]
+        #[arg(long, value_name = "DIR", default_value = "out/paper/actuator")]
         out: PathBuf,
         /// Parameter file (TOML, same layout as actuator/config/actuator.toml); default:
         /// the compiled-in copy of that file.
@@ -43,7 +43,7 @@ enum Cmd {
     /// fig22_motor_power.csv/.png); prints the phase durations, jerk and motor power.
     Shift {
         /// Output folder, created if missing.
-        #[arg(long, value_name = "DIR", default_value = "out/paper-shift")]
+        #[arg(long, value_name = "DIR", default_value = "out/paper/shift")]
         out: PathBuf,
     },
     /// Both, with the default parameters: DIR/actuator and DIR/shift.
