@@ -169,6 +169,8 @@ fn series(label: &str, t: &Trace, f: impl Fn(&ex::Sample) -> f64, w: (f64, f64))
     }
 }
 
+/// The output folder, the files written so far, and why PNGs stopped (after the first
+/// failure, e.g. no font, no further PNG is tried; the CSVs are written regardless).
 struct Out {
     dir: PathBuf,
     files: Vec<PathBuf>,
