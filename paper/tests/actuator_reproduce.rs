@@ -1,11 +1,12 @@
 //! The reproduction command's library function writes every figure's CSV and a table in which
 //! every qualitative row agrees with the paper.
 
-use dct_actuator::{paper, ActuatorParams};
+use dct_actuator::ActuatorParams;
+use dct_paper::actuator as paper;
 
 #[test]
 fn reproduce_writes_all_figures_and_the_table_agrees() {
-    let dir = std::env::temp_dir().join(format!("dct-actuator-paper-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("dct-paper-actuator-{}", std::process::id()));
     let report = paper::reproduce(&dir, &ActuatorParams::default());
     let report = match report {
         Ok(r) => r,
