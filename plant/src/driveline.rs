@@ -388,21 +388,26 @@ impl FourDofDriveline {
             p.overall_ratio(self.engaged[0]),
             p.overall_ratio(self.engaged[1]),
         ];
+        let t = reduction(&ratio);
+        let f = self.explicit_forces(&p, t_eng, u);
+        let springs = springs(&p);
+        let (ab, bb) = self.body_system(h, &j, &f, &springs);
+        let (a, b) = reduce(&t, &ab, &bb, &ratio);
+        let fr = self.friction_elements(&p, u);
+        let act = self.active_rows(&fr, &t);
+        let del = Delassus::new(a, b, &act);
+        let (lam, state) = self.impulses(h, &fr, &act, &del);
+        let w_new = velocities(&t, &del, &lam, act.n);
+        self.account_bodies(h, t_eng, &j, &f, &springs, &w_new);
+        self.account_friction(h, &fr, &act, &lam, &state, &w_new);
+        self.w = w_new;
+        self.energy.kinetic = self.kinetic();
+        self.energy.potential = self.potential();
+    }
 
-        // Reduced coordinates: an engaged shaft follows the output (w_S = r q_O) and its
-        // own coordinate is a dummy. t[i][c]: body i's speed per coordinate c.
-        let mut t = [[0.0; NB]; NB];
-        for i in 0..NB {
-            t[i][i] = 1.0;
-        }
-        for k in 0..2 {
-            if let Some(r) = ratio[k] {
-                t[S + k][S + k] = 0.0;
-                t[S + k][O] = r;
-            }
-        }
-
-        // Explicit forces on the bodies.
+    /// Explicit forces on the bodies [Nm]: engine, input-shaft drag, aerodynamic drag
+    /// and grade (smooth and slow, so not part of the implicit system).
+    fn explicit_forces(&self, p: &DrivelineParams, t_eng: f64, u: &DrivelineInputs) -> [f64; NB] {
         let mut f = [0.0; NB];
         f[P] = t_eng;
         for k in 0..2 {
@@ -412,12 +417,18 @@ impl FourDofDriveline {
         let aero = 0.5 * p.air_density * p.cd * p.frontal_area_m2 * v * v.abs();
         let grade = p.mass_kg * G * u.grade_rad.sin();
         f[W] = -(aero + grade) * p.tyre_radius_m;
+        f
+    }
 
-        // Body-space matrix with the implicit springs and dampers.
-        let springs = [
-            (P, H, p.dmf_stiffness, p.dmf_damping),
-            (O, W, p.half_shaft_stiffness, p.half_shaft_damping),
-        ];
+    /// Body-space matrix and right-hand side with the springs and dampers integrated
+    /// implicitly (backward Euler): `Ab w_new = bb` without the friction impulses.
+    fn body_system(
+        &self,
+        h: f64,
+        j: &[f64; NB],
+        f: &[f64; NB],
+        springs: &[Spring; 2],
+    ) -> ([[f64; NB]; NB], [f64; NB]) {
         let mut ab = [[0.0; NB]; NB];
         let mut bb = [0.0; NB];
         for i in 0..NB {
@@ -433,32 +444,12 @@ impl FourDofDriveline {
             bb[a] -= h * k * self.twist[s];
             bb[b] += h * k * self.twist[s];
         }
-        // Reduce: A = T' Ab T, b = T' bb.
-        let mut a = [[0.0; NB]; NB];
-        let mut b = [0.0; NB];
-        for r in 0..NB {
-            for c in 0..NB {
-                let mut s = 0.0;
-                for i in 0..NB {
-                    if t[i][r] == 0.0 {
-                        continue;
-                    }
-                    for l in 0..NB {
-                        s += t[i][r] * ab[i][l] * t[l][c];
-                    }
-                }
-                a[r][c] = s;
-            }
-            b[r] = (0..NB).map(|i| t[i][r] * bb[i]).sum();
-        }
-        for k in 0..2 {
-            if ratio[k].is_some() {
-                a[S + k][S + k] = 1.0; // dummy coordinate
-                b[S + k] = 0.0;
-            }
-        }
+        (ab, bb)
+    }
 
-        // Friction elements: body-space rows (slip = row . w), capacities [Nm].
+    /// Friction elements: body-space rows (slip = row . w) and static and kinetic
+    /// capacities [Nm] of both clutches, both synchroniser cones and the ground.
+    fn friction_elements(&self, p: &DrivelineParams, u: &DrivelineInputs) -> Friction {
         let mut rows = [[0.0; NB]; NF];
         let mut cap_s = [0.0; NF];
         let mut cap_k = [0.0; NF];
@@ -483,79 +474,81 @@ impl FourDofDriveline {
         let rolling = p.mass_kg * G * p.rolling * u.grade_rad.cos() * p.tyre_radius_m;
         cap_s[GROUND] = brake + rolling;
         cap_k[GROUND] = brake + rolling;
+        Friction { rows, cap_s, cap_k }
+    }
 
-        // Active elements, reduced rows.
+    /// The elements with a capacity and their rows in reduced coordinates; the others
+    /// are marked inactive and stuck.
+    fn active_rows(&mut self, fr: &Friction, t: &[[f64; NB]; NB]) -> Active {
         let mut idx = [0usize; NF];
         let mut n = 0;
         let mut g = [[0.0; NB]; NF];
         for e in 0..NF {
-            if cap_k[e] <= 0.0 {
+            if fr.cap_k[e] <= 0.0 {
                 self.active[e] = false;
                 self.slip_state[e] = 0;
                 continue;
             }
             idx[n] = e;
             for c in 0..NB {
-                g[n][c] = (0..NB).map(|i| rows[e][i] * t[i][c]).sum();
+                g[n][c] = (0..NB).map(|i| fr.rows[e][i] * t[i][c]).sum();
             }
             n += 1;
         }
+        Active { idx, n, g }
+    }
 
-        let lu = Lu::new(a);
-        let q_free = lu.solve(b);
-        let mut y = [[0.0; NB]; NF]; // A^-1 g_j'
-        for m in 0..n {
-            y[m] = lu.solve(g[m]);
-        }
-        let mut wd = [[0.0; NF]; NF];
-        let mut c0 = [0.0; NF];
-        for m in 0..n {
-            c0[m] = dot(&g[m], &q_free);
-            for l in 0..n {
-                wd[m][l] = dot(&g[m], &y[l]);
-            }
-        }
-        // Bounds: static where the element was stuck, kinetic where it slipped.
+    /// The impulses of the active elements and their stick / slip states: bounded by
+    /// the static capacity where the element was stuck, the kinetic one where it
+    /// slipped; an element that breaks away is solved again with its kinetic capacity.
+    fn impulses(
+        &self,
+        h: f64,
+        fr: &Friction,
+        act: &Active,
+        del: &Delassus,
+    ) -> ([f64; NF], [i8; NF]) {
+        let n = act.n;
         let mut state = [0i8; NF];
         let mut beta = [0.0; NF];
         for m in 0..n {
-            let e = idx[m];
+            let e = act.idx[m];
             let stuck = self.active[e] && self.slip_state[e] == 0;
             state[m] = if self.active[e] {
                 self.slip_state[e]
             } else {
                 0
             };
-            beta[m] = h * if stuck { cap_s[e] } else { cap_k[e] };
+            beta[m] = h * if stuck { fr.cap_s[e] } else { fr.cap_k[e] };
         }
-        let mut lam = solve_box(&wd, &c0, &beta, n, &mut state);
+        let mut lam = solve_box(&del.wd, &del.c0, &beta, n, &mut state);
         // An element that broke away slips with its kinetic capacity.
         let mut again = false;
         for m in 0..n {
-            let e = idx[m];
+            let e = act.idx[m];
             let was_stuck = self.active[e] && self.slip_state[e] == 0;
-            if was_stuck && state[m] != 0 && cap_k[e] < cap_s[e] {
-                beta[m] = h * cap_k[e];
+            if was_stuck && state[m] != 0 && fr.cap_k[e] < fr.cap_s[e] {
+                beta[m] = h * fr.cap_k[e];
                 again = true;
             }
         }
         if again {
-            lam = solve_box(&wd, &c0, &beta, n, &mut state);
+            lam = solve_box(&del.wd, &del.c0, &beta, n, &mut state);
         }
+        (lam, state)
+    }
 
-        // New velocities.
-        let mut q = q_free;
-        for m in 0..n {
-            for c in 0..NB {
-                q[c] += y[m][c] * lam[m];
-            }
-        }
-        let mut w_new = [0.0; NB];
-        for i in 0..NB {
-            w_new[i] = (0..NB).map(|c| t[i][c] * q[c]).sum();
-        }
-
-        // Energy ledger (exact identities of the discrete scheme).
+    /// Energy ledger of the bodies, springs and dampers (exact identities of the
+    /// discrete scheme), and the new spring twists.
+    fn account_bodies(
+        &mut self,
+        h: f64,
+        t_eng: f64,
+        j: &[f64; NB],
+        f: &[f64; NB],
+        springs: &[Spring; 2],
+        w_new: &[f64; NB],
+    ) {
         let en = &mut self.energy;
         en.engine += h * t_eng * w_new[P];
         en.road += h * f[W] * w_new[W];
@@ -571,19 +564,29 @@ impl FourDofDriveline {
         for i in 0..NB {
             en.numerical += 0.5 * j[i] * (w_new[i] - self.w[i]).powi(2);
         }
+    }
+
+    /// Work of the friction elements, and their state and torque for the next sub-step
+    /// and the report.
+    fn account_friction(
+        &mut self,
+        h: f64,
+        fr: &Friction,
+        act: &Active,
+        lam: &[f64; NF],
+        state: &[i8; NF],
+        w_new: &[f64; NB],
+    ) {
         self.elem_torque = [0.0; NF];
         self.active = [false; NF];
-        for m in 0..n {
-            let e = idx[m];
-            let slip: f64 = (0..NB).map(|i| rows[e][i] * w_new[i]).sum();
-            en.friction[e] += lam[m] * slip;
+        for m in 0..act.n {
+            let e = act.idx[m];
+            let slip: f64 = (0..NB).map(|i| fr.rows[e][i] * w_new[i]).sum();
+            self.energy.friction[e] += lam[m] * slip;
             self.active[e] = true;
             self.slip_state[e] = state[m];
             self.elem_torque[e] = -lam[m] / h;
         }
-        self.w = w_new;
-        self.energy.kinetic = self.kinetic();
-        self.energy.potential = self.potential();
     }
 
     fn report(&self) -> DrivelineState {
@@ -622,6 +625,128 @@ impl Driveline for FourDofDriveline {
     fn state(&self) -> DrivelineState {
         self.last
     }
+}
+
+/// A spring-damper between two bodies: (body a, body b, stiffness, damping).
+type Spring = (usize, usize, f64, f64);
+
+/// The DMF and the half shafts.
+fn springs(p: &DrivelineParams) -> [Spring; 2] {
+    [
+        (P, H, p.dmf_stiffness, p.dmf_damping),
+        (O, W, p.half_shaft_stiffness, p.half_shaft_damping),
+    ]
+}
+
+/// The friction elements of a sub-step: body-space rows (slip = row . w) and static and
+/// kinetic capacities [Nm].
+struct Friction {
+    rows: [[f64; NB]; NF],
+    cap_s: [f64; NF],
+    cap_k: [f64; NF],
+}
+
+/// The active friction elements: their indices, how many, their reduced rows.
+struct Active {
+    idx: [usize; NF],
+    n: usize,
+    g: [[f64; NB]; NF],
+}
+
+/// Reduced coordinates: an engaged shaft follows the output (w_S = r q_O) and its own
+/// coordinate is a dummy. t[i][c]: body i's speed per coordinate c.
+fn reduction(ratio: &[Option<f64>; 2]) -> [[f64; NB]; NB] {
+    let mut t = [[0.0; NB]; NB];
+    for i in 0..NB {
+        t[i][i] = 1.0;
+    }
+    for k in 0..2 {
+        if let Some(r) = ratio[k] {
+            t[S + k][S + k] = 0.0;
+            t[S + k][O] = r;
+        }
+    }
+    t
+}
+
+/// The system in reduced coordinates, `A = T' Ab T`, `b = T' bb`, with the dummy
+/// coordinates of the engaged shafts pinned to zero.
+fn reduce(
+    t: &[[f64; NB]; NB],
+    ab: &[[f64; NB]; NB],
+    bb: &[f64; NB],
+    ratio: &[Option<f64>; 2],
+) -> ([[f64; NB]; NB], [f64; NB]) {
+    let mut a = [[0.0; NB]; NB];
+    let mut b = [0.0; NB];
+    for r in 0..NB {
+        for c in 0..NB {
+            let mut s = 0.0;
+            for i in 0..NB {
+                if t[i][r] == 0.0 {
+                    continue;
+                }
+                for l in 0..NB {
+                    s += t[i][r] * ab[i][l] * t[l][c];
+                }
+            }
+            a[r][c] = s;
+        }
+        b[r] = (0..NB).map(|i| t[i][r] * bb[i]).sum();
+    }
+    for k in 0..2 {
+        if ratio[k].is_some() {
+            a[S + k][S + k] = 1.0; // dummy coordinate
+            b[S + k] = 0.0;
+        }
+    }
+    (a, b)
+}
+
+/// The free velocities and the friction elements' Delassus problem: `q_free = A^-1 b`,
+/// `y_m = A^-1 g_m'`, slips `c0 + wd lam` with `c0_m = g_m q_free`, `wd_ml = g_m y_l`.
+struct Delassus {
+    q_free: [f64; NB],
+    y: [[f64; NB]; NF],
+    wd: [[f64; NF]; NF],
+    c0: [f64; NF],
+}
+
+impl Delassus {
+    fn new(a: [[f64; NB]; NB], b: [f64; NB], act: &Active) -> Self {
+        let (n, g) = (act.n, &act.g);
+        let lu = Lu::new(a);
+        let q_free = lu.solve(b);
+        let mut y = [[0.0; NB]; NF]; // A^-1 g_j'
+        for m in 0..n {
+            y[m] = lu.solve(g[m]);
+        }
+        let mut wd = [[0.0; NF]; NF];
+        let mut c0 = [0.0; NF];
+        for m in 0..n {
+            c0[m] = dot(&g[m], &q_free);
+            for l in 0..n {
+                wd[m][l] = dot(&g[m], &y[l]);
+            }
+        }
+        Delassus { q_free, y, wd, c0 }
+    }
+}
+
+/// New body velocities: the free ones plus the friction impulses' response, mapped from
+/// reduced coordinates back to the bodies.
+fn velocities(t: &[[f64; NB]; NB], del: &Delassus, lam: &[f64; NF], n: usize) -> [f64; NB] {
+    let mut q = del.q_free;
+    for m in 0..n {
+        for c in 0..NB {
+            q[c] += del.y[m][c] * lam[m];
+        }
+    }
+    let mut w_new = [0.0; NB];
+    for i in 0..NB {
+        w_new[i] = (0..NB).map(|c| t[i][c] * q[c]).sum();
+    }
+    w_new
 }
 
 fn dot(a: &[f64; NB], b: &[f64; NB]) -> f64 {
