@@ -268,10 +268,9 @@ impl SimpleDriveline {
     }
 }
 
-impl Driveline for SimpleDriveline {
-    fn step(&mut self, dt: f64, u: &DrivelineInputs) {
-        let p = self.p.clone();
-        // Synchronisers: a gear changes only on a shaft whose clutch is open.
+impl SimpleDriveline {
+    /// Synchronisers: a gear changes only on a shaft whose clutch is open.
+    fn update_sync(&mut self, dt: f64, u: &DrivelineInputs) {
         for k in 0..2 {
             let want = u.preselect[k];
             if want == self.engaged[k] {
@@ -285,13 +284,17 @@ impl Driveline for SimpleDriveline {
                 self.sync[k] = (want, 0.0);
             }
             self.sync[k].1 += dt;
-            if self.sync[k].1 >= p.sync_time_s {
+            if self.sync[k].1 >= self.p.sync_time_s {
                 self.engaged[k] = want;
                 self.locked[k] = false;
             }
         }
+    }
 
-        // Engine torque: pedal on the full-load curve, idle governor, friction, lag.
+    /// Net engine torque on the crank [Nm]: pedal on the full-load curve, idle
+    /// governor, friction, lag, and the TCU's limit.
+    fn engine(&mut self, dt: f64, u: &DrivelineInputs) -> f64 {
+        let p = &self.p;
         let rpm = self.w_engine * RPM;
         let idle = (p.idle_gain * (p.idle_rpm - rpm)).clamp(0.0, 60.0);
         let demand = if rpm < 7200.0 {
@@ -302,7 +305,7 @@ impl Driveline for SimpleDriveline {
         self.engine_torque += (demand - self.engine_torque) * (dt / p.torque_lag_s).min(1.0);
         let running = rpm > 300.0;
         let friction = p.friction.0 + p.friction.1 * rpm;
-        let t_engine = if running {
+        if running {
             // The TCU's limit acts on the combustion torque (ignition retard, instant).
             let comb = u.torque_limit_nm.map_or(self.engine_torque, |l| {
                 self.engine_torque.min(l + friction).max(0.0)
@@ -310,9 +313,19 @@ impl Driveline for SimpleDriveline {
             comb - friction
         } else {
             0.0
-        };
+        }
+    }
 
-        let cap = |f: f64, mu: f64| mu * p.clutch_radius_m * p.clutch_surfaces * f.max(0.0);
+    /// Clutch capacity [Nm] for a normal force [N] and a friction coefficient.
+    fn cap(&self, f: f64, mu: f64) -> f64 {
+        let p = &self.p;
+        mu * p.clutch_radius_m * p.clutch_surfaces * f.max(0.0)
+    }
+
+    /// Road load at the wheels (rolling resistance, aerodynamic drag, grade), the brake
+    /// torque, and the vehicle's inertia at the wheels.
+    fn road_load(&self, u: &DrivelineInputs) -> RoadLoad {
+        let p = &self.p;
         let v = self.w_wheel * p.tyre_radius_m;
         let grade = u.grade_rad;
         let resist = p.tyre_radius_m
@@ -326,76 +339,107 @@ impl Driveline for SimpleDriveline {
             + p.tyre_radius_m * p.mass_kg * G * grade.sin();
         let brake = (u.brake_pct / 100.0).clamp(0.0, 1.0) * p.max_brake_nm;
         let j_vehicle = p.mass_kg * p.tyre_radius_m.powi(2) + p.wheel_inertia;
+        RoadLoad {
+            resist,
+            brake,
+            j_vehicle,
+        }
+    }
 
-        // Clutch torques: slipping ones from their kinetic capacity; a locked one
-        // carries what the constraint needs, unless that exceeds its static capacity.
-        let ratios = [self.ratio(self.engaged[0]), self.ratio(self.engaged[1])];
+    /// Engine and wheel accelerations with no clutch locked to an engaged gear.
+    fn free_accelerations(
+        &self,
+        t_engine: f64,
+        torque: &[f64; 2],
+        ratios: &[Option<f64>; 2],
+        load: &RoadLoad,
+    ) -> (f64, f64) {
+        let w_engine_dot = (t_engine - torque[0] - torque[1]) / self.p.engine_inertia;
+        let w_wheel_dot = (ratios[0].map_or(0.0, |r| r * torque[0])
+            + ratios[1].map_or(0.0, |r| r * torque[1])
+            - load.resist
+            - load.brake * self.w_wheel.signum())
+            / load.j_vehicle;
+        (w_engine_dot, w_wheel_dot)
+    }
+
+    /// Clutch torques and accelerations: slipping clutches from their kinetic capacity;
+    /// a locked one carries what the constraint needs, unless that exceeds its static
+    /// capacity (then it breaks away).
+    fn dynamics(
+        &mut self,
+        t_engine: f64,
+        u: &DrivelineInputs,
+        ratios: &[Option<f64>; 2],
+        load: &RoadLoad,
+    ) -> Dynamics {
         let mut torque = [0.0f64; 2];
         for k in 0..2 {
             let slip = self.w_engine - self.shaft_speed(k);
             torque[k] = if self.locked[k] {
                 0.0
             } else {
-                cap(u.normal_force_n[k], p.mu_kinetic) * (slip / 0.5).clamp(-1.0, 1.0)
+                self.cap(u.normal_force_n[k], self.p.mu_kinetic) * (slip / 0.5).clamp(-1.0, 1.0)
             };
         }
         // At most one clutch can be locked to an engaged gear (two would be a tie-up the
         // rigid model cannot represent: the weaker one slips).
         let lock_k = (0..2).find(|&k| self.locked[k] && ratios[k].is_some());
-        let mut w_wheel_dot;
-        let mut w_engine_dot;
+        let w_wheel_dot;
+        let w_engine_dot;
         if let (Some(k), Some(r)) = (lock_k, lock_k.and_then(|k| ratios[k])) {
+            let p = &self.p;
             let j = 1 - k;
             let other_to_wheel = ratios[j].map_or(0.0, |rj| rj * torque[j]);
-            let j_tot = j_vehicle + p.engine_inertia * r * r + p.shaft_inertia[k] * r * r;
+            let j_tot = load.j_vehicle + p.engine_inertia * r * r + p.shaft_inertia[k] * r * r;
             let drive = r * (t_engine - torque[j]) + other_to_wheel;
-            w_wheel_dot = (drive - resist - brake * self.w_wheel.signum()) / j_tot;
-            let needed = t_engine - torque[j] - p.engine_inertia * r * w_wheel_dot;
-            if needed.abs() > cap(u.normal_force_n[k], p.mu_static) {
+            let locked_dot = (drive - load.resist - load.brake * self.w_wheel.signum()) / j_tot;
+            let needed = t_engine - torque[j] - p.engine_inertia * r * locked_dot;
+            if needed.abs() > self.cap(u.normal_force_n[k], p.mu_static) {
                 self.locked[k] = false;
-                torque[k] = cap(u.normal_force_n[k], p.mu_kinetic) * needed.signum();
-                w_engine_dot = (t_engine - torque[0] - torque[1]) / p.engine_inertia;
-                w_wheel_dot = (ratios[0].map_or(0.0, |r| r * torque[0])
-                    + ratios[1].map_or(0.0, |r| r * torque[1])
-                    - resist
-                    - brake * self.w_wheel.signum())
-                    / j_vehicle;
+                torque[k] = self.cap(u.normal_force_n[k], self.p.mu_kinetic) * needed.signum();
+                (w_engine_dot, w_wheel_dot) =
+                    self.free_accelerations(t_engine, &torque, ratios, load);
             } else {
                 torque[k] = needed;
+                w_wheel_dot = locked_dot;
                 w_engine_dot = r * w_wheel_dot;
             }
         } else {
-            w_engine_dot = (t_engine - torque[0] - torque[1]) / p.engine_inertia;
-            w_wheel_dot = (ratios[0].map_or(0.0, |r| r * torque[0])
-                + ratios[1].map_or(0.0, |r| r * torque[1])
-                - resist
-                - brake * self.w_wheel.signum())
-                / j_vehicle;
+            (w_engine_dot, w_wheel_dot) = self.free_accelerations(t_engine, &torque, ratios, load);
         }
-        // Brakes hold a stopped car while they can.
-        if self.w_wheel.abs() < 0.05 && brake > 0.0 {
-            let drive = j_vehicle * w_wheel_dot + brake * self.w_wheel.signum();
-            if drive.abs() <= brake {
-                w_wheel_dot = -self.w_wheel / dt;
-                if lock_k.is_some() {
-                    w_engine_dot = 0.0;
+        Dynamics {
+            torque,
+            lock_k,
+            w_engine_dot,
+            w_wheel_dot,
+        }
+    }
+
+    /// Brakes hold a stopped car while they can.
+    fn brake_hold(&self, dt: f64, load: &RoadLoad, dy: &mut Dynamics) {
+        if self.w_wheel.abs() < 0.05 && load.brake > 0.0 {
+            let drive = load.j_vehicle * dy.w_wheel_dot + load.brake * self.w_wheel.signum();
+            if drive.abs() <= load.brake {
+                dy.w_wheel_dot = -self.w_wheel / dt;
+                if dy.lock_k.is_some() {
+                    dy.w_engine_dot = 0.0;
                 }
             }
         }
-        let out_torque = j_vehicle * w_wheel_dot + resist + brake * self.w_wheel.signum();
+    }
 
-        // Integrate (semi-implicit Euler), then look for clutches that lock.
-        let slip_before = [
-            self.w_engine - self.shaft_speed(0),
-            self.w_engine - self.shaft_speed(1),
-        ];
-        self.w_wheel += w_wheel_dot * dt;
-        self.w_engine = (self.w_engine + w_engine_dot * dt).max(0.0);
+    /// Integrate the speeds (semi-implicit Euler): engine, wheels, free shafts (which
+    /// follow their clutch, with a little drag); a locked clutch ties the engine on.
+    fn integrate(&mut self, dt: f64, ratios: &[Option<f64>; 2], dy: &Dynamics) {
+        let torque = &dy.torque;
+        self.w_wheel += dy.w_wheel_dot * dt;
+        self.w_engine = (self.w_engine + dy.w_engine_dot * dt).max(0.0);
         for k in 0..2 {
             if ratios[k].is_none() {
                 // A free shaft follows its clutch, with a little drag.
                 let drag = 0.5 * self.w_free[k].signum();
-                self.w_free[k] += (torque[k] - drag) / p.shaft_inertia[k] * dt;
+                self.w_free[k] += (torque[k] - drag) / self.p.shaft_inertia[k] * dt;
                 if self.w_free[k].abs() < 0.5 && torque[k].abs() < 0.5 {
                     self.w_free[k] = 0.0;
                 }
@@ -403,23 +447,36 @@ impl Driveline for SimpleDriveline {
                 self.w_free[k] = self.shaft_speed(k);
             }
         }
-        if let Some(k) = lock_k {
+        if let Some(k) = dy.lock_k {
             if let Some(r) = ratios[k] {
                 self.w_engine = r * self.w_wheel;
             }
         }
+    }
+
+    /// Clutches that lock: a slipping clutch on an engaged gear whose slip crossed zero
+    /// (at most one per step, with a momentum-conserving lock-up); an open clutch
+    /// unlocks.
+    fn lock_up(
+        &mut self,
+        u: &DrivelineInputs,
+        ratios: &[Option<f64>; 2],
+        lock_k: Option<usize>,
+        slip_before: [f64; 2],
+        j_vehicle: f64,
+    ) {
         for k in 0..2 {
             if self.locked[k] || ratios[k].is_none() || lock_k.is_some() {
                 continue;
             }
             let slip = self.w_engine - self.shaft_speed(k);
             let crossed = slip.signum() != slip_before[k].signum() || slip.abs() < 0.2;
-            if crossed && cap(u.normal_force_n[k], p.mu_static) > 1.0 {
+            if crossed && self.cap(u.normal_force_n[k], self.p.mu_static) > 1.0 {
                 self.locked[k] = true;
                 if let Some(r) = ratios[k] {
                     // Momentum-conserving lock-up of engine and vehicle.
                     let jv = j_vehicle;
-                    let je = p.engine_inertia * r * r;
+                    let je = self.p.engine_inertia * r * r;
                     self.w_wheel = (jv * self.w_wheel + je * self.w_engine / r) / (jv + je);
                     self.w_engine = r * self.w_wheel;
                 }
@@ -431,6 +488,44 @@ impl Driveline for SimpleDriveline {
                 self.locked[k] = false;
             }
         }
+    }
+}
+
+/// Road load at the wheels [Nm], full brake torque available [Nm], vehicle inertia at
+/// the wheels [kg m^2].
+struct RoadLoad {
+    resist: f64,
+    brake: f64,
+    j_vehicle: f64,
+}
+
+/// Clutch torques [Nm], the clutch locked to an engaged gear (if any), and the engine
+/// and wheel accelerations [rad/s^2].
+struct Dynamics {
+    torque: [f64; 2],
+    lock_k: Option<usize>,
+    w_engine_dot: f64,
+    w_wheel_dot: f64,
+}
+
+impl Driveline for SimpleDriveline {
+    fn step(&mut self, dt: f64, u: &DrivelineInputs) {
+        self.update_sync(dt, u);
+        let t_engine = self.engine(dt, u);
+        let load = self.road_load(u);
+        let ratios = [self.ratio(self.engaged[0]), self.ratio(self.engaged[1])];
+        let mut dy = self.dynamics(t_engine, u, &ratios, &load);
+        self.brake_hold(dt, &load, &mut dy);
+        let out_torque =
+            load.j_vehicle * dy.w_wheel_dot + load.resist + load.brake * self.w_wheel.signum();
+
+        // Integrate, then look for clutches that lock.
+        let slip_before = [
+            self.w_engine - self.shaft_speed(0),
+            self.w_engine - self.shaft_speed(1),
+        ];
+        self.integrate(dt, &ratios, &dy);
+        self.lock_up(u, &ratios, dy.lock_k, slip_before, load.j_vehicle);
 
         self.last = DrivelineState {
             engine_rpm: self.w_engine * RPM,
@@ -441,10 +536,10 @@ impl Driveline for SimpleDriveline {
                 self.shaft_speed(1).abs() * RPM,
             ],
             output_rpm: self.w_wheel.abs() * RPM,
-            vehicle_kmh: self.w_wheel.abs() * p.tyre_radius_m * 3.6,
+            vehicle_kmh: self.w_wheel.abs() * self.p.tyre_radius_m * 3.6,
             output_torque_nm: out_torque,
             engaged: self.engaged,
-            clutch_torque_nm: torque,
+            clutch_torque_nm: dy.torque,
             locked: self.locked,
         };
     }
