@@ -201,6 +201,8 @@ impl Out {
 
 /// Run everything and write `out_dir/fig13.csv` ... `fig20.csv`, the PNGs, `stability.csv`
 /// and `table.md`.
+// moved and split into the dct-paper crate (issue 10, step 6)
+#[allow(clippy::too_many_lines)]
 pub fn reproduce(out_dir: &Path, p: &ActuatorParams) -> Result<Report> {
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let mut out = Out {

@@ -551,6 +551,8 @@ pub fn write_figures(dir: &Path) -> anyhow::Result<Summary> {
     Ok(sum)
 }
 
+// moved and split into the dct-paper crate (issue 10, step 6)
+#[allow(clippy::too_many_lines)]
 fn plot_figures(
     dir: &Path,
     with: &Trace,
