@@ -1,12 +1,15 @@
 //! Single-process runs of the whole system in virtual time.
 //!
 //! A [`ScriptedDriver`] node plays the DRIVER of the DBC (the role of the python-can
-//! script on a real bus), and [`run_scenario`] steps it with a TCU and a plant over
-//! the in-process bus in lockstep, handing every frame to a sink (a candump log, a
-//! test). The frames are the same as on vcan0; only the transport and the clock differ.
+//! script on a real bus) from a [`Drive`]: a hand-built [`DriverScript`] or a scenario
+//! file ([`scenario::Scenario`], tools/scenarios/*.yaml), and [`run_scenario`] steps it
+//! with a TCU and a plant over the in-process bus in lockstep, handing every frame to a
+//! sink (a candump log, a test). The frames are the same as on vcan0; only the
+//! transport and the clock differ.
 #![forbid(unsafe_code)]
 
 pub mod paper;
+pub mod scenario;
 
 use dct_core::{Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, AliveCounter};
@@ -61,44 +64,65 @@ impl DriverScript {
     }
 }
 
+/// What a driver puts on the bus: the `DRV_Inputs` frame due at an instant.
+pub trait Drive {
+    /// The frame due at `now` (a multiple of its cycle time), E2E signals left 0.
+    fn frame_at(&self, now: Timestamp) -> DrvInputs;
+    /// The instant of the last frame, after which the driver sends nothing (a
+    /// scenario's final frame, as `dct-replay` stops); `None`: it never stops.
+    fn last_frame(&self) -> Option<Timestamp> {
+        None
+    }
+}
+
+impl Drive for DriverScript {
+    fn frame_at(&self, now: Timestamp) -> DrvInputs {
+        let (sel, thr, brk) = self.at(now);
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_selector_raw_val(sel);
+        // Scripts are checked against the DBC ranges when they are built; saturate anyway.
+        let _ = m.set_drv_throttle_pedal_saturating(thr);
+        let _ = m.set_drv_brake_pedal_saturating(brk);
+        m.set_drv_shift_request_raw_val(self.paddle_at(now));
+        m
+    }
+}
+
 /// The DRIVER node: sends `DRV_Inputs` at its DBC cycle time.
-pub struct ScriptedDriver {
-    script: DriverScript,
+pub struct ScriptedDriver<S: Drive = DriverScript> {
+    script: S,
     next: Timestamp,
+    done: bool,
     counter: AliveCounter,
     tx: VecDeque<Frame>,
 }
 
-impl ScriptedDriver {
-    pub fn new(script: DriverScript) -> Self {
+impl<S: Drive> ScriptedDriver<S> {
+    pub fn new(script: S) -> Self {
         ScriptedDriver {
             script,
             next: Timestamp::ZERO,
+            done: false,
             counter: AliveCounter::default(),
             tx: VecDeque::new(),
         }
     }
 }
 
-impl Node for ScriptedDriver {
+impl<S: Drive> Node for ScriptedDriver<S> {
     fn handle_frame(&mut self, _now: Timestamp, _frame: &Frame) {}
 
     fn handle_timeout(&mut self, now: Timestamp) {
-        if now < self.next {
+        if self.done || now < self.next {
             return;
         }
         while self.next <= now {
             self.next += DrvInputs::CYCLE;
         }
-        let (sel, thr, brk) = self.script.at(now);
-        let mut m = DrvInputs::zeroed();
-        m.set_drv_selector_raw_val(sel);
-        // Scripts are checked against the DBC ranges when they are built; saturate anyway.
-        let _ = m.set_drv_throttle_pedal_saturating(thr);
-        let _ = m.set_drv_brake_pedal_saturating(brk);
-        m.set_drv_shift_request_raw_val(self.script.paddle_at(now));
+        let mut m = self.script.frame_at(now);
         e2e::protect(&mut m, self.counter.next_value());
         self.tx.push_back(Frame::from_frame(&m));
+        self.done = self.script.last_frame().is_some_and(|end| now >= end);
     }
 
     fn poll_transmit(&mut self) -> Option<Frame> {
@@ -106,13 +130,13 @@ impl Node for ScriptedDriver {
     }
 
     fn poll_timeout(&self) -> Option<Timestamp> {
-        Some(self.next)
+        (!self.done).then_some(self.next)
     }
 }
 
 /// Runs driver, TCU and plant (in that order) in lockstep until `duration`.
 pub fn run_scenario<P: Node>(
-    script: DriverScript,
+    script: impl Drive,
     tcu: &mut dct_tcu::Tcu,
     plant: &mut P,
     duration: Duration,

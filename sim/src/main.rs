@@ -1,11 +1,12 @@
 //! `dct-sim`: the 1 -> 2 upshift at a given throttle, in one process and in virtual
 //! time, written as a candump log; `dct-sim paper-shift --out DIR` writes the paper's
-//! Figures 21 and 22 (CSV + PNG) from the closed loop with the paper plant.
+//! Figures 21 and 22 (CSV + PNG) from the closed loop with the paper plant;
+//! `dct-sim scenario FILE --out LOG` plays a scenario file (tools/scenarios/*.yaml).
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use dct_io::candump::LogWriter;
 use std::io::BufWriter;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// Runs the TCU, the plant and a scripted driver together on the in-process bus,
@@ -52,6 +53,22 @@ enum Cmd {
         #[arg(long, default_value = "out/paper-shift")]
         out: PathBuf,
     },
+    /// Plays a scenario file (tools/scenarios/README.md) as the driver against the TCU
+    /// and the plant of --model, in virtual time as `dct-replay --clock lockstep` does
+    /// (t = 0 at the first DRV_Inputs frame, the final frame with the foot off after
+    /// `duration`), and writes the candump log up to and including that final frame's
+    /// step; `dct-report LOG` or `dct_tools.scenario.evaluate` check the `expect:`
+    /// block on it. Exit status 2 for a bad file.
+    Scenario {
+        /// The scenario (YAML).
+        file: PathBuf,
+        /// Where to write the candump log ("-" for standard output).
+        #[arg(long)]
+        out: PathBuf,
+        /// Interface name written into the log lines.
+        #[arg(long, default_value = "vcan0")]
+        iface: String,
+    },
 }
 
 fn pedal(s: &str) -> Result<f64, String> {
@@ -71,18 +88,41 @@ fn main() -> anyhow::Result<()> {
         println!("figures in {}", out.display());
         return Ok(());
     }
+    if let Some(Cmd::Scenario { file, out, iface }) = &args.cmd {
+        let sc = match dct_sim::scenario::Scenario::load(file) {
+            Ok(sc) => sc,
+            Err(e) => {
+                eprintln!("dct-sim: {e}");
+                std::process::exit(2);
+            }
+        };
+        let log = LogWriter::new(BufWriter::new(create(out)?), iface);
+        let variant = dct_actuator::Variant::ForceAided;
+        let line = match args.model {
+            Model::Paper => play(
+                &sc,
+                log,
+                dct_tcu::Tcu::new(dct_sim::paper::paper_calibration(variant)),
+                dct_plant::force_aided::paper_plant(variant),
+            ),
+            Model::Simple => play(
+                &sc,
+                log,
+                dct_tcu::Tcu::default(),
+                dct_plant::SimplePlant::simple(),
+            ),
+        }?;
+        if out.as_os_str() == "-" {
+            eprintln!("{line}"); // standard output carries the log
+        } else {
+            println!("{line} -> {}", out.display());
+        }
+        return Ok(());
+    }
     if !(args.duration > 0.0 && args.duration <= 3600.0) {
         anyhow::bail!("--duration must be in (0, 3600] s, got {}", args.duration);
     }
-    let out: Box<dyn std::io::Write> = if args.out.as_os_str() == "-" {
-        Box::new(std::io::stdout().lock())
-    } else {
-        Box::new(
-            std::fs::File::create(&args.out)
-                .with_context(|| format!("cannot create {}", args.out.display()))?,
-        )
-    };
-    let log = LogWriter::new(BufWriter::new(out), &args.iface);
+    let log = LogWriter::new(BufWriter::new(create(&args.out)?), &args.iface);
     let variant = dct_actuator::Variant::ForceAided;
     match args.model {
         Model::Paper => simulate(
@@ -98,6 +138,66 @@ fn main() -> anyhow::Result<()> {
             dct_plant::SimplePlant::simple(),
         ),
     }
+}
+
+/// The log's destination: a file, or standard output for "-".
+fn create(path: &Path) -> anyhow::Result<Box<dyn std::io::Write>> {
+    if path.as_os_str() == "-" {
+        return Ok(Box::new(std::io::stdout().lock()));
+    }
+    let f =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    Ok(Box::new(f))
+}
+
+/// `dct-sim scenario`: runs the scenario to its final frame, writes the log and
+/// returns the one-line summary (gears as `dct-report` merges them, N left out).
+fn play<A, D, W>(
+    sc: &dct_sim::scenario::Scenario,
+    mut log: LogWriter<W>,
+    mut tcu: dct_tcu::Tcu,
+    mut plant: dct_plant::Plant<A, D>,
+) -> anyhow::Result<String>
+where
+    A: dct_plant::model::ClutchActuator,
+    D: dct_plant::model::Driveline,
+    W: std::io::Write,
+{
+    let mut err = None;
+    let mut gears: Vec<u8> = Vec::new();
+    let mut faults = 0u64;
+    let end = sc.end();
+    dct_sim::run_scenario(sc.clone(), &mut tcu, &mut plant, end, |t, f| {
+        if err.is_none() {
+            if let Err(e) = log.write(t, f) {
+                err = Some(e);
+            }
+        }
+        if let Ok(dct_dbc::Messages::TcuStatus(s)) =
+            dct_dbc::decode(embedded_can::Frame::id(f), embedded_can::Frame::data(f))
+        {
+            let g = s.tcu_gear_actual_raw_val();
+            if g != u8::from(dct_dbc::TcuStatusTcuGearActual::N) && gears.last() != Some(&g) {
+                gears.push(g);
+            }
+            faults += u64::from(s.tcu_fault_active());
+        }
+    })?;
+    if let Some(e) = err {
+        return Err(e).context("writing the log");
+    }
+    log.flush().context("writing the log")?;
+    let d = plant.driveline();
+    let gears: Vec<String> = gears.iter().map(u8::to_string).collect();
+    Ok(format!(
+        "dct-sim: {}: {:.2} s of virtual time, {} frames; gears {}; {faults} TCU_Status frames with a fault; end: {:.1} km/h, engine {:.0} rpm",
+        sc.name,
+        end.as_secs_f64(),
+        log.frames(),
+        gears.join(" "),
+        d.vehicle_kmh,
+        d.engine_rpm,
+    ))
 }
 
 fn simulate<A, D, W>(

@@ -18,7 +18,7 @@
 //!   motor (`ActuatorWithController::electrical_power_w`, bridge voltage times armature
 //!   current); its mean absolute value over the shift (fill start to the end of the End
 //!   phase) with and without the assist spring.
-use crate::{DriverScript, ScriptedDriver};
+use crate::{Drive, DriverScript, ScriptedDriver};
 use dct_actuator::Variant;
 use dct_core::Node;
 use dct_io::run::Lockstep;
@@ -137,7 +137,7 @@ pub fn run_upshift_with(
 pub fn run_script(
     variant: Variant,
     cal: Calibration,
-    script: DriverScript,
+    script: impl Drive,
     duration: Duration,
     every: Duration,
 ) -> Result<Trace, BusError> {
@@ -149,7 +149,7 @@ pub fn run_script(
 fn run_sampled(
     variant: Variant,
     cal: Calibration,
-    script: DriverScript,
+    script: impl Drive,
     every: Duration,
     max: Duration,
     mut stop: impl FnMut(Duration, &Sample) -> bool,
