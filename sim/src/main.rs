@@ -58,7 +58,12 @@ enum Cmd {
     /// (t = 0 at the first DRV_Inputs frame, the final frame with the foot off after
     /// `duration`), and writes the candump log up to and including that final frame's
     /// step; `dct-report LOG` or `dct_tools.scenario.evaluate` check the `expect:`
-    /// block on it. Exit status 2 for a bad file.
+    /// block on it. Exit status 2 for a bad file. With --model paper the TCU is
+    /// calibrated as the `tcu` binary is (`Calibration::force_aided`, not the default
+    /// run's `paper_calibration`), so the log is the one `dct-replay --clock lockstep`
+    /// records against `tcu` and `plant` (byte for byte for paper_upshift and kickdown,
+    /// SIM_* frames aside, on 2026-12-15; the others part by a few mrad in an actuator
+    /// status after 3-7 s, cause not traced yet).
     Scenario {
         /// The scenario (YAML).
         file: PathBuf,
@@ -102,7 +107,8 @@ fn main() -> anyhow::Result<()> {
             Model::Paper => play(
                 &sc,
                 log,
-                dct_tcu::Tcu::new(dct_sim::paper::paper_calibration(variant)),
+                // The `tcu` binary's calibration: the same run as on vcan0.
+                dct_tcu::Tcu::new(dct_tcu::strategy::Calibration::force_aided()),
                 dct_plant::force_aided::paper_plant(variant),
             ),
             Model::Simple => play(
