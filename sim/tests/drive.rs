@@ -1,25 +1,23 @@
 //! Whole drives with the paper plant (two force-aided actuators, 4-DOF driveline) in
 //! closed loop with the TCU core (issue 4): launches to 100 km/h, braking to a stop,
 //! kick-down, and manual mode with its refusals.
+//!
+//! The drives that have a scenario file run from it (tools/scenarios/*.yaml, read at
+//! test time, the same timeline `dct-replay` plays on vcan0): the launches
+//! (paper_upshift, full_throttle_launch, driven on to 80 s), stop and go, and manual
+//! mode (manual_refusals, manual_downshift). Braking from 5th to a stop (50 s) and the
+//! kick-down from a 20 % cruise (23 s) stay hand-built [`DriverScript`]s: a file would
+//! add their length to every real-time run of the scenarios on vcan0.
 use dct_actuator::Variant;
+use dct_dbc::{
+    DrvInputsDrvSelector as Selector, TcuStatusTcuShiftPhase as Phase,
+    TcuStatusTcuShiftRefused as Refused,
+};
 use dct_sim::paper::{paper_calibration, run_script, Sample, Trace};
-use dct_sim::DriverScript;
+use dct_sim::scenario::Scenario;
+use dct_sim::{Drive, DriverScript};
 use std::time::Duration;
 
-const P: u8 = 0;
-const D: u8 = 3;
-const M: u8 = 4;
-const UP: u8 = 1;
-const DOWN: u8 = 2;
-// TCU_ShiftPhase and TCU_ShiftRefused raw values (DBC).
-const FILL: u8 = 1;
-const TORQUE: u8 = 2;
-const INERTIA: u8 = 3;
-const END: u8 = 4;
-const LUG: u8 = 2;
-const OVER_REV: u8 = 1;
-const NOT_IN_MANUAL: u8 = 3;
-const SHIFT_IN_PROGRESS: u8 = 4;
 /// Engine band: the plant's idle speed (800 rpm, less the idle governor's droop when
 /// the creeping clutch loads it: 41 rpm measured, 10 % allowed) to its 7000 rpm fuel
 /// cut-off.
@@ -36,15 +34,47 @@ fn ms(v: u64) -> Duration {
     Duration::from_millis(v)
 }
 
-fn run(steps: Vec<(Duration, u8, f64, f64)>, paddles: Vec<(Duration, u8)>, secs: u64) -> Trace {
+fn sel(s: Selector) -> u8 {
+    u8::from(s)
+}
+
+fn phase(p: Phase) -> u8 {
+    u8::from(p)
+}
+
+fn refused(r: Refused) -> u8 {
+    u8::from(r)
+}
+
+/// tools/scenarios/`name`.yaml.
+fn scenario(name: &str) -> Scenario {
+    let path = format!(
+        "{}/../tools/scenarios/{name}.yaml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn drive(driver: impl Drive, until: Duration) -> Trace {
     run_script(
         Variant::ForceAided,
         paper_calibration(Variant::ForceAided),
-        DriverScript { steps, paddles },
-        Duration::from_secs(secs),
+        driver,
+        until,
         ms(5),
     )
     .expect("in-process bus")
+}
+
+/// A scenario file up to its final frame (the foot lifted at its `duration`).
+fn run_file(sc: Scenario) -> Trace {
+    let end = sc.end();
+    drive(sc, end)
+}
+
+fn run(steps: Vec<(Duration, u8, f64, f64)>, secs: u64) -> Trace {
+    let paddles = Vec::new();
+    drive(DriverScript { steps, paddles }, Duration::from_secs(secs))
 }
 
 /// Gears the TCU went through (TCU_GearActual), without repeats.
@@ -66,7 +96,7 @@ fn kmh(s: &Sample) -> f64 {
 fn worst_tie_up(s: &[Sample]) -> (f64, f64) {
     let w = s
         .iter()
-        .filter(|x| x.phase != TORQUE)
+        .filter(|x| x.phase != phase(Phase::Torque))
         .map(|x| {
             (
                 x.clutch_torque_nm[0].abs().min(x.clutch_torque_nm[1].abs()),
@@ -90,20 +120,11 @@ fn after(tr: &Trace, t: f64) -> &[Sample] {
     &tr.samples[i..]
 }
 
-fn launch(throttle: f64) -> Trace {
-    run(
-        vec![
-            (ms(0), P, 0.0, 0.0),
-            (ms(500), D, 0.0, 0.0),
-            (ms(1000), D, throttle, 0.0),
-        ],
-        vec![],
-        80,
-    )
-}
-
-fn check_launch(throttle: f64, last_gear: u8) {
-    let tr = launch(throttle);
+/// The launch of `file` (P, D at 0.5 s, a throttle held from 1 s), driven on to 80 s.
+fn check_launch(file: &str, last_gear: u8) {
+    let sc = scenario(file);
+    let throttle = sc.inputs_at(sc.duration_s).throttle;
+    let tr = run_file(sc.with_duration(80.0));
     let t100 = tr.samples.iter().find(|s| kmh(s) >= 100.0).map(|s| s.t);
     let t100 = t100.unwrap_or_else(|| panic!("{throttle} %: 100 km/h not reached in 80 s"));
     let run = &tr.samples[..tr.samples.iter().position(|s| s.t >= t100).unwrap_or(0)];
@@ -130,27 +151,27 @@ fn check_launch(throttle: f64, last_gear: u8) {
 
 #[test]
 fn launch_to_100_kmh_at_25_percent_shifts_through_every_gear_in_order() {
-    check_launch(25.0, 5);
+    check_launch("paper_upshift", 5);
 }
 
 #[test]
 fn launch_to_100_kmh_at_full_throttle_shifts_through_every_gear_in_order() {
-    check_launch(100.0, 3);
+    check_launch("full_throttle_launch", 3);
 }
 
 #[test]
 fn braking_to_a_stop_downshifts_to_first_and_opens_before_the_engine_stalls() {
     // 40 % up to 5th or 6th, lift off (a lift-foot upshift may follow), then brake at
     // 30 % to a stop.
+    let (p, d) = (sel(Selector::P), sel(Selector::D));
     let tr = run(
         vec![
-            (ms(0), P, 0.0, 0.0),
-            (ms(500), D, 0.0, 0.0),
-            (ms(1000), D, 40.0, 0.0),
-            (ms(30000), D, 0.0, 0.0),
-            (ms(33000), D, 0.0, 30.0),
+            (ms(0), p, 0.0, 0.0),
+            (ms(500), d, 0.0, 0.0),
+            (ms(1000), d, 40.0, 0.0),
+            (ms(30000), d, 0.0, 0.0),
+            (ms(33000), d, 0.0, 30.0),
         ],
-        vec![],
         50,
     );
     let braking = after(&tr, 33.0);
@@ -211,10 +232,11 @@ fn braking_to_a_stop_downshifts_to_first_and_opens_before_the_engine_stalls() {
 /// Phases of the shift that starts first at or after `t`, in order, and its span.
 fn phases_from(tr: &Trace, t: f64) -> (Vec<u8>, f64, f64) {
     let s = after(tr, t);
-    let i0 = s.iter().position(|x| x.phase != 0).expect("a shift");
+    let idle = phase(Phase::Idle);
+    let i0 = s.iter().position(|x| x.phase != idle).expect("a shift");
     let len = s[i0..]
         .iter()
-        .position(|x| x.phase == 0)
+        .position(|x| x.phase == idle)
         .expect("the shift ends");
     let mut p: Vec<u8> = Vec::new();
     for x in &s[i0..i0 + len] {
@@ -227,14 +249,14 @@ fn phases_from(tr: &Trace, t: f64) -> (Vec<u8>, f64, f64) {
 
 #[test]
 fn kick_down_is_a_power_on_downshift_with_the_inertia_phase_first() {
+    let (p, d) = (sel(Selector::P), sel(Selector::D));
     let tr = run(
         vec![
-            (ms(0), P, 0.0, 0.0),
-            (ms(500), D, 0.0, 0.0),
-            (ms(1000), D, 20.0, 0.0),
-            (ms(20000), D, 100.0, 0.0),
+            (ms(0), p, 0.0, 0.0),
+            (ms(500), d, 0.0, 0.0),
+            (ms(1000), d, 20.0, 0.0),
+            (ms(20000), d, 100.0, 0.0),
         ],
-        vec![],
         23,
     );
     let before = after(&tr, 19.99)[0].gear_actual;
@@ -242,7 +264,8 @@ fn kick_down_is_a_power_on_downshift_with_the_inertia_phase_first() {
     let (p, t0, t1) = phases_from(&tr, 20.0);
     let s = after(&tr, t1)[0];
     assert_eq!(s.gear_actual, before - 1, "kick-down target");
-    assert_eq!(p, vec![FILL, INERTIA, TORQUE, END], "phase order");
+    let order = [Phase::Fill, Phase::Inertia, Phase::Torque, Phase::End].map(phase);
+    assert_eq!(p, order, "phase order");
     assert!(
         t0 - 20.0 < 0.35,
         "started {:.2} s after the pedal",
@@ -268,24 +291,11 @@ fn refusal_after(tr: &Trace, t: f64) -> u8 {
 
 #[test]
 fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
-    let tr = run(
-        vec![
-            (ms(0), P, 0.0, 0.0),
-            (ms(500), M, 0.0, 0.0),
-            (ms(1000), M, 60.0, 0.0),
-            (ms(16000), D, 60.0, 0.0),
-        ],
-        vec![
-            (ms(1200), UP),    // standstill: 2nd would lug
-            (ms(4000), UP),    // 1st at speed: to 2nd
-            (ms(4300), UP),    // while that shift runs
-            (ms(7000), UP),    // to 3rd
-            (ms(12000), DOWN), // fast in 3rd: 2nd would over-rev
-            (ms(16500), UP),   // in D
-        ],
-        18,
-    );
-    assert_eq!(refusal_after(&tr, 1.2), LUG);
+    // M at 60 %: Up at 1.2 s (standstill: 2nd would lug), 4.0 s (to 2nd), 4.3 s (while
+    // that shift runs), 7.0 s (to 3rd), Down at 12 s (fast in 3rd: 2nd would over-rev),
+    // D at 16 s, Up at 16.5 s (in D).
+    let tr = run_file(scenario("manual_refusals"));
+    assert_eq!(refusal_after(&tr, 1.2), refused(Refused::Lug));
     // One shift time: the calibrated phases (0.1 + 0.2 + 0.7 + 0.3 s) plus the
     // synchroniser's preselection (0.2 s) when the gear is not yet on the idle shaft.
     let shift_time = 1.5;
@@ -299,15 +309,15 @@ fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
             done <= shift_time,
             "Up at {t} s: gear {to} after {done:.2} s"
         );
-        assert_eq!(refusal_after(&tr, t), 0, "Up at {t} s");
+        assert_eq!(refusal_after(&tr, t), refused(Refused::None), "Up at {t} s");
         println!("Up at {t} s: gear {to} after {done:.2} s");
     }
-    assert_eq!(refusal_after(&tr, 4.3), SHIFT_IN_PROGRESS);
+    assert_eq!(refusal_after(&tr, 4.3), refused(Refused::ShiftInProgress));
     let s12 = after(&tr, 12.0)[0];
     assert_eq!(s12.gear_actual, 3);
     assert_eq!(
         refusal_after(&tr, 12.0),
-        OVER_REV,
+        refused(Refused::OverRev),
         "Down at {:.0} rpm",
         s12.engine_rpm
     );
@@ -319,7 +329,7 @@ fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
             .max(),
         Some(3)
     );
-    assert_eq!(refusal_after(&tr, 16.5), NOT_IN_MANUAL);
+    assert_eq!(refusal_after(&tr, 16.5), refused(Refused::NotInManual));
     println!(
         "Down refused in 3rd at {:.0} km/h, {:.0} rpm",
         kmh(&s12),
@@ -329,15 +339,8 @@ fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
 
 #[test]
 fn manual_down_request_is_honoured_with_the_gear_below_not_preselected() {
-    let tr = run(
-        vec![
-            (ms(0), P, 0.0, 0.0),
-            (ms(500), M, 0.0, 0.0),
-            (ms(1000), M, 40.0, 0.0),
-        ],
-        vec![(ms(4000), UP), (ms(6500), DOWN)],
-        9,
-    );
+    // M at 40 %, Up at 4 s, Down at 6.5 s.
+    let tr = run_file(scenario("manual_downshift"));
     assert_eq!(after(&tr, 6.49)[0].gear_actual, 2);
     let done = after(&tr, 6.5)
         .iter()
@@ -345,33 +348,32 @@ fn manual_down_request_is_honoured_with_the_gear_below_not_preselected() {
         .map(|s| s.t - 6.5)
         .expect("back in 1st");
     assert!(done <= 1.5, "Down honoured after {done:.2} s");
-    assert_eq!(refusal_after(&tr, 6.5), 0);
+    assert_eq!(refusal_after(&tr, 6.5), refused(Refused::None));
 }
 
 #[test]
 fn stop_and_go_at_40_percent_braking_keeps_the_engine_above_600_rpm() {
-    // tools/scenarios/stop_and_go.yaml, one cycle: 30 % for 5 s, brake 40 % to a stop.
-    let tr = run(
-        vec![
-            (ms(0), P, 0.0, 0.0),
-            (ms(500), D, 0.0, 0.0),
-            (ms(1000), D, 30.0, 0.0),
-            (ms(6000), D, 0.0, 0.0),
-            (ms(6500), D, 0.0, 40.0),
-            (ms(11000), D, 0.0, 0.0),
-        ],
-        vec![],
-        13,
-    );
-    let s = after(&tr, 6.0);
-    let (lo, at) = s
-        .iter()
-        .map(|x| (x.engine_rpm, x.t))
-        .fold((f64::MAX, 0.0), |a, b| if b.0 < a.0 { b } else { a });
-    println!(
-        "stop and go: gears {:?}, engine down to {lo:.0} rpm at {at:.2} s",
-        gears(s)
-    );
-    assert!(lo > 600.0, "engine down to {lo:.0} rpm at {at:.2} s");
-    assert_eq!(after(&tr, 10.8)[0].gear_actual, 1);
+    // Three cycles of 30 % for 5 s, then the brake ramped to 40 % to a stop.
+    let tr = run_file(scenario("stop_and_go"));
+    for start in [1.0, 13.0, 25.0] {
+        let s: Vec<Sample> = after(&tr, start + 5.0)
+            .iter()
+            .take_while(|x| x.t < start + 12.0)
+            .copied()
+            .collect();
+        let (lo, at) = s
+            .iter()
+            .map(|x| (x.engine_rpm, x.t))
+            .fold((f64::MAX, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+        println!(
+            "stop and go from {start} s: gears {:?}, engine down to {lo:.0} rpm at {at:.2} s",
+            gears(&s)
+        );
+        assert!(lo > 600.0, "engine down to {lo:.0} rpm at {at:.2} s");
+        assert_eq!(
+            after(&tr, start + 9.8)[0].gear_actual,
+            1,
+            "cycle from {start} s"
+        );
+    }
 }

@@ -1,0 +1,19 @@
+# A manual Down tap soon after an Up tap: the gear below is no longer on the idle shaft
+# (the synchroniser preselected the next one up), so the TCU first swaps it back, and
+# still completes the downshift within one shift time.
+name: manual_downshift
+description: M, 40 % throttle; Up at 4 s, Down at 6.5 s.
+duration: 9
+events:
+  - {at: 0.5, selector: M}
+  - {at: 1.0, throttle: 40}
+  - {at: 4.0, shift: Up}
+  - {at: 6.5, shift: Down}
+expect:
+  no_tcu_fault: true
+  gear_at: [{t: 3.9, gear: 1}, {t: 6.4, gear: 2}, {t: 8.5, gear: 1}]
+  upshift: {after: 4.0, before: 5.5}
+  downshift: {after: 6.5, before: 7.0}
+  gear_sequence: [1, 2, 1]
+  shift_count: 2
+  engine_rpm_band: [650, 7000]  # held in 1st in M, the engine nears its 7000 rpm cut-off by 9 s
