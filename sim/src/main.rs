@@ -56,14 +56,16 @@ enum Cmd {
     /// Plays a scenario file (tools/scenarios/README.md) as the driver against the TCU
     /// and the plant of --model, in virtual time as `dct-replay --clock lockstep` does
     /// (t = 0 at the first DRV_Inputs frame, the final frame with the foot off after
-    /// `duration`), and writes the candump log up to and including that final frame's
-    /// step; `dct-report LOG` or `dct_tools.scenario.evaluate` check the `expect:`
-    /// block on it. Exit status 2 for a bad file. With --model paper the TCU is
-    /// calibrated as the `tcu` binary is (`Calibration::force_aided`, not the default
-    /// run's `paper_calibration`), so the log is the one `dct-replay --clock lockstep`
-    /// records against `tcu` and `plant` (byte for byte for paper_upshift and kickdown,
-    /// SIM_* frames aside, on 2026-12-15; the others part by a few mrad in an actuator
-    /// status after 3-7 s, cause not traced yet).
+    /// `duration`), writes the candump log up to that final frame's step and prints a
+    /// one-line summary. The Python tools check the `expect:` block on the log
+    /// (`dct_tools.scenario.evaluate`, as tests/test_sim_scenarios.py does). Exit status
+    /// 2 for a bad file.
+    //
+    // With --model paper the TCU is calibrated as the `tcu` binary is
+    // (`Calibration::force_aided`, not the default run's `paper_calibration`), so the log
+    // is the one `dct-replay --clock lockstep` records against `tcu` and `plant`: byte
+    // for byte for paper_upshift and kickdown, SIM_* frames aside (2026-12-15); the others
+    // part by a few mrad in an actuator status after 3-7 s, cause not traced yet.
     Scenario {
         /// The scenario (YAML).
         file: PathBuf,
@@ -101,6 +103,14 @@ fn main() -> anyhow::Result<()> {
                 std::process::exit(2);
             }
         };
+        if sc.duration_s > 3600.0 {
+            // As --duration: a typo in a file should not run for days.
+            eprintln!(
+                "dct-sim: {}: duration {} s is over 3600 s",
+                sc.label, sc.duration_s
+            );
+            std::process::exit(2);
+        }
         let log = LogWriter::new(BufWriter::new(create(out)?), iface);
         let variant = dct_actuator::Variant::ForceAided;
         let line = match args.model {
