@@ -215,3 +215,29 @@ fn top_level_errors() {
         "{missing}"
     );
 }
+
+#[test]
+fn the_driver_sends_the_final_frame_and_then_nothing() {
+    use dct_core::Node;
+    let sc = Scenario::parse(&format!("{BASE}  - {{at: 1, throttle: 30}}\n"), "x.yaml")
+        .expect("scenario");
+    let mut driver = crate::ScriptedDriver::new(sc);
+    let mut frames = Vec::new();
+    while let Some(t) = driver.poll_timeout() {
+        assert!(t <= Timestamp::from_secs(5), "wakes at {t:?}");
+        driver.handle_timeout(t);
+        while let Some(f) = driver.poll_transmit() {
+            frames.push(f);
+        }
+    }
+    assert_eq!(frames.len(), 501);
+    let decoded = |f: &dct_core::Frame| match dct_dbc::decode(
+        embedded_can::Frame::id(f),
+        embedded_can::Frame::data(f),
+    ) {
+        Ok(dct_dbc::Messages::DrvInputs(m)) => m,
+        _ => panic!("not DRV_Inputs"),
+    };
+    assert_eq!(decoded(&frames[499]).drv_throttle_pedal_raw_val(), 300);
+    assert_eq!(decoded(&frames[500]).drv_throttle_pedal_raw_val(), 0);
+}
