@@ -39,7 +39,10 @@ const NUMERIC: [(&str, &str); 3] = [
     ("brake", "DRV_BrakePedal"),
     ("grade", "DRV_RoadGrade"),
 ];
+/// Indices into [`NUMERIC`].
 const THROTTLE: usize = 0;
+const BRAKE: usize = 1;
+const GRADE: usize = 2;
 /// How long a shift request is held by default [s] (a paddle tap).
 const DEFAULT_HOLD: f64 = 0.1;
 const TOP: [&str; 6] = [
@@ -203,8 +206,8 @@ impl Scenario {
         Inputs {
             selector,
             throttle: self.value(THROTTLE, t),
-            brake: self.value(1, t),
-            grade: self.value(2, t),
+            brake: self.value(BRAKE, t),
+            grade: self.value(GRADE, t),
             request,
         }
     }
