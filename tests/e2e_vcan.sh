@@ -31,9 +31,9 @@ rt 60 "$py/dct-drive" --interface socketcan --channel vcan0 --selector D --throt
     --selector-delay 3 --throttle-delay 0.5 --duration 15 > "$out/drive.log" 2>&1 &
 drive=$!
 wait_for_driver e2e "$live" "$out/drive.log" || exit 1
-RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 2> "$out/plant.log" &
+RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 --events "$out/plant.events" 2> "$out/plant.log" &
 plant=$!
-RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 2> "$out/tcu.log" &
+RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 --events "$out/tcu.events" 2> "$out/tcu.log" &
 tcu=$!
 status=0
 wait "$drive" || status=$?

@@ -26,7 +26,7 @@ py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 throttle=${DCT_FAULT_THROTTLE:-25}
 flood_s=${DCT_FLOOD_S:-30}
 mkdir -p "$out"
-rm -f "$out"/bus.log "$out"/events.txt "$out"/*.log "$out"/alive.txt
+rm -f "$out"/bus.log "$out"/events.txt "$out"/*.log "$out"/alive.txt "$out"/*.events
 ip link show vcan0 >/dev/null
 . "$repo/tests/vcan-common.sh"
 
@@ -45,8 +45,11 @@ sleep_until() {
 }
 alive() { kill -0 "$1" 2>/dev/null && echo 1 || echo 0; }
 
-start_plant() { RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 2>>"$out/plant.log" & plant=$!; ev plant_started pid=$plant; }
-start_tcu() { RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 2>>"$out/tcu.log" & tcu=$!; ev tcu_started pid=$tcu; }
+# Each node appends its events (losses, DTCs, E2E drops, ...) as JSON lines: the test
+# reads those, not the log text. In /dev/shm like the bus log: the flood makes E2E drops
+# by the thousand, and a write each over the VM's 9p share would slow the nodes.
+start_plant() { RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 --events "$shm/plant.events" 2>>"$out/plant.log" & plant=$!; ev plant_started pid=$plant; }
+start_tcu() { RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 --events "$shm/tcu.events" 2>>"$out/tcu.log" & tcu=$!; ev tcu_started pid=$tcu; }
 
 ev campaign_start
 # -D: candump keeps running while vcan0 is down; -d: reports its own drops in the log.
@@ -140,6 +143,7 @@ kill -INT "$dump" 2>/dev/null || true
 wait "$dump" 2>/dev/null || true
 cp "$live" "$out/bus.log"
 cp "$evf" "$out/events.txt"
+cp "$shm/tcu.events" "$shm/plant.events" "$out/"
 cp "$shm/inject.log" "$out/inject.log"
 cp "$shm/alive.txt" "$out/alive.txt"
 rm -rf "$shm"

@@ -152,7 +152,8 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
 }
 
 /// Where a node binary's events go: always the log, and with `--events FILE` also a
-/// JSON-lines file (flushed per event, so a test reads it while the node runs and a
+/// JSON-lines file, appended to (a node restarted on the same file keeps what the
+/// first run wrote) and written per event (a test reads it while the node runs, and a
 /// `kill -9` loses nothing written before).
 pub struct EventSink {
     node: String,
@@ -161,12 +162,15 @@ pub struct EventSink {
 }
 
 impl EventSink {
-    /// Opens (truncates) `path` if given; the error names the file.
+    /// Opens `path` for appending (created if missing) if given; the error names the file.
     pub fn new(node: &str, path: Option<&std::path::Path>) -> Result<Self, String> {
         let file = match path {
             Some(p) => Some(
-                std::fs::File::create(p)
-                    .map_err(|e| format!("cannot create the events file {}: {e}", p.display()))?,
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(p)
+                    .map_err(|e| format!("cannot open the events file {}: {e}", p.display()))?,
             ),
             None => None,
         };

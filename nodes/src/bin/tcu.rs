@@ -29,7 +29,7 @@ struct Args {
     /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.
     #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
     clock: ClockArg,
-    /// Also write every event (link established or lost, DTC raised or healed, phase
+    /// Also append every event (link established or lost, DTC raised or healed, phase
     /// change, refused request, E2E drop) to FILE as JSON lines: `node`, `t` (node time
     /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
     #[arg(long, value_name = "FILE")]
