@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Callable, Sequence
 
-from . import candump, dbc_path, e2e, load_db_or_exit
+from . import analysis, candump, dbc_path, e2e, load_db_or_exit
 from .drive import MESSAGE, E2ESender, Stats, _Stop, deadline_loop, open_bus, stop_on_signals
 from .scenario import Outcome, Scenario, ScenarioError, evaluate, load
 
@@ -325,12 +325,10 @@ def drv_check(db: Any, frames: Sequence[candump.Frame]) -> dict[str, Any]:
         if prev is not None and ctr != e2e.next_counter(prev):
             jumps += 1
         prev = ctr
-    gaps = sorted(b.timestamp - a.timestamp for a, b in zip(mine, mine[1:]))
+    ps = analysis.period_stats((f.timestamp for f in mine), min_frames=2)
+    ms = lambda v: None if v is None else v * 1e3  # noqa: E731
     out: dict[str, Any] = {"frames": len(mine), "crc_errors": crc_errors, "counter_jumps": jumps,
-                           "median_ms": None, "mean_ms": None, "max_gap_ms": None}
-    if gaps:
-        out.update(median_ms=gaps[len(gaps) // 2] * 1e3, mean_ms=(mine[-1].timestamp - mine[0].timestamp) / len(gaps) * 1e3,
-                   max_gap_ms=gaps[-1] * 1e3)
+                           "median_ms": ms(ps.median), "mean_ms": ms(ps.mean), "max_gap_ms": ms(ps.max_gap)}
     return out
 
 

@@ -9,13 +9,13 @@ Time axis: t = 0 at the first ``DRV_Inputs`` frame (the start of a scenario),
 or at the first frame of the log when it has none.  Frames are analysed in
 timestamp order (a slow VM can write a migrating sender's lines out of order).
 
-What it finds:
+What it finds (shifts, phases and jerk are defined once, in ``dct_tools.analysis``):
   * shift events from ``TCU_Status``: a shift runs from the first frame with
     ``TCU_GearTarget`` != ``TCU_GearActual`` or ``TCU_ShiftPhase`` != Idle (both
     gears engaged ones, so engaging 1st from N is no shift) until the phase is
     Idle again with target == actual; each non-Idle phase's duration is the
-    time from its first frame to the next phase's first frame;
-  * vehicle jerk from ``DCT_VehicleSpeed`` (see ``jerk``), its peak overall and
+    time from its first frame to the next phase's first frame (Idle included);
+  * vehicle jerk from ``DCT_VehicleSpeed`` (see ``analysis.jerk``), its peak overall and
     per shift;
   * per actuator the peak |motor current| (``ACTn_Status``) and the peak
     electrical power (``ACT_Power``);
@@ -29,62 +29,16 @@ from __future__ import annotations
 import argparse
 import bisect
 import json
-import math
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 from . import candump, dbc_path, load_db_or_exit
-from .upshift_check import Series, collect
+from .analysis import (JERK_FC_HZ, Peak, Phase, Series, Shift, add_shift_jerk, choice_value, choices, collect, jerk,
+                       peak, shifts, vehicle_jerk)
 
-__all__ = ["Shift", "Analysis", "analyse", "jerk", "render", "plot", "main"]
-
-#: Corner frequency of the jerk filter [Hz]; see ``jerk`` for why 3 Hz.
-JERK_FC_HZ = 3.0
-
-
-@dataclass
-class Phase:
-    name: str
-    start: float  # s from t0
-    duration: float | None  # None when the log ends inside it
-
-
-@dataclass
-class Shift:
-    """One shift event from TCU_Status (times in s from t0)."""
-
-    index: int
-    from_gear: int
-    to_gear: int
-    start: float
-    end: float | None = None  # phase back to Idle with target == actual; None if never
-    gear_changed_at: float | None = None  # first frame with TCU_GearActual == to_gear
-    completed: bool = False
-    aborted: bool = False  # target changed to another gear before the end
-    phases: list[Phase] = field(default_factory=list)
-    peak_jerk: float | None = None  # m/s^3, |jerk| max between start and end + 0.3 s
-
-    @property
-    def duration(self) -> float | None:
-        return None if self.end is None else self.end - self.start
-
-    def phase_durations(self) -> dict[str, float | None]:
-        """Duration per phase name (a phase entered twice adds up)."""
-        out: dict[str, float | None] = {}
-        for p in self.phases:
-            if p.duration is None or out.get(p.name, 0.0) is None:
-                out[p.name] = None
-            else:
-                out[p.name] = out.get(p.name, 0.0) + p.duration
-        return out
-
-
-@dataclass
-class Peak:
-    value: float | None = None
-    at: float | None = None  # s from t0
+__all__ = ["Shift", "Phase", "Peak", "Analysis", "analyse", "jerk", "render", "plot", "main", "JERK_FC_HZ"]
 
 
 @dataclass
@@ -124,150 +78,7 @@ class Analysis:
         return self.gear_names.get(gear, str(gear))
 
 
-# --------------------------------------------------------------------------- jerk
-
-
-def _butter2(x: Any, fc: float, fs: float) -> Any:
-    """One pass of a 2nd-order Butterworth low-pass (bilinear, prewarped), started at rest on x[0]."""
-    import numpy as np
-
-    k = math.tan(math.pi * fc / fs)
-    n = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
-    b0, b1, b2 = k * k * n, 2 * k * k * n, k * k * n
-    a1, a2 = 2.0 * (k * k - 1.0) * n, (1.0 - math.sqrt(2.0) * k + k * k) * n
-    y = np.empty_like(x)
-    x1 = x2 = y1 = y2 = float(x[0])
-    for i, xi in enumerate(x):
-        yi = b0 * xi + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2
-        x2, x1, y2, y1 = x1, xi, y1, yi
-        y[i] = yi
-    return y
-
-
-def _dequantise(t: Any, v: Any, q: float) -> Any:
-    """Piecewise-linear reconstruction of a staircase quantised at step q.
-
-    Where the quantised value steps from k to k+1 the true value crossed
-    (k + 1/2) q, at about the middle of the two samples: those crossings are
-    the points we trust.  A plateau between crossings in opposite directions is
-    a local extremum and gets its own level at its middle.  Multi-step jumps
-    are spread evenly between the two samples.
-    """
-    import numpy as np
-
-    k = np.round(v / q).astype(int)
-    pts_t, pts_v = [float(t[0])], [float(k[0] * q)]
-    prev: tuple[int, int] | None = None  # (index, direction) of the previous crossing
-    for i in np.nonzero(np.diff(k))[0] + 1:
-        d = 1 if k[i] > k[i - 1] else -1
-        if prev is not None and prev[1] != d:
-            pts_t.append(float(t[prev[0]] + t[i - 1]) / 2.0)
-            pts_v.append(float(k[i - 1] * q))
-        steps = abs(int(k[i] - k[i - 1]))
-        for s in range(steps):
-            level = k[i - 1] + d * (s + 0.5)
-            pts_t.append(float(t[i - 1] + (t[i] - t[i - 1]) * (s + 1) / (steps + 1)))
-            pts_v.append(float(level * q))
-        prev = (int(i), d)
-    pts_t.append(float(t[-1]))
-    pts_v.append(float(k[-1] * q))
-    return np.interp(t, pts_t, pts_v)
-
-
-def jerk(times: Sequence[float], kmh: Sequence[float], q_kmh: float, period: float,
-         fc: float = JERK_FC_HZ) -> tuple[list[float], list[float]]:
-    """Longitudinal jerk [m/s^3] from vehicle speed samples quantised at ``q_kmh``.
-
-    Filter choice: DCT_VehicleSpeed steps in 0.25 km/h (0.069 m/s).  Twice
-    differentiated at 100 Hz one step is a jerk of ~700 m/s^3, and a slowly
-    accelerating car produces such steps at a few Hz, inside any comfort band:
-    a plain low-pass at 10 Hz (the sim's comfort filter) leaves 17-41 m/s^3 of
-    pure quantisation jerk, still 7 m/s^3 at 4 Hz.  So we first undo the
-    staircase (``_dequantise``: a line through the step crossings), resample it
-    on a uniform grid of the message's cycle time, then low-pass it with a
-    2nd-order Butterworth at 3 Hz run forward and backward (zero phase, so jerk
-    peaks stay aligned with the shift phases; 4th-order roll-off).  Measured on
-    synthetic quantised ramps: false jerk below 0.7 m/s^3 for any constant
-    acceleration 0.1..3 m/s^2, while a 10 m/s^3 jerk lasting 0.2 s (a torque
-    phase) reads 9.4-10.2 m/s^3.  The price: content above ~3 Hz (driveline
-    shuffle) is not seen, so peaks are lower than the sim's 10 Hz figure from
-    unquantised speeds.  Returns (grid times, jerk), both empty below 8 samples.
-    """
-    import numpy as np
-
-    if len(times) < 8:
-        return [], []
-    t = np.asarray(times, dtype=float)
-    v = np.asarray(kmh, dtype=float) / 3.6
-    v = _dequantise(t, v, q_kmh / 3.6)
-    grid = np.arange(t[0], t[-1], period)
-    if len(grid) < 8:
-        return [], []
-    vg = np.interp(grid, t, v)
-    fs = 1.0 / period
-    vf = _butter2(_butter2(vg, fc, fs)[::-1], fc, fs)[::-1]
-    j = (vf[2:] - 2.0 * vf[1:-1] + vf[:-2]) * fs * fs
-    return list(map(float, grid[1:-1])), list(map(float, j))
-
-
 # --------------------------------------------------------------------------- analysis
-
-
-def _choices(db: Any, msg: str, sig: str) -> dict[int, str]:
-    s = db.get_message_by_name(msg).get_signal_by_name(sig)
-    return {int(k): str(v) for k, v in (s.choices or {}).items()}
-
-
-def _choice_value(names: dict[int, str], name: str) -> int:
-    for k, v in names.items():
-        if v == name:
-            return k
-    raise KeyError(name)
-
-
-def _find_shifts(rows: list[tuple[float, int, int, int]], idle: int, phase_names: dict[int, str]) -> list[Shift]:
-    """Shift events from (t, actual, target, phase) rows (t from t0)."""
-    shifts: list[Shift] = []
-    cur: Shift | None = None
-    for t, actual, target, phase in rows:
-        if cur is not None and target != cur.to_gear and not (phase == idle and target == actual):
-            cur.aborted = True  # retargeted: close it, a new one starts below
-            cur.end = t
-            _close_phase(cur, t)
-            cur = None
-        if cur is None:
-            if (target != actual or phase != idle) and actual != 0 and target != 0:
-                cur = Shift(len(shifts) + 1, actual, target, t)
-                shifts.append(cur)
-            else:
-                continue
-        if actual == cur.to_gear and cur.gear_changed_at is None:
-            cur.gear_changed_at = t
-        if phase == idle and target == actual:
-            cur.end = t
-            cur.completed = actual == cur.to_gear
-            _close_phase(cur, t)
-            cur = None
-            continue
-        if phase != idle:
-            name = phase_names.get(phase, str(phase))
-            if not cur.phases or cur.phases[-1].name != name or cur.phases[-1].duration is not None:
-                _close_phase(cur, t)
-                cur.phases.append(Phase(name, t, None))
-    return shifts
-
-
-def _close_phase(s: Shift, t: float) -> None:
-    if s.phases and s.phases[-1].duration is None:
-        s.phases[-1].duration = t - s.phases[-1].start
-
-
-def _peak(times: list[float], values: list[float], absolute: bool) -> Peak:
-    if not values:
-        return Peak()
-    key = (lambda i: abs(values[i])) if absolute else (lambda i: values[i])
-    i = max(range(len(values)), key=key)
-    return Peak(values[i], times[i])
 
 
 def analyse(db: Any, frames: Sequence[candump.Frame], jerk_fc: float = JERK_FC_HZ, channel: str | None = None,
@@ -287,37 +98,30 @@ def analyse(db: Any, frames: Sequence[candump.Frame], jerk_fc: float = JERK_FC_H
         t0, src = frames[0].timestamp, "first frame"
     else:
         t0, src = 0.0, "empty log"
-    gear_names = _choices(db, "TCU_Status", "TCU_GearActual")
-    phase_names = _choices(db, "TCU_Status", "TCU_ShiftPhase")
+    gear_names = choices(db, "TCU_Status", "TCU_GearActual")
+    phase_names = choices(db, "TCU_Status", "TCU_ShiftPhase")
     a = Analysis(t0=t0, t_end=(frames[-1].timestamp - t0) if frames else 0.0, t0_source=src, series=series,
                  gear_names=gear_names, phase_names=phase_names, jerk_fc_hz=jerk_fc, unknown_frames=unknown,
                  frames=len(frames))
     st = series["TCU_Status"]
-    rows = [(t - t0, int(v["TCU_GearActual"]), int(v["TCU_GearTarget"]), int(v["TCU_ShiftPhase"]))
-            for t, v in zip(st.times, st.values)]
-    a.shifts = _find_shifts(rows, _choice_value(phase_names, "Idle"), phase_names)
+    a.shifts = shifts(db, series, t0)
     faults = [t - t0 for t, v in zip(st.times, st.values) if v["TCU_FaultActive"] >= 0.5]
     a.fault_frames, a.first_fault_at = len(faults), (faults[0] if faults else None)
 
-    dct = db.get_message_by_name("DCT_Status")
-    vs = series["DCT_Status"]
-    q = dct.get_signal_by_name("DCT_VehicleSpeed").scale
-    a.jerk_t, a.jerk = jerk([t - t0 for t in vs.times], vs.column("DCT_VehicleSpeed"), q, (dct.cycle_time or 10) / 1000.0, jerk_fc)
-    a.peak_jerk = _peak(a.jerk_t, a.jerk, absolute=True)
-    for s in a.shifts:
-        hi = (s.end if s.end is not None else a.t_end) + 0.3  # the car settles after the End phase
-        win = [abs(j) for t, j in zip(a.jerk_t, a.jerk) if s.start <= t <= hi]
-        s.peak_jerk = max(win) if win else None
+    a.jerk_t, a.jerk = vehicle_jerk(db, series, t0, jerk_fc)
+    a.peak_jerk = peak(a.jerk_t, a.jerk, absolute=True)
+    add_shift_jerk(a.shifts, a.jerk_t, a.jerk, a.t_end)
 
     for n in (1, 2):
         act = series[f"ACT{n}_Status"]
-        a.current[n] = _peak(a.rel(f"ACT{n}_Status"), act.column(f"ACT{n}_MotorCurrent"), absolute=True)
+        a.current[n] = peak(a.rel(f"ACT{n}_Status"), act.column(f"ACT{n}_MotorCurrent"), absolute=True)
         pw = series["ACT_Power"]
-        a.power[n] = _peak(a.rel("ACT_Power"), pw.column(f"ACT{n}_ElecPower"), absolute=False)
+        a.power[n] = peak(a.rel("ACT_Power"), pw.column(f"ACT{n}_ElecPower"), absolute=False)
 
     eng = series["ENG_Status"]
+    neutral = choice_value(db, "TCU_Status", "TCU_GearActual", "N")
     in_gear = [v["ENG_Speed"] for t, v in zip(eng.times, eng.values)
-               if (g := a.value_at("TCU_Status", "TCU_GearActual", t - t0)) is not None and int(g) != 0]
+               if (g := a.value_at("TCU_Status", "TCU_GearActual", t - t0)) is not None and int(g) != neutral]
     a.engine_band = (min(in_gear), max(in_gear)) if in_gear else None
     return a
 
@@ -357,8 +161,9 @@ def to_json(a: Analysis) -> dict[str, Any]:
     """The report as plain data (times in s from t0)."""
     return {
         "t0": a.t0, "t0_source": a.t0_source, "t_end": a.t_end, "frames": a.frames, "unknown_frames": a.unknown_frames,
-        "shifts": [{**asdict(s), "from": a.gear_name(s.from_gear), "to": a.gear_name(s.to_gear), "duration": s.duration,
-                    "phase_durations": s.phase_durations()} for s in a.shifts],
+        "shifts": [{**{k: v for k, v in asdict(s).items() if k not in Shift.EXTRA}, "from": a.gear_name(s.from_gear),
+                    "to": a.gear_name(s.to_gear), "duration": s.duration, "phase_durations": s.phase_durations()}
+                   for s in a.shifts],
         "peak_jerk": asdict(a.peak_jerk), "jerk_fc_hz": a.jerk_fc_hz,
         "actuators": {str(n): {"peak_current_a": asdict(a.current[n]), "peak_power_w": asdict(a.power[n])} for n in (1, 2)},
         "engine_band_rpm": list(a.engine_band) if a.engine_band else None,

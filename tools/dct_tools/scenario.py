@@ -481,11 +481,11 @@ def _check(e: Expectation, a: Any) -> tuple[bool, str]:
             return False, "no DCT_Status frame by then"
         return v >= p["kmh"], f"{v:.2f} km/h"
     if e.kind == "shift_count":
-        n = sum(1 for s in a.shifts if 1 <= s.from_gear <= 6 and 1 <= s.to_gear <= 6)
+        n = sum(1 for s in a.shifts if _forward(a, s.from_gear) and _forward(a, s.to_gear))
         return n >= p["min"] and (p["max"] is None or n <= p["max"]), f"{n} shifts"
     if e.kind in ("upshift", "downshift"):
         up = e.kind == "upshift"
-        hits = [s for s in a.shifts if 1 <= s.from_gear <= 6 and 1 <= s.to_gear <= 6
+        hits = [s for s in a.shifts if _forward(a, s.from_gear) and _forward(a, s.to_gear)
                 and (s.to_gear > s.from_gear) == up and p["after"] <= s.start < p["before"]]
         if hits:
             s = hits[0]
@@ -500,11 +500,17 @@ def _check(e: Expectation, a: Any) -> tuple[bool, str]:
     raise AssertionError(e.kind)
 
 
+def _forward(a: Any, gear: int) -> bool:
+    """A forward gear: its TCU_GearActual choice name in the DBC is Gear1..Gear6 (not N, not R)."""
+    return a.gear_names.get(gear, "").startswith("Gear")
+
+
 def _sequence(a: Any) -> list[int]:
-    """TCU_GearActual over the run with repeats merged and N (0) left out."""
+    """TCU_GearActual over the run with repeats merged and N left out."""
+    neutral = next(k for k, v in a.gear_names.items() if v == "N")
     seq: list[int] = []
     for _, g in _gear_rows(a):
-        if g != 0 and (not seq or seq[-1] != g):
+        if g != neutral and (not seq or seq[-1] != g):
             seq.append(g)
     return seq
 

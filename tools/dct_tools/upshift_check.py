@@ -18,16 +18,14 @@ from __future__ import annotations
 import argparse
 import bisect
 import json
-import math
-import statistics
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
-import cantools
 
-from . import candump, dbc_path, e2e, load_db_or_exit
+from . import analysis, candump, dbc_path, e2e, load_db_or_exit
+from .analysis import Series, collect  # noqa: F401  (re-exported: the decoded-log types live in analysis)
 
 PHASES = ("Fill", "Torque", "Inertia", "End")
 
@@ -70,68 +68,12 @@ class Result:
 # --------------------------------------------------------------------------- input
 
 
-@dataclass
-class Series:
-    """Decoded frames of one message: times (s, log clock) and physical values (choices as numbers)."""
-
-    times: list[float] = field(default_factory=list)
-    values: list[dict[str, float]] = field(default_factory=list)
-    frames: list[candump.Frame] = field(default_factory=list)
-    decode_errors: int = 0
-
-    def column(self, signal: str) -> list[float]:
-        return [v[signal] for v in self.values]
-
-
-def collect(db: Any, frames: Iterable[candump.Frame], channel: str | None = None) -> tuple[dict[str, Series], int]:
-    """Group frames by DBC message and decode them; returns (series by name, unknown-id frame count)."""
-    by_id = {(m.frame_id, m.is_extended_frame): m for m in db.messages}
-    series = {m.name: Series() for m in db.messages}
-    unknown = 0
-    for f in frames:
-        if channel is not None and f.channel != channel:
-            continue
-        msg = by_id.get((f.arbitration_id, f.is_extended))
-        if msg is None:
-            unknown += 1
-            continue
-        s = series[msg.name]
-        s.frames.append(f)
-        if len(f.data) != msg.length:
-            s.decode_errors += 1
-            continue
-        try:
-            values = msg.decode(f.data, decode_choices=False, scaling=True)
-        except (cantools.errors.Error, ValueError, KeyError, IndexError):
-            s.decode_errors += 1
-            continue
-        s.times.append(f.timestamp)
-        s.values.append({k: float(v) for k, v in values.items()})
-    for s in series.values():  # candump is in order, but merged logs may not be
-        order = sorted(range(len(s.times)), key=s.times.__getitem__)
-        s.times = [s.times[i] for i in order]
-        s.values = [s.values[i] for i in order]
-    return series, unknown
-
-
 def _choice(db: Any, msg: str, signal: str, name: str) -> int:
-    sig = db.get_message_by_name(msg).get_signal_by_name(signal)
-    for value, label in (sig.choices or {}).items():
-        if str(label) == name:
-            return int(value)
-    raise KeyError(f"{msg}.{signal} has no choice {name!r} in the DBC")
+    return analysis.choice_value(db, msg, signal, name)
 
 
 def _ms(seconds: float | None) -> float | None:
     return None if seconds is None else round(seconds * 1e3, 3)
-
-
-def _percentile(values: Sequence[float], q: float) -> float:
-    """Linear-interpolated percentile (numpy's default), without needing numpy."""
-    xs = sorted(values)
-    pos = (len(xs) - 1) * q
-    lo, hi = math.floor(pos), math.ceil(pos)
-    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
 
 # --------------------------------------------------------------------------- a. periods
@@ -148,22 +90,17 @@ def check_periods(db: Any, series: dict[str, Series], t_ref: float, opt: Options
         cycle = msg.cycle_time
         r.data.update(message=msg.name, count=len(s.frames), cycle_ms=cycle, median_ms=None, p99_ms=None, max_gap_ms=None)
         results.append(r)
-        times = sorted(f.timestamp for f in s.frames)
-        if not times:
+        ps = analysis.period_stats((f.timestamp for f in s.frames), opt.skip_start)
+        if not ps.count:
             r.fail(f"{msg.name} missing: no frames in the log")
             continue
-        if not cycle:
-            continue  # not cyclic: presence is all we can check
-        kept = [t for t in times if t >= times[0] + opt.skip_start]
-        if len(kept) < 3:
-            r.fail(f"{msg.name}: only {len(kept)} frames after the first {opt.skip_start} s, cannot measure its period")
+        if ps.median is None:
+            r.fail(f"{msg.name}: only {ps.kept} frames after the first {opt.skip_start} s, cannot measure its period")
             continue
-        diffs = [b - a for a, b in zip(kept, kept[1:])]
-        med = statistics.median(diffs)
-        gap = max(diffs)
-        at = kept[diffs.index(gap)] - t_ref
-        r.data.update(median_ms=_ms(med), p99_ms=_ms(_percentile(diffs, 0.99)), max_gap_ms=_ms(gap), max_gap_at_s=round(at, 6),
-                      first_s=round(times[0] - t_ref, 6), last_s=round(times[-1] - t_ref, 6))
+        med, gap = ps.median, ps.max_gap
+        at = ps.max_gap_at - t_ref
+        r.data.update(median_ms=_ms(med), p99_ms=_ms(ps.p99), max_gap_ms=_ms(gap), max_gap_at_s=round(at, 6),
+                      first_s=round(ps.first - t_ref, 6), last_s=round(ps.last - t_ref, 6))
         cyc = cycle / 1000.0
         off = med / cyc - 1.0
         if abs(off) > opt.period_tol:
@@ -180,12 +117,9 @@ def check_upshift(db: Any, series: dict[str, Series], t_ref: float) -> Result:
     """Gear 1 then 2, and the 1 -> 2 shift runs Fill, Torque, Inertia, End, then Idle."""
     r = Result("upshift 1->2")
     msg = "TCU_Status"
-    s = series[msg]
     g1 = _choice(db, msg, "TCU_GearActual", "Gear1")
     g2 = _choice(db, msg, "TCU_GearActual", "Gear2")
-    names = {_choice(db, msg, "TCU_ShiftPhase", p): p for p in ("Idle", *PHASES)}
-    idle = _choice(db, msg, "TCU_ShiftPhase", "Idle")
-    rows = [(t, int(v["TCU_GearActual"]), int(v["TCU_GearTarget"]), int(v["TCU_ShiftPhase"])) for t, v in zip(s.times, s.values)]
+    rows = analysis.shift_rows(series, t_ref)
     r.data.update(gear1_at_s=None, gear2_at_s=None, shift_start_s=None, phases=[], phase_ms={}, gear2_in_phase=None)
     if not rows:
         r.fail("no decodable TCU_Status frames")
@@ -194,47 +128,35 @@ def check_upshift(db: Any, series: dict[str, Series], t_ref: float) -> Result:
     if i1 is None:
         r.fail("TCU_GearActual never becomes 1 (Gear1)")
         return r
-    r.data["gear1_at_s"] = round(rows[i1][0] - t_ref, 6)
+    r.data["gear1_at_s"] = round(rows[i1][0], 6)
     if any(row[1] == g2 for row in rows[:i1]):
         r.fail("TCU_GearActual is 2 before it is ever 1")
     i2 = next((i for i in range(i1, len(rows)) if rows[i][1] == g2), None)
     if i2 is None:
         r.fail("TCU_GearActual never becomes 2 (Gear2) after Gear1")
     else:
-        r.data["gear2_at_s"] = round(rows[i2][0] - t_ref, 6)
-    start = next((i for i in range(i1, len(rows)) if rows[i][2] == g2 and rows[i][1] == g1), None)
-    if start is None:
+        r.data["gear2_at_s"] = round(rows[i2][0], 6)
+    # The shift as the one analyser finds it (dct_tools.analysis): the first Gear1 -> Gear2
+    # one after Gear1 was reached.
+    sh = next((s for s in analysis.shifts(db, series, t_ref)
+               if s.from_gear == g1 and s.to_gear == g2 and s.start >= rows[i1][0]), None)
+    if sh is None:
         r.fail("no 1->2 shift: never TCU_GearTarget=2 while TCU_GearActual=1")
         return r
-    r.data["shift_start_s"] = round(rows[start][0] - t_ref, 6)
-    # Walk the shift: phase runs until the phase is back to Idle (leading Idle frames, while the
-    # TCU has set the target but not yet started filling, are allowed).
-    runs: list[list[Any]] = []  # [phase value, first time]
-    end_t = None
-    for i in range(start, len(rows)):
-        t, actual, target, phase = rows[i]
-        if phase == idle:
-            if runs:
-                end_t = t
-                if actual != g2:
-                    r.fail(f"shift back to Idle at t={t - t_ref:.3f} s with TCU_GearActual={actual}, not 2")
-                break
-            continue
-        if target != g2:
-            r.fail(f"shift aborted: TCU_GearTarget={target} at t={t - t_ref:.3f} s during {names.get(phase, phase)}")
-            break
-        if actual == g2 and r.data["gear2_in_phase"] is None:
-            r.data["gear2_in_phase"] = names.get(phase, str(phase))
-        if not runs or runs[-1][0] != phase:
-            runs.append([phase, t])
-    seq = [names.get(p, f"?{p}") for p, _ in runs]
+    r.data["shift_start_s"] = round(sh.start, 6)
+    if sh.aborted:
+        during = sh.phases[-1].name if sh.phases else "Idle"
+        r.fail(f"shift aborted: TCU_GearTarget={sh.retarget} at t={sh.end:.3f} s during {during}")
+    elif sh.idle_at is not None and sh.gear_at_idle != g2:
+        r.fail(f"shift back to Idle at t={sh.idle_at:.3f} s with TCU_GearActual={sh.gear_at_idle}, not 2")
+    if sh.gear_changed_at is not None:
+        r.data["gear2_in_phase"] = sh.phase_at(sh.gear_changed_at)
+    seq = [p.name for p in sh.phases]
     r.data["phases"] = seq
-    for k, (p, t) in enumerate(runs):
-        nxt = runs[k + 1][1] if k + 1 < len(runs) else end_t
-        r.data["phase_ms"][names.get(p, f"?{p}")] = _ms(nxt - t) if nxt is not None else None
+    r.data["phase_ms"] = {name: _ms(d) for name, d in sh.phase_durations().items()}
     if seq != list(PHASES):
         r.fail(f"shift phases ran {' > '.join(seq) or '(none)'}, expected {' > '.join(PHASES)}")
-    if runs and end_t is None:
+    if seq and sh.idle_at is None and not sh.aborted:
         r.fail("shift phase never returns to Idle")
     return r
 
