@@ -30,17 +30,28 @@ OUT = Path(os.environ.get("DCT_FAULTS_OUT", REPO / "out" / "faults"))
 # period criteria (the emulated VM pauses now and then for 30-50 ms).
 ATTEMPTS = 2
 
-ID = {
-    "DRV_Inputs": 0x100, "TCU_ClutchCmd": 0x110, "TCU_GearCmd": 0x111, "TCU_Status": 0x120,
-    "ACT1_Status": 0x200, "ACT2_Status": 0x201, "ENG_Status": 0x210, "DCT_Status": 0x220,
-    "TCU_Diag": 0x320, "PLANT_Diag": 0x321,
-}
-TCU_TX = {"TCU_ClutchCmd", "TCU_GearCmd", "TCU_Status", "TCU_Diag"}
-PLANT_TX = {"ACT1_Status", "ACT2_Status", "ENG_Status", "DCT_Status", "PLANT_Diag"}
-TCU_READS = {"DRV_Inputs", "ACT1_Status", "ACT2_Status", "ENG_Status", "DCT_Status"}
-DTC_PLANT_LOST = 0xC100
-DTC_DRIVER_LOST = 0xC140
-OPEN, FORCE = 0, 2
+# Everything about the frames comes from dbc/dct.dbc: the messages on the bus in real time
+# are the cyclic ones (the lockstep SIM_* frames are absent), who sends and who reads
+# them, their IDs, lengths and cycle times, and the value tables.
+DB = load_db()
+CYCLIC = [m for m in DB.messages if m.cycle_time]
+ID = {m.name: m.frame_id for m in CYCLIC}
+LENGTH = {m.frame_id: m.length for m in CYCLIC}
+CYCLE_MS = {m.name: m.cycle_time for m in CYCLIC}
+TCU_TX = {m.name for m in CYCLIC if "TCU" in m.senders}
+PLANT_TX = {m.name for m in CYCLIC if "PLANT" in m.senders}
+TCU_READS = {m.name for m in CYCLIC if "TCU" in m.receivers}
+DRV = DB.get_message_by_name("DRV_Inputs")
+
+
+def _choice(msg: str, signal: str, name: str) -> int:
+    return int(DB.get_message_by_name(msg).get_signal_by_name(signal).choice_to_number(name))
+
+
+DTC_PLANT_LOST = _choice("TCU_Status", "TCU_ActiveDtc", "PlantStatusLost")
+DTC_DRIVER_LOST = _choice("TCU_Status", "TCU_ActiveDtc", "DriverInputsLost")
+OPEN, FORCE = (_choice("TCU_ClutchCmd", "TCU_C1_Mode", n) for n in ("Open", "Force"))
+assert (OPEN, FORCE) == tuple(_choice("TCU_ClutchCmd", "TCU_C2_Mode", n) for n in ("Open", "Force"))
 # Injected frames per kind (tests/faults_vcan.sh passes these to inject.py).
 N_INJECT = 50
 
@@ -153,7 +164,7 @@ def _used_mask(msg) -> int:
 
 
 def load(out: Path) -> Campaign:
-    db = load_db()
+    db = DB
     frames, stats = candump.read_log(out / "bus.log", warn=None)
     drops = 0
     with open(out / "bus.log", errors="replace") as fh:
@@ -232,32 +243,24 @@ def periods(ms: list[Msg]) -> tuple[float, float, int]:
 def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, count_to: float,
                       max_delta: int = 2, accepted: list | None = None) -> tuple[int, int]:
     """The TCU's profile 1 receiver (dct_dbc::e2e::Receiver) over the recorded
-    DRV_Inputs sequence (every frame of the ID with the DBC length, valid or not).
+    DRV_Inputs sequence (every frame of the ID with the DBC length, valid or not), with
+    the project's one Python receiver, dct_tools.e2e.Receiver.
 
     Like the TCU, the sequence is forgotten (resync) when DRV_Inputs times out; the
     instants come from the TCU's own log (``losses``: its "DRV_Inputs lost" lines, on
     the same gettimeofday clock), and the resync applies to the first frame after one.
     Returns (frames dropped with count_from < t <= count_to, resyncs in that span);
     the instants of the accepted frames are appended to ``accepted`` when given."""
-    msg = load_db().get_message_by_name("DRV_Inputs")
-    last = None
+    rx = e2e.Receiver(DB, DRV.name, max_delta)
     dropped = resyncs = 0
     li = 0
     for m in drv:
         while li < len(losses) and losses[li] < m.t:
             li += 1
-            last = None
+            rx.resync()
             if count_from < m.t <= count_to:
                 resyncs += 1
-        c = m.data[1] & 0x0F
-        if m.data[0] != e2e.compute_checksum(msg, m.data) or c > e2e.COUNTER_MAX:
-            ok = False
-        elif last is None:
-            last, ok = c, True
-        else:
-            delta = (c - last) % (e2e.COUNTER_MAX + 1)
-            last = c
-            ok = 1 <= delta <= max_delta
+        ok = rx.check(m.data) == "ok"
         if ok and accepted is not None:
             accepted.append(m.t)
         if not ok and count_from < m.t <= count_to:
@@ -306,17 +309,17 @@ def analyse(c: Campaign) -> dict:
     else:
         p2["fault_ms"] = (fault_on.t - t_lp) * 1e3
         gone = c.between("TCU_Status", fault_on.t, t_np)
-        # TCU_ActiveDtc is the most recent active DTC: a DriverInputsLost (0xC140) raised
-        # meanwhile by a late driver frame shows instead of 0xC100 until it heals.
+        # TCU_ActiveDtc is the most recent active DTC: a DriverInputsLost raised meanwhile
+        # by a late driver frame shows instead of PlantStatusLost until it heals.
         bad = [m for m in gone if m.sig["TCU_FaultActive"] != 1
                or int(m.sig["TCU_ActiveDtc"]) not in (DTC_PLANT_LOST, DTC_DRIVER_LOST)]
         p2["status_while_gone"] = len(gone)
         p2["status_c100"] = sum(1 for m in gone if int(m.sig["TCU_ActiveDtc"]) == DTC_PLANT_LOST)
         if bad:
             fail(f"plant kill: {len(bad)} of {len(gone)} TCU_Status while the plant was gone lack "
-                 f"FaultActive=1/ActiveDtc=0xC100, e.g. {bad[0].sig}")
+                 f"FaultActive=1/ActiveDtc=0x{DTC_PLANT_LOST:X}, e.g. {bad[0].sig}")
         if p2["status_c100"] < 0.5 * len(gone):
-            fail(f"plant kill: ActiveDtc 0xC100 in only {p2['status_c100']} of {len(gone)} TCU_Status")
+            fail(f"plant kill: ActiveDtc 0x{DTC_PLANT_LOST:X} in only {p2['status_c100']} of {len(gone)} TCU_Status")
     healed = c.first("TCU_Status", t_np, lambda m: m.sig["TCU_FaultActive"] == 0)
     forced = c.first("TCU_ClutchCmd", t_np, lambda m: FORCE in modes(m))
     t_kt = c.ev("kill_tcu")
@@ -450,7 +453,7 @@ def analyse(c: Campaign) -> dict:
           "candump_drops": c.drops_reported, "periods": {}}
     t0, t1 = first_flood + 0.1, t_fe
     for name in ("TCU_ClutchCmd", "TCU_Status", "TCU_GearCmd", "TCU_Diag"):
-        cyc = {"TCU_ClutchCmd": 10, "TCU_Status": 10, "TCU_GearCmd": 20, "TCU_Diag": 100}[name]
+        cyc = CYCLE_MS[name]
         med, gap, n = periods(c.between(name, t0, t1))
         p5["periods"][name] = (med, gap, n)
         if abs(med - cyc) > 0.05 * cyc:
@@ -469,17 +472,17 @@ def analyse(c: Campaign) -> dict:
         lo, hi = d0.t, d1.t
         span = [f for f in c.frames if lo < f.timestamp <= hi]
         reads = {ID[n] for n in TCU_READS}
-        known = set(ID.values())
+        known = set(LENGTH)
         own = sum(len(c.between(n, lo + 1e-9, hi + 1e-9)) for n in TCU_TX)
         p5["log_expected"] = {
             # IDs not in the DBC, and DBC IDs the TCU does not read (its own frames excepted:
             # it never receives them)
             "TCU_Diag_Unknown": sum(1 for f in span if f.arbitration_id not in known
-                                    or (f.arbitration_id not in reads and len(f.data) == 8)) - own,
+                                    or (f.arbitration_id not in reads and len(f.data) == LENGTH[f.arbitration_id])) - own,
             # any DBC ID with a length other than the DBC's
-            "TCU_Diag_Malformed": sum(1 for f in span if f.arbitration_id in known and len(f.data) != 8),
-            "TCU_Diag_E2eDropped": sum(1 for f in span if f.arbitration_id == 0x100 and len(f.data) == 8
-                                       and not genuine(load_db(), "DRV_Inputs", bytes(f.data))),
+            "TCU_Diag_Malformed": sum(1 for f in span if f.arbitration_id in known and len(f.data) != LENGTH[f.arbitration_id]),
+            "TCU_Diag_E2eDropped": sum(1 for f in span if f.arbitration_id == DRV.frame_id and len(f.data) == DRV.length
+                                       and not genuine(DB, DRV.name, bytes(f.data))),
         }
         for k in keys[:3]:
             if grow[k] <= 0:
@@ -526,8 +529,9 @@ def analyse(c: Campaign) -> dict:
     total = int(marks[-1].sig["TCU_Diag_E2eDropped"] - base.sig["TCU_Diag_E2eDropped"])
     drv_all = []
     for f in c.frames:
-        if f.arbitration_id == 0x100 and not f.is_extended and len(f.data) == 8 and begin["crc"] - 0.5 <= f.timestamp:
-            drv_all.append(Msg(f.timestamp, "DRV_Inputs", bytes(f.data), {}))
+        if (f.arbitration_id == DRV.frame_id and f.is_extended == DRV.is_extended_frame and len(f.data) == DRV.length
+                and begin["crc"] - 0.5 <= f.timestamp):
+            drv_all.append(Msg(f.timestamp, DRV.name, bytes(f.data), {}))
     losses = c.tcu_log_times("DRV_Inputs lost")
     accepted: list[float] = []
     sim, resyncs = simulate_receiver(drv_all, losses, base.t, marks[-1].t, accepted=accepted)
@@ -537,7 +541,7 @@ def analyse(c: Campaign) -> dict:
     # last counter, so the genuine frame after it may be dropped too: at most 2 each.
     p6.update(dropped=got, expected=expect, total=total, simulated=sim, resyncs=resyncs,
               simulated_per_kind=per_sim, bound=(n, n + counts["repeat"] + counts["jump"]))
-    p6["bad_crc_in_log"] = sum(1 for m in drv_all if base.t < m.t <= marks[-1].t and not e2e.check(load_db(), "DRV_Inputs", m.data))
+    p6["bad_crc_in_log"] = sum(1 for m in drv_all if base.t < m.t <= marks[-1].t and not e2e.check(DB, DRV.name, m.data))
     for k in order:
         if counts[k] != N_INJECT:
             fail(f"injection: {counts[k]} {k} frames sent, not {N_INJECT}")
@@ -638,7 +642,7 @@ def table(r: dict) -> str:
     f = lambda v, d=1: "n/a" if v is None else f"{v:.{d}f}"  # noqa: E731
     rows = [
         ("`kill -9` plant (clutch engaged, Force mode)", "1",
-         "TCU commands both clutches Open; TCU_FaultActive=1, TCU_ActiveDtc=0xC100 while the plant is gone",
+         f"TCU commands both clutches Open; TCU_FaultActive=1, TCU_ActiveDtc=0x{DTC_PLANT_LOST:X} while the plant is gone",
          f"Open {f(p2.get('safe_ms'))} ms after the plant's last frame (limit 30 ms); fault flag {f(p2.get('fault_ms'))} ms"),
         ("plant restarted 2 s later", "1",
          "DTC healed (TCU_FaultActive=0) after 3 valid frames; Force mode commanded again",

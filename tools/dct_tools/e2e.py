@@ -7,7 +7,8 @@ its frames exactly like the Rust side (``crc`` crate, ``CRC_8_SAE_J1850``).
 Layout (see the DBC comments): a message is protected when it carries the
 ``E2E_DataID`` attribute.  Byte 0 is ``<Msg>_Checksum`` = CRC-8 SAE J1850 over
 ``[data_id & 0xFF, data_id >> 8] + payload[1:DLC]``; ``<Msg>_AliveCounter``
-(low nibble of byte 1) counts 0..14 and wraps 14 -> 0.
+(where the DBC puts it: the low nibble of byte 1 today) counts 0..14 and wraps 14 -> 0.
+``Receiver`` is the receiving side, the same rules as the Rust ``dct_dbc::e2e::Receiver``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,9 @@ __all__ = [
     "encode_protected",
     "compute_checksum",
     "check",
+    "alive_counter",
+    "DEFAULT_MAX_DELTA",
+    "Receiver",
 ]
 
 #: Highest alive counter value; profile 1 reserves 15, so the counter wraps 14 -> 0.
@@ -126,3 +130,63 @@ def check(db: Any, msg_name: str, data: bytes) -> bool:
     if not 0 <= int(raw[ctr_name]) <= COUNTER_MAX:
         return False
     return data[0] == compute_checksum(msg, bytes(data))
+
+
+def alive_counter(db: Any, msg_name: str, data: bytes) -> int:
+    """The raw ``<Msg>_AliveCounter`` of a frame, decoded where the DBC puts it."""
+    msg = _message(db, msg_name)
+    _, ctr_name = _signal_names(msg)
+    return int(msg.decode(bytes(data), decode_choices=False, scaling=False)[ctr_name])
+
+
+#: Gap allowed between two accepted counters (one lost frame in between), profile 1's MaxDeltaCounter.
+DEFAULT_MAX_DELTA = 2
+
+
+class Receiver:
+    """Profile 1 receiver for one message, as ``dct_dbc::e2e::Receiver`` in Rust.
+
+    ``check(data)`` returns the verdict: "ok" (checksum right, counter advanced by
+    1..max_delta, or the first frame after a resync), "wrong_crc" (also a length
+    other than the DBC's), "invalid_counter" (15), "repeated" (same counter as the
+    last frame) or "jump" (more than max_delta).  The counter of a repeated or
+    jumped frame becomes the last one (so the frame after a jump is checked against
+    it); a wrong checksum or counter 15 leaves the sequence alone.  ``resync()``
+    forgets the sequence (after a timeout).  ``counts`` counts each verdict.
+    """
+
+    VERDICTS = ("ok", "wrong_crc", "invalid_counter", "repeated", "jump")
+
+    def __init__(self, db: Any, msg_name: str, max_delta: int = DEFAULT_MAX_DELTA) -> None:
+        self.db, self.msg_name = db, msg_name
+        self.msg = _message(db, msg_name)
+        if data_id(self.msg) is None:
+            raise ValueError(f"{msg_name} has no E2E_DataID attribute: it is not E2E protected")
+        _signal_names(self.msg)  # both E2E signals where the CRC must be, or raise
+        self.max_delta = min(max(max_delta, 1), COUNTER_MAX)
+        self.last: int | None = None
+        self.counts = dict.fromkeys(self.VERDICTS, 0)
+
+    def resync(self) -> None:
+        self.last = None
+
+    def _judge(self, data: bytes) -> str:
+        if len(data) != self.msg.length or data[0] != compute_checksum(self.msg, bytes(data)):
+            return "wrong_crc"
+        c = alive_counter(self.db, self.msg_name, data)
+        if c > COUNTER_MAX:
+            return "invalid_counter"
+        last, self.last = self.last, c
+        if last is None:
+            return "ok"
+        delta = (c - last) % (COUNTER_MAX + 1)
+        return "repeated" if delta == 0 else ("ok" if delta <= self.max_delta else "jump")
+
+    def check(self, data: bytes) -> str:
+        v = self._judge(data)
+        self.counts[v] += 1
+        return v
+
+    @property
+    def dropped(self) -> int:
+        return sum(n for k, n in self.counts.items() if k != "ok")

@@ -314,14 +314,13 @@ def drv_check(db: Any, frames: Sequence[candump.Frame]) -> dict[str, Any]:
     msg = db.get_message_by_name(MESSAGE)
     mine = sorted((f for f in frames if f.arbitration_id == msg.frame_id and f.is_extended == msg.is_extended_frame),
                   key=lambda f: f.timestamp)
-    ctr_sig = f"{MESSAGE}_AliveCounter"
     crc_errors = jumps = 0
     prev = None
     for f in mine:
         if not e2e.check(db, MESSAGE, f.data):
             crc_errors += 1
             continue
-        ctr = int(msg.decode(f.data, decode_choices=False, scaling=False)[ctr_sig])
+        ctr = e2e.alive_counter(db, MESSAGE, f.data)
         if prev is not None and ctr != e2e.next_counter(prev):
             jumps += 1
         prev = ctr

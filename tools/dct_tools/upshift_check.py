@@ -273,13 +273,12 @@ def check_frames(db: Any, series: dict[str, Series], opt: Options) -> list[Resul
             r.fail(f"{msg.name}: {s.decode_errors} frames with a DLC other than {msg.length} or undecodable")
         if protected:
             prev = None
-            ctr_name = f"{msg.name}_AliveCounter"
             for f in s.frames:
                 if len(f.data) != msg.length:
                     continue
                 if not e2e.check(db, msg.name, f.data):
                     r.data["crc_errors"] += 1
-                ctr = int(msg.decode(f.data, decode_choices=False, scaling=False)[ctr_name])
+                ctr = e2e.alive_counter(db, msg.name, f.data)
                 if prev is not None and ctr != e2e.next_counter(prev):
                     r.data["counter_jumps"] += 1
                 prev = ctr

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
-from dct_tools import e2e, load_db
+from dct_tools import dbc_path, e2e, load_db
 
 # AUTOSAR "Specification of CRC Routines", CRC8 (SAE J1850) example table.
 AUTOSAR_VECTORS = [
@@ -57,8 +59,13 @@ def test_counter_wraps_14_to_0():
 
 
 def test_protected_messages_come_from_dbc(db):
-    assert {m.name: e2e.data_id(m) for m in e2e.protected_messages(db)} == {
-        "DRV_Inputs": 256, "TCU_ClutchCmd": 272, "TCU_GearCmd": 273}
+    # Read the DBC's BA_ "E2E_DataID" lines independently of cantools' attribute parsing.
+    text = dbc_path().read_text()
+    by_id = {int(i): int(v) for i, v in re.findall(r'^BA_ "E2E_DataID" BO_ (\d+) (\d+);', text, re.M)}
+    assert len(by_id) == 3
+    want = {db.get_message_by_frame_id(i).name: v for i, v in by_id.items()}
+    assert {m.name: e2e.data_id(m) for m in e2e.protected_messages(db)} == want
+    assert set(want) == {"DRV_Inputs", "TCU_ClutchCmd", "TCU_GearCmd"}
     assert e2e.data_id(db.get_message_by_name("TCU_Status")) is None
 
 
@@ -68,9 +75,11 @@ def test_encode_and_check(db):
     data = e2e.encode_protected(db, "DRV_Inputs", sig, 3)
     raw = db.decode_message("DRV_Inputs", data, decode_choices=False, scaling=False)
     assert raw["DRV_Inputs_AliveCounter"] == 3
-    assert raw["DRV_Selector"] == 3 and raw["DRV_ThrottlePedal"] == 250
-    # Checksum over data ID 0x0100 low byte first, then bytes 1..7.
-    assert data[0] == e2e.crc8_sae_j1850(bytes([0x00, 0x01]) + data[1:])
+    d = db.get_message_by_name("DRV_Inputs").get_signal_by_name("DRV_Selector").choice_to_number("D")
+    assert raw["DRV_Selector"] == d and raw["DRV_ThrottlePedal"] == 250  # 25 % at 0.1 %/bit
+    # Checksum over the data ID, low byte first, then bytes 1..7.
+    did = e2e.data_id(db.get_message_by_name("DRV_Inputs"))
+    assert data[0] == e2e.crc8_sae_j1850(bytes([did & 0xFF, did >> 8]) + data[1:])
     assert e2e.check(db, "DRV_Inputs", data)
 
 
@@ -84,10 +93,7 @@ def test_check_rejects_corruption(db):
         assert not e2e.check(db, "TCU_GearCmd", bytes(bad)), f"flip in byte {i} undetected"
     assert not e2e.check(db, "TCU_GearCmd", bytes(data[:7])), "short frame accepted"
     # Counter 15 is invalid even with a matching CRC.
-    bad = bytearray(data)
-    bad[1] |= 0x0F
-    bad[0] = e2e.compute_checksum(db.get_message_by_name("TCU_GearCmd"), bytes(bad))
-    assert not e2e.check(db, "TCU_GearCmd", bytes(bad))
+    assert not e2e.check(db, "TCU_GearCmd", _with_counter_15(db, "TCU_GearCmd", bytes(data)))
 
 
 def test_data_id_is_part_of_crc(db):
@@ -100,4 +106,53 @@ def test_data_id_is_part_of_crc(db):
 
 def test_counter_out_of_range_rejected(db):
     with pytest.raises(ValueError):
-        e2e.encode_protected(db, "TCU_GearCmd", {"TCU_OddGearTarget": 0, "TCU_EvenGearTarget": 0}, 15)
+        e2e.encode_protected(db, "TCU_GearCmd", {"TCU_OddGearTarget": "None", "TCU_EvenGearTarget": "None"}, 15)
+
+
+def _drv(db, counter, **changes):
+    sig = {"DRV_Selector": "D", "DRV_ThrottlePedal": 10.0, "DRV_BrakePedal": 0.0, "DRV_ShiftRequest": "None",
+           "DRV_RoadGrade": 0.0, **changes}
+    return e2e.encode_protected(db, "DRV_Inputs", sig, counter)
+
+
+def test_alive_counter_is_decoded_from_the_dbc(db):
+    for c in (0, 7, 14):
+        assert e2e.alive_counter(db, "DRV_Inputs", _drv(db, c)) == c
+
+
+def test_receiver_accepts_a_sequence_with_one_lost_frame_and_wraps(db):
+    r = e2e.Receiver(db, "DRV_Inputs")
+    assert [r.check(_drv(db, c)) for c in (13, 14, 0, 2, 3)] == ["ok"] * 5
+    assert r.counts["ok"] == 5 and r.dropped == 0
+
+
+def test_receiver_drops_repeats_jumps_and_bad_crcs_then_resumes(db):
+    """The same sequence as dct_dbc's receiver_tests (Rust)."""
+    r = e2e.Receiver(db, "DRV_Inputs")
+    bad = bytearray(_drv(db, 10))
+    bad[0] ^= 0xFF
+    got = [r.check(_drv(db, 5)), r.check(_drv(db, 5)), r.check(_drv(db, 9)), r.check(bytes(bad)), r.check(_drv(db, 10))]
+    assert got == ["ok", "repeated", "jump", "wrong_crc", "ok"]  # 10 follows the jumped 9
+    assert r.dropped == 3 and r.counts["jump"] == 1
+    r.resync()
+    assert r.check(_drv(db, 3)) == "ok"  # any counter after a resync
+    assert r.check(_drv(db, 3)[:7]) == "wrong_crc"  # short frame
+
+
+def _with_counter_15(db, name, data):
+    """``data`` with the alive counter (where the DBC puts it) set to 15 and a matching CRC."""
+    msg = db.get_message_by_name(name)
+    raw = msg.decode(data, decode_choices=False, scaling=False)
+    raw[f"{name}_AliveCounter"] = 15
+    out = bytearray(msg.encode(raw, scaling=False, strict=False))
+    out[0] = e2e.compute_checksum(msg, bytes(out))
+    return bytes(out)
+
+
+def test_receiver_rejects_counter_15_without_moving_the_sequence(db):
+    r = e2e.Receiver(db, "DRV_Inputs")
+    assert r.check(_drv(db, 4)) == "ok"
+    assert r.check(_with_counter_15(db, "DRV_Inputs", _drv(db, 4))) == "invalid_counter"
+    assert r.check(_drv(db, 5)) == "ok" and r.counts["invalid_counter"] == 1
+    with pytest.raises(ValueError):
+        e2e.Receiver(db, "TCU_Status")
