@@ -24,7 +24,8 @@ stop_nodes
 cp "$live" "$out/original.log" && rm -f "$live"
 
 # 2. its DRV_Inputs frames only, through canplayer (same timing as recorded)
-grep ' 100#' "$out/original.log" > "$out/drv_only.log"
+drv_id=$(dbc_id DRV_Inputs)
+grep " $drv_id#" "$out/original.log" > "$out/drv_only.log"
 start_nodes "$out/replayed"
 sleep 2 # let both nodes start before the driver's first frame (as --wait-tcu did)
 live=$(mktemp -p /dev/shm repl.XXXXXX 2>/dev/null || mktemp)

@@ -433,7 +433,7 @@ def analyse(c: Campaign) -> dict:
         p4["silence_s"] = min(ftcu.t, fpl.t) - last_before.t
         med, gap, n = periods(c.between("TCU_ClutchCmd", t_upd + 1.0, t_upd + 3.5))
         p4["cmd_period_after_ms"] = (med, gap, n)
-        if not 9.5 <= med <= 10.5:
+        if abs(med - CYCLE_MS["TCU_ClutchCmd"]) > 0.05 * CYCLE_MS["TCU_ClutchCmd"]:
             fail(f"link down/up: TCU_ClutchCmd period {med:.2f} ms after up")
     # what the TCU made of it: the plant's status stopped for 2 s
     p4["fault_after_up"] = any(m.sig["TCU_FaultActive"] for m in c.between("TCU_Status", t_up, t_up + 0.2))

@@ -6,11 +6,16 @@
 # is the command itself and kill reaches it; in the foreground, wrap it in ( ).
 rt() { prio=$1; shift; if chrt -f "$prio" true 2>/dev/null; then exec chrt -f "$prio" "$@"; else exec "$@"; fi; }
 
+# dbc_id NAME: the message's frame ID as candump writes it (3 or 8 hex digits), from the
+# DBC (no ID is written by hand: tests/test_no_hand_written_ids.py); needs $py.
+dbc_id() { "$py/python" -m dct_tools.dbcid "$1"; }
+
 # wait_for_driver NAME LIVE_LOG DRIVER_LOG: waits until the candump log LIVE_LOG holds a
-# DRV_Inputs frame (0x100); after 600 tries (about 60 s) says so and shows DRIVER_LOG.
+# DRV_Inputs frame; after 600 tries (about 60 s) says so and shows DRIVER_LOG.
 wait_for_driver() {
+    drv_id=$(dbc_id DRV_Inputs) || return 1
     i=0
-    until grep -q ' 100#' "$2" 2>/dev/null; do
+    until grep -q " $drv_id#" "$2" 2>/dev/null; do
         i=$((i + 1))
         if [ $i -gt 600 ]; then echo "$1: the driver sent nothing in 60 s" >&2; cat "$3" >&2; return 1; fi
         sleep 0.1

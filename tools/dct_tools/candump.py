@@ -5,13 +5,24 @@ recording because of one truncated line (a killed candump leaves one), and
 they must say *where* the bad line is.  Remote and error frames carry no
 signal data, so they are skipped and counted rather than treated as errors.
 
-Line format::
+Line format (the IDs are examples, none of the DBC's)::
 
-    (1699999999.123456) vcan0 110#0011223344556677      classic data frame
+    (1699999999.123456) vcan0 123#0011223344556677      classic data frame
     (1699999999.123456) vcan0 12345678#00               extended id (8 hex digits)
-    (1699999999.123456) vcan0 110#R   /  110#R8         remote frame (skipped)
+    (1699999999.123456) vcan0 123#R   /  123#R8         remote frame (skipped)
     (1699999999.123456) vcan0 20000080#0000000000000000 error frame (skipped)
-    (1699999999.123456) vcan0 110##1001122              CAN FD (flags nibble, then data)
+    (1699999999.123456) vcan0 123##1001122              CAN FD (flags nibble, then data)
+
+Why not python-can's ``can.CanutilsLogReader`` (python-can 4.6.1, checked
+2026-12-15): it raises ValueError at the first malformed line and ends the
+iteration there, without a line number ("not enough values to unpack" for a
+truncated ``(1.01) vcan0 11``), so one cut-off last line loses the whole read;
+it silently accepts an odd number of data digits (``123#00112`` becomes
+``00 11 02``) and IDs of any length (``1230#`` as an extended 0x1230); it takes
+only error frames with CAN_ERR_BUSERROR set for error frames (``20000004#...``
+becomes a data frame with ID 4); and it rejects ``_DLC`` suffixes.  Those are the
+cases this parser exists for (tools/tests/test_candump.py), so it stays; frames
+are handed on as our ``Frame`` tuples rather than ``can.Message``.
 """
 
 from __future__ import annotations

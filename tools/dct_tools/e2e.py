@@ -26,6 +26,7 @@ __all__ = [
     "compute_checksum",
     "check",
     "alive_counter",
+    "with_counter",
     "DEFAULT_MAX_DELTA",
     "Receiver",
 ]
@@ -132,11 +133,35 @@ def check(db: Any, msg_name: str, data: bytes) -> bool:
     return data[0] == compute_checksum(msg, bytes(data))
 
 
-def alive_counter(db: Any, msg_name: str, data: bytes) -> int:
-    """The raw ``<Msg>_AliveCounter`` of a frame, decoded where the DBC puts it."""
-    msg = _message(db, msg_name)
+def _counter_field(msg: Any) -> tuple[int, int]:
+    """(start bit, mask) of the message's alive counter, from the DBC (little-endian signals only)."""
     _, ctr_name = _signal_names(msg)
-    return int(msg.decode(bytes(data), decode_choices=False, scaling=False)[ctr_name])
+    sig = msg.get_signal_by_name(ctr_name)
+    if sig.byte_order != "little_endian" or sig.is_signed:
+        raise ValueError(f"{ctr_name} must be an unsigned little-endian signal")
+    return sig.start, (1 << sig.length) - 1
+
+
+def alive_counter(db: Any, msg_name: str, data: bytes) -> int:
+    """The raw ``<Msg>_AliveCounter`` of a frame, read where the DBC puts it.
+
+    Plain bit arithmetic on the DBC's start bit and length, not a cantools decode
+    of the whole frame: dct-inject runs it on every frame in a slow VM."""
+    start, mask = _counter_field(_message(db, msg_name))
+    return (int.from_bytes(bytes(data), "little") >> start) & mask
+
+
+def with_counter(db: Any, msg_name: str, data: bytes, counter: int) -> bytearray:
+    """``data`` with the alive counter set to ``counter`` (0..15, where the DBC puts it) and the checksum redone."""
+    msg = _message(db, msg_name)
+    start, mask = _counter_field(msg)
+    if not 0 <= counter <= mask:
+        raise ValueError(f"alive counter {counter} does not fit {mask.bit_length()} bits")
+    n = len(data)
+    v = (int.from_bytes(bytes(data), "little") & ~(mask << start)) | (counter << start)
+    d = bytearray(v.to_bytes(n, "little"))
+    d[0] = compute_checksum(msg, bytes(d))
+    return d
 
 
 #: Gap allowed between two accepted counters (one lost frame in between), profile 1's MaxDeltaCounter.

@@ -108,18 +108,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 continue
             d = bytes(m.data)
             # the checksum and counter directly (cantools' decode is slow in the VM)
-            if (d[1] & 0x0F) <= e2e.COUNTER_MAX and d[0] == e2e.compute_checksum(msg, d):
+            if e2e.alive_counter(db, MESSAGE, d) <= e2e.COUNTER_MAX and d[0] == e2e.compute_checksum(msg, d):
                 return m
         raise SystemExit(f"dct-inject: no genuine {MESSAGE} for {args.timeout} s")
 
     def with_counter(data: bytes, counter: int) -> bytearray:
-        d = bytearray(data)
-        d[1] = (d[1] & 0xF0) | counter
-        d[0] = e2e.compute_checksum(msg, bytes(d))
-        return d
+        return e2e.with_counter(db, MESSAGE, data, counter)
 
     def forge(kind: str, data: bytes) -> bytes:
-        c = data[1] & 0x0F
+        c = e2e.alive_counter(db, MESSAGE, data)
         if kind == "crc":
             d = with_counter(data, e2e.next_counter(c))
             d[0] ^= 0x5A

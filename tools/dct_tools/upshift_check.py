@@ -141,7 +141,7 @@ def check_upshift(db: Any, series: dict[str, Series], t_ref: float) -> Result:
     sh = next((s for s in analysis.shifts(db, series, t_ref)
                if s.from_gear == g1 and s.to_gear == g2 and s.start >= rows[i1][0]), None)
     if sh is None:
-        r.fail("no 1->2 shift: never TCU_GearTarget=2 while TCU_GearActual=1")
+        r.fail("no 1->2 shift: never TCU_GearTarget=Gear2 while TCU_GearActual=Gear1")
         return r
     r.data["shift_start_s"] = round(sh.start, 6)
     if sh.aborted:

@@ -130,8 +130,8 @@ def make_frames(
         if name == "TCU_GearCmd":
             return {"TCU_OddGearTarget": "Gear1" if t >= 0.5 else "None", "TCU_EvenGearTarget": "Gear2" if t >= 0.5 else "None"}
         if name == "TCU_Status":
-            return {"TCU_GearActual": actual, "TCU_GearTarget": target, "TCU_ShiftPhase": sc.phase(t), "TCU_FaultActive": 0, "TCU_ShiftRefused": 0,
-                    "TCU_ActiveDtc": 0, "TCU_EngineTorqueLimit": 400.0}
+            return {"TCU_GearActual": actual, "TCU_GearTarget": target, "TCU_ShiftPhase": sc.phase(t), "TCU_FaultActive": 0, "TCU_ShiftRefused": "None",
+                    "TCU_ActiveDtc": "None", "TCU_EngineTorqueLimit": 400.0}
         if name in ("ACT1_Status", "ACT2_Status"):
             n = int(name[3])
             dt = 0.0 if last_t[n] is None else t - last_t[n]

@@ -43,7 +43,8 @@ def test_timeline_counter_and_final_frame(db):
     plan = drive.Plan(selector="D", throttle=30.0, brake=5.0)
     stats = drive.run(bus, db, plan, duration=1.5, late_s=0.002, clock=fc.clock, sleep=fc.sleep)
     assert stats.sent == 151 and stats.late == 0 and stats.send_errors == 0
-    assert all(m.arbitration_id == 0x100 and not m.is_extended_id for m in bus.sent)
+    drv = db.get_message_by_name("DRV_Inputs")
+    assert all(m.arbitration_id == drv.frame_id and m.is_extended_id == drv.is_extended_frame for m in bus.sent)
     assert all(e2e.check(db, "DRV_Inputs", bytes(m.data)) for m in bus.sent)
     vals = decode(db, bus.sent)
     counters = [v["DRV_Inputs_AliveCounter"] for v in vals]

@@ -156,3 +156,18 @@ def test_receiver_rejects_counter_15_without_moving_the_sequence(db):
     assert r.check(_drv(db, 5)) == "ok" and r.counts["invalid_counter"] == 1
     with pytest.raises(ValueError):
         e2e.Receiver(db, "TCU_Status")
+
+
+def test_with_counter_sets_the_counter_where_the_dbc_puts_it(db):
+    data = _drv(db, 3)
+    for c in (0, 9, 14):
+        d = e2e.with_counter(db, "DRV_Inputs", data, c)
+        raw = db.decode_message("DRV_Inputs", bytes(d), decode_choices=False, scaling=False)
+        assert raw["DRV_Inputs_AliveCounter"] == c and e2e.check(db, "DRV_Inputs", bytes(d))
+        # every other signal unchanged
+        before = db.decode_message("DRV_Inputs", data, decode_choices=False, scaling=False)
+        assert {k: v for k, v in raw.items() if not k.endswith(("_AliveCounter", "_Checksum"))} == \
+            {k: v for k, v in before.items() if not k.endswith(("_AliveCounter", "_Checksum"))}
+    assert not e2e.check(db, "DRV_Inputs", bytes(e2e.with_counter(db, "DRV_Inputs", data, 15)))
+    with pytest.raises(ValueError):
+        e2e.with_counter(db, "DRV_Inputs", data, 16)

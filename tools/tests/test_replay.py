@@ -73,10 +73,11 @@ def test_timeline_counters_and_crc(db):
 def test_bcm_frame_list_has_one_frame_per_counter(db):
     helper = drive.E2ESender(None, db, drive.Stats())
     sc = scenario.loads(SC, "t.yaml", db)
-    raw = replay.bcm_frames(helper, 0x100, sc.signals(1.5))
+    drv_id = db.get_message_by_name("DRV_Inputs").frame_id
+    raw = replay.bcm_frames(helper, drv_id, sc.signals(1.5))
     assert len(raw) == 15 * 16
     datas = [raw[16 * i + 8:16 * i + 16] for i in range(15)]
-    assert all(raw[16 * i:16 * i + 4] == (0x100).to_bytes(4, "little") and raw[16 * i + 4] == 8 for i in range(15))
+    assert all(raw[16 * i:16 * i + 4] == drv_id.to_bytes(4, "little") and raw[16 * i + 4] == 8 for i in range(15))
     assert all(e2e.check(db, "DRV_Inputs", d) for d in datas)
     v = decode(db, datas)
     assert [x["DRV_Inputs_AliveCounter"] for x in v] == list(range(15))
@@ -102,7 +103,7 @@ class FakeTcu(threading.Thread):
         nxt = time.monotonic()
         while not self.stop.is_set():
             while (m := self.bus.recv(timeout=0)) is not None:
-                if m.arbitration_id == 0x100:
+                if m.arbitration_id == self.db.get_message_by_name("DRV_Inputs").frame_id:
                     seen += 1
                     gear = 1 if str(self.db.decode_message("DRV_Inputs", m.data, decode_choices=True)["DRV_Selector"]) == "D" else 0
             values = {s.name: 0 for s in st.signals}
@@ -149,11 +150,11 @@ def test_main_on_virtual_bus_pass_and_fail(tmp_path, capsys, db, gear, status):
     assert "t   0.0/1 s  P" in out.err  # the progress line (not a tty: one line per second)
     frames, stats = candump.read_log(log)
     assert not stats.bad
-    drv = [f for f in frames if f.arbitration_id == 0x100]
+    drv = [f for f in frames if f.arbitration_id == db.get_message_by_name("DRV_Inputs").frame_id]
     # 1 s at 10 ms (+ the final frame); a loaded machine skips slots, but every frame sent is recorded.
     assert 30 <= len(drv) <= 101 and f"{len(drv)} DRV_Inputs frames sent" in out.out
     assert all(e2e.check(db, "DRV_Inputs", f.data) for f in drv)
-    assert any(f.arbitration_id == 0x120 for f in frames)  # the fake TCU's frames are recorded too
+    assert any(f.arbitration_id == db.get_message_by_name("TCU_Status").frame_id for f in frames)  # the fake TCU's frames are recorded too
     assert all(a.timestamp <= b.timestamp + 0.005 for a, b in zip(frames, frames[1:]))
 
 
@@ -171,7 +172,7 @@ def test_wait_tcu_lead_in_is_not_part_of_the_run(tmp_path, capsys, db):
     out = capsys.readouterr()
     assert rc == 0, out
     frames, _ = candump.read_log(log)
-    drv = decode(db, [f.data for f in frames if f.arbitration_id == 0x100])
+    drv = decode(db, [f.data for f in frames if f.arbitration_id == db.get_message_by_name("DRV_Inputs").frame_id])
     # The log starts at the scenario's t = 0: at most 101 frames, not the ~30 lead-in frames before them.
     assert 30 <= len(drv) <= 101 and f"{len(drv)} DRV_Inputs frames sent" in out.out
     assert str(drv[0]["DRV_Selector"]) == "P" and str(drv[-2]["DRV_Selector"]) == "D"
@@ -213,7 +214,8 @@ def test_real_time_starts_at_the_replay_start_not_at_the_first_frame(db):
     # out in the slot at 104.007 s, is then at t = 4.007 s, never before 4 s.
     msg = db.get_message_by_name(replay.MESSAGE)
     drv = [candump.Frame(100.007 + 0.01 * k - 0.5, "vcan0", msg.frame_id, False, bytes(8)) for k in range(600)]
-    other = [candump.Frame(99.99, "vcan0", 0x120, False, bytes(8)), candump.Frame(100.003, "vcan0", 0x120, False, bytes(8))]
+    st = db.get_message_by_name("TCU_Status").frame_id
+    other = [candump.Frame(99.99, "vcan0", st, False, bytes(8)), candump.Frame(100.003, "vcan0", st, False, bytes(8))]
     frames = sorted(drv + other, key=lambda f: f.timestamp)
     window, t0 = replay.evaluation_window(db, frames, start_wall=100.0)
     assert t0 == 100.0

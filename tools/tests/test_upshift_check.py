@@ -43,7 +43,7 @@ def test_cli_pass_and_json(db, tmp_path, capsys):
     log, js = tmp_path / "ok.log", tmp_path / "ok.json"
     candump.write_log(log, synthlog.make_frames())
     with open(log, "a") as fh:
-        fh.write("(1700000009.0) vcan0 110#R\nnot a frame\n")
+        fh.write(f"(1700000009.0) vcan0 {db.get_message_by_name('TCU_ClutchCmd').frame_id:03X}#R\nnot a frame\n")
     assert upshift_check.main([str(log), "--json", str(js)]) == 0
     text = capsys.readouterr().out
     assert "RESULT: PASS" in text and "DRV_Inputs" in text and "Inertia" in text
@@ -143,7 +143,7 @@ def test_bad_checksum_reported(db):
 
 
 def test_no_upshift_at_all(db):
-    frames = [f for f in synthlog.make_frames() if not (f.arbitration_id == 0x120 and f.timestamp > synthlog.BASE + 2.9)]
+    frames = [f for f in synthlog.make_frames() if not (f.arbitration_id == db.get_message_by_name("TCU_Status").frame_id and f.timestamp > synthlog.BASE + 2.9)]
     _, fails = run_frames(db, frames)
     assert only(fails, "TCU_GearActual never becomes 2")
     assert only(fails, "no 1->2 shift")
