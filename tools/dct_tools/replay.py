@@ -77,7 +77,15 @@ PROG = "dct-replay"
 
 
 class Recorder:
-    """Receives every frame of a bus in a thread, as candump.Frame, in arrival order."""
+    """Receives every frame of a bus in a thread, as candump.Frame, in arrival order.
+
+    Why not ``can.Notifier`` with a ``can.Listener`` (python-can 4.6.1): on a receive
+    error its thread either goes on calling ``recv`` (when a listener's ``on_error``
+    handled it: on a socket whose interface is gone every call fails at once, a busy
+    loop) or dies with an unhandled-exception traceback, and a listener cannot stop it
+    (``Notifier.stop`` joins its own thread).  This loop ends cleanly at the first
+    error and the summary reports it (``error``).
+    """
 
     def __init__(self, bus: Any, channel: str) -> None:
         self.bus, self.channel = bus, channel
