@@ -22,13 +22,14 @@ def gear_sequence(path: Path) -> list[int]:
     db = load_db()
     st = db.get_message_by_name("TCU_Status")
     drv = db.get_message_by_name("DRV_Inputs").frame_id
+    neutral = st.get_signal_by_name("TCU_GearActual").choice_to_number("N")
     frames, _ = candump.read_log(path)
     end = max(f.timestamp for f in frames if f.arbitration_id == drv)  # the driver's timeline only
     seq: list[int] = []
     for f in frames:
         if f.arbitration_id == st.frame_id and len(f.data) == st.length and f.timestamp <= end:
             g = int(st.decode(f.data, decode_choices=False)["TCU_GearActual"])
-            if g and (not seq or seq[-1] != g):
+            if g != neutral and (not seq or seq[-1] != g):
                 seq.append(g)
     return seq
 

@@ -14,7 +14,6 @@ OUT/reliability.md (OUT: $DCT_FAULTS_OUT, default out/faults).
 from __future__ import annotations
 
 import os
-import statistics
 import subprocess
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -22,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from dct_tools import candump, e2e, load_db
+from dct_tools import analysis, candump, e2e, load_db
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_FAULTS_OUT", REPO / "out" / "faults"))
@@ -233,11 +232,11 @@ def modes(m: Msg) -> tuple[int, int]:
 
 
 def periods(ms: list[Msg]) -> tuple[float, float, int]:
-    ts = [m.t for m in ms]
-    gaps = [b - a for a, b in zip(ts, ts[1:])]
-    if not gaps:
-        return float("nan"), float("nan"), len(ts)
-    return statistics.median(gaps) * 1e3, max(gaps) * 1e3, len(ts)
+    """(median period ms, largest gap ms, frames), by the one period analysis (dct_tools.analysis)."""
+    ps = analysis.period_stats([m.t for m in ms], min_frames=2)
+    if ps.median is None:
+        return float("nan"), float("nan"), ps.count
+    return ps.median * 1e3, ps.max_gap * 1e3, ps.count
 
 
 def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, count_to: float,
