@@ -112,3 +112,20 @@ def test_period_stats_figures():
     assert analysis.period_stats(ts, skip_start=0.025).kept == 3
     assert analysis.period_stats([0.0, 0.01]).median is None  # below 3 frames
     assert analysis.period_stats([0.0, 0.01], min_frames=2).median == pytest.approx(0.01)
+
+
+def test_module_entry_point_as_a_process(tmp_path):
+    """The interface the Rust cross-check calls: python -m dct_tools.analysis LOG --json."""
+    import subprocess
+    import sys
+
+    log = tmp_path / "ok.log"
+    candump.write_log(log, synthlog.make_frames())
+    run = subprocess.run([sys.executable, "-m", "dct_tools.analysis", str(log), "--json", "--t0", "first-drv"],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert out["t0_source"] == "first DRV_Inputs frame" and len(out["shifts"]) == 1
+    missing = subprocess.run([sys.executable, "-m", "dct_tools.analysis", str(tmp_path / "nope.log"), "--json"],
+                             capture_output=True, text=True, timeout=120)
+    assert missing.returncode == 2 and "cannot read" in missing.stderr
