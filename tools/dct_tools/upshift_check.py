@@ -10,7 +10,9 @@ printed (and optionally written as JSON for the closing notes):
   c. forces    per clutch, ACTn_NormalForce agrees with TCU_ClutchCmd in sign and timing
   d. frames    DLCs match the DBC, E2E checksums and alive counters are right
 
-All signal names, choice values and cycle times come from the DBC.
+All signal names, choice values and cycle times come from the DBC.  The shift, its
+phases and the message periods are measured by ``dct_tools.analysis``, the one
+analyser every tool uses; this module judges them.
 """
 
 from __future__ import annotations
@@ -22,7 +24,6 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
-
 
 from . import analysis, candump, dbc_path, e2e, load_db_or_exit
 from .analysis import Series, collect  # noqa: F401  (re-exported: the decoded-log types live in analysis)
@@ -144,11 +145,13 @@ def check_upshift(db: Any, series: dict[str, Series], t_ref: float) -> Result:
         r.fail("no 1->2 shift: never TCU_GearTarget=Gear2 while TCU_GearActual=Gear1")
         return r
     r.data["shift_start_s"] = round(sh.start, 6)
+    gears = analysis.choices(db, msg, "TCU_GearActual")
     if sh.aborted:
         during = sh.phases[-1].name if sh.phases else "Idle"
-        r.fail(f"shift aborted: TCU_GearTarget={sh.retarget} at t={sh.end:.3f} s during {during}")
+        r.fail(f"shift aborted: TCU_GearTarget={gears.get(sh.retarget, sh.retarget)} at t={sh.end:.3f} s during {during}")
     elif sh.idle_at is not None and sh.gear_at_idle != g2:
-        r.fail(f"shift back to Idle at t={sh.idle_at:.3f} s with TCU_GearActual={sh.gear_at_idle}, not 2")
+        r.fail(f"shift back to Idle at t={sh.idle_at:.3f} s with TCU_GearActual={gears.get(sh.gear_at_idle, sh.gear_at_idle)}, "
+               "not Gear2")
     if sh.gear_changed_at is not None:
         r.data["gear2_in_phase"] = sh.phase_at(sh.gear_changed_at)
     seq = [p.name for p in sh.phases]

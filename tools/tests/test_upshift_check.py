@@ -152,3 +152,25 @@ def test_no_upshift_at_all(db):
 def run_frames(db, frames):
     out = analyse(db, frames, Options())
     return out, failures(out)
+
+
+def test_back_to_idle_in_gear1_mid_shift(db):
+    """Idle with TCU_GearActual still Gear1 during the shift (3.35..3.45 s) is named, with its time."""
+    idle = {"TCU_ShiftPhase": "Idle", "TCU_GearActual": "Gear1", "TCU_GearTarget": "Gear2"}
+    over = {"TCU_Status": lambda t: idle if 3.35 <= t < 3.45 else {}}
+    out = analyse(db, synthlog.make_frames(overrides=over), Options())
+    (hit,) = only(failures(out), "shift back to Idle", "TCU_GearActual=Gear1, not Gear2")
+    t = float(hit.split(" at t=")[1].split()[0])
+    assert 3.34 <= t <= 3.37
+    # the phases go on after it; the Torque phase ends at that Idle frame
+    assert out["upshift"].data["phase_ms"]["Torque"] == pytest.approx(200, abs=12)
+
+
+def test_retargeted_shift_is_aborted(db):
+    over = {"TCU_Status": lambda t: {"TCU_GearTarget": "Gear3"} if t >= 3.2 else {}}
+    out = analyse(db, synthlog.make_frames(overrides=over), Options())
+    (hit,) = only(failures(out), "shift aborted: TCU_GearTarget=Gear3", "during Torque")
+    t = float(hit.split(" at t=")[1].split()[0])
+    assert 3.19 <= t <= 3.22
+    assert out["upshift"].data["phases"] == ["Fill", "Torque"]
+    assert out["upshift"].data["phase_ms"]["Fill"] == pytest.approx(150, abs=12)
