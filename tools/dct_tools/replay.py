@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Callable, Sequence
 
-from . import candump, dbc_path, e2e, load_db_or_exit
+from . import analysis, candump, dbc_path, e2e, load_db_or_exit
 from .drive import MESSAGE, E2ESender, Stats, _Stop, deadline_loop, open_bus, stop_on_signals
 from .scenario import Outcome, Scenario, ScenarioError, evaluate, load
 
@@ -77,7 +77,15 @@ PROG = "dct-replay"
 
 
 class Recorder:
-    """Receives every frame of a bus in a thread, as candump.Frame, in arrival order."""
+    """Receives every frame of a bus in a thread, as candump.Frame, in arrival order.
+
+    Why not ``can.Notifier`` with a ``can.Listener`` (python-can 4.6.1): on a receive
+    error its thread either goes on calling ``recv`` (when a listener's ``on_error``
+    handled it: on a socket whose interface is gone every call fails at once, a busy
+    loop) or dies with an unhandled-exception traceback, and a listener cannot stop it
+    (``Notifier.stop`` joins its own thread).  This loop ends cleanly at the first
+    error and the summary reports it (``error``).
+    """
 
     def __init__(self, bus: Any, channel: str) -> None:
         self.bus, self.channel = bus, channel
@@ -314,23 +322,20 @@ def drv_check(db: Any, frames: Sequence[candump.Frame]) -> dict[str, Any]:
     msg = db.get_message_by_name(MESSAGE)
     mine = sorted((f for f in frames if f.arbitration_id == msg.frame_id and f.is_extended == msg.is_extended_frame),
                   key=lambda f: f.timestamp)
-    ctr_sig = f"{MESSAGE}_AliveCounter"
     crc_errors = jumps = 0
     prev = None
     for f in mine:
         if not e2e.check(db, MESSAGE, f.data):
             crc_errors += 1
             continue
-        ctr = int(msg.decode(f.data, decode_choices=False, scaling=False)[ctr_sig])
+        ctr = e2e.alive_counter(db, MESSAGE, f.data)
         if prev is not None and ctr != e2e.next_counter(prev):
             jumps += 1
         prev = ctr
-    gaps = sorted(b.timestamp - a.timestamp for a, b in zip(mine, mine[1:]))
+    ps = analysis.period_stats((f.timestamp for f in mine), min_frames=2)
+    ms = lambda v: None if v is None else v * 1e3  # noqa: E731
     out: dict[str, Any] = {"frames": len(mine), "crc_errors": crc_errors, "counter_jumps": jumps,
-                           "median_ms": None, "mean_ms": None, "max_gap_ms": None}
-    if gaps:
-        out.update(median_ms=gaps[len(gaps) // 2] * 1e3, mean_ms=(mine[-1].timestamp - mine[0].timestamp) / len(gaps) * 1e3,
-                   max_gap_ms=gaps[-1] * 1e3)
+                           "median_ms": ms(ps.median), "mean_ms": ms(ps.mean), "max_gap_ms": ms(ps.max_gap)}
     return out
 
 
