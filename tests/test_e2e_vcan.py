@@ -14,7 +14,9 @@ from pathlib import Path
 
 import pytest
 
+from dct_tools import analysis as analysis_mod
 from dct_tools import candump, load_db, upshift_check
+from dct_tools import events as node_events
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_E2E_OUT", REPO / "out" / "e2e"))
@@ -89,10 +91,11 @@ def analysis():
         (OUT / "check.json").write_text(json.dumps(upshift_check.to_json(out, str(log), stats, opt), indent=2))
         only_periods = all(r.passed for r in [out["upshift"], *out["clutches"], *out["frames"]])
         stall = bus_wide_silence_s(frames)
-        # No fault is injected here: a plant-status loss the TCU logged means a process
+        # No fault is injected here: a plant-status loss the TCU reported means a process
         # of the VM was stalled past the 25 ms timeout.
-        tcu_log = (OUT / "tcu.log").read_text(errors="replace") if (OUT / "tcu.log").exists() else ""
-        vm_paused = stall > VM_PAUSE_S or "dtc=0xC100" in tcu_log
+        plant_lost = analysis_mod.choice_value(load_db(), "TCU_Status", "TCU_ActiveDtc", "PlantStatusLost")
+        tcu_events = node_events.read(OUT / "tcu.events") if (OUT / "tcu.events").exists() else []
+        vm_paused = stall > VM_PAUSE_S or bool(node_events.select(tcu_events, "DtcRaised", code=plant_lost))
         if out["pass"] or not (only_periods or vm_paused) or attempt == ATTEMPTS:
             return out
         print(f"attempt {attempt}: failed with {'only message periods' if only_periods else 'a VM pause'} "

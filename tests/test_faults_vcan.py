@@ -16,12 +16,12 @@ from __future__ import annotations
 import os
 import subprocess
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 
 import pytest
 
 from dct_tools import analysis, candump, e2e, load_db
+from dct_tools import events as node_events
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_FAULTS_OUT", REPO / "out" / "faults"))
@@ -74,6 +74,8 @@ class Campaign:
     inject: list[tuple[float, str, str]]
     alive: dict[str, int]
     drops_reported: int
+    # What the TCU reported (OUT/tcu.events): the instants it detected losses.
+    tcu_events: list = field(default_factory=list)
     results: dict = field(default_factory=dict)
 
     def ev(self, name: str, nth: int = 0) -> float:
@@ -81,17 +83,10 @@ class Campaign:
         assert len(hits) > nth, f"event {name} #{nth} missing from events.txt"
         return hits[nth]
 
-    def tcu_log_times(self, text: str) -> list[float]:
-        """gettimeofday instants of the TCU's log lines that contain ``text``."""
-        out = []
-        for line in (self.out / "tcu.log").read_text(errors="replace").splitlines():
-            if text in line:
-                stamp = line.split()[0].rstrip("Z")
-                try:
-                    out.append(datetime.fromisoformat(stamp).replace(tzinfo=timezone.utc).timestamp())
-                except ValueError:
-                    pass
-        return sorted(out)
+    def tcu_loss_times(self, message: str) -> list[float]:
+        """Instants (gettimeofday, the candump clock) at which the TCU detected the loss
+        of ``message``: its LossDetected events (OUT/tcu.events, both TCU runs)."""
+        return sorted(e["wall"] for e in node_events.select(self.tcu_events, "LossDetected", message=message))
 
     def silences(self, t0: float, t1: float, over: float) -> list[tuple[float, float]]:
         """Bus-wide silences (no frame from anyone) longer than ``over`` s: VM stalls."""
@@ -198,7 +193,8 @@ def load(out: Path) -> Campaign:
     for line in (out / "alive.txt").read_text().splitlines():
         k, v = line.split()
         alive[k] = int(v)
-    return Campaign(out, frames, stats, events, msgs, inject, alive, drops)
+    tcu_events = node_events.read(out / "tcu.events")
+    return Campaign(out, frames, stats, events, msgs, inject, alive, drops, tcu_events)
 
 
 def run_campaign(out: Path) -> None:
@@ -531,7 +527,7 @@ def analyse(c: Campaign) -> dict:
         if (f.arbitration_id == DRV.frame_id and f.is_extended == DRV.is_extended_frame and len(f.data) == DRV.length
                 and begin["crc"] - 0.5 <= f.timestamp):
             drv_all.append(Msg(f.timestamp, DRV.name, bytes(f.data), {}))
-    losses = c.tcu_log_times("DRV_Inputs lost")
+    losses = c.tcu_loss_times("DRV_Inputs")
     accepted: list[float] = []
     sim, resyncs = simulate_receiver(drv_all, losses, base.t, marks[-1].t, accepted=accepted)
     per_sim = {k: simulate_receiver(drv_all, losses, marks[i].t, marks[i + 1].t) for i, k in enumerate(order)}
