@@ -61,3 +61,37 @@ fn a_bad_schedule_file_is_a_one_line_error_naming_the_file_and_the_fault() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read the schedule"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_bad_vehicle_profile_is_a_one_line_error_naming_the_file_and_field() {
+    let dir = std::env::temp_dir().join(format!("dct-vehicle-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    let builtin = include_str!("../../vehicle/dct250.toml");
+    std::fs::write(
+        &bad,
+        builtin.replacen("mu_static = 0.31", "mu_static = 0.2", 1),
+    )
+    .unwrap();
+    for bin in [env!("CARGO_BIN_EXE_tcu"), env!("CARGO_BIN_EXE_plant")] {
+        let out = Command::new(bin)
+            .args(["--iface", "vcan9", "--vehicle"])
+            .arg(&bad)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{bin}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(
+            err.contains("bad.toml") && err.contains("mu_static"),
+            "{err}"
+        );
+        let missing = Command::new(bin)
+            .args(["--vehicle", "/nonexistent/v.toml"])
+            .output()
+            .unwrap();
+        assert_eq!(missing.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/v.toml"));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -130,8 +130,14 @@ pub type PaperPlant = Plant<ForceAidedActuator, FourDofDriveline>;
 /// A [`PaperPlant`] with the default parameters; `variant` selects the actuators
 /// (with or without the assist spring, for the motor power comparison).
 pub fn paper_plant(variant: Variant) -> PaperPlant {
+    paper_plant_for(&dct_vehicle::Vehicle::builtin(), variant)
+}
+
+/// [`paper_plant`] in `vehicle` (its gearbox and clutches).
+pub fn paper_plant_for(vehicle: &dct_vehicle::Vehicle, variant: Variant) -> PaperPlant {
     let a = ForceAidedActuator::new(ActuatorParams::default(), variant, Diaphragm::Upward);
-    Plant::new([a.clone(), a], FourDofDriveline::default(), PHYSICS_STEP)
+    let driveline = FourDofDriveline::new(crate::driveline::DrivelineParams::for_vehicle(vehicle));
+    Plant::new([a.clone(), a], driveline, PHYSICS_STEP)
 }
 
 #[cfg(test)]

@@ -105,21 +105,19 @@ pub struct Plant<A: ClutchActuator, D: Driveline> {
 pub type SimplePlant = Plant<simple::SimpleActuator, simple::SimpleDriveline>;
 
 impl SimplePlant {
+    /// The simple models in the built-in vehicle.
     pub fn simple() -> Self {
+        SimplePlant::simple_for(&dct_vehicle::Vehicle::builtin())
+    }
+
+    /// The simple models in `vehicle`.
+    pub fn simple_for(vehicle: &dct_vehicle::Vehicle) -> Self {
+        let a = simple::SimpleActuator::new(simple::SimpleActuatorParams::for_vehicle(vehicle));
         Plant::new(
-            [
-                simple::SimpleActuator::default_params(),
-                simple::SimpleActuator::default_params(),
-            ],
-            simple::SimpleDriveline::new(simple::SimpleDrivelineParams::default()),
+            [a.clone(), a],
+            simple::SimpleDriveline::new(simple::SimpleDrivelineParams::for_vehicle(vehicle)),
             PHYSICS_STEP,
         )
-    }
-}
-
-impl simple::SimpleActuator {
-    fn default_params() -> Self {
-        simple::SimpleActuator::new(simple::SimpleActuatorParams::default())
     }
 }
 

@@ -30,6 +30,11 @@ struct Args {
     /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
     #[arg(long, value_name = "FILE")]
     events: Option<PathBuf>,
+    /// Vehicle profile (TOML, the layout of vehicle/dct250.toml): gear ratios, final
+    /// drives, clutches, kiss points. Give `tcu` and `plant` the same file; default: the
+    /// compiled-in copy of that file.
+    #[arg(long, value_name = "FILE")]
+    vehicle: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -61,18 +66,25 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let vehicle = match dct_nodes::load_vehicle(args.vehicle.as_deref()) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("plant: {e}");
+            return ExitCode::from(2);
+        }
+    };
     match args.model {
         Model::Paper => dct_io::shell::serve(
             "plant",
             &args.iface,
-            dct_plant::force_aided::paper_plant(dct_actuator::Variant::ForceAided),
+            dct_plant::force_aided::paper_plant_for(&vehicle, dct_actuator::Variant::ForceAided),
             clock(),
             events,
         ),
         Model::Simple => dct_io::shell::serve(
             "plant",
             &args.iface,
-            dct_plant::SimplePlant::simple(),
+            dct_plant::SimplePlant::simple_for(&vehicle),
             clock(),
             events,
         ),

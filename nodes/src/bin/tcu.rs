@@ -2,6 +2,7 @@
 use clap::{Parser, ValueEnum};
 use dct_tcu::schedule::Schedule;
 use dct_tcu::strategy::Calibration;
+use dct_vehicle::ActuatorKind;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -34,6 +35,11 @@ struct Args {
     /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
     #[arg(long, value_name = "FILE")]
     events: Option<PathBuf>,
+    /// Vehicle profile (TOML, the layout of vehicle/dct250.toml): gear ratios, final
+    /// drives, clutches, kiss points. Give `tcu` and `plant` the same file; default: the
+    /// compiled-in copy of that file.
+    #[arg(long, value_name = "FILE")]
+    vehicle: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -52,10 +58,18 @@ enum Actuator {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let mut cal = match args.actuator {
-        Actuator::ForceAided => Calibration::force_aided(),
-        Actuator::Simple => Calibration::default(),
+    let vehicle = match dct_nodes::load_vehicle(args.vehicle.as_deref()) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("tcu: {e}");
+            return ExitCode::from(2);
+        }
     };
+    let kind = match args.actuator {
+        Actuator::ForceAided => ActuatorKind::ForceAided,
+        Actuator::Simple => ActuatorKind::Simple,
+    };
+    let mut cal = Calibration::for_vehicle(&vehicle, kind);
     if let Some(path) = &args.schedule {
         let text = match std::fs::read_to_string(path) {
             Ok(t) => t,
