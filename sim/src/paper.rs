@@ -72,8 +72,8 @@ pub struct Trace {
 }
 
 /// The TCU calibration for the paper plant: the default one, with
-/// - the fill aimed at the force-aided actuator's kiss point (8.29 rad, not the simple
-///   actuator's 8 rad), with a profile: aim 3 rad beyond it until the motor is within
+/// - the fill aimed at the force-aided actuator's kiss point (the vehicle profile's,
+///   not the simple actuator's), with a profile: aim 3 rad beyond it until the motor is within
 ///   4.7 rad of it (its reported angle extrapolated to now with its reported speed, so
 ///   the braking point does not depend on the phase of the plant's status within the
 ///   TCU's cycle), then at it. The position loop then runs at its 8 A limit through the

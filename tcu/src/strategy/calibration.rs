@@ -272,7 +272,15 @@ mod tests {
     #[test]
     fn the_force_aided_calibration_changes_only_the_actuator_values() {
         let (d, f) = (Calibration::default(), Calibration::force_aided());
-        assert_eq!((d.kiss_angle_rad, f.kiss_angle_rad), (8.0, 8.29));
+        let v = Vehicle::builtin();
+        assert_eq!(
+            (d.kiss_angle_rad, f.kiss_angle_rad),
+            (
+                v.actuator(ActuatorKind::Simple).kiss_angle_rad,
+                v.actuator(ActuatorKind::ForceAided).kiss_angle_rad
+            )
+        );
+        assert!(f.kiss_angle_rad > d.kiss_angle_rad);
         assert_eq!(f.fill_boost_rad, 3.0);
         assert_eq!(f.inertia_time, Duration::from_millis(700));
         assert!(f.off_release_by_position && !d.off_release_by_position);

@@ -130,7 +130,9 @@ mod tests {
         let (s, i) = in_gear(3, 2000.0, 40.0);
         let r = Calibration::default().overall_ratio;
         assert_eq!(s.rpm_in(&i, 4), 2000.0 * r[3] / r[2]);
-        assert!((s.rpm_in(&i, 2) - 2000.0 * 2.429 * 3.89 / (1.436 * 4.35)).abs() < 1e-9);
+        assert!((s.rpm_in(&i, 2) - 2000.0 * r[1] / r[2]).abs() < 1e-9);
+        // 3rd -> 2nd of the 6DCT250 raises the engine speed by 51 %.
+        assert!((s.rpm_in(&i, 2) / 2000.0 - 1.513).abs() < 1e-3);
         assert_eq!(s.rpm_in(&i, 0), 0.0);
     }
 

@@ -49,7 +49,7 @@ mod tests {
 
     #[test]
     fn an_upshift_that_would_lug_the_engine_is_refused() {
-        // 2nd -> 3rd: 2.429 * 3.89 -> 1.436 * 4.35, the engine speed times 0.661.
+        // 2nd -> 3rd of the vehicle profile's gearbox: the engine speed times 0.661.
         let (mut s, i) = in_m(2, 1600.0);
         assert_eq!(s.manual_request(&i, ShiftRequest::Up), Refusal::Lug);
         let (mut s, i) = in_m(2, 1700.0);

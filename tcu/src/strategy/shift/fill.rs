@@ -199,32 +199,35 @@ mod tests {
 
     #[test]
     fn the_fill_boosts_then_brakes_once_near_the_kiss_point() {
-        // Force-aided: kiss point 8.29 rad, boost 3 rad beyond, brake from 4.7 short.
+        // Force-aided: the profile's kiss point, boost 3 rad beyond, brake from 4.7 short.
+        let kiss = Calibration::force_aided().kiss_angle_rad;
         let mut a = KissApproach::default();
-        assert_eq!(aim(&mut a, false, 0.0, 0.0, 0), (8.29 + 3.0, false));
-        // 3.0 rad and 100 rad/s for 10 ms: 4.0 rad now, past 8.29 - 4.7 = 3.59.
-        assert_eq!(aim(&mut a, false, 3.0, 100.0, 10), (8.29, false));
+        assert_eq!(aim(&mut a, false, 0.0, 0.0, 0), (kiss + 3.0, false));
+        // 3.0 rad and 100 rad/s for 10 ms: 4.0 rad now, past kiss - 4.7 = 3.59.
+        assert_eq!(aim(&mut a, false, 3.0, 100.0, 10), (kiss, false));
         // Braking holds even if the angle falls back.
-        assert_eq!(aim(&mut a, false, 1.0, 0.0, 0), (8.29, false));
+        assert_eq!(aim(&mut a, false, 1.0, 0.0, 0), (kiss, false));
         // At the kiss point within 0.3 rad.
-        assert_eq!(aim(&mut a, false, 8.0, 0.0, 0), (8.29, true));
+        assert_eq!(aim(&mut a, false, kiss - 0.25, 0.0, 0), (kiss, true));
     }
 
     #[test]
     fn the_extrapolation_covers_at_most_20_ms_of_status_age() {
         // 1.0 rad + 100 rad/s * 20 ms = 3.0 < 3.59: still boosting (50 ms would say 6.0).
+        let kiss = Calibration::force_aided().kiss_angle_rad;
         let mut a = KissApproach::default();
-        assert_eq!(aim(&mut a, false, 1.0, 100.0, 50), (8.29 + 3.0, false));
-        assert_eq!(aim(&mut a, false, 1.0, 100.0, 26), (8.29 + 3.0, false));
+        assert_eq!(aim(&mut a, false, 1.0, 100.0, 50), (kiss + 3.0, false));
+        assert_eq!(aim(&mut a, false, 1.0, 100.0, 26), (kiss + 3.0, false));
         let mut a = KissApproach::default();
-        assert_eq!(aim(&mut a, false, 1.6, 100.0, 50), (8.29, false));
+        assert_eq!(aim(&mut a, false, 1.6, 100.0, 50), (kiss, false));
     }
 
     #[test]
     fn a_power_on_downshift_fills_to_short_of_the_kiss_point_without_boost() {
+        let kiss = Calibration::force_aided().kiss_angle_rad;
         let mut a = KissApproach::default();
         let (p, at) = aim(&mut a, true, 0.0, 0.0, 0);
-        assert!((p - (8.29 - 0.6)).abs() < 1e-12 && !at, "{p}");
+        assert!((p - (kiss - 0.6)).abs() < 1e-12 && !at, "{p}");
         let (_, at) = aim(&mut a, true, 7.4, 0.0, 0);
         assert!(at);
     }
@@ -237,21 +240,22 @@ mod tests {
             angle0: 20.0,
         };
         assert_eq!(position(r.cmd(ms(150), &cal)), 14.0);
-        assert_eq!(position(r.cmd(ms(300), &cal)), 8.0);
-        assert_eq!(position(r.cmd(ms(900), &cal)), 8.0);
+        assert_eq!(position(r.cmd(ms(300), &cal)), cal.kiss_angle_rad);
+        assert_eq!(position(r.cmd(ms(900), &cal)), cal.kiss_angle_rad);
         // Already short of the kiss point: it stays at the kiss point.
         let r = Release {
             start: ms(0),
             angle0: 5.0,
         };
-        assert_eq!(position(r.cmd(ms(100), &cal)), 8.0);
-        // Force-aided: 1 rad short of 8.29, over 240 ms.
+        assert_eq!(position(r.cmd(ms(100), &cal)), cal.kiss_angle_rad);
+        // Force-aided: 1 rad short of its kiss point, over 240 ms.
         let r = Release {
             start: ms(100),
             angle0: 20.0,
         };
-        let p = position(r.cmd(ms(340), &Calibration::force_aided()));
-        assert!((p - 7.29).abs() < 1e-12, "{p}");
+        let fa = Calibration::force_aided();
+        let p = position(r.cmd(ms(340), &fa));
+        assert!((p - (fa.kiss_angle_rad - 1.0)).abs() < 1e-12, "{p}");
     }
 
     fn up_fill() -> UpFill {
