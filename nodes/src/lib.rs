@@ -1,9 +1,63 @@
-//! What the `tcu` and `plant` binaries share besides `dct-io`: reading the vehicle
-//! profile they must agree on.
+//! What the `tcu` and `plant` binaries share besides `dct-io`: the options every node
+//! takes (interface, clock, events file, vehicle profile) and turning them into what
+//! `dct_io::shell::serve` needs, with one-line errors.
 #![forbid(unsafe_code)]
 
+use dct_io::lockstep::Participant;
+use dct_io::shell::{Clock, EventSink};
 use dct_vehicle::Vehicle;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// The options of every node binary.
+#[derive(clap::Args, Debug)]
+pub struct NodeArgs {
+    /// SocketCAN interface to use (vcan0 for a virtual bus, can0 on a bench).
+    #[arg(long, default_value = "vcan0")]
+    pub iface: String,
+    /// Realtime: the wall clock. Lockstep: virtual time, advanced by the driver's
+    /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.
+    #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
+    pub clock: ClockArg,
+    /// Also append every event (link established or lost, DTC raised or healed, phase
+    /// change, refused request, E2E drop) to FILE as JSON lines: `node`, `t` (node time
+    /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
+    #[arg(long, value_name = "FILE")]
+    pub events: Option<PathBuf>,
+    /// Vehicle profile (TOML, the layout of vehicle/dct250.toml): gear ratios, final
+    /// drives, clutches, kiss points. Give `tcu` and `plant` the same file; default: the
+    /// compiled-in copy of that file.
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ClockArg {
+    Realtime,
+    Lockstep,
+}
+
+impl NodeArgs {
+    pub fn clock(&self, who: Participant) -> Clock {
+        dct_io::lockstep::clock(matches!(self.clock, ClockArg::Lockstep), who)
+    }
+
+    /// The events sink of node `name`; on error the message is printed and the exit
+    /// code returned.
+    pub fn events(&self, name: &str) -> Result<EventSink, ExitCode> {
+        EventSink::new(name, self.events.as_deref()).map_err(|e| fail(name, &e))
+    }
+
+    /// The vehicle profile; on error the message is printed and the exit code returned.
+    pub fn vehicle(&self, name: &str) -> Result<Vehicle, ExitCode> {
+        load_vehicle(self.vehicle.as_deref()).map_err(|e| fail(name, &e))
+    }
+}
+
+fn fail(name: &str, message: &str) -> ExitCode {
+    eprintln!("{name}: {message}");
+    ExitCode::from(2)
+}
 
 /// The vehicle profile from `path`, or the compiled-in one (`vehicle/dct250.toml`);
 /// the error is one line naming the file.

@@ -1,5 +1,7 @@
 //! `tcu`: the TCU core on a SocketCAN interface, in real time or lockstep time.
 use clap::{Parser, ValueEnum};
+use dct_io::lockstep::Participant;
+use dct_nodes::NodeArgs;
 use dct_tcu::schedule::Schedule;
 use dct_tcu::strategy::Calibration;
 use dct_vehicle::ActuatorKind;
@@ -15,9 +17,8 @@ use std::process::ExitCode;
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
-    /// SocketCAN interface to use (vcan0 for a virtual bus, can0 on a bench).
-    #[arg(long, default_value = "vcan0")]
-    iface: String,
+    #[command(flatten)]
+    node: NodeArgs,
     /// Which clutch actuators the plant has: the calibration of the fill, the release
     /// and the kiss point follows them (run `plant --model` to match).
     #[arg(long, value_enum, default_value_t = Actuator::ForceAided)]
@@ -26,26 +27,6 @@ struct Args {
     /// the compiled-in copy of that file.
     #[arg(long)]
     schedule: Option<PathBuf>,
-    /// Realtime: the wall clock. Lockstep: virtual time, advanced by the driver's
-    /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.
-    #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
-    clock: ClockArg,
-    /// Also append every event (link established or lost, DTC raised or healed, phase
-    /// change, refused request, E2E drop) to FILE as JSON lines: `node`, `t` (node time
-    /// [s]), `wall` (Unix time [s]), `event` and its fields. They are logged either way.
-    #[arg(long, value_name = "FILE")]
-    events: Option<PathBuf>,
-    /// Vehicle profile (TOML, the layout of vehicle/dct250.toml): gear ratios, final
-    /// drives, clutches, kiss points. Give `tcu` and `plant` the same file; default: the
-    /// compiled-in copy of that file.
-    #[arg(long, value_name = "FILE")]
-    vehicle: Option<PathBuf>,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum ClockArg {
-    Realtime,
-    Lockstep,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -58,12 +39,9 @@ enum Actuator {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let vehicle = match dct_nodes::load_vehicle(args.vehicle.as_deref()) {
+    let vehicle = match args.node.vehicle("tcu") {
         Ok(v) => v,
-        Err(e) => {
-            eprintln!("tcu: {e}");
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
     let kind = match args.actuator {
         Actuator::ForceAided => ActuatorKind::ForceAided,
@@ -86,16 +64,11 @@ fn main() -> ExitCode {
             }
         }
     }
-    let clock = dct_io::lockstep::clock(
-        matches!(args.clock, ClockArg::Lockstep),
-        dct_io::lockstep::Participant::Tcu,
-    );
-    let events = match dct_io::shell::EventSink::new("tcu", args.events.as_deref()) {
+    let events = match args.node.events("tcu") {
         Ok(e) => e,
-        Err(e) => {
-            eprintln!("tcu: {e}");
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
-    dct_io::shell::serve("tcu", &args.iface, dct_tcu::Tcu::new(cal), clock, events)
+    let clock = args.node.clock(Participant::Tcu);
+    let tcu = dct_tcu::Tcu::new(cal);
+    dct_io::shell::serve("tcu", &args.node.iface, tcu, clock, events)
 }
