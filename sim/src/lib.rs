@@ -8,6 +8,7 @@
 //! transport and the clock differ.
 #![forbid(unsafe_code)]
 
+pub mod analysis;
 pub mod paper;
 pub mod scenario;
 
