@@ -66,6 +66,35 @@ enum Cmd {
         #[arg(long, default_value = "vcan0")]
         iface: String,
     },
+    /// Shift phases, peak comfort-filtered jerk and message periods of a candump log, as
+    /// the JSON object of `python -m dct_tools.analysis LOG --json` (same fields and
+    /// definitions; tools/dct_tools/analysis.py documents them). Bad lines are warned
+    /// about and skipped. Exit status 2 if the log cannot be read.
+    Analyse {
+        /// candump -l log file.
+        log: PathBuf,
+        /// Time reference: the first frame, or the first DRV_Inputs frame.
+        #[arg(long, value_enum, default_value_t = T0::FirstFrame)]
+        t0: T0,
+        /// Seconds ignored at the start of each message's stream for the periods.
+        #[arg(long, default_value_t = 0.0, value_name = "S")]
+        skip_start: f64,
+        /// Corner frequency of the jerk filter [Hz].
+        #[arg(long, default_value_t = dct_sim::analysis::JERK_FC_HZ, value_name = "HZ")]
+        jerk_fc: f64,
+        /// Only use frames of this CAN channel (default: all).
+        #[arg(long)]
+        channel: Option<String>,
+        /// Print the figures as JSON (the only output format).
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum T0 {
+    FirstFrame,
+    FirstDrv,
 }
 
 fn pedal(s: &str) -> Result<f64, String> {
@@ -79,6 +108,25 @@ fn pedal(s: &str) -> Result<f64, String> {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    if let Some(Cmd::Analyse {
+        log,
+        t0,
+        skip_start,
+        jerk_fc,
+        channel,
+        json: _,
+    }) = &args.cmd
+    {
+        let opts = dct_sim::analysis::Options {
+            t0: match t0 {
+                T0::FirstFrame => dct_sim::analysis::T0::FirstFrame,
+                T0::FirstDrv => dct_sim::analysis::T0::FirstDrv,
+            },
+            skip_start_s: *skip_start,
+            jerk_fc_hz: *jerk_fc,
+        };
+        std::process::exit(analyse(log, channel.as_deref(), &opts));
+    }
     if let Some(Cmd::Scenario { file, out, iface }) = &args.cmd {
         let sc = match dct_sim::scenario::Scenario::load(file) {
             Ok(sc) => sc,
@@ -137,6 +185,39 @@ fn main() -> anyhow::Result<()> {
             dct_tcu::Tcu::default(),
             dct_plant::SimplePlant::simple(),
         ),
+    }
+}
+
+/// `dct-sim analyse`: prints the figures; the exit status.
+fn analyse(log: &Path, channel: Option<&str>, opts: &dct_sim::analysis::Options) -> i32 {
+    let file = match std::fs::File::open(log) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("dct-sim analyse: cannot read {}: {e}", log.display());
+            return 2;
+        }
+    };
+    let name = log.display().to_string();
+    let mut frames = Vec::new();
+    for rec in dct_io::candump::LogReader::new(std::io::BufReader::new(file), &name) {
+        match rec {
+            // As dct_tools.candump: a bad line is reported and the rest still read.
+            Err(e) => eprintln!("warning: {e}"),
+            Ok(r) if channel.is_none_or(|c| c == r.iface) => frames.push((r.t, r.frame)),
+            Ok(_) => {}
+        }
+    }
+    let mut fig = dct_sim::analysis::figures(&frames, opts);
+    fig.log = Some(name);
+    match serde_json::to_string_pretty(&fig) {
+        Ok(text) => {
+            println!("{text}");
+            0
+        }
+        Err(e) => {
+            eprintln!("dct-sim analyse: {e}");
+            2
+        }
     }
 }
 
