@@ -188,7 +188,8 @@ pub struct LogReader<R: BufRead> {
     input: R,
     name: String,
     line: usize,
-    buf: String,
+    buf: Vec<u8>,
+    failed: bool,
 }
 
 impl<R: BufRead> LogReader<R> {
@@ -198,7 +199,8 @@ impl<R: BufRead> LogReader<R> {
             input,
             name: name.to_string(),
             line: 0,
-            buf: String::new(),
+            buf: Vec::new(),
+            failed: false,
         }
     }
 }
@@ -208,7 +210,7 @@ impl<R: BufRead> Iterator for LogReader<R> {
     type Item = Result<Record, ParseError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        loop {
+        while !self.failed {
             self.buf.clear();
             self.line += 1;
             let err = |reason: String| ParseError {
@@ -216,17 +218,23 @@ impl<R: BufRead> Iterator for LogReader<R> {
                 line: self.line,
                 reason,
             };
-            match self.input.read_line(&mut self.buf) {
+            match self.input.read_until(b'\n', &mut self.buf) {
                 Ok(0) => return None,
                 Ok(_) => {}
-                Err(e) => return Some(Err(err(e.to_string()))),
+                Err(e) => {
+                    self.failed = true; // an I/O error would come back on every call
+                    return Some(Err(err(e.to_string())));
+                }
             }
-            match parse_line(&self.buf) {
+            // Invalid UTF-8 is replaced, as the Python reader opens logs, so the
+            // line is reported as a bad record rather than ending the read.
+            match parse_line(&String::from_utf8_lossy(&self.buf)) {
                 Ok(Line::Frame(r)) => return Some(Ok(r)),
                 Ok(Line::Blank | Line::ErrorFrame) => {}
                 Err(reason) => return Some(Err(err(reason))),
             }
         }
+        None
     }
 }
 
