@@ -169,7 +169,7 @@ fn parse_stamp(s: &str) -> Option<Duration> {
 }
 
 fn parse_data(hex: &str) -> Result<Vec<u8>, String> {
-    if hex.len() % 2 != 0 {
+    if !hex.len().is_multiple_of(2) {
         return Err(format!("odd number of hex digits in data '{hex}'"));
     }
     (0..hex.len())

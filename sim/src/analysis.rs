@@ -29,7 +29,7 @@ pub const SETTLE_S: f64 = 0.3;
 /// `float("12.345678")` is (`as_secs_f64` adds two rounded parts and can be 1 ulp off).
 pub fn secs(t: Timestamp) -> f64 {
     // Whole microseconds (candump's resolution) stay exact in f64 up to 285 years.
-    if t.subsec_nanos() % 1000 == 0 {
+    if t.subsec_nanos().is_multiple_of(1000) {
         t.as_micros() as f64 / 1e6
     } else {
         t.as_nanos() as f64 / 1e9
@@ -263,7 +263,7 @@ pub fn interp(x: &[f64], xp: &[f64], fp: &[f64]) -> Vec<f64> {
 /// `delta = (start + step) - start`, not `step`.
 pub fn arange(start: f64, stop: f64, step: f64) -> Vec<f64> {
     let len = ((stop - start) / step).ceil();
-    if !(len >= 1.0) {
+    if len.is_nan() || len < 1.0 {
         return Vec::new();
     }
     let len = len as usize;
@@ -452,7 +452,7 @@ pub fn period_stats(times: &[f64], skip_start: f64) -> PeriodStats {
     sorted.sort_by(f64::total_cmp);
     let m = sorted.len();
     // statistics.median: the middle one, or the mean of the two middle ones.
-    out.median = Some(if m % 2 == 1 {
+    out.median = Some(if !m.is_multiple_of(2) {
         sorted[m / 2]
     } else {
         (sorted[m / 2 - 1] + sorted[m / 2]) / 2.0

@@ -235,29 +235,31 @@ impl ShiftTimes {
 }
 
 impl Trace {
-    /// The phase instants of the first 1 -> 2 shift, if it ran to completion.
+    /// The phase instants of the first 1 -> 2 shift, if it ran to completion: the
+    /// samples' gears and phase through the log analyser's definition of a shift
+    /// ([`crate::analysis::find_shifts`]), sampled every millisecond.
     pub fn shift_times(&self) -> Option<ShiftTimes> {
-        let first = |pred: &dyn Fn(&Sample) -> bool, from: f64| {
-            self.samples
-                .iter()
-                .find(|s| s.t >= from && pred(s))
-                .map(|s| s.t)
+        let rows = self.samples.iter().map(|s| crate::analysis::StatusRow {
+            t: s.t,
+            actual: s.gear_actual,
+            target: s.gear_target,
+            phase: s.phase,
+        });
+        let shift = crate::analysis::find_shifts(rows)
+            .into_iter()
+            .find(|s| (s.from_gear, s.to_gear) == (1, 2))
+            .filter(|s| s.completed)?;
+        let start = |p: Phase| {
+            shift
+                .phase(&crate::analysis::phase_name(p.raw()))
+                .map(|p| p.start)
         };
-        let up = |p: Phase| move |s: &Sample| s.gear_target == 2 && s.phase == p.raw();
-        let fill = first(&up(Phase::Fill), 0.0)?;
-        let torque = first(&up(Phase::Torque), fill)?;
-        let inertia = first(&up(Phase::Inertia), torque)?;
-        let end = first(&up(Phase::End), inertia)?;
-        let done = first(
-            &|s: &Sample| s.gear_actual == 2 && s.phase == Phase::Idle.raw(),
-            end,
-        )?;
         Some(ShiftTimes {
-            fill,
-            torque,
-            inertia,
-            end,
-            done,
+            fill: start(Phase::Fill)?,
+            torque: start(Phase::Torque)?,
+            inertia: start(Phase::Inertia)?,
+            end: start(Phase::End)?,
+            done: shift.end?,
         })
     }
 

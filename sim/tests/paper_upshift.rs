@@ -7,7 +7,7 @@ use embedded_can::Frame as _;
 use std::time::Duration;
 
 struct Run {
-    phases: Vec<(f64, u8, u8, u8)>,
+    shifts: Vec<dct_sim::analysis::Shift>,
     peak_power_w: [f64; 2],
 }
 
@@ -18,9 +18,7 @@ fn run(variant: Variant, secs: f64) -> Run {
         ..Default::default()
     };
     let mut tcu = dct_tcu::Tcu::new(cal);
-    let mut phases: Vec<(f64, u8, u8, u8)> = vec![];
     let mut peak = [0.0f64; 2];
-    let mut last = (9, 9, 9);
     let mut frames: Vec<(Duration, Frame)> = vec![];
     dct_sim::run_scenario(
         dct_sim::DriverScript::upshift(25.0),
@@ -30,19 +28,8 @@ fn run(variant: Variant, secs: f64) -> Run {
         |t, f| frames.push((t, *f)),
     )
     .unwrap();
-    for (t, f) in &frames {
+    for (_, f) in &frames {
         match decode(f.id(), f.data()) {
-            Ok(Messages::TcuStatus(s)) => {
-                let v = (
-                    s.tcu_gear_actual_raw_val(),
-                    s.tcu_gear_target_raw_val(),
-                    s.tcu_shift_phase_raw_val(),
-                );
-                if v != last {
-                    phases.push((t.as_secs_f64(), v.0, v.1, v.2));
-                    last = v;
-                }
-            }
             Ok(Messages::Act1Status(a)) => {
                 peak[0] = peak[0].max((12.0 * f64::from(a.act1_motor_current())).abs())
             }
@@ -53,7 +40,7 @@ fn run(variant: Variant, secs: f64) -> Run {
         }
     }
     Run {
-        phases,
+        shifts: dct_sim::analysis::shifts_of(&frames),
         peak_power_w: peak,
     }
 }
@@ -79,17 +66,21 @@ fn plant_kiss(variant: Variant) -> f64 {
 fn paper_plant_upshifts_through_all_four_phases() {
     let r = run(Variant::ForceAided, 14.0);
     eprintln!(
-        "kiss {:.2} rad; phases {:?}; peak |12 V x I| {:?}",
+        "kiss {:.2} rad; shifts {:?}; peak |12 V x I| {:?}",
         plant_kiss(Variant::ForceAided),
-        r.phases,
+        r.shifts,
         r.peak_power_w
     );
-    let seq: Vec<(u8, u8, u8)> = r.phases.iter().map(|c| (c.1, c.2, c.3)).collect();
+    let phases = |s: &dct_sim::analysis::Shift| -> Vec<String> {
+        s.phases.iter().map(|p| p.name.clone()).collect()
+    };
     assert!(
-        seq.windows(5)
-            .any(|w| w == [(1, 2, 1), (1, 2, 2), (1, 2, 3), (1, 2, 4), (2, 2, 0)]),
+        r.shifts.iter().any(|s| (s.from_gear, s.to_gear) == (1, 2)
+            && s.completed
+            && s.gear_changed_at == s.end // 2nd reported with the return to Idle
+            && phases(s) == ["Fill", "Torque", "Inertia", "End"]),
         "{:?}",
-        r.phases
+        r.shifts
     );
 }
 

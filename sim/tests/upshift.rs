@@ -56,12 +56,30 @@ fn upshift_goes_through_fill_torque_inertia_end() {
         ],
         "changes: {ch:?}"
     );
-    let phase = |i: usize| ch[i + 1].0 - ch[i].0;
+    // The phases as the log analyser (and dct_tools.analysis) defines them.
+    let shifts = dct_sim::analysis::shifts_of(&frames);
+    let [s] = &shifts[..] else {
+        panic!("one shift expected: {shifts:?}")
+    };
+    assert!(s.completed && (s.from_gear, s.to_gear) == (1, 2), "{s:?}");
+    let phase = |name: &str| s.phase(name).and_then(|p| p.duration).unwrap();
     // Fill waits for the kiss point (>= 100 ms, timeout 150 ms); torque phase is a
     // 200 ms ramp; the inertia phase ends when the slip is gone.
-    assert!((0.1..=0.16).contains(&phase(2)), "fill {}", phase(2));
-    assert!((0.19..=0.22).contains(&phase(3)), "torque {}", phase(3));
-    assert!((0.3..=1.2).contains(&phase(4)), "inertia {}", phase(4));
+    assert!(
+        (0.1..=0.16).contains(&phase("Fill")),
+        "fill {}",
+        phase("Fill")
+    );
+    assert!(
+        (0.19..=0.22).contains(&phase("Torque")),
+        "torque {}",
+        phase("Torque")
+    );
+    assert!(
+        (0.3..=1.2).contains(&phase("Inertia")),
+        "inertia {}",
+        phase("Inertia")
+    );
 }
 
 #[test]
@@ -123,11 +141,7 @@ fn halving_the_physics_step_changes_little() {
             |t, f| frames.push((t, *f)),
         )
         .unwrap();
-        let shift = status_changes(&frames)
-            .iter()
-            .find(|c| c.3 == 1)
-            .map(|c| c.0)
-            .unwrap();
+        let shift = dct_sim::analysis::shifts_of(&frames)[0].start;
         (plant.driveline().vehicle_kmh, shift)
     };
     let (v1, s1) = outcome(dct_plant::PHYSICS_STEP);
