@@ -86,7 +86,7 @@ def synthetic_logs(out: Path) -> dict[str, Path]:
 
     def retarget(t: float) -> dict:
         # To 3rd and back to 2nd in the middle of the Fill: two aborted shifts, then the 1 -> 2.
-        return {"TCU_GearTarget": 3} if synthlog.SHIFT_AT + 0.05 <= t < synthlog.SHIFT_AT + 0.12 else {}
+        return {"TCU_GearTarget": "Gear3"} if synthlog.SHIFT_AT + 0.05 <= t < synthlog.SHIFT_AT + 0.12 else {}
 
     frames = synthlog.make_frames(
         gap=("DCT_Status", 4.0, 5),
