@@ -197,3 +197,12 @@ def test_the_logs_exercise_shifts_of_every_kind(sim, logs):
     assert any(s["completed"] for s in shifts)
     assert any(s["to_raw"] < s["from_raw"] for s in shifts), "no downshift in any log"
     assert len(shifts) > len(NAMES)
+
+
+def test_both_exit_2_for_a_log_that_cannot_be_read(sim, tmp_path):
+    missing = str(tmp_path / "nope.log")
+    rs = subprocess.run([str(sim), "analyse", missing, "--json"], capture_output=True, text=True, timeout=60)
+    py = subprocess.run([sys.executable, "-m", "dct_tools.analysis", missing, "--json"],
+                        capture_output=True, text=True, timeout=60)
+    assert (rs.returncode, py.returncode) == (2, 2), (rs.stderr, py.stderr)
+    assert "nope.log" in rs.stderr and not rs.stdout
