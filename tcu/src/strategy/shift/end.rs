@@ -1,6 +1,6 @@
 //! The end phase, the same for every kind of shift: the off-going clutch open, the
 //! on-coming one clamped from what it carries to its holding force.
-use super::{Route, Shift};
+use super::{carry_force, Route, Shift};
 use crate::strategy::slip_plan::ramp;
 use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
 use std::time::Duration;
@@ -15,6 +15,16 @@ pub(crate) struct End {
 }
 
 impl End {
+    /// The end phase of a shift along `route` from `now`: how every shift's last
+    /// phase (upshift or downshift) is entered.
+    pub(super) fn enter(route: Route, now: Duration, up: bool) -> Shift {
+        Shift::End(End {
+            route,
+            since: now,
+            up,
+        })
+    }
+
     /// None once the shift is over (the new gear is in).
     pub(super) fn step(
         self,
@@ -25,11 +35,7 @@ impl End {
     ) -> Option<Shift> {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let carry = if self.up {
-            cal.force_for(i.engine_torque_nm.max(0.0))
-        } else {
-            cal.force_for(i.engine_torque_nm.abs())
-        };
+        let carry = carry_force(self.up, i, cal);
         out.clutch[off] = ClutchCmd::Open;
         let r = ramp(t, cal.end_time);
         let f = carry + (cal.hold_force_n - carry) * r;

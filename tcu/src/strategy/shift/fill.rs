@@ -1,7 +1,8 @@
 //! The fill phase: the on-coming actuator travels to the kiss point in position mode,
 //! while the off-going clutch comes down to just above what it carries.
-use super::{DownTorque, PowerInertia, Route, Shift, UpTorque};
-use crate::strategy::slip_plan::{ramp, SlipPlan};
+use super::UpTorque;
+use super::{carry_force, down_plan, power_wait_angle, DownTorque, PowerInertia, Route, Shift};
+use crate::strategy::slip_plan::ramp;
 use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
 use std::time::Duration;
 
@@ -27,7 +28,7 @@ impl KissApproach {
         // A power-on downshift's fill ends just short of touching, so it drags on no
         // second gear.
         let kiss = if power {
-            cal.kiss_angle_rad - cal.power_down_wait_tols * cal.fill_kiss_tol_rad
+            power_wait_angle(cal)
         } else {
             cal.kiss_angle_rad
         };
@@ -67,6 +68,28 @@ impl Release {
         let kiss = cal.kiss_angle_rad - cal.off_release_undershoot_rad;
         ClutchCmd::Position(self.angle0.max(kiss) + (kiss - self.angle0.max(kiss)) * r)
     }
+
+    /// The off-going command of an upshift's fill and torque phase: this release when
+    /// the calibration releases by position, else `force` [N].
+    pub(super) fn or_force(&self, now: Duration, cal: &Calibration, force: f64) -> ClutchCmd {
+        if cal.off_release_by_position {
+            self.cmd(now, cal)
+        } else {
+            ClutchCmd::Force(force)
+        }
+    }
+}
+
+/// The off-going force [N] `r` into a fill, from `from` down to `to` along r^2: slow at
+/// first, where the diaphragm is soft; both fills ramp so.
+fn fill_ramp(from: f64, to: f64, r: f64) -> f64 {
+    from + (to - from) * r * r
+}
+
+/// A fill is over at the kiss point once the fill time is up, or at its timeout: the
+/// same rule for both fills.
+fn fill_over(at_kiss: bool, t: Duration, cal: &Calibration) -> bool {
+    (at_kiss && t >= cal.fill_time) || t >= cal.fill_timeout
 }
 
 /// The fill of an upshift.
@@ -90,7 +113,7 @@ impl UpFill {
     ) -> Shift {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let carry = cal.force_for(i.engine_torque_nm.max(0.0));
+        let carry = carry_force(true, i, cal);
         // Off-going clutch: down to just above what the engine needs, so it can let
         // go; ramped over the fill, since a step from the holding force makes its
         // position loop overshoot into the clearance (a torque hole). The ramp is slow
@@ -98,14 +121,10 @@ impl UpFill {
         // so the actuator can follow it.
         let r = ramp(t, cal.fill_time);
         let target = (carry * cal.up_off_margin).min(self.off_force0);
-        let off_cmd = self.off_force0 + (target - self.off_force0) * r * r;
-        out.clutch[off] = if cal.off_release_by_position {
-            self.release.cmd(now, cal)
-        } else {
-            ClutchCmd::Force(off_cmd)
-        };
+        let off_cmd = fill_ramp(self.off_force0, target, r);
+        out.clutch[off] = self.release.or_force(now, cal, off_cmd);
         let at_kiss = self.approach.step(false, i, on, cal, out);
-        if (at_kiss && t >= cal.fill_time) || t >= cal.fill_timeout {
+        if fill_over(at_kiss, t, cal) {
             // Ramp the off-going clutch out from where it is: if its actuator is still
             // on the way down, a jump to the target would overshoot.
             return Shift::UpTorque(UpTorque {
@@ -141,25 +160,21 @@ impl DownFill {
     ) -> Shift {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let te = i.engine_torque_nm;
-        let slip = i.engine_rpm - i.input_rpm[on];
+        let slip = self.route.slip(i);
         // Off-going: down to just above what it carries, so it can slip.
         let r = ramp(t, cal.fill_time);
-        let target = (cal.force_for(te.abs()) * cal.down_off_margin)
+        let target = (carry_force(false, i, cal) * cal.down_off_margin)
             .max(cal.interlock_force_n * cal.down_off_floor_factor)
             .min(self.off_force0);
-        let off_cmd = self.off_force0 + (target - self.off_force0) * r * r;
+        let off_cmd = fill_ramp(self.off_force0, target, r);
         out.clutch[off] = ClutchCmd::Force(off_cmd);
         let at_kiss = self.approach.step(self.power, i, on, cal, out);
-        if (at_kiss && t >= cal.fill_time) || t >= cal.fill_timeout {
+        if fill_over(at_kiss, t, cal) {
             return if self.power {
                 Shift::PowerInertia(PowerInertia {
                     route: self.route,
                     since: now,
-                    plan: SlipPlan {
-                        slip0: slip.min(0.0),
-                        total: cal.down_inertia_time,
-                    },
+                    plan: down_plan(slip, cal),
                 })
             } else {
                 Shift::DownTorque(DownTorque {

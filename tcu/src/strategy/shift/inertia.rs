@@ -1,6 +1,6 @@
 //! The inertia phase: a slipping clutch brings the engine to the new gear's speed
 //! along the half-cosine slip plan.
-use super::{DownTorque, End, Route, Shift};
+use super::{down_synced, inertia_over, power_wait_angle, DownTorque, End, Route, Shift};
 use crate::strategy::slip_plan::SlipPlan;
 use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
 use std::time::Duration;
@@ -26,7 +26,7 @@ impl UpInertia {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
         out.clutch[off] = ClutchCmd::Open;
-        let slip = i.engine_rpm - i.input_rpm[on];
+        let slip = self.route.slip(i);
         // Torque to slow the engine down along the plan, plus feedback.
         let (slip_ref, speed_up) = self.plan.at(t, cal.engine_inertia);
         let inertia_torque = -speed_up;
@@ -36,12 +36,8 @@ impl UpInertia {
         }
         let torque = i.engine_torque_nm + inertia_torque + cal.slip_gain * (slip - slip_ref);
         out.clutch[on] = ClutchCmd::Force(cal.force_for(torque.max(0.0)));
-        if slip.abs() < cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
-            return Shift::End(End {
-                route: self.route,
-                since: now,
-                up: true,
-            });
+        if inertia_over(slip.abs() < cal.sync_slip_rpm, &self.plan, t, cal) {
+            return End::enter(self.route, now, true);
         }
         Shift::UpInertia(self)
     }
@@ -67,17 +63,14 @@ impl PowerInertia {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
         let te = i.engine_torque_nm;
-        let slip = i.engine_rpm - i.input_rpm[on];
-        // The on-coming clutch waits just short of the kiss point (touching, it would
-        // drag the engine up on a second gear).
-        out.clutch[on] = ClutchCmd::Position(
-            cal.kiss_angle_rad - cal.power_down_wait_tols * cal.fill_kiss_tol_rad,
-        );
+        let slip = self.route.slip(i);
+        // The on-coming clutch waits just short of the kiss point.
+        out.clutch[on] = ClutchCmd::Position(power_wait_angle(cal));
         let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
         let t_off = te - accel + cal.slip_gain * (slip - slip_ref);
         let f = cal.force_for(t_off.max(0.0));
         out.clutch[off] = ClutchCmd::Force(f);
-        if slip > -cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
+        if inertia_over(down_synced(slip, cal), &self.plan, t, cal) {
             return Shift::DownTorque(DownTorque {
                 route: self.route,
                 since: now,
@@ -109,17 +102,13 @@ impl CoastInertia {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
         let te = i.engine_torque_nm;
-        let slip = i.engine_rpm - i.input_rpm[on];
+        let slip = self.route.slip(i);
         out.clutch[off] = ClutchCmd::Open;
         let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
         let t_on = -te + accel + cal.slip_gain * (slip_ref - slip);
         out.clutch[on] = ClutchCmd::Force(cal.force_for(t_on.max(0.0)));
-        if slip > -cal.sync_slip_rpm || t >= self.plan.total * cal.inertia_timeout_factor {
-            return Shift::End(End {
-                route: self.route,
-                since: now,
-                up: false,
-            });
+        if inertia_over(down_synced(slip, cal), &self.plan, t, cal) {
+            return End::enter(self.route, now, false);
         }
         Shift::CoastInertia(self)
     }

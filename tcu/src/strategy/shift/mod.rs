@@ -16,6 +16,7 @@ pub(crate) use fill::{DownFill, KissApproach, Release, UpFill};
 pub(crate) use inertia::{CoastInertia, PowerInertia, UpInertia};
 pub(crate) use torque::{DownTorque, UpTorque};
 
+use super::slip_plan::SlipPlan;
 use super::{Calibration, Gear, Inputs, Outputs, Phase};
 use std::time::Duration;
 
@@ -26,6 +27,53 @@ pub(crate) struct Route {
     pub(crate) to: Gear,
     pub(crate) off: usize,
     pub(crate) on: usize,
+}
+
+impl Route {
+    /// Slip of the on-coming clutch [rpm], engine minus its shaft: what every phase
+    /// plans, feeds back and synchronises on.
+    pub(super) fn slip(&self, i: &Inputs) -> f64 {
+        i.engine_rpm - i.input_rpm[self.on]
+    }
+}
+
+/// The force [N] the on-coming clutch carries for the engine torque: an upshift's only
+/// when the engine pulls (none when it drags), a downshift's either way; one rule for
+/// the fill, torque and end phases.
+fn carry_force(up: bool, i: &Inputs, cal: &Calibration) -> f64 {
+    if up {
+        cal.force_for(i.engine_torque_nm.max(0.0))
+    } else {
+        cal.force_for(i.engine_torque_nm.abs())
+    }
+}
+
+/// Where a power-on downshift's on-coming motor waits [rad], short of the kiss point
+/// (touching, it would drag on a second gear): the fill aims there, the inertia phase
+/// holds it there.
+fn power_wait_angle(cal: &Calibration) -> f64 {
+    cal.kiss_angle_rad - cal.power_down_wait_tols * cal.fill_kiss_tol_rad
+}
+
+/// The inertia plan of a downshift from the slip at its start, power-on or coast: the
+/// engine only ever runs up to the lower gear, so never from a positive slip.
+fn down_plan(slip: f64, cal: &Calibration) -> SlipPlan {
+    SlipPlan {
+        slip0: slip.min(0.0),
+        total: cal.down_inertia_time,
+    }
+}
+
+/// An inertia phase is over once synchronised (`synced`), or at its timeout (a factor
+/// of its plan): the same limit for every kind of shift.
+fn inertia_over(synced: bool, plan: &SlipPlan, t: Duration, cal: &Calibration) -> bool {
+    synced || t >= plan.total * cal.inertia_timeout_factor
+}
+
+/// A downshift has synchronised once its (negative) slip has come up to within the
+/// sync band: power-on and coast alike.
+fn down_synced(slip: f64, cal: &Calibration) -> bool {
+    slip > -cal.sync_slip_rpm
 }
 
 /// The shift in progress, in its phase.

@@ -1,6 +1,6 @@
 //! The torque phase: the on-coming clutch takes over the torque while the off-going
 //! one lets go.
-use super::{CoastInertia, End, Release, Route, Shift, UpInertia};
+use super::{carry_force, down_plan, CoastInertia, End, Release, Route, Shift, UpInertia};
 use crate::strategy::slip_plan::{ramp, SlipPlan};
 use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
 use std::time::Duration;
@@ -25,20 +25,16 @@ impl UpTorque {
     ) -> Shift {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let carry = cal.force_for(i.engine_torque_nm.max(0.0));
+        let carry = carry_force(true, i, cal);
         let r = ramp(t, cal.torque_time);
         out.clutch[on] = ClutchCmd::Force(carry * r);
-        out.clutch[off] = if cal.off_release_by_position {
-            self.release.cmd(now, cal)
-        } else {
-            ClutchCmd::Force(self.off_force0 * (1.0 - r))
-        };
+        out.clutch[off] = self.release.or_force(now, cal, self.off_force0 * (1.0 - r));
         if t >= cal.torque_time {
             return Shift::UpInertia(UpInertia {
                 route: self.route,
                 since: now,
                 plan: SlipPlan {
-                    slip0: i.engine_rpm - i.input_rpm[on],
+                    slip0: self.route.slip(i),
                     total: cal.inertia_time,
                 },
                 te0: i.engine_torque_nm,
@@ -70,11 +66,11 @@ impl DownTorque {
     ) -> Shift {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let slip = i.engine_rpm - i.input_rpm[on];
+        let slip = self.route.slip(i);
         let r = ramp(t, cal.torque_time);
         // Power-on: the on-coming clutch takes the engine torque; coast: it takes the
         // drag torque (its slip is negative, it pulls the engine along).
-        out.clutch[on] = ClutchCmd::Force(cal.force_for(i.engine_torque_nm.abs()) * r);
+        out.clutch[on] = ClutchCmd::Force(carry_force(false, i, cal) * r);
         out.clutch[off] = ClutchCmd::Force(self.off_force0 * (1.0 - r));
         // Over only once the off-going clutch has let go (its actuator lags its ramp),
         // so both never carry torque beyond this overlap.
@@ -83,19 +79,12 @@ impl DownTorque {
             && (released || t >= cal.torque_time * cal.down_torque_timeout_factor)
         {
             return if self.power {
-                Shift::End(End {
-                    route: self.route,
-                    since: now,
-                    up: false,
-                })
+                End::enter(self.route, now, false)
             } else {
                 Shift::CoastInertia(CoastInertia {
                     route: self.route,
                     since: now,
-                    plan: SlipPlan {
-                        slip0: slip.min(0.0),
-                        total: cal.down_inertia_time,
-                    },
+                    plan: down_plan(slip, cal),
                 })
             };
         }
