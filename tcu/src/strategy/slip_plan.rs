@@ -45,10 +45,7 @@ impl SlipPlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn ms(v: u64) -> Duration {
-        Duration::from_millis(v)
-    }
+    use crate::strategy::test_util::ms;
 
     #[test]
     fn the_ramp_runs_from_0_to_1_and_a_zero_length_is_a_step() {

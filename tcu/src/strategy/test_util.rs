@@ -1,5 +1,11 @@
 //! Helpers shared by the strategy's unit tests.
 use super::{ClutchCmd, Inputs, Selector};
+use std::time::Duration;
+
+/// `v` milliseconds: the time unit the phase tests speak in.
+pub(crate) fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
 
 /// Rolling at `kmh` with 3rd and 4th engaged, engine at 2000 rpm, every input fresh.
 pub(crate) fn rolling(selector: Selector, kmh: f64) -> Inputs {

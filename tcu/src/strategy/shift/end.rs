@@ -48,12 +48,12 @@ impl End {
 mod tests {
     use super::super::tests::{steady, DOWN, UP};
     use super::*;
-    use crate::strategy::test_util::{close, force};
+    use crate::strategy::test_util::{close, force, ms};
 
     fn end(route: Route, up: bool) -> End {
         End {
             route,
-            since: Duration::from_millis(100),
+            since: ms(100),
             up,
         }
     }
@@ -64,18 +64,18 @@ mod tests {
         let mut out = Outputs::default();
         let mut i = steady(30.0);
         // 78 Nm: 1000 N, halfway to 3000 N after 50 of the 100 ms.
-        let s = end(UP, true).step(Duration::from_millis(150), &i, &cal, &mut out);
+        let s = end(UP, true).step(ms(150), &i, &cal, &mut out);
         assert!(s.is_some());
         assert!(close(force(out.clutch[1]), 2000.0));
         assert_eq!(out.clutch[0], ClutchCmd::Open);
         // Dragging: an upshift carries nothing, a downshift the drag.
         i.engine_torque_nm = -78.0;
-        end(UP, true).step(Duration::from_millis(150), &i, &cal, &mut out);
+        end(UP, true).step(ms(150), &i, &cal, &mut out);
         assert!(close(force(out.clutch[1]), 1500.0));
-        end(DOWN, false).step(Duration::from_millis(150), &i, &cal, &mut out);
+        end(DOWN, false).step(ms(150), &i, &cal, &mut out);
         assert!(close(force(out.clutch[1]), 2000.0));
         // Over after the end time.
-        let s = end(DOWN, false).step(Duration::from_millis(200), &i, &cal, &mut out);
+        let s = end(DOWN, false).step(ms(200), &i, &cal, &mut out);
         assert!(s.is_none());
         assert_eq!(out.clutch[1], ClutchCmd::Force(3000.0));
     }

@@ -193,11 +193,7 @@ impl DownFill {
 mod tests {
     use super::super::tests::{steady, DOWN, UP};
     use super::*;
-    use crate::strategy::test_util::{force, position};
-
-    fn ms(v: u64) -> Duration {
-        Duration::from_millis(v)
-    }
+    use crate::strategy::test_util::{force, ms, position};
 
     /// Where the approach aims, and whether it is at the kiss point, for the
     /// on-coming motor (clutch 2) at `angle`, turning at `speed`, its status `age` old.

@@ -118,12 +118,8 @@ impl CoastInertia {
 mod tests {
     use super::super::tests::{steady, DOWN, UP};
     use super::*;
-    use crate::strategy::test_util::{close, force};
+    use crate::strategy::test_util::{close, force, ms};
     use crate::strategy::Phase;
-
-    fn ms(v: u64) -> Duration {
-        Duration::from_millis(v)
-    }
 
     fn up_inertia(te0: f64) -> UpInertia {
         UpInertia {

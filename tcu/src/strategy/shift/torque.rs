@@ -96,11 +96,7 @@ impl DownTorque {
 mod tests {
     use super::super::tests::{steady, DOWN, UP};
     use super::*;
-    use crate::strategy::test_util::force;
-
-    fn ms(v: u64) -> Duration {
-        Duration::from_millis(v)
-    }
+    use crate::strategy::test_util::{force, ms};
 
     fn up_torque() -> UpTorque {
         UpTorque {
