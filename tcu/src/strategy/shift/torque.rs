@@ -5,6 +5,14 @@ use crate::strategy::slip_plan::{ramp, SlipPlan};
 use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
 use std::time::Duration;
 
+/// The clutch forces [N] `t` into a torque phase, on-coming and off-going: the one up
+/// from zero to `carry`, the other down from `off_force0` to zero, over the torque
+/// time; the handover of both torque phases.
+fn handover(t: Duration, cal: &Calibration, carry: f64, off_force0: f64) -> (f64, f64) {
+    let r = ramp(t, cal.torque_time);
+    (carry * r, off_force0 * (1.0 - r))
+}
+
 /// The torque phase of an upshift.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct UpTorque {
@@ -26,9 +34,9 @@ impl UpTorque {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
         let carry = carry_force(true, i, cal);
-        let r = ramp(t, cal.torque_time);
-        out.clutch[on] = ClutchCmd::Force(carry * r);
-        out.clutch[off] = self.release.or_force(now, cal, self.off_force0 * (1.0 - r));
+        let (on_force, off_force) = handover(t, cal, carry, self.off_force0);
+        out.clutch[on] = ClutchCmd::Force(on_force);
+        out.clutch[off] = self.release.or_force(now, cal, off_force);
         if t >= cal.torque_time {
             return Shift::UpInertia(UpInertia {
                 route: self.route,
@@ -67,11 +75,11 @@ impl DownTorque {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
         let slip = self.route.slip(i);
-        let r = ramp(t, cal.torque_time);
         // Power-on: the on-coming clutch takes the engine torque; coast: it takes the
         // drag torque (its slip is negative, it pulls the engine along).
-        out.clutch[on] = ClutchCmd::Force(carry_force(false, i, cal) * r);
-        out.clutch[off] = ClutchCmd::Force(self.off_force0 * (1.0 - r));
+        let (on_force, off_force) = handover(t, cal, carry_force(false, i, cal), self.off_force0);
+        out.clutch[on] = ClutchCmd::Force(on_force);
+        out.clutch[off] = ClutchCmd::Force(off_force);
         // Over only once the off-going clutch has let go (its actuator lags its ramp),
         // so both never carry torque beyond this overlap.
         let released = i.normal_force_n[off] < cal.interlock_force_n;
