@@ -1,6 +1,6 @@
 //! The end phase, the same for every kind of shift: the off-going clutch open, the
 //! on-coming one clamped from what it carries to its holding force.
-use super::{Route, Shift};
+use super::{carry_force, Route, Shift};
 use crate::strategy::slip_plan::ramp;
 use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
 use std::time::Duration;
@@ -15,6 +15,16 @@ pub(crate) struct End {
 }
 
 impl End {
+    /// The end phase of a shift along `route` from `now`: how every shift's last
+    /// phase (upshift or downshift) is entered.
+    pub(super) fn enter(route: Route, now: Duration, up: bool) -> Shift {
+        Shift::End(End {
+            route,
+            since: now,
+            up,
+        })
+    }
+
     /// None once the shift is over (the new gear is in).
     pub(super) fn step(
         self,
@@ -25,11 +35,7 @@ impl End {
     ) -> Option<Shift> {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let carry = if self.up {
-            cal.force_for(i.engine_torque_nm.max(0.0))
-        } else {
-            cal.force_for(i.engine_torque_nm.abs())
-        };
+        let carry = carry_force(self.up, i, cal);
         out.clutch[off] = ClutchCmd::Open;
         let r = ramp(t, cal.end_time);
         let f = carry + (cal.hold_force_n - carry) * r;
@@ -42,12 +48,12 @@ impl End {
 mod tests {
     use super::super::tests::{steady, DOWN, UP};
     use super::*;
-    use crate::strategy::test_util::{close, force};
+    use crate::strategy::test_util::{close, force, ms};
 
     fn end(route: Route, up: bool) -> End {
         End {
             route,
-            since: Duration::from_millis(100),
+            since: ms(100),
             up,
         }
     }
@@ -58,18 +64,18 @@ mod tests {
         let mut out = Outputs::default();
         let mut i = steady(30.0);
         // 78 Nm: 1000 N, halfway to 3000 N after 50 of the 100 ms.
-        let s = end(UP, true).step(Duration::from_millis(150), &i, &cal, &mut out);
+        let s = end(UP, true).step(ms(150), &i, &cal, &mut out);
         assert!(s.is_some());
         assert!(close(force(out.clutch[1]), 2000.0));
         assert_eq!(out.clutch[0], ClutchCmd::Open);
         // Dragging: an upshift carries nothing, a downshift the drag.
         i.engine_torque_nm = -78.0;
-        end(UP, true).step(Duration::from_millis(150), &i, &cal, &mut out);
+        end(UP, true).step(ms(150), &i, &cal, &mut out);
         assert!(close(force(out.clutch[1]), 1500.0));
-        end(DOWN, false).step(Duration::from_millis(150), &i, &cal, &mut out);
+        end(DOWN, false).step(ms(150), &i, &cal, &mut out);
         assert!(close(force(out.clutch[1]), 2000.0));
         // Over after the end time.
-        let s = end(DOWN, false).step(Duration::from_millis(200), &i, &cal, &mut out);
+        let s = end(DOWN, false).step(ms(200), &i, &cal, &mut out);
         assert!(s.is_none());
         assert_eq!(out.clutch[1], ClutchCmd::Force(3000.0));
     }

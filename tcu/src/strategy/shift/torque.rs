@@ -1,9 +1,17 @@
 //! The torque phase: the on-coming clutch takes over the torque while the off-going
 //! one lets go.
-use super::{CoastInertia, End, Release, Route, Shift, UpInertia};
+use super::{carry_force, down_plan, CoastInertia, End, Release, Route, Shift, UpInertia};
 use crate::strategy::slip_plan::{ramp, SlipPlan};
 use crate::strategy::{Calibration, ClutchCmd, Inputs, Outputs};
 use std::time::Duration;
+
+/// The clutch forces [N] `t` into a torque phase, on-coming and off-going: the one up
+/// from zero to `carry`, the other down from `off_force0` to zero, over the torque
+/// time; the handover of both torque phases.
+fn handover(t: Duration, cal: &Calibration, carry: f64, off_force0: f64) -> (f64, f64) {
+    let r = ramp(t, cal.torque_time);
+    (carry * r, off_force0 * (1.0 - r))
+}
 
 /// The torque phase of an upshift.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,20 +33,16 @@ impl UpTorque {
     ) -> Shift {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let carry = cal.force_for(i.engine_torque_nm.max(0.0));
-        let r = ramp(t, cal.torque_time);
-        out.clutch[on] = ClutchCmd::Force(carry * r);
-        out.clutch[off] = if cal.off_release_by_position {
-            self.release.cmd(now, cal)
-        } else {
-            ClutchCmd::Force(self.off_force0 * (1.0 - r))
-        };
+        let carry = carry_force(true, i, cal);
+        let (on_force, off_force) = handover(t, cal, carry, self.off_force0);
+        out.clutch[on] = ClutchCmd::Force(on_force);
+        out.clutch[off] = self.release.or_force(now, cal, off_force);
         if t >= cal.torque_time {
             return Shift::UpInertia(UpInertia {
                 route: self.route,
                 since: now,
                 plan: SlipPlan {
-                    slip0: i.engine_rpm - i.input_rpm[on],
+                    slip0: self.route.slip(i),
                     total: cal.inertia_time,
                 },
                 te0: i.engine_torque_nm,
@@ -70,12 +74,12 @@ impl DownTorque {
     ) -> Shift {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let slip = i.engine_rpm - i.input_rpm[on];
-        let r = ramp(t, cal.torque_time);
+        let slip = self.route.slip(i);
         // Power-on: the on-coming clutch takes the engine torque; coast: it takes the
         // drag torque (its slip is negative, it pulls the engine along).
-        out.clutch[on] = ClutchCmd::Force(cal.force_for(i.engine_torque_nm.abs()) * r);
-        out.clutch[off] = ClutchCmd::Force(self.off_force0 * (1.0 - r));
+        let (on_force, off_force) = handover(t, cal, carry_force(false, i, cal), self.off_force0);
+        out.clutch[on] = ClutchCmd::Force(on_force);
+        out.clutch[off] = ClutchCmd::Force(off_force);
         // Over only once the off-going clutch has let go (its actuator lags its ramp),
         // so both never carry torque beyond this overlap.
         let released = i.normal_force_n[off] < cal.interlock_force_n;
@@ -83,19 +87,12 @@ impl DownTorque {
             && (released || t >= cal.torque_time * cal.down_torque_timeout_factor)
         {
             return if self.power {
-                Shift::End(End {
-                    route: self.route,
-                    since: now,
-                    up: false,
-                })
+                End::enter(self.route, now, false)
             } else {
                 Shift::CoastInertia(CoastInertia {
                     route: self.route,
                     since: now,
-                    plan: SlipPlan {
-                        slip0: slip.min(0.0),
-                        total: cal.down_inertia_time,
-                    },
+                    plan: down_plan(slip, cal),
                 })
             };
         }
@@ -107,11 +104,7 @@ impl DownTorque {
 mod tests {
     use super::super::tests::{steady, DOWN, UP};
     use super::*;
-    use crate::strategy::test_util::force;
-
-    fn ms(v: u64) -> Duration {
-        Duration::from_millis(v)
-    }
+    use crate::strategy::test_util::{force, ms};
 
     fn up_torque() -> UpTorque {
         UpTorque {
