@@ -1,8 +1,8 @@
 //! The lockstep protocol's frames (`SIM_Step`, `SIM_TcuAck`, `SIM_PlantAck`) for the
 //! node binaries' `--clock lockstep` ([`crate::run::lockstep`]).
-use crate::run::{Ack, Control, LockstepProtocol};
+use crate::run::{Ack, Control, LockstepProtocol, Sender};
 use crate::Frame;
-use dct_dbc::{decode, Messages, SimPlantAck, SimStep, SimStepSimStepNode, SimTcuAck};
+use dct_dbc::{decode, MessageSpec, Messages, SimPlantAck, SimStep, SimStepSimStepNode, SimTcuAck};
 use embedded_can::Frame as _;
 use std::time::Duration;
 
@@ -13,37 +13,49 @@ pub enum Participant {
     Plant,
 }
 
-fn classify(who: Participant, f: &Frame) -> Option<Control> {
+/// The frame's sender by the DBC's transmitter of its ID (an unknown ID: the driver's
+/// side), and the lockstep control frame it is, if one.
+fn classify(f: &Frame) -> (Sender, Option<Control>) {
     let embedded_can::Id::Standard(id) = f.id() else {
-        return None;
+        return (Sender::Driver, None);
     };
-    match id.as_raw() {
+    let sender = match MessageSpec::by_id(id.as_raw()).map(|m| m.sender) {
+        Some("TCU") => Sender::Tcu,
+        Some("PLANT") => Sender::Plant,
+        _ => Sender::Driver,
+    };
+    let control = match id.as_raw() {
         SimStep::RAW_ID => match decode(f.id(), f.data()) {
-            Ok(Messages::SimStep(m)) => Some(Control::Step {
+            Ok(Messages::SimStep(m)) => Control::Step {
                 number: m.sim_step_number(),
                 size: Duration::from_micros(u64::from(m.sim_step_size())),
                 turn: m.sim_step_node_raw_val(),
-            }),
+            },
             // A SIM_Step with a wrong length: no step, and not a frame for the node.
-            _ => Some(Control::Other),
+            _ => Control::Other,
         },
-        // The plant's turn follows the TCU's, on its acknowledgement.
-        SimTcuAck::RAW_ID if who == Participant::Plant => match decode(f.id(), f.data()) {
-            Ok(Messages::SimTcuAck(m)) => Some(Control::Go {
+        SimTcuAck::RAW_ID => match decode(f.id(), f.data()) {
+            Ok(Messages::SimTcuAck(m)) => Control::Ack {
                 number: m.sim_tcu_ack_step(),
-            }),
-            _ => Some(Control::Other),
+            },
+            _ => Control::Other,
         },
-        SimTcuAck::RAW_ID | SimPlantAck::RAW_ID => Some(Control::Other),
-        _ => None,
-    }
+        SimPlantAck::RAW_ID => match decode(f.id(), f.data()) {
+            Ok(Messages::SimPlantAck(m)) => Control::Ack {
+                number: m.sim_plant_ack_step(),
+            },
+            _ => Control::Other,
+        },
+        _ => return (sender, None),
+    };
+    (sender, Some(control))
 }
 
 /// The protocol as `who` speaks it.
 pub fn protocol(who: Participant) -> LockstepProtocol {
-    let me = match who {
-        Participant::Tcu => SimStepSimStepNode::Tcu,
-        Participant::Plant => SimStepSimStepNode::Plant,
+    let (me, turn) = match who {
+        Participant::Tcu => (Sender::Tcu, SimStepSimStepNode::Tcu),
+        Participant::Plant => (Sender::Plant, SimStepSimStepNode::Plant),
     };
     let ack: Ack = match who {
         Participant::Tcu => Box::new(|n| {
@@ -58,8 +70,9 @@ pub fn protocol(who: Participant) -> LockstepProtocol {
         }),
     };
     LockstepProtocol {
-        classify: Box::new(move |f| classify(who, f)),
-        me: u8::from(me),
+        classify: Box::new(classify),
+        me,
+        turn: u8::from(turn),
         ack,
     }
 }
@@ -86,25 +99,33 @@ mod tests {
         m.set_sim_step_node_raw_val(2);
         assert_eq!(
             (p.classify)(&Frame::from_frame(&m)),
-            Some(Control::Step {
-                number: 42,
-                size: Duration::from_millis(10),
-                turn: p.me
-            })
+            (
+                Sender::Driver,
+                Some(Control::Step {
+                    number: 42,
+                    size: Duration::from_millis(10),
+                    turn: p.turn
+                })
+            )
         );
         let ack = (p.ack)(42);
         match decode(ack.id(), ack.data()) {
             Ok(Messages::SimPlantAck(a)) => assert_eq!(a.sim_plant_ack_step(), 42),
             other => panic!("{other:?}"),
         }
-        assert_eq!((p.classify)(&ack), Some(Control::Other));
-        let mut tcu_ack = SimTcuAck::zeroed();
-        tcu_ack.set_sim_tcu_ack_step_raw_val(42);
-        let tcu_ack = Frame::from_frame(&tcu_ack);
-        assert_eq!((p.classify)(&tcu_ack), Some(Control::Go { number: 42 }));
+        let acked = (Sender::Plant, Some(Control::Ack { number: 42 }));
+        assert_eq!((p.classify)(&ack), acked);
         let t = protocol(Participant::Tcu);
-        assert_eq!((t.classify)(&tcu_ack), Some(Control::Other));
+        let tcu_ack = (t.ack)(42);
+        assert_eq!(
+            (p.classify)(&tcu_ack),
+            (Sender::Tcu, Some(Control::Ack { number: 42 }))
+        );
         let drv = Frame::from_frame(&dct_dbc::DrvInputs::zeroed());
-        assert_eq!((p.classify)(&drv), None);
+        assert_eq!((p.classify)(&drv), (Sender::Driver, None));
+        let status = Frame::from_frame(&dct_dbc::TcuStatus::zeroed());
+        assert_eq!((p.classify)(&status), (Sender::Tcu, None));
+        let unknown = Frame::standard(0x7ff, &[]).unwrap();
+        assert_eq!((p.classify)(&unknown), (Sender::Driver, None));
     }
 }

@@ -96,6 +96,17 @@ pub async fn realtime<N: Node, T: Transport>(
     stats
 }
 
+/// Who sent a frame, by the DBC's transmitter of its ID. The order is the canonical
+/// order of a step: the driver's frames (from `SIM_Step` on), then the TCU's, then
+/// the plant's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Sender {
+    /// The driver, and any ID the DBC does not know.
+    Driver,
+    Tcu,
+    Plant,
+}
+
 /// A lockstep control frame, as the binary decodes it from the DBC (this crate knows
 /// no frame layouts).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -107,36 +118,148 @@ pub enum Control {
         size: Duration,
         turn: u8,
     },
-    /// This node's turn in step `number`, of the size the last `Step` gave (the plant
-    /// takes its turn on the TCU's acknowledgement, without a round trip to the driver).
-    Go { number: u32 },
-    /// Any other lockstep frame (another node's acknowledgement): not for the node.
+    /// Its sender's acknowledgement of step `number` (`SIM_TcuAck`, `SIM_PlantAck`):
+    /// the last frame that sender sends in that step.
+    Ack { number: u32 },
+    /// A malformed control frame: neither a step nor a frame for the node.
     Other,
 }
 
-/// Tells the lockstep control frames (`Some`) from every other frame (`None`).
-pub type Classify = Box<dyn Fn(&Frame) -> Option<Control>>;
+/// A frame's sender, and whether it is a lockstep control frame (`Some`).
+pub type Classify = Box<dyn Fn(&Frame) -> (Sender, Option<Control>)>;
 /// Builds this node's acknowledgement of step n.
 pub type Ack = Box<dyn Fn(u32) -> Frame>;
 
 /// How a node takes part in lockstep time over a real bus.
 pub struct LockstepProtocol {
     pub classify: Classify,
+    /// This node: [`Sender::Tcu`] or [`Sender::Plant`].
+    pub me: Sender,
     /// This node's turn code in `SIM_Step`.
-    pub me: u8,
+    pub turn: u8,
     pub ack: Ack,
+}
+
+/// The tagging of received frames with their step, and when this node's turn is due.
+///
+/// A frame is tagged with the step its *sender* sent it in, known from that sender's
+/// own control frames: a driver's frame with the last `SIM_Step` seen, a TCU frame
+/// with one more than the last `SIM_TcuAck` seen, a plant frame with one more than the
+/// last `SIM_PlantAck` seen. A sender's frames reach a socket in the order it sent
+/// them, but the bus gives no order across senders (vcan on several CPUs: each
+/// sender's frames go through its own CPU's backlog), so the TCU's frames of step n
+/// can reach the plant before `SIM_Step` n. With one global order (a CAN wire, one
+/// CPU) these are the old tags (the last `SIM_Step` seen): the TCU's frames of step n
+/// come after `SIM_Step` n and `SIM_PlantAck` n - 1 and before its `SIM_TcuAck` n, the
+/// plant's after `SIM_TcuAck` n and before `SIM_PlantAck` n, so both rules give n.
+///
+/// Turn n hands over the frames tagged < n and needs every other sender's closing
+/// frame of step n - 1: the TCU waits for `SIM_Step` n (its turn) and `SIM_PlantAck`
+/// n - 1 (but not on its first turn); the plant for `SIM_TcuAck` n (its turn) and
+/// `SIM_Step` n, in either order.
+struct Tags {
+    me: Sender,
+    turn: u8,
+    size: Duration,
+    step: Option<u32>,
+    tcu_ack: Option<u32>,
+    plant_ack: Option<u32>,
+    /// The last step that gave this node its turn.
+    due: Option<u32>,
+    done: Option<u32>,
+    /// (step, sender, virtual time of the step, frame), in arrival order.
+    pending: Vec<(u32, Sender, Timestamp, Frame)>,
+}
+
+impl Tags {
+    fn new(me: Sender, turn: u8) -> Self {
+        Tags {
+            me,
+            turn,
+            size: Duration::ZERO,
+            step: None,
+            tcu_ack: None,
+            plant_ack: None,
+            due: None,
+            done: None,
+            pending: Vec::new(),
+        }
+    }
+
+    fn tag(&self, s: Sender) -> u32 {
+        match s {
+            Sender::Driver => self.step.unwrap_or(0),
+            Sender::Tcu => self.tcu_ack.map_or(0, |a| a.saturating_add(1)),
+            Sender::Plant => self.plant_ack.map_or(0, |a| a.saturating_add(1)),
+        }
+    }
+
+    fn receive(&mut self, (sender, control): (Sender, Option<Control>), f: Frame) {
+        let trigger = match (control, sender) {
+            (None, _) => {
+                let k = self.tag(sender);
+                self.pending
+                    .push((k, sender, self.size.saturating_mul(k), f));
+                None
+            }
+            (Some(Control::Other), _) => None,
+            (Some(Control::Step { number, size, turn }), _) => {
+                self.step = Some(number);
+                self.size = size;
+                (turn == self.turn).then_some(number)
+            }
+            (Some(Control::Ack { number }), Sender::Tcu) => {
+                self.tcu_ack = Some(number);
+                // The plant's turn follows the TCU's, without a round trip to the driver.
+                (self.me == Sender::Plant).then_some(number)
+            }
+            (Some(Control::Ack { number }), Sender::Plant) => {
+                self.plant_ack = Some(number);
+                None
+            }
+            (Some(Control::Ack { .. }), Sender::Driver) => None,
+        };
+        if let Some(n) = trigger {
+            if self.done.is_some_and(|d| n <= d) {
+                tracing::warn!("lockstep: step {n} after step {:?}: ignored", self.done);
+            } else {
+                self.due = Some(n);
+            }
+        }
+    }
+
+    /// The step whose turn can be taken now.
+    fn ready(&self) -> Option<u32> {
+        let n = self.due.filter(|&n| self.done.is_none_or(|d| n > d))?;
+        let others = match self.me {
+            Sender::Plant => self.step.is_some_and(|s| s >= n),
+            _ => self.done.is_none() || n == 0 || self.plant_ack.is_some_and(|a| a >= n - 1),
+        };
+        others.then_some(n)
+    }
+
+    /// The frames for turn n (tagged < n), by step, then sender, then arrival.
+    fn take(&mut self, n: u32) -> Vec<(Timestamp, Frame)> {
+        let (mut now, later): (Vec<_>, Vec<_>) =
+            self.pending.drain(..).partition(|(k, _, _, _)| *k < n);
+        self.pending = later;
+        // Stable: each sender's frames stay in their arrival order.
+        now.sort_by_key(|(k, s, _, _)| (*k, *s));
+        self.done = Some(n);
+        now.into_iter().map(|(_, _, at, f)| (at, f)).collect()
+    }
 }
 
 /// Runs `node` on `transport` in lockstep virtual time until `shutdown` completes:
 /// time advances only when the driver sends a step, never with the wall clock.
 ///
-/// Every frame is tagged with the step during which it arrived (the last `SIM_Step`
-/// seen on the bus) and handed to the node at its first turn of a later step, stamped
-/// with that step's time, so a node computes step n from what was sent up to step
-/// n - 1, never from what a node ahead of it in the same step sent. That is the
-/// in-process [`Lockstep`]'s order (all nodes compute at an instant, then exchange),
-/// and it makes the frames on the bus, and their order, the same on every run: each
-/// node sends only in its turn, and acknowledges once it has sent everything.
+/// Every frame is tagged with the step its sender sent it in ([`Tags`]) and handed to
+/// the node at its first turn of a later step, stamped with its step's time, so a
+/// node computes step n from what was sent up to step n - 1, never from what a node
+/// ahead of it in the same step sent. That is the in-process [`Lockstep`]'s order (all
+/// nodes compute at an instant, then exchange), and it makes the frames on the bus
+/// the same on every run: each node sends only in its turn, and acknowledges once it
+/// has sent everything.
 pub async fn lockstep<N: Node, T: Transport>(
     node: &mut N,
     transport: &mut T,
@@ -146,10 +269,7 @@ pub async fn lockstep<N: Node, T: Transport>(
 ) -> RunStats {
     let mut stats = RunStats::default();
     let mut last_error_log: Option<tokio::time::Instant> = None;
-    let mut tag: (u32, Timestamp) = (0, Duration::ZERO);
-    let mut pending: std::collections::VecDeque<(u32, Timestamp, Frame)> = Default::default();
-    let mut done: Option<u32> = None;
-    let mut step_size = Duration::ZERO;
+    let mut tags = Tags::new(proto.me, proto.turn);
     tokio::pin!(shutdown);
     loop {
         let f = tokio::select! {
@@ -166,50 +286,30 @@ pub async fn lockstep<N: Node, T: Transport>(
             },
         };
         stats.received += 1;
-        let (number, size, turn) = match (proto.classify)(&f) {
-            None => {
-                pending.push_back((tag.0, tag.1, f));
-                continue;
-            }
-            Some(Control::Other) => continue,
-            Some(Control::Step { number, size, turn }) => {
-                step_size = size;
-                (number, size, turn)
-            }
-            Some(Control::Go { number }) => (number, step_size, proto.me),
-        };
-        let t = size.saturating_mul(number);
-        tag = (number, t);
-        if turn != proto.me {
-            continue;
-        }
-        if done.is_some_and(|d| number <= d) {
-            tracing::warn!("lockstep: step {number} after step {done:?}: ignored");
-            continue;
-        }
-        while pending.front().is_some_and(|(k, _, _)| *k < number) {
-            if let Some((_, at, frame)) = pending.pop_front() {
+        tags.receive((proto.classify)(&f), f);
+        if let Some(number) = tags.ready() {
+            let t = tags.size.saturating_mul(number);
+            for (at, frame) in tags.take(number) {
                 node.handle_frame(at, &frame);
             }
-        }
-        // Every deadline up to the step's time, at that time. By the `Node` contract one
-        // call moves the deadline past `t`; a node that breaks it is reported, not looped on.
-        while node.poll_timeout().is_some_and(|d| d <= t) {
-            node.handle_timeout(t);
-            if !dct_core::deadline_moved_past(node, t) {
-                tracing::error!("lockstep: the node left its deadline at or before {t:?}, against the Node contract");
-                break;
+            // Every deadline up to the step's time, at that time. By the `Node` contract one
+            // call moves the deadline past `t`; a node that breaks it is reported, not looped on.
+            while node.poll_timeout().is_some_and(|d| d <= t) {
+                node.handle_timeout(t);
+                if !dct_core::deadline_moved_past(node, t) {
+                    tracing::error!("lockstep: the node left its deadline at or before {t:?}, against the Node contract");
+                    break;
+                }
             }
+            while let Some(out) = node.poll_transmit() {
+                send_counted(transport, &out, &mut stats, &mut last_error_log).await;
+            }
+            while let Some(e) = node.poll_event() {
+                on_event(e);
+            }
+            let ack = (proto.ack)(number);
+            send_counted(transport, &ack, &mut stats, &mut last_error_log).await;
         }
-        while let Some(out) = node.poll_transmit() {
-            send_counted(transport, &out, &mut stats, &mut last_error_log).await;
-        }
-        while let Some(e) = node.poll_event() {
-            on_event(e);
-        }
-        let ack = (proto.ack)(number);
-        send_counted(transport, &ack, &mut stats, &mut last_error_log).await;
-        done = Some(number);
     }
     stats
 }
@@ -380,6 +480,204 @@ mod tests {
         assert_eq!(b.heard.len(), 11);
         assert_eq!(b.heard[3], (Duration::from_millis(30), 1));
         assert!(a.heard.iter().all(|(_, id)| *id == 2));
+    }
+
+    /// A bus as a multi-CPU vcan may deliver it: a fixed sequence of frames, in an
+    /// order that no real CAN wire would give; records what the node sends, with the
+    /// number of frames delivered by then.
+    struct Script {
+        frames: std::collections::VecDeque<Frame>,
+        delivered: usize,
+        sent: Vec<(usize, Frame)>,
+    }
+
+    impl Transport for Script {
+        async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+            self.sent.push((self.delivered, *frame));
+            Ok(())
+        }
+        async fn recv(&mut self) -> Result<Frame, BusError> {
+            match self.frames.pop_front() {
+                Some(f) => {
+                    self.delivered += 1;
+                    Ok(f)
+                }
+                None => std::future::pending().await,
+            }
+        }
+        fn name(&self) -> &str {
+            "script"
+        }
+    }
+
+    /// What a node saw: a frame (time, ID, first byte) or a timer (a turn, at its time).
+    #[derive(Debug, PartialEq, Eq)]
+    enum Seen {
+        Frame(u64, u32, u8),
+        Turn(u64),
+    }
+
+    /// Sends one frame of `id` every 10 ms, and logs what it is given.
+    struct Logger {
+        id: u16,
+        next: Duration,
+        out: Vec<Frame>,
+        seen: Vec<Seen>,
+    }
+
+    impl Node for Logger {
+        fn handle_frame(&mut self, now: Timestamp, f: &Frame) {
+            let ms = u64::try_from(now.as_millis()).unwrap();
+            self.seen
+                .push(Seen::Frame(ms, f.raw_id(), embedded_can::Frame::data(f)[0]));
+        }
+        fn handle_timeout(&mut self, now: Timestamp) {
+            self.seen
+                .push(Seen::Turn(u64::try_from(now.as_millis()).unwrap()));
+            self.out.push(Frame::standard(self.id, &[0]).unwrap());
+            self.next = now + Duration::from_millis(10);
+        }
+        fn poll_transmit(&mut self) -> Option<Frame> {
+            self.out.pop()
+        }
+        fn poll_timeout(&self) -> Option<Timestamp> {
+            Some(self.next)
+        }
+    }
+
+    const DRV: u16 = 0x100; // DRV_Inputs, sent by DRIVER
+    const TCU: u16 = 0x120; // TCU_Status, sent by TCU
+    const PLANT: u16 = 0x200; // ACT1_Status, sent by PLANT
+
+    fn data(id: u16, k: u8) -> Frame {
+        Frame::standard(id, &[k]).unwrap()
+    }
+    fn step(n: u32) -> Frame {
+        let mut m = dct_dbc::SimStep::zeroed();
+        m.set_sim_step_number_raw_val(n);
+        m.set_sim_step_size_raw_val(10_000);
+        m.set_sim_step_node_raw_val(1); // the TCU's turn
+        Frame::from_frame(&m)
+    }
+    fn ack(who: crate::lockstep::Participant, n: u32) -> Frame {
+        (crate::lockstep::protocol(who).ack)(n)
+    }
+
+    /// Runs `who` (sending `id`) on `script`; what it saw, and its sends.
+    async fn run_script(
+        who: crate::lockstep::Participant,
+        id: u16,
+        script: Vec<Frame>,
+    ) -> (Vec<Seen>, Vec<(usize, Frame)>) {
+        let mut bus = Script {
+            frames: script.into(),
+            delivered: 0,
+            sent: vec![],
+        };
+        let mut node = Logger {
+            id,
+            next: Duration::ZERO,
+            out: vec![],
+            seen: vec![],
+        };
+        let proto = crate::lockstep::protocol(who);
+        let shutdown = tokio::time::sleep(Duration::from_secs(1));
+        lockstep(&mut node, &mut bus, &proto, shutdown, &mut |_| {}).await;
+        (node.seen, bus.sent)
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn the_plant_tags_frames_by_their_senders_acknowledgements() {
+        use crate::lockstep::Participant::{Plant, Tcu};
+        let script = vec![
+            step(0),
+            data(DRV, 0),
+            data(TCU, 0),
+            ack(Tcu, 0), // turn 0: nothing before step 0
+            // Step 1: the TCU's reaction to SIM_Step 1 overtakes it, and its
+            // acknowledgement comes first: no turn before SIM_Step 1, and its frame
+            // belongs to step 1 (handed over at turn 2), not to step 0.
+            data(TCU, 1),
+            ack(Tcu, 1),
+            step(1), // turn 1
+            data(DRV, 1),
+            step(2),
+            data(TCU, 2),
+            ack(Tcu, 2), // turn 2
+        ];
+        let (seen, sent) = run_script(Plant, PLANT, script).await;
+        assert_eq!(
+            seen,
+            [
+                Seen::Turn(0),
+                Seen::Frame(0, u32::from(DRV), 0),
+                Seen::Frame(0, u32::from(TCU), 0),
+                Seen::Turn(10),
+                // Driver before TCU, though the TCU's frame arrived first.
+                Seen::Frame(10, u32::from(DRV), 1),
+                Seen::Frame(10, u32::from(TCU), 1),
+                Seen::Turn(20),
+            ]
+        );
+        let when: Vec<_> = sent.iter().map(|(k, f)| (*k, f.raw_id())).collect();
+        let (plant, plant_ack) = (u32::from(PLANT), 0x52);
+        // Turn 1 on SIM_Step 1 (the 7th frame), not on the TCU's acknowledgement.
+        assert_eq!(
+            when,
+            [
+                (4, plant),
+                (4, plant_ack),
+                (7, plant),
+                (7, plant_ack),
+                (11, plant),
+                (11, plant_ack)
+            ]
+        );
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn the_tcu_waits_for_the_plants_acknowledgement() {
+        use crate::lockstep::Participant::{Plant, Tcu};
+        let script = vec![
+            step(0), // turn 0: the first, nothing to wait for
+            data(DRV, 0),
+            // The plant's frames of step 0 come after SIM_Step 1 and the driver's
+            // frames of step 1: no turn before SIM_PlantAck 0, and they belong to
+            // step 0.
+            step(1),
+            data(DRV, 1),
+            data(PLANT, 0),
+            ack(Plant, 0), // turn 1
+            data(PLANT, 1),
+            ack(Plant, 1),
+            step(2), // turn 2
+        ];
+        let (seen, sent) = run_script(Tcu, TCU, script).await;
+        assert_eq!(
+            seen,
+            [
+                Seen::Turn(0),
+                Seen::Frame(0, u32::from(DRV), 0),
+                Seen::Frame(0, u32::from(PLANT), 0),
+                Seen::Turn(10),
+                Seen::Frame(10, u32::from(DRV), 1),
+                Seen::Frame(10, u32::from(PLANT), 1),
+                Seen::Turn(20),
+            ]
+        );
+        let when: Vec<_> = sent.iter().map(|(k, f)| (*k, f.raw_id())).collect();
+        let (tcu, tcu_ack) = (u32::from(TCU), 0x51);
+        assert_eq!(
+            when,
+            [
+                (1, tcu),
+                (1, tcu_ack),
+                (6, tcu),
+                (6, tcu_ack),
+                (9, tcu),
+                (9, tcu_ack)
+            ]
+        );
     }
 
     #[tokio::test(start_paused = true)]
