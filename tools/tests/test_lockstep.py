@@ -102,3 +102,59 @@ def test_the_step_must_divide_the_driver_cycle():
             lockstep.run(db, bus, "ls-bad-step", 0.05, lambda t: {}, lambda t: {}, step_s=0.003)
     finally:
         bus.shutdown()
+
+
+class ScriptedBus:
+    """A bus as a multi-CPU vcan may deliver it to the recorder: after each SIM_Step n,
+    the plant's frame of step n first, its SIM_PlantAck before the TCU's frame and
+    SIM_TcuAck (each sender's frames stay in their order, as the kernel keeps them)."""
+
+    def __init__(self) -> None:
+        self.queue: list[can.Message] = []
+        self.sent: list[can.Message] = []
+
+    def send(self, msg: can.Message) -> None:
+        self.sent.append(msg)
+        if msg.arbitration_id != db.get_message_by_name("SIM_Step").frame_id:
+            return
+        n = db.decode_message("SIM_Step", msg.data)["SIM_StepNumber"]
+
+        def frame(name: str, data: bytes) -> can.Message:
+            return can.Message(arbitration_id=db.get_message_by_name(name).frame_id, is_extended_id=False, data=data)
+        self.queue += [frame("ACT1_Status", bytes([n, 1]) + bytes(6)),
+                       frame("SIM_PlantAck", db.encode_message("SIM_PlantAck", {"SIM_PlantAckStep": n})),
+                       frame("TCU_Status", bytes([n, 2]) + bytes(6)),
+                       frame("TCU_Diag", bytes([n]) + bytes(7)),
+                       frame("SIM_TcuAck", db.encode_message("SIM_TcuAck", {"SIM_TcuAckStep": n}))]
+
+    def recv(self, timeout: float = 0.0) -> can.Message | None:
+        return self.queue.pop(0) if self.queue else None
+
+
+def test_the_recording_is_in_the_canonical_order_whatever_the_arrival_order():
+    bus = ScriptedBus()
+    frames, _, _ = lockstep.run(db, bus, "vcan0", 0.02, lambda t: {"DRV_ThrottlePedal": 25.0, "DRV_Selector": "D"},
+                                lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01)
+    got = [(round(f.timestamp * 100), db.get_message_by_frame_id(f.arbitration_id).name, f.data[0]) for f in frames]
+    per_step = ["SIM_Step", "DRV_Inputs", "TCU_Status", "TCU_Diag", "SIM_TcuAck", "ACT1_Status", "SIM_PlantAck"]
+    assert [(k, name) for k, name, _ in got] == [(n, name) for n in range(3) for name in per_step]
+    # Each step's frames are that step's (the first byte carries the step number).
+    assert all(b == k for k, name, b in got if name in ("TCU_Status", "TCU_Diag", "ACT1_Status", "SIM_TcuAck"))
+
+
+def test_frames_are_tagged_by_their_senders_acknowledgements():
+    tagger = lockstep.Tagger(db)
+    ids = {name: db.get_message_by_name(name).frame_id for name in
+           ("SIM_TcuAck", "SIM_PlantAck", "TCU_Status", "ACT1_Status")}
+
+    def ack(name: str, n: int) -> tuple[int, bool, bytes]:
+        return ids[name], False, n.to_bytes(4, "little")
+    tagger.step = 0
+    tagger.receive(ids["TCU_Status"], False, b"t0")
+    tagger.receive(*ack("SIM_TcuAck", 0))
+    tagger.receive(ids["TCU_Status"], False, b"t1")  # after the TCU's ack of 0: step 1's
+    tagger.receive(0x7FF, False, b"u0")  # not in the DBC: the driver's side, the current step
+    tagger.receive(ids["ACT1_Status"], False, b"p0")
+    tagger.receive(*ack("SIM_PlantAck", 0))
+    assert [d for _, _, d in tagger.take(0)] == [b"u0", b"t0", ack("SIM_TcuAck", 0)[2], b"p0", ack("SIM_PlantAck", 0)[2]]
+    assert [d for _, _, d in tagger.take(1)] == [b"t1"]
