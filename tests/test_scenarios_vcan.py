@@ -4,8 +4,8 @@ lockstep time, with fresh `plant` and `tcu` processes per run.
 Real time: tools/scenarios/run-on-vcan.sh (dct-replay on the wall clock, DRV_Inputs timed by
 the kernel's broadcast manager). Lockstep:
 tests/lockstep_vcan.sh (`plant`/`tcu` --clock lockstep, dct-replay --clock lockstep as
-their clock), the paper's 1 -> 2 scenario twice: the two logs must be identical, byte
-for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
+their clock), every scenario twice on two vCPUs (where vcan gives no order across
+senders): the two logs must be identical, byte for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
 fails is run again, up to three runs (the emulated VM can still stall all processes at once for
 tens of ms, which the TCU rightly reports as a lost message); a product fault fails
 all three. Logs and summaries: out/scenarios/{realtime,lockstep}/.
@@ -58,12 +58,9 @@ def realtime() -> Path:
 @pytest.fixture(scope="module")
 def lockstep() -> Path:
     out = OUT / "lockstep"
-    paper = REPO / "tools" / "scenarios" / "paper_upshift.yaml"
-    others = [p for p in SCENARIOS if p != paper]
-    # One vCPU: in lockstep the processes take turns, and with one emulated CPU a
-    # wake-up is a context switch, not a wait for the other vCPU's time slice.
-    vm("tests/lockstep_vcan.sh", out, "2", str(paper), smp=1)
-    vm("tests/lockstep_vcan.sh", out, "1", *map(str, others), smp=1)
+    # Two vCPUs: the protocol must not depend on a global order of frames across
+    # senders, which a multi-CPU vcan does not give (issue 11).
+    vm("tests/lockstep_vcan.sh", out, "2", *map(str, SCENARIOS))
     return out
 
 
@@ -82,9 +79,10 @@ def test_scenario_passes_in_lockstep(lockstep, name):
 
 
 @pytest.mark.vcan
-def test_two_lockstep_runs_give_identical_logs(lockstep):
-    a = (lockstep / "paper_upshift.1.log").read_bytes()
-    b = (lockstep / "paper_upshift.2.log").read_bytes()
+@pytest.mark.parametrize("name", NAMES)
+def test_two_lockstep_runs_give_identical_logs(lockstep, name):
+    a = (lockstep / f"{name}.1.log").read_bytes()
+    b = (lockstep / f"{name}.2.log").read_bytes()
     assert len(a) > 100_000, "the lockstep log is nearly empty"
     if a != b:
         la, lb = a.decode().splitlines(), b.decode().splitlines()
