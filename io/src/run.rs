@@ -169,6 +169,9 @@ struct Tags {
     done: Option<u32>,
     /// (step, sender, virtual time of the step, frame), in arrival order.
     pending: Vec<(u32, Sender, Timestamp, Frame)>,
+    /// Frames whose tag differs from the last step number seen (the old rule): how
+    /// often the bus reordered across senders, for the log at exit.
+    crossed: u64,
 }
 
 impl Tags {
@@ -183,6 +186,7 @@ impl Tags {
             due: None,
             done: None,
             pending: Vec::new(),
+            crossed: 0,
         }
     }
 
@@ -198,6 +202,11 @@ impl Tags {
         let trigger = match (control, sender) {
             (None, _) => {
                 let k = self.tag(sender);
+                let old = match self.me {
+                    Sender::Plant => self.step.max(self.tcu_ack),
+                    _ => self.step,
+                };
+                self.crossed += u64::from(old.unwrap_or(0) != k);
                 self.pending
                     .push((k, sender, self.size.saturating_mul(k), f));
                 None
@@ -310,6 +319,12 @@ pub async fn lockstep<N: Node, T: Transport>(
             let ack = (proto.ack)(number);
             send_counted(transport, &ack, &mut stats, &mut last_error_log).await;
         }
+    }
+    if tags.crossed > 0 {
+        tracing::info!(
+            "lockstep: {} frames arrived out of their step's order across senders (tagged by their sender)",
+            tags.crossed
+        );
     }
     stats
 }
