@@ -5,8 +5,8 @@ second copy anywhere in code, config, scripts or tests would be a value that can
 Searched: every tracked file of the repository but the profile itself, the crate that
 reads it (vehicle/, whose tests check the file), Markdown prose (README figures and the
 model notes quote the numbers as documentation) and Cargo.lock. A number counts when
-it stands alone as a token (3.917, not 13.917); kiss points only on lines that speak of
-a kiss point, since 8.0 is everywhere else.
+it stands alone as a token (a ratio r, not 1r); kiss points only on lines that speak of
+a kiss point, since small round numbers are everywhere else.
 """
 from __future__ import annotations
 
@@ -72,10 +72,11 @@ def test_kiss_points_are_written_only_in_the_profile():
 
 
 def test_the_check_finds_a_planted_copy(tmp_path):
+    g, a = profile()["gearbox"], profile()["actuator"]
+    r, k = repr(float(g["ratios"][0])), repr(float(a["force_aided"]["kiss_angle_rad"]))
     planted = tmp_path / "x.rs"
-    planted.write_text("let r = [3.917, 2.0];\nlet k = 13.917;\nkiss_angle_rad: 8.29,\nlet y = 8.29;\n")
-    g = profile()["gearbox"]
+    # One copy of each: a ratio, and a kiss point on a kiss line; near misses do not count.
+    planted.write_text(f"let r = [{r}, 2.0];\nlet k = 1{r};\nkiss_angle_rad: {k},\nlet y = {k};\n")
     assert len(_hits(list(g["ratios"]), [planted])) == 1
-    a = profile()["actuator"]
     found = _hits([a["force_aided"]["kiss_angle_rad"]], [planted], lambda line: "kiss" in line.lower())
     assert len(found) == 1 and "kiss_angle_rad" in found[0]
