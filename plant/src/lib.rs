@@ -27,7 +27,7 @@ use std::time::Duration;
 
 /// Physics step. The simple models' fastest dynamics is the actuator's 25 ms position
 /// lag; 1 ms resolves it with 25 steps, and the convergence test
-/// (`sim/tests/upshift.rs`, `halving_the_physics_step_changes_little`) shows halving it changes the launch by
+/// (`sim/tests/simple_plant.rs`, `halving_the_physics_step_changes_little`) shows halving it changes the launch by
 /// well under 1 %.
 pub const PHYSICS_STEP: Duration = Duration::from_millis(1);
 

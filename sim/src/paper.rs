@@ -8,7 +8,7 @@
 //! on vcan0; the samples come straight from the models (motor angle reference,
 //! electrical power, vehicle speed at full precision), which the bus does not carry.
 //!
-//! Definitions used by the tests (`sim/tests/paper_upshift.rs`) and the report:
+//! Definitions used by the tests (`sim/tests/paper_shift.rs`) and the report:
 //! - **phase durations**: from the instant the TCU's shift phase becomes Fill, Torque,
 //!   Inertia, End and Idle again (the strategy's own state, sampled every 1 ms);
 //!   the shift time is fill + torque + inertia, as the paper counts its 0.9 s.

@@ -1,5 +1,4 @@
-//! Issue 4, first "Done when" bullet: the paper's 1 -> 2 upshift at 25 % throttle in
-//! closed loop with the paper plant (TCU core + two force-aided lever actuators + the
+//! The paper's 1 -> 2 upshift at 25 % throttle in closed loop with the paper plant (TCU core + two force-aided lever actuators + the
 //! 4-DOF driveline, stepped together in virtual time; `dct_sim::paper`), with the
 //! paper calibration (`dct_sim::paper::paper_calibration`).
 use dct_actuator::Variant;

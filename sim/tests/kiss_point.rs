@@ -1,5 +1,8 @@
-//! The 1 -> 2 upshift at 25 % throttle with the paper's plant: two force-aided lever
-//! actuators and the 4-DOF driveline, in lockstep with the TCU core.
+//! The kiss point: the vehicle profile's value (the TCU's calibration) against where
+//! the paper plant's physics puts it, and a TCU tuned for the simple actuators that
+//! only gets the profile's force-aided kiss point still shifts the paper plant
+//! (two force-aided lever actuators, 4-DOF driveline) through every phase.
+//! (The paper's shift with its own calibration: `paper_shift.rs`.)
 use dct_actuator::Variant;
 use dct_core::Frame;
 use dct_dbc::{decode, Messages};
