@@ -325,12 +325,15 @@ where
         return Err(e).context("writing the log");
     }
     log.flush().context("writing the log")?;
-    let names = ["Idle", "Fill", "Torque", "Inertia", "End"];
+    // Phase names from the DBC's value table, as the TCU's events name them.
+    let phase_signal = dct_dbc::MessageSpec::by_id(dct_dbc::TcuStatus::RAW_ID)
+        .and_then(|m| m.signal("TCU_ShiftPhase"));
+    let name = |p: u8| phase_signal.and_then(|s| s.choice_name(i64::from(p)));
     for (t, (a, g, p)) in &phases {
         eprintln!(
             "t={:7.3} s  gear {a} -> {g}  phase {}",
             t.as_secs_f64(),
-            names.get(usize::from(*p)).unwrap_or(&"?")
+            name(*p).unwrap_or("?")
         );
     }
     let d = plant.driveline();

@@ -151,3 +151,38 @@ fn the_spring_lowers_the_on_coming_motor_power_by_30_percent() {
         "saving {saving:.1} %, paper ~30 %: {s}"
     );
 }
+
+/// The README's paragraph on the paper shift states these figures at the precision it
+/// prints them; a fresh run must print the same, so README and code cannot drift.
+#[test]
+fn the_readme_states_the_figures_of_a_fresh_run() {
+    let (_, _, s) = runs();
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+        .expect("README.md");
+    let t = &s.times;
+    let expected = [
+        format!(
+            "fill {:.3} s, torque phase {:.3} s",
+            t.fill_s(),
+            t.torque_s()
+        ),
+        format!("inertia phase {:.3} s", t.inertia_s()),
+        format!("peak jerk {:.2} m/s^3", s.peak_jerk),
+        format!(
+            "peak electrical power of the on-coming motor {:.1} W",
+            s.peak_electrical_w
+        ),
+        format!(
+            "{:.2} W with the spring and {:.2} W without: {:.1} %",
+            s.mean_power_w,
+            s.mean_power_no_spring_w,
+            100.0 * s.power_saving()
+        ),
+    ];
+    // The README wraps lines; compare with line breaks as spaces.
+    let flat = readme.replace('\n', " ");
+    for e in expected {
+        let e = e.replace('\n', " ");
+        assert!(flat.contains(&e), "README.md does not say {e:?}");
+    }
+}

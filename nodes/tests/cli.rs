@@ -1,31 +1,35 @@
-//! The `tcu` binary's command line: help, and the error for a missing interface.
+//! The `tcu` and `plant` binaries' command lines: help, the error for a missing
+//! interface, and the errors for bad configuration files.
 use std::process::Command;
+
+const NODES: [&str; 2] = [env!("CARGO_BIN_EXE_tcu"), env!("CARGO_BIN_EXE_plant")];
 
 #[test]
 fn missing_interface_is_a_one_line_error_naming_it() {
-    let out = Command::new(env!("CARGO_BIN_EXE_tcu"))
-        .args(["--iface", "vcan9"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("'vcan9' does not exist"), "{err}");
-    assert!(err.contains("ip link add dev vcan9 type vcan"), "{err}");
+    for bin in NODES {
+        let out = Command::new(bin)
+            .args(["--iface", "vcan9"])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{bin}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains("'vcan9' does not exist"), "{err}");
+        assert!(err.contains("ip link add dev vcan9 type vcan"), "{err}");
+    }
 }
 
 #[test]
 fn help_explains_the_interface_option() {
-    let out = Command::new(env!("CARGO_BIN_EXE_tcu"))
-        .arg("--help")
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        text.contains("--iface") && text.contains("RUST_LOG") && text.contains("SIGTERM"),
-        "{text}"
-    );
+    for bin in NODES {
+        let out = Command::new(bin).arg("--help").output().unwrap();
+        assert!(out.status.success(), "{bin}");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            text.contains("--iface") && text.contains("RUST_LOG") && text.contains("SIGTERM"),
+            "{text}"
+        );
+    }
 }
 
 #[test]
@@ -73,7 +77,7 @@ fn a_bad_vehicle_profile_is_a_one_line_error_naming_the_file_and_field() {
         builtin.replacen("mu_static = 0.31", "mu_static = 0.2", 1),
     )
     .unwrap();
-    for bin in [env!("CARGO_BIN_EXE_tcu"), env!("CARGO_BIN_EXE_plant")] {
+    for bin in NODES {
         let out = Command::new(bin)
             .args(["--iface", "vcan9", "--vehicle"])
             .arg(&bad)
