@@ -3,7 +3,8 @@
 //! Each case is a random drive (selector P/R/N/D/M, throttle and brake in random
 //! segments) with random windows in which the plant's frames are lost, run in
 //! lockstep through the real TCU and plant cores. Checked on the frames alone:
-//! - both clutches open in P and N, and within three cycles of losing the plant;
+//! - both clutches open in P and N once the neutral release is over, and within three
+//!   cycles of losing the plant;
 //! - no tie-up: both clutches carry force only around a shift's torque phase;
 //! - reverse is never engaged above walking speed;
 //! - no downshift whose new gear would over-rev the engine.
@@ -49,6 +50,9 @@ impl<N: Node> Node for Silenced<N> {
 
 const REDLINE_RPM: f64 = 7000.0;
 const WALKING_KMH: f64 = 7.0;
+/// The calibration's neutral release, plus two TCU cycles and the release's wait for
+/// the force to fall under 50 N.
+const NEUTRAL_RELEASE: Duration = Duration::from_millis(1200);
 
 #[derive(Default)]
 struct Monitor {
@@ -83,7 +87,10 @@ impl Monitor {
             Messages::TcuClutchCmd(c) => {
                 let open = (c.tcu_c1_mode_raw_val(), c.tcu_c2_mode_raw_val()) == (0, 0);
                 let p_or_n = matches!(self.selector.0, 0 | 2);
-                if p_or_n && t >= self.selector.1 + Duration::from_millis(20) && !open {
+                // A clutch that carried torque is let go along the neutral release
+                // (the calibration's 1 s), not dumped; after it and two cycles, both
+                // are open.
+                if p_or_n && t >= self.selector.1 + NEUTRAL_RELEASE && !open {
                     self.violations
                         .push(format!("{t:?}: clutch commanded in P/N"));
                 }

@@ -285,6 +285,7 @@ impl Tcu {
                     f64::from(m.dct_input_speed2()),
                 ];
                 i.vehicle_kmh = f64::from(m.dct_vehicle_speed());
+                i.output_rpm = f64::from(m.dct_output_speed());
                 i.engaged = [
                     m.dct_odd_gear_engaged_raw_val(),
                     m.dct_even_gear_engaged_raw_val(),

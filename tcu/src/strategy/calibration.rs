@@ -148,6 +148,40 @@ pub struct Calibration {
     /// An inertia phase ends after this many times its planned duration even when
     /// the slip has not synchronised [-], so a shift never hangs.
     pub inertia_timeout_factor: u32,
+    /// A rolling engagement brings the engine to its gear's speed at no more than this
+    /// average rate [rpm/s]: 7000 -> 4300 rpm (revved in N, back to D in 2nd at 45
+    /// km/h) takes 1.35 s; the clutch's extra torque for it peaks at J * rate * pi / 2
+    /// = 66 Nm (0.2 kg m^2) and rises at 150 Nm/s, 2.7 m/s^3 of jerk through 2nd. At
+    /// 3000 rpm/s the measured peak was 13 m/s^3, over the 10 m/s^3 bound.
+    pub engage_slip_rate_rpm_s: f64,
+    /// Selecting N (or P, or a refused R) while a clutch carries torque releases it
+    /// over this time, its force ramped linearly from what carries the engine torque:
+    /// at full load in 1st (3000 Nm at the half shafts, a 1600 kg car on 0.312 m
+    /// tyres: 6 m/s^2) that is 6 m/s^3 before the driveline's own oscillation (0.7 s
+    /// measured 14.7 m/s^3 after the 10 Hz comfort filter, 0.6 s from the holding
+    /// force 16.8).
+    pub neutral_release_time: Duration,
+    /// While a rolling engagement's plan needs no clutch torque (the engine slows down
+    /// by itself), the plates touch with this force [N]: 1.6 Nm at 0.078 Nm/N. A force
+    /// target of 0 retracts the force-aided actuator through its clearance, and the
+    /// next demand has to travel it again (measured: 22 m/s^3 of jerk).
+    pub touch_force_n: f64,
+    /// Shortest slip plan of a rolling engagement: the power-on downshift's.
+    pub engage_min_time: Duration,
+    /// After a rolling engagement the engine torque limit rises from zero at this rate
+    /// [Nm/s]: the drive comes back as a ramp. 250 Nm/s through 1st (overall 15.2, a
+    /// 1600 kg car on 0.312 m tyres) is 7.6 m/s^3 of jerk, within the 10 m/s^3 bound.
+    pub engage_torque_rate_nm_s: f64,
+    /// The engine's peak torque [Nm] (the 2 l engine of the plant's full-load curve):
+    /// above it the rising limit no longer limits and is dropped.
+    pub engine_full_load_nm: f64,
+    /// Hard over-rev guard [rpm]: a clutch whose shaft turns faster is opened, whatever
+    /// the strategy commands. The engine reaches its 7000 rpm fuel cut-off by itself
+    /// and overshoots it by a few rpm; only the wheels can drive it beyond 7050.
+    pub over_rev_guard_rpm: f64,
+    /// Hard under-rev guard [rpm]: below this engine speed every clutch is opened. Under
+    /// the strategy's 700 rpm stall guard, above the engine's 300 rpm stall speed.
+    pub under_rev_guard_rpm: f64,
     /// A downshift's torque phase waits at most this many `torque_time` for the
     /// off-going clutch to let go [-], then ends anyway.
     pub down_torque_timeout_factor: u32,
@@ -244,6 +278,14 @@ impl Calibration {
             down_off_floor_factor: 2.0,
             inertia_timeout_factor: 2,
             down_torque_timeout_factor: 2,
+            neutral_release_time: Duration::from_millis(1000),
+            touch_force_n: 20.0,
+            engage_slip_rate_rpm_s: 2000.0,
+            engage_min_time: Duration::from_millis(400),
+            engage_torque_rate_nm_s: 250.0,
+            engine_full_load_nm: 250.0,
+            over_rev_guard_rpm: 7050.0,
+            under_rev_guard_rpm: 500.0,
         }
     }
 }

@@ -58,6 +58,9 @@ pub struct Inputs {
     /// Input shaft speeds [rpm], shaft 1 odd, shaft 2 even.
     pub input_rpm: [f64; 2],
     pub vehicle_kmh: f64,
+    /// Output shaft speed [rpm] (`DCT_OutputSpeed`): times a gear's overall ratio, the
+    /// engine speed that gear would give.
+    pub output_rpm: f64,
     /// Gears the synchronisers have engaged (0 = none) on the odd and the even shaft.
     pub engaged: [Gear; 2],
     pub motor_angle_rad: [f64; 2],

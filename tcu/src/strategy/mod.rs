@@ -29,6 +29,7 @@
 //! - `status`: the phase and refusal values, coded by the DBC's value tables;
 //! - `selector`: P, R, N, D, M and the safe state when the plant is lost;
 //! - `drive`: launch, creep, hold, stall guard and interlock outside a shift;
+//! - `engage`: the gear to engage while rolling, and the engagement itself;
 //! - `gear_choice`: the schedule, the lug guard, the preselection, the shift start;
 //! - `manual`: Up/Down requests in M and their refusals;
 //! - `slip_plan`: the ramps and the half-cosine slip plan of the inertia phases;
@@ -36,6 +37,7 @@
 
 mod calibration;
 mod drive;
+mod engage;
 mod gear_choice;
 mod io;
 mod manual;
@@ -72,6 +74,16 @@ pub struct Strategy {
     /// Engine speed and when it was seen, and its filtered rate of change [rpm/s].
     last_rpm: Option<(Duration, f64)>,
     rpm_rate: f64,
+    /// A rolling engagement in progress, and the torque limit of the drive coming back.
+    engage: Option<engage::Engage>,
+    torque_ramp: Option<engage::TorqueRamp>,
+    release: Option<engage::NeutralRelease>,
+    /// The plant was lost: the gear is engaged afresh once it is back.
+    plant_lost: bool,
+    /// The hard guard opened a clutch the strategy had closed: the gear is chosen
+    /// afresh. And how often that happened.
+    guard_tripped: bool,
+    guard_trips: u64,
 }
 
 impl Strategy {
@@ -88,6 +100,11 @@ impl Strategy {
 
     pub fn outputs(&self) -> &Outputs {
         &self.out
+    }
+
+    /// How many times the hard over/under-rev guard has opened a clutch.
+    pub fn guard_trips(&self) -> u64 {
+        self.guard_trips
     }
 
     /// One control step at `now` (called every TCU cycle).
@@ -117,7 +134,29 @@ impl Strategy {
         self.out.refused = refused;
         self.out.torque_limit_nm = None;
         self.step_selector(now, i, frac, request);
+        self.step_release(now, i);
+        self.ramp_torque_limit(now);
+        self.guard(i);
         self.out
+    }
+
+    /// The last line under the strategy: a clutch is never closed on a shaft that
+    /// would drive the engine past its cut-off, nor while the engine is stalling.
+    fn guard(&mut self, i: &Inputs) {
+        for k in 0..2 {
+            let closing = match self.out.clutch[k] {
+                ClutchCmd::Open => false,
+                ClutchCmd::Force(f) => f > 0.0,
+                ClutchCmd::Position(a) => a > self.cal.kiss_angle_rad,
+            };
+            let over = i.input_rpm[k] > self.cal.over_rev_guard_rpm;
+            let under = i.engine_rpm < self.cal.under_rev_guard_rpm;
+            if closing && (over || under) {
+                self.out.clutch[k] = ClutchCmd::Open;
+                self.guard_tripped = true;
+                self.guard_trips += 1;
+            }
+        }
     }
 }
 
@@ -143,6 +182,34 @@ mod tests {
         i.engine_rpm = 1800.0;
         s.step(Duration::from_millis(110), &i);
         assert!((s.rpm_rate + 1000.0).abs() < 1e-6, "{}", s.rpm_rate);
+    }
+
+    #[test]
+    fn the_hard_guard_opens_a_clutch_whose_shaft_would_over_rev_the_engine() {
+        let mut s = Strategy::default();
+        // Locked in 1st, below the 1 -> 2 line (15 km/h at 0 %).
+        let mut i = rolling(Selector::D, 10.0);
+        i.engaged = [1, 2];
+        i.engine_rpm = 2000.0;
+        i.input_rpm = [2000.0, 1300.0];
+        s.gear = 1;
+        s.locked = true;
+        assert_eq!(
+            s.step(Duration::ZERO, &i).clutch[0],
+            ClutchCmd::Force(3000.0)
+        );
+        // The wheels turn the 1st gear's shaft at 7051 rpm: open, whatever the strategy.
+        i.input_rpm[0] = 7051.0;
+        let out = s.step(Duration::from_millis(10), &i);
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+        assert_eq!(s.guard_trips(), 1);
+        // And under 500 rpm of engine speed every closed clutch opens.
+        let mut s = Strategy::default();
+        i.input_rpm[0] = 2000.0;
+        s.gear = 1;
+        s.locked = true;
+        i.engine_rpm = 499.0;
+        assert_eq!(s.step(Duration::ZERO, &i).clutch[0], ClutchCmd::Open);
     }
 
     #[test]

@@ -17,27 +17,26 @@ impl Strategy {
         let refused = self.out.refused;
         match i.selector {
             Selector::P | Selector::N => {
-                self.shift = None;
-                self.gear = NEUTRAL;
-                self.locked = false;
+                self.start_release(now, i);
+                self.enter_neutral();
                 self.out = Outputs {
-                    preselect: [1, 2],
+                    preselect: self.neutral_preselect(i, frac),
+                    refused,
                     ..Outputs::default()
                 };
                 if i.selector == Selector::P {
                     self.out.preselect = [0, 0];
                 }
-                self.out.refused = refused;
                 return;
             }
             Selector::R if self.gear != REVERSE && i.vehicle_kmh > self.cal.reverse_max_kmh => {
                 // Reverse is refused while the car rolls faster than walking speed:
-                // neutral (both clutches open) until it has slowed down.
-                self.shift = None;
-                self.gear = NEUTRAL;
-                self.locked = false;
+                // neutral (both clutches open) until it has slowed down; the even
+                // shaft stays free for reverse.
+                self.start_release(now, i);
+                self.enter_neutral();
                 self.out = Outputs {
-                    preselect: [1, 0],
+                    preselect: [self.neutral_preselect(i, frac)[0], 0],
                     refused,
                     ..Outputs::default()
                 };
@@ -45,25 +44,26 @@ impl Strategy {
             }
             Selector::R => {
                 if self.gear != REVERSE {
-                    self.shift = None;
+                    self.enter_neutral();
                     self.gear = REVERSE;
-                    self.locked = false;
                 }
             }
             Selector::D | Selector::M => {
-                if self.gear == NEUTRAL || self.gear == REVERSE {
-                    self.gear = 1;
-                    self.locked = false;
-                    self.shift = None;
+                if self.gear == NEUTRAL || self.gear == REVERSE || self.guard_tripped {
+                    self.start_engagement(i, frac);
                 }
             }
         }
+        self.guard_tripped = false;
         if !i.plant_ok {
             // Safe state: the clutches are normally open, so opening both is safe
             // whatever the plant does; the launch logic restarts when it is back.
             self.out.clutch = [ClutchCmd::Open; 2];
             self.shift = None;
+            self.engage = None;
+            self.release = None;
             self.locked = false;
+            self.plant_lost = true;
             self.out.gear_target = self.gear;
             self.out.gear_actual = self.gear;
             self.out.phase = Phase::Idle;
@@ -72,10 +72,23 @@ impl Strategy {
             }
             return;
         }
+        if std::mem::take(&mut self.plant_lost) && self.gear != REVERSE {
+            // Back from a loss, the clutches open: engage afresh for the road speed.
+            self.start_engagement(i, frac);
+        }
         if let (Selector::M, Some(r)) = (i.selector, request) {
             self.out.refused = self.manual_request(i, r);
         }
-
+        if let Some(e) = self.engage {
+            self.step_engage(now, i, frac, e);
+            self.out.gear_actual = if self.engage.is_some() {
+                NEUTRAL
+            } else {
+                self.gear
+            };
+            self.out.gear_target = self.gear;
+            return;
+        }
         if let Some(s) = self.shift.take() {
             let to = s.route().to;
             self.shift = s.step(now, i, &self.cal, &mut self.out);
@@ -90,6 +103,15 @@ impl Strategy {
         self.out.gear_actual = self.shift.map_or(self.gear, |s| s.route().from);
         self.out.gear_target = self.shift.map_or(self.gear, |s| s.route().to);
         self.out.phase = self.shift.map_or(Phase::Idle, |s| s.phase());
+    }
+
+    /// Both clutches open, no gear, no shift or engagement in progress.
+    fn enter_neutral(&mut self) {
+        self.shift = None;
+        self.engage = None;
+        self.torque_ramp = None;
+        self.gear = NEUTRAL;
+        self.locked = false;
     }
 }
 

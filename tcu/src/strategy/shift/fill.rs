@@ -17,7 +17,7 @@ impl KissApproach {
     /// Commands the on-coming clutch `on`; true once its motor is at the kiss point.
     /// `power`: a power-on downshift, whose on-coming clutch waits through the inertia
     /// phase first.
-    fn step(
+    pub(crate) fn step(
         &mut self,
         power: bool,
         i: &Inputs,

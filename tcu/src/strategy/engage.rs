@@ -1,0 +1,380 @@
+//! Engaging a forward gear while the car rolls, the one way every path takes: D or M
+//! after N, R or P at speed, the plant back after a loss, a restart while rolling.
+//!
+//! The gear comes from the road speed and the pedal through the schedule, clamped so
+//! that the engine ends up between its lowest pulling speed and the highest speed a
+//! downshift may lead to (`engagement_gear`). Then, with the other clutch open:
+//! - **Sync**: the synchroniser engages the gear on its shaft;
+//! - **Fill**: the actuator travels to just short of the kiss point;
+//! - **Slip**: the clutch brings the engine to the gear's speed along a half-cosine
+//!   slip plan, from above (the driver revved the engine in N) or from below (idle),
+//!   with the engine torque limited to zero;
+//! - **Clamp**: synchronised, the force rises to the holding force over the end time;
+//!   the gear is in, and the limit rises at a steady
+//!   rate until it no longer limits: the car's drive comes back as a ramp, not a step.
+use super::shift::KissApproach;
+use super::slip_plan::{ramp, SlipPlan};
+use super::{clutch_of, ClutchCmd, Gear, Inputs, Phase, Strategy};
+use std::time::Duration;
+
+/// Where an engagement is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Stage {
+    Sync,
+    Fill(KissApproach),
+    /// `sign`: +1 when the engine runs faster than the gear's shaft (the clutch slows it
+    /// down), -1 when slower (the clutch pulls it up).
+    Slip {
+        since: Duration,
+        plan: SlipPlan,
+        sign: f64,
+    },
+    /// Locked: the force rises from `force0` [N] to the holding force over the end
+    /// time (a step would run the actuator at its current limit).
+    Clamp {
+        since: Duration,
+        force0: f64,
+    },
+}
+
+/// A rolling engagement in progress.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Engage {
+    pub(crate) gear: Gear,
+    pub(crate) stage: Stage,
+}
+
+/// The engine torque limit while the drive comes back: `rate` [Nm/s] times the time
+/// since the clutch locked, None once it exceeds the engine's full load.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct TorqueRamp {
+    pub(crate) since: Duration,
+}
+
+/// Clutches let go along a ramp when the driver selects N (or P, or a refused R)
+/// while they carry torque: dumped at full load, the car would lurch (the torque
+/// step) and the actuator would run at its current limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct NeutralRelease {
+    pub(crate) since: Duration,
+    /// Normal forces [N] when it began, and the gears the shafts held: a shaft keeps
+    /// its gear until its clutch is open (a synchroniser does not let go under load).
+    pub(crate) force0: [f64; 2],
+    pub(crate) gear: [Gear; 2],
+    /// The force that carries the engine torque when it began [N].
+    pub(crate) carry0: [f64; 2],
+    /// Which clutches are still being released.
+    pub(crate) active: [bool; 2],
+}
+
+impl Strategy {
+    /// Starts releasing the clutches that the last step had closed.
+    pub(super) fn start_release(&mut self, now: Duration, i: &Inputs) {
+        if self.release.is_some() {
+            return;
+        }
+        let mut active = self.out.clutch.map(|c| c != ClutchCmd::Open);
+        if active == [true, true] {
+            // In the middle of a shift: the clutch that holds more is ramped, the other
+            // opened at once, so the two never hold against each other for the whole
+            // release (a tie-up).
+            let f = i.normal_force_n;
+            active = if f[0] >= f[1] {
+                [true, false]
+            } else {
+                [false, true]
+            };
+        }
+        // The torque falls from just above the force that carries the engine torque
+        // (as an upshift's off-going clutch): a locked clutch's force above that
+        // carries nothing more, and ramping through it would squeeze the whole torque
+        // drop into the end.
+        let carry = self.cal.force_for(i.engine_torque_nm.abs()) * self.cal.up_off_margin;
+        self.release = active.contains(&true).then_some(NeutralRelease {
+            since: now,
+            force0: i.normal_force_n,
+            carry0: i.normal_force_n.map(|f| f.min(carry)),
+            gear: self.out.preselect,
+            active,
+        });
+    }
+
+    /// The release's commands for the clutches the strategy has left open. A clutch is
+    /// let go once its ramp is over and its force is down to a drag (the position loop
+    /// lags its ramp): opened from more, it would drop its torque in one step.
+    pub(super) fn step_release(&mut self, now: Duration, i: &Inputs) {
+        let Some(mut r) = self.release else { return };
+        if !i.plant_ok {
+            // The safe state opens both clutches at once, release or not.
+            self.release = None;
+            return;
+        }
+        let x = ramp(now.saturating_sub(r.since), self.cal.neutral_release_time);
+        for k in 0..2 {
+            let carrying = x < 1.0 || i.normal_force_n[k] > self.cal.interlock_force_n;
+            r.active[k] &= carrying && self.out.clutch[k] == ClutchCmd::Open;
+            if r.active[k] {
+                // A force ramp: the torque falls linearly. (A ramp of the motor angle,
+                // as the upshift's quick release uses, drops most of the force in its
+                // last quarter, where the diaphragm is stiff: 66 m/s^3.)
+                // Down to the carrying force over the end time (a locked clutch's
+                // surplus: no torque change, but a step would run the actuator at its
+                // limit and make the plates slip: 15 m/s^3 measured).
+                let t = now.saturating_sub(r.since);
+                let surplus =
+                    r.force0[k] + (r.carry0[k] - r.force0[k]) * ramp(t, self.cal.end_time);
+                self.out.clutch[k] = ClutchCmd::Force(surplus.min(r.carry0[k] * (1.0 - x)));
+                self.out.preselect[k] = r.gear[k];
+            }
+        }
+        self.release = r.active.contains(&true).then_some(r);
+    }
+
+    /// Engine speed [rpm] in forward gear `g` at the current output shaft speed.
+    pub(super) fn rpm_at_output(&self, i: &Inputs, g: Gear) -> f64 {
+        usize::from(g)
+            .checked_sub(1)
+            .and_then(|k| self.cal.overall_ratio.get(k))
+            .map_or(0.0, |r| i.output_rpm * r)
+    }
+
+    /// The forward gear to engage at this road speed and pedal: the schedule's (the
+    /// lowest gear whose up line lies above the speed, so no upshift is due at once),
+    /// then up while the engine would turn faster than a downshift may take it, and
+    /// down while it would turn slower than the engine pulls (never into an over-rev).
+    pub(super) fn engagement_gear(&self, i: &Inputs, frac: f64) -> Gear {
+        let sch = &self.cal.schedule;
+        let mut g: Gear = (1..6)
+            .find(|&g| sch.up_at(g, frac).is_none_or(|up| i.vehicle_kmh <= up))
+            .unwrap_or(6);
+        let rpm = |g| self.rpm_at_output(i, g);
+        while g < 6 && rpm(g) > self.cal.max_rpm_after_downshift {
+            g += 1;
+        }
+        while g > 1
+            && rpm(g) < self.cal.min_rpm_after_upshift
+            && rpm(g - 1) <= self.cal.max_rpm_after_downshift
+        {
+            g -= 1;
+        }
+        g
+    }
+
+    /// The gears both shafts hold in N (and while reverse is refused): the engagement
+    /// gear and the neighbour in band on the other shaft, so D finds its gear ready and
+    /// no shaft is dragged to an over-speed (1st at 100 km/h would spin its shaft at
+    /// 12,000 rpm). At a standstill: 1st and 2nd.
+    pub(super) fn neutral_preselect(&self, i: &Inputs, frac: f64) -> [Gear; 2] {
+        let g = self.engagement_gear(i, frac);
+        let up_ok = g < 6 && self.rpm_at_output(i, g + 1) >= self.cal.min_rpm_after_upshift;
+        let other = if g < 6 && (g == 1 || up_ok) {
+            g + 1
+        } else {
+            g - 1
+        };
+        let mut pre = [0; 2];
+        for gear in [g, other] {
+            if let Some(k) = clutch_of(gear) {
+                pre[k] = gear;
+            }
+        }
+        pre
+    }
+
+    /// Starts the way into a forward gear from neutral or an open clutch: a rolling
+    /// engagement when the chosen gear turns the engine at least at its lowest pulling
+    /// speed, else the launch from 1st as from a standstill.
+    pub(super) fn start_engagement(&mut self, i: &Inputs, frac: f64) {
+        let g = self.engagement_gear(i, frac);
+        self.shift = None;
+        self.locked = false;
+        let rolling = self.rpm_at_output(i, g) >= self.cal.min_rpm_after_upshift;
+        self.gear = if rolling { g } else { 1 };
+        self.torque_ramp = None;
+        self.engage = rolling.then_some(Engage {
+            gear: g,
+            stage: Stage::Sync,
+        });
+    }
+
+    /// One step of the engagement in progress: the clutch commands into `self.out`.
+    pub(super) fn step_engage(&mut self, now: Duration, i: &Inputs, frac: f64, mut e: Engage) {
+        if e.stage == Stage::Sync {
+            // Until the gear is in its synchroniser, follow the road speed.
+            e.gear = self.engagement_gear(i, frac);
+            self.gear = e.gear;
+        }
+        let Some(k) = clutch_of(e.gear) else {
+            self.engage = None;
+            return;
+        };
+        let other = 1 - k;
+        let mut pre = self.neutral_preselect(i, frac);
+        pre[k] = e.gear;
+        self.out.preselect = pre;
+        self.out.clutch = [ClutchCmd::Open; 2];
+        self.out.phase = Phase::Fill;
+        let free = i.normal_force_n[other] <= self.cal.interlock_force_n;
+        e.stage = match e.stage {
+            Stage::Sync if i.engaged[k] == e.gear && free => Stage::Fill(KissApproach::default()),
+            Stage::Sync => Stage::Sync,
+            Stage::Fill(mut a) => {
+                // Aimed short of the kiss point, as a power-on downshift's: the fill
+                // profile's boost overshoots into the plates, and with no other clutch
+                // carrying the drive that bump is felt (18 m/s^3 measured).
+                if a.step(true, i, k, &self.cal, &mut self.out) {
+                    self.torque_ramp = Some(TorqueRamp { since: now });
+                    self.slip_stage(now, i.engine_rpm - i.input_rpm[k])
+                } else {
+                    Stage::Fill(a)
+                }
+            }
+            Stage::Slip { since, plan, sign } => {
+                self.out.phase = Phase::Inertia;
+                // The limit holds the engine torque at zero while the clutch slips,
+                // and rises from the moment it locks: the inertia torque and the
+                // engine's torque come back one after the other, not on top.
+                self.torque_ramp = Some(TorqueRamp { since: now });
+                let t = now.saturating_sub(since);
+                let slip = i.engine_rpm - i.input_rpm[k];
+                if slip.abs() < self.cal.sync_slip_rpm {
+                    // Synchronised: clamp, and the gear is in.
+                    self.locked = true;
+                    Stage::Clamp {
+                        since: now,
+                        force0: i.normal_force_n[k],
+                    }
+                } else if slip * sign < 0.0 || t >= plan.total * self.cal.inertia_timeout_factor {
+                    // Overtaken (the engine fell through the shaft's speed on its own)
+                    // or late: plan again from here.
+                    self.out.clutch[k] = ClutchCmd::Force(self.cal.touch_force_n);
+                    self.slip_stage(now, slip)
+                } else {
+                    // The clutch torque that moves the engine along the plan: J
+                    // dw/dt = Te - sign * Tc, plus feedback on the slip.
+                    let (slip_ref, speed_up) = plan.at(t, self.cal.engine_inertia);
+                    let tc = sign
+                        * (i.engine_torque_nm - speed_up + self.cal.slip_gain * (slip - slip_ref));
+                    let f = self.cal.force_for(tc).max(self.cal.touch_force_n);
+                    self.out.clutch[k] = ClutchCmd::Force(f);
+                    Stage::Slip { since, plan, sign }
+                }
+            }
+            Stage::Clamp { since, force0 } => {
+                let x = ramp(now.saturating_sub(since), self.cal.end_time);
+                let hold = self.cal.hold_force_n;
+                self.out.clutch[k] = ClutchCmd::Force(force0 + (hold - force0) * x);
+                self.out.phase = Phase::End;
+                if x >= 1.0 {
+                    self.out.phase = Phase::Idle;
+                    self.engage = None;
+                    return;
+                }
+                Stage::Clamp { since, force0 }
+            }
+        };
+        self.engage = Some(e);
+    }
+
+    /// The slip stage from `slip` [rpm] at `now`: a plan at the calibration's rate.
+    fn slip_stage(&self, now: Duration, slip: f64) -> Stage {
+        let rate = self.cal.engage_slip_rate_rpm_s;
+        let total = Duration::from_secs_f64(slip.abs() / rate).max(self.cal.engage_min_time);
+        Stage::Slip {
+            since: now,
+            plan: SlipPlan { slip0: slip, total },
+            sign: if slip >= 0.0 { 1.0 } else { -1.0 },
+        }
+    }
+
+    /// The engine torque limit of a drive coming back ([`TorqueRamp`]).
+    pub(super) fn ramp_torque_limit(&mut self, now: Duration) {
+        let Some(r) = self.torque_ramp else { return };
+        let limit = self.cal.engage_torque_rate_nm_s * now.saturating_sub(r.since).as_secs_f64();
+        if limit > self.cal.engine_full_load_nm {
+            self.torque_ramp = None;
+        } else {
+            let l = self.out.torque_limit_nm.map_or(limit, |l| l.min(limit));
+            self.out.torque_limit_nm = Some(l);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::rolling;
+    use super::super::Selector;
+    use super::*;
+
+    /// In D at `kmh` with the output shaft at `output_rpm` and the pedal at `pct`.
+    fn at(kmh: f64, output_rpm: f64, pct: f64) -> (Strategy, Inputs) {
+        let mut i = rolling(Selector::D, kmh);
+        i.output_rpm = output_rpm;
+        i.throttle_pct = pct;
+        (Strategy::default(), i)
+    }
+
+    #[test]
+    fn the_engagement_gear_is_the_schedules_for_the_speed_and_the_pedal() {
+        // 100 km/h is 850 rpm at the output (0.312 m tyres). At full throttle the
+        // 3 -> 4 line is at 110 km/h: 3rd, 5311 rpm; foot off, every up line lies
+        // below: 6th, 2321 rpm.
+        let (s, i) = at(100.0, 850.0, 100.0);
+        assert_eq!(s.engagement_gear(&i, 1.0), 3);
+        assert!((s.rpm_at_output(&i, 3) - 850.0 * 6.247).abs() < 1.0);
+        let (s, i) = at(100.0, 850.0, 0.0);
+        assert_eq!(s.engagement_gear(&i, 0.0), 6);
+        // 70 km/h at full throttle: 2nd (the 2 -> 3 line is at 75), 5622 rpm.
+        let (s, i) = at(70.0, 595.0, 100.0);
+        assert_eq!(s.engagement_gear(&i, 1.0), 2);
+    }
+
+    #[test]
+    fn the_engagement_gear_is_clamped_to_the_engine_speed_band() {
+        // The schedule's 1st would turn the engine at 7618 rpm, over the 6000 rpm a
+        // downshift may reach: 2nd (4724 rpm).
+        let (s, i) = at(40.0, 500.0, 100.0);
+        assert_eq!(s.engagement_gear(&i, 1.0), 2);
+        // Its 6th would turn it at 819 rpm, under the 1100 it pulls from: 5th gives
+        // 1012, 4th 1332 rpm.
+        let (s, i) = at(100.0, 300.0, 0.0);
+        assert_eq!(s.engagement_gear(&i, 0.0), 4);
+    }
+
+    #[test]
+    fn neutral_at_speed_preselects_the_gears_that_fit_it() {
+        let (s, i) = at(100.0, 850.0, 0.0);
+        assert_eq!(s.neutral_preselect(&i, 0.0), [5, 6]);
+        let (s, i) = at(100.0, 850.0, 100.0);
+        assert_eq!(s.neutral_preselect(&i, 1.0), [3, 4]);
+        let (s, i) = at(0.0, 0.0, 0.0);
+        assert_eq!(s.neutral_preselect(&i, 0.0), [1, 2]);
+    }
+
+    #[test]
+    fn d_at_a_standstill_launches_in_first_and_at_speed_engages_rolling() {
+        let (mut s, i) = at(0.0, 0.0, 0.0);
+        s.start_engagement(&i, 0.0);
+        assert_eq!((s.gear, s.engage), (1, None));
+        let (mut s, i) = at(70.0, 595.0, 100.0);
+        s.start_engagement(&i, 1.0);
+        assert_eq!(s.gear, 2);
+        assert_eq!(s.engage.map(|e| e.stage), Some(Stage::Sync));
+    }
+
+    #[test]
+    fn the_rolling_engagement_waits_for_the_synchroniser_then_fills() {
+        let (mut s, mut i) = at(70.0, 595.0, 100.0);
+        i.engaged = [1, 0];
+        let out = s.step(Duration::ZERO, &i);
+        // Neutral shown until the gear is in; 2nd on the even shaft, 1st left alone.
+        assert_eq!((out.gear_actual, out.gear_target), (0, 2));
+        assert_eq!(out.preselect[1], 2);
+        assert_eq!(out.clutch, [ClutchCmd::Open; 2]);
+        i.engaged = [1, 2];
+        s.step(Duration::from_millis(10), &i);
+        let out = s.step(Duration::from_millis(20), &i);
+        assert!(matches!(out.clutch[1], ClutchCmd::Position(_)), "{out:?}");
+        assert_eq!(out.clutch[0], ClutchCmd::Open);
+    }
+}

@@ -1,0 +1,22 @@
+# The selector moved by mistake at speed (issue 11): R in 1st at about 45 km/h, N at about
+# 80 km/h and R again at about 115 km/h, each time back to D half a second later, on
+# full throttle. Reverse is refused at speed (neutral instead), the clutch is let go
+# along a ramp, and D engages the gear that fits the road speed and the pedal: never
+# 1st at speed (the old TCU took the engine to 8,800 rpm that way).
+name: selector_at_speed
+description: full throttle; R at 4 s, N at 9 s, R at 16 s, each back to D 0.5 s later.
+duration: 20
+events:
+  - {at: 0.5, selector: D}
+  - {at: 1.0, throttle: 100}
+  - {at: 4.0, selector: R}
+  - {at: 4.5, selector: D}
+  - {at: 9.0, selector: N}
+  - {at: 9.5, selector: D}
+  - {at: 16.0, selector: R}
+  - {at: 16.5, selector: D}
+expect:
+  no_tcu_fault: true
+  engine_rpm_band: [650, 7000]  # whenever a gear is in: the engagements included
+  gear_at: [{t: 3.9, gear: 1}, {t: 7.0, gear: 2}, {t: 12.0, gear: 3}, {t: 19.0, gear: 4}]
+  gear_sequence: [1, 2, 3, 4]
