@@ -50,9 +50,9 @@ impl<N: Node> Node for Silenced<N> {
 
 const REDLINE_RPM: f64 = 7000.0;
 const WALKING_KMH: f64 = 7.0;
-/// The calibration's neutral release, plus two TCU cycles and the release's wait for
-/// the force to fall under 50 N.
-const NEUTRAL_RELEASE: Duration = Duration::from_millis(1200);
+/// The calibration's neutral release (0.3 s of surplus force, then 1 s of torque), plus
+/// two TCU cycles and the release's wait for the force to fall under 50 N.
+const NEUTRAL_RELEASE: Duration = Duration::from_millis(1500);
 
 #[derive(Default)]
 struct Monitor {

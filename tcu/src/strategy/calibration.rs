@@ -168,9 +168,11 @@ pub struct Calibration {
     pub touch_force_n: f64,
     /// Shortest slip plan of a rolling engagement: the power-on downshift's.
     pub engage_min_time: Duration,
-    /// After a rolling engagement the engine torque limit rises from zero at this rate
-    /// [Nm/s]: the drive comes back as a ramp. 250 Nm/s through 1st (overall 15.2, a
-    /// 1600 kg car on 0.312 m tyres) is 7.6 m/s^3 of jerk, within the 10 m/s^3 bound.
+    /// In a rolling engagement the engine torque limit rises at this rate [Nm/s] from
+    /// what the clutch carried: the drive comes back as a ramp. 150 Nm/s through 1st
+    /// (overall 15.2, a 1600 kg car on 0.312 m tyres) is 4.6 m/s^3 of jerk, leaving
+    /// room under the 10 m/s^3 bound for the slip plan's own (250 Nm/s measured 13
+    /// m/s^3 with both).
     pub engage_torque_rate_nm_s: f64,
     /// The engine's peak torque [Nm] (the 2 l engine of the plant's full-load curve):
     /// above it the rising limit no longer limits and is dropped.
@@ -282,7 +284,7 @@ impl Calibration {
             touch_force_n: 20.0,
             engage_slip_rate_rpm_s: 2000.0,
             engage_min_time: Duration::from_millis(400),
-            engage_torque_rate_nm_s: 250.0,
+            engage_torque_rate_nm_s: 150.0,
             engine_full_load_nm: 250.0,
             over_rev_guard_rpm: 7050.0,
             under_rev_guard_rpm: 500.0,

@@ -7,11 +7,14 @@
 //! - **Sync**: the synchroniser engages the gear on its shaft;
 //! - **Fill**: the actuator travels to just short of the kiss point;
 //! - **Slip**: the clutch brings the engine to the gear's speed along a half-cosine
-//!   slip plan, from above (the driver revved the engine in N) or from below (idle),
-//!   with the engine torque limited to zero;
-//! - **Clamp**: synchronised, the force rises to the holding force over the end time;
-//!   the gear is in, and the limit rises at a steady
-//!   rate until it no longer limits: the car's drive comes back as a ramp, not a step.
+//!   slip plan, from above (the driver revved the engine in N) or from below (idle);
+//! - **Clamp**: synchronised, the force rises to the holding force over the end time,
+//!   and the gear is in.
+//!
+//! From the slip on, the engine torque limit rises at a steady rate from what the
+//! clutch carried, until it no longer limits: the drive comes back as a ramp, not a
+//! step. D again while the clutch is still being let go (N for half a second) takes
+//! that clutch over where it is.
 use super::shift::KissApproach;
 use super::slip_plan::{ramp, SlipPlan};
 use super::{clutch_of, ClutchCmd, Gear, Inputs, Phase, Strategy};
@@ -44,11 +47,13 @@ pub(crate) struct Engage {
     pub(crate) stage: Stage,
 }
 
-/// The engine torque limit while the drive comes back: `rate` [Nm/s] times the time
-/// since the clutch locked, None once it exceeds the engine's full load.
+/// The engine torque limit while the drive comes back: from what the clutch carried
+/// when the engagement took it over, rising at the calibration's rate [Nm/s]; None
+/// once it exceeds the engine's full load.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct TorqueRamp {
     pub(crate) since: Duration,
+    pub(crate) from_nm: f64,
 }
 
 /// Clutches let go along a ramp when the driver selects N (or P, or a refused R)
@@ -109,21 +114,28 @@ impl Strategy {
             self.release = None;
             return;
         }
-        let x = ramp(now.saturating_sub(r.since), self.cal.neutral_release_time);
+        // First the locked clutch's surplus over the carrying force goes, over the end
+        // time: no torque change, but a step would run the actuator at its limit and
+        // make the plates slip (15 m/s^3 and 77 W measured). Then the torque, along a
+        // force ramp, so it falls linearly (a ramp of the motor angle, as the upshift's
+        // quick release uses, drops most of the force in its last quarter, where the
+        // diaphragm is stiff: 66 m/s^3).
+        let t = now.saturating_sub(r.since);
+        let surplus = ramp(t, self.cal.end_time);
+        let x = ramp(
+            t.saturating_sub(self.cal.end_time),
+            self.cal.neutral_release_time,
+        );
         for k in 0..2 {
             let carrying = x < 1.0 || i.normal_force_n[k] > self.cal.interlock_force_n;
             r.active[k] &= carrying && self.out.clutch[k] == ClutchCmd::Open;
             if r.active[k] {
-                // A force ramp: the torque falls linearly. (A ramp of the motor angle,
-                // as the upshift's quick release uses, drops most of the force in its
-                // last quarter, where the diaphragm is stiff: 66 m/s^3.)
-                // Down to the carrying force over the end time (a locked clutch's
-                // surplus: no torque change, but a step would run the actuator at its
-                // limit and make the plates slip: 15 m/s^3 measured).
-                let t = now.saturating_sub(r.since);
-                let surplus =
-                    r.force0[k] + (r.carry0[k] - r.force0[k]) * ramp(t, self.cal.end_time);
-                self.out.clutch[k] = ClutchCmd::Force(surplus.min(r.carry0[k] * (1.0 - x)));
+                let f = if surplus < 1.0 {
+                    r.force0[k] + (r.carry0[k] - r.force0[k]) * surplus
+                } else {
+                    r.carry0[k] * (1.0 - x)
+                };
+                self.out.clutch[k] = ClutchCmd::Force(f);
                 self.out.preselect[k] = r.gear[k];
             }
         }
@@ -215,7 +227,13 @@ impl Strategy {
         self.out.clutch = [ClutchCmd::Open; 2];
         self.out.phase = Phase::Fill;
         let free = i.normal_force_n[other] <= self.cal.interlock_force_n;
+        let releasing = self.release.is_some_and(|r| r.active[k]);
         e.stage = match e.stage {
+            Stage::Sync if i.engaged[k] == e.gear && releasing => {
+                // D again while its clutch is still being let go: take it over from
+                // where it is, no fill.
+                self.take_over(now, i, k)
+            }
             Stage::Sync if i.engaged[k] == e.gear && free => Stage::Fill(KissApproach::default()),
             Stage::Sync => Stage::Sync,
             Stage::Fill(mut a) => {
@@ -223,18 +241,13 @@ impl Strategy {
                 // profile's boost overshoots into the plates, and with no other clutch
                 // carrying the drive that bump is felt (18 m/s^3 measured).
                 if a.step(true, i, k, &self.cal, &mut self.out) {
-                    self.torque_ramp = Some(TorqueRamp { since: now });
-                    self.slip_stage(now, i.engine_rpm - i.input_rpm[k])
+                    self.take_over(now, i, k)
                 } else {
                     Stage::Fill(a)
                 }
             }
             Stage::Slip { since, plan, sign } => {
                 self.out.phase = Phase::Inertia;
-                // The limit holds the engine torque at zero while the clutch slips,
-                // and rises from the moment it locks: the inertia torque and the
-                // engine's torque come back one after the other, not on top.
-                self.torque_ramp = Some(TorqueRamp { since: now });
                 let t = now.saturating_sub(since);
                 let slip = i.engine_rpm - i.input_rpm[k];
                 if slip.abs() < self.cal.sync_slip_rpm {
@@ -276,6 +289,27 @@ impl Strategy {
         self.engage = Some(e);
     }
 
+    /// From a clutch at its kiss point, or one still being released: clamp it if it
+    /// has not slipped, else slip the engine to its speed; either way the engine torque
+    /// limit rises from what the clutch carries now, so the drive comes back as a ramp.
+    fn take_over(&mut self, now: Duration, i: &Inputs, k: usize) -> Stage {
+        let carried = i.normal_force_n[k] * self.cal.torque_per_newton;
+        self.torque_ramp = Some(TorqueRamp {
+            since: now,
+            from_nm: carried,
+        });
+        let slip = i.engine_rpm - i.input_rpm[k];
+        if slip.abs() < self.cal.sync_slip_rpm {
+            self.locked = true;
+            Stage::Clamp {
+                since: now,
+                force0: i.normal_force_n[k],
+            }
+        } else {
+            self.slip_stage(now, slip)
+        }
+    }
+
     /// The slip stage from `slip` [rpm] at `now`: a plan at the calibration's rate.
     fn slip_stage(&self, now: Duration, slip: f64) -> Stage {
         let rate = self.cal.engage_slip_rate_rpm_s;
@@ -290,7 +324,8 @@ impl Strategy {
     /// The engine torque limit of a drive coming back ([`TorqueRamp`]).
     pub(super) fn ramp_torque_limit(&mut self, now: Duration) {
         let Some(r) = self.torque_ramp else { return };
-        let limit = self.cal.engage_torque_rate_nm_s * now.saturating_sub(r.since).as_secs_f64();
+        let t = now.saturating_sub(r.since).as_secs_f64();
+        let limit = r.from_nm + self.cal.engage_torque_rate_nm_s * t;
         if limit > self.cal.engine_full_load_nm {
             self.torque_ramp = None;
         } else {
