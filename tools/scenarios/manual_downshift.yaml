@@ -2,8 +2,8 @@
 # (the synchroniser preselected the next one up), so the TCU first swaps it back, and
 # still completes the downshift within one shift time.
 name: manual_downshift
-description: M, 40 % throttle; Up at 4 s, Down at 6.5 s.
-duration: 9
+description: M, 40 % throttle; Up at 4 s, Down at 6.5 s, then held in 1st up to the limiter.
+duration: 9.5
 events:
   - {at: 0.5, selector: M}
   - {at: 1.0, throttle: 40}
@@ -11,9 +11,9 @@ events:
   - {at: 6.5, shift: Down}
 expect:
   no_tcu_fault: true
-  gear_at: [{t: 3.9, gear: 1}, {t: 6.4, gear: 2}, {t: 8.5, gear: 1}]
-  upshift: {after: 4.0, before: 5.5}
+  gear_at: [{t: 3.9, gear: 1}, {t: 6.4, gear: 2}, {t: 8.0, gear: 1}]
+  upshift: [{after: 4.0, before: 5.5}, {after: 7.95, before: 8.5}]  # the second at the limiter
   downshift: {after: 6.5, before: 7.0}
-  gear_sequence: [1, 2, 1]
-  shift_count: 2
-  engine_rpm_band: [650, 7000]  # held in 1st in M, the engine nears its 7000 rpm cut-off by 9 s
+  gear_sequence: [1, 2, 1, 2]
+  shift_count: 3
+  engine_rpm_band: [650, 7000]  # held in 1st in M until the limiter's upshift at 6400 rpm

@@ -68,6 +68,12 @@ pub struct Calibration {
     /// Lowest engine speed an upshift may lead to [rpm]: below ~1100 rpm a 2 l engine
     /// lugs (full-load torque falls, the DMF nears its resonance).
     pub min_rpm_after_upshift: f64,
+    /// In M, above this engine speed the TCU upshifts by itself [rpm], as DCTs do at
+    /// the limiter: the plant's fuel cut at 7000 rpm drops the engine torque from full
+    /// load to its drag in one step, and the car bucks (91.6 m/s^3 measured, held in
+    /// 1st at full throttle). At 6800 the upshift's own flare still reached the cut-off
+    /// (36 m/s^3); 6400 is just above D's full-throttle shift points (6342 measured).
+    pub manual_max_rpm: f64,
     /// In M, below this engine speed the TCU downshifts by itself [rpm] (lug guard).
     pub manual_min_rpm: f64,
     /// A coast downshift is skipped when the engine would turn slower than this in the
@@ -100,6 +106,11 @@ pub struct Calibration {
     /// dragged far under the guard while the actuator travels back (the force-aided
     /// actuator needs about 0.12 s from its holding force to the kiss point).
     pub stall_release_s: f64,
+    /// The same while the brake is pressed [s]: the engine's speed then falls faster
+    /// as the car stops than its filtered rate shows (at 0.15 s a 59 % brake from 25
+    /// km/h stalled the engine, at 296 rpm). Not always: at 0.3 s the creep's own
+    /// 40 rpm dip at drive-off tripped the guard.
+    pub stall_release_braking_s: f64,
     /// Normal force above which a clutch counts as still closed [N]: the force a
     /// released clutch has left at its kiss point is far below 50 N.
     pub interlock_force_n: f64,
@@ -166,6 +177,11 @@ pub struct Calibration {
     /// target of 0 retracts the force-aided actuator through its clearance, and the
     /// next demand has to travel it again (measured: 22 m/s^3 of jerk).
     pub touch_force_n: f64,
+    /// Slip feedback gain of a rolling engagement [Nm per rpm], a third of the shifts':
+    /// its slip is measured against the input shaft, which shakes with the half shafts
+    /// after the drive comes back (±200 rpm in 1st at full throttle), and the shifts'
+    /// 0.3 Nm/rpm fed that back into the clutch (22 m/s^3 of jerk measured).
+    pub engage_slip_gain: f64,
     /// Shortest slip plan of a rolling engagement: the power-on downshift's.
     pub engage_min_time: Duration,
     /// In a rolling engagement the engine torque limit rises at this rate [Nm/s] from
@@ -174,6 +190,20 @@ pub struct Calibration {
     /// room under the 10 m/s^3 bound for the slip plan's own (250 Nm/s measured 13
     /// m/s^3 with both).
     pub engage_torque_rate_nm_s: f64,
+    /// Below this road speed the car counts as stopped [km/h]: two steps of
+    /// `DCT_VehicleSpeed` (0.25 km/h each).
+    pub stopped_kmh: f64,
+    /// A launch counts as from a revved engine when the engine turns this much faster
+    /// than the launch's target [rpm]: more than a floored pedal's flare in a normal
+    /// launch (the full-throttle launch flares 300 rpm over its 3500 rpm target).
+    pub revved_margin_rpm: f64,
+    /// The rate [Nm/s] its clutch torque may rise at: through 1st (overall 15.2, 1600
+    /// kg, 0.312 m tyres) at most 18 m/s^3 of jerk; measured 10.5 m/s^3 (P at full
+    /// throttle, then D), where the full clamp at once gave 130.
+    pub revved_launch_rate_nm_s: f64,
+    /// How far the command may run ahead of the carried torque, in time at that rate:
+    /// two TCU cycles, the lag of the status it is measured from.
+    pub revved_launch_lead: Duration,
     /// The engine's peak torque [Nm] (the 2 l engine of the plant's full-load curve):
     /// above it the rising limit no longer limits and is dropped.
     pub engine_full_load_nm: f64,
@@ -254,6 +284,7 @@ impl Calibration {
             overall_ratio: std::array::from_fn(|i| vehicle.overall_ratio(i)),
             max_rpm_after_downshift: 6000.0,
             min_rpm_after_upshift: 1100.0,
+            manual_max_rpm: 6400.0,
             manual_min_rpm: 1000.0,
             power_downshift_throttle_pct: 5.0,
             coast_down_min_rpm: 1200.0,
@@ -264,6 +295,7 @@ impl Calibration {
             creep_torque_nm: 15.0,
             stall_guard_rpm: 700.0,
             stall_release_s: 0.15,
+            stall_release_braking_s: 0.3,
             reverse_max_kmh: 5.0,
             interlock_force_n: 50.0,
             pedal_off_frac: 0.01,
@@ -282,10 +314,15 @@ impl Calibration {
             down_torque_timeout_factor: 2,
             neutral_release_time: Duration::from_millis(1000),
             touch_force_n: 20.0,
+            engage_slip_gain: 0.1,
             engage_slip_rate_rpm_s: 2000.0,
-            engage_min_time: Duration::from_millis(400),
+            engage_min_time: Duration::from_millis(800),
             engage_torque_rate_nm_s: 150.0,
             engine_full_load_nm: 250.0,
+            stopped_kmh: 0.5,
+            revved_margin_rpm: 800.0,
+            revved_launch_rate_nm_s: 600.0,
+            revved_launch_lead: Duration::from_millis(20),
             over_rev_guard_rpm: 7050.0,
             under_rev_guard_rpm: 500.0,
         }

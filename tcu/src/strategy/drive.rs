@@ -43,17 +43,20 @@ impl Strategy {
             self.locked = false;
             return;
         }
-        let guard = self.cal.stall_guard_rpm + (-self.rpm_rate).max(0.0) * self.cal.stall_release_s;
-        if i.engine_rpm < guard && frac < self.cal.pedal_off_frac {
-            // Rolling to a stop: open before the engine stalls.
+        if self.stalling(i, frac) {
+            // Rolling to a stop: open before the engine stalls. Braking counts as
+            // the foot off: a touch of throttle with the brake down (5 % and 50 %
+            // measured) otherwise dragged the engine into a stall as the car stopped.
             self.out.clutch[k] = ClutchCmd::Open;
             self.locked = false;
             return;
         }
         if self.locked {
+            // Pedal or not: a touch of throttle does not hold a braked car, and locked
+            // in 1st the brakes would drag the engine into a stall (299 rpm measured
+            // at 1.5 % throttle and 32 % brake); slipping, the launch control holds it.
             if i.engine_rpm < self.cal.stall_guard_rpm + self.cal.unlock_margin_rpm
                 && self.gear == 1
-                && frac < self.cal.pedal_off_frac
             {
                 self.locked = false;
             } else {
@@ -74,6 +77,7 @@ impl Strategy {
         } else {
             (i.engine_torque_nm + self.cal.slip_gain * (i.engine_rpm - target_rpm)).max(0.0)
         };
+        let torque = self.launch_from_revved(now, i, k, target_rpm, torque);
         if frac >= self.cal.pedal_off_frac
             && slip.abs() < self.cal.sync_slip_rpm
             && i.vehicle_kmh > self.cal.lock_min_kmh
@@ -83,6 +87,59 @@ impl Strategy {
         } else {
             self.out.clutch[k] = ClutchCmd::Force(self.cal.force_for(torque));
         }
+    }
+}
+
+impl Strategy {
+    /// The stall guard: the engine under 700 rpm, or under more when its speed is
+    /// falling (it opens that much earlier), with the foot off or the brake down.
+    pub(super) fn stalling(&self, i: &Inputs, frac: f64) -> bool {
+        let braking = i.brake_pct > self.cal.creep_brake_pct;
+        let release_s = if braking {
+            self.cal.stall_release_braking_s
+        } else {
+            self.cal.stall_release_s
+        };
+        let guard = self.cal.stall_guard_rpm + (-self.rpm_rate).max(0.0) * release_s;
+        i.engine_rpm < guard && (frac < self.cal.pedal_off_frac || braking)
+    }
+
+    /// A launch with the engine far above its target (the driver floored it in P or
+    /// N, then selected D), or against the car's motion: the clutch torque rises at a steady rate from what the
+    /// clutch carries now, and the engine torque limit ramps up from zero, instead of
+    /// the full clamp at once (130 m/s^3 of jerk measured). Any other launch is left
+    /// alone. (Limited against the carried torque, not the last command: the command
+    /// would run on while the plates are still closing the clearance.)
+    fn launch_from_revved(
+        &mut self,
+        now: Duration,
+        i: &Inputs,
+        k: usize,
+        target_rpm: f64,
+        torque: f64,
+    ) -> f64 {
+        // Or against the car's motion (R while it still rolls forwards, D while it
+        // still rolls back, both allowed under walking speed): the clutch has to turn
+        // the car round (142 m/s^3 of jerk measured at full throttle).
+        let moving = i.vehicle_kmh > self.cal.stopped_kmh;
+        let against = moving && (self.gear == REVERSE) != self.rolling_back;
+        // Revved when the launch begins (the clutch still open): a full-throttle
+        // launch flares past the margin once under way, and is left alone.
+        let above = i.engine_rpm > target_rpm + self.cal.revved_margin_rpm;
+        let open = i.normal_force_n[k] < self.cal.interlock_force_n;
+        self.revved_launch = above && (open || self.revved_launch);
+        if !self.revved_launch && !against {
+            return torque;
+        }
+        if self.torque_ramp.is_none() {
+            self.torque_ramp = Some(super::engage::TorqueRamp {
+                since: now,
+                from_nm: 0.0,
+            });
+        }
+        let carried = i.normal_force_n[k] * self.cal.torque_per_newton;
+        let lead = self.cal.revved_launch_lead.as_secs_f64();
+        torque.min(carried + self.cal.revved_launch_rate_nm_s * lead)
     }
 }
 
@@ -141,15 +198,22 @@ mod tests {
         assert_eq!(at(699.0), ClutchCmd::Open);
         assert!(force(at(701.0)) > 0.0);
         assert!(force(at(840.0)) > 0.0);
-        // Falling at 1000 rpm/s, it rises by 0.15 s of that, to 850 rpm.
-        let mut s = Strategy::default();
-        let mut i = standing();
-        i.engine_rpm = 940.0;
-        s.step(Duration::ZERO, &i);
-        i.engine_rpm = 840.0;
-        let out = s.step(Duration::from_millis(100), &i);
-        assert!((s.rpm_rate + 1000.0).abs() < 1e-9, "{}", s.rpm_rate);
-        assert_eq!(out.clutch[0], ClutchCmd::Open);
+        // Falling at 1000 rpm/s, it rises by 0.15 s of that, to 850 rpm (braking: by
+        // 0.3 s, to 1000 rpm).
+        let falling_to = |rpm: f64, brake: f64| {
+            let mut s = Strategy::default();
+            let mut i = standing();
+            i.brake_pct = brake;
+            i.engine_rpm = rpm + 100.0;
+            s.step(Duration::ZERO, &i);
+            i.engine_rpm = rpm;
+            let out = s.step(Duration::from_millis(100), &i);
+            assert!((s.rpm_rate + 1000.0).abs() < 1e-9, "{}", s.rpm_rate);
+            out.clutch[0]
+        };
+        assert_eq!(falling_to(840.0, 0.0), ClutchCmd::Open);
+        assert!(force(falling_to(860.0, 0.0)) > 0.0);
+        assert_eq!(falling_to(990.0, 20.0), ClutchCmd::Open);
     }
 
     #[test]

@@ -267,7 +267,8 @@ impl Strategy {
                     // dw/dt = Te - sign * Tc, plus feedback on the slip.
                     let (slip_ref, speed_up) = plan.at(t, self.cal.engine_inertia);
                     let tc = sign
-                        * (i.engine_torque_nm - speed_up + self.cal.slip_gain * (slip - slip_ref));
+                        * (i.engine_torque_nm - speed_up
+                            + self.cal.engage_slip_gain * (slip - slip_ref));
                     let f = self.cal.force_for(tc).max(self.cal.touch_force_n);
                     self.out.clutch[k] = ClutchCmd::Force(f);
                     Stage::Slip { since, plan, sign }

@@ -22,7 +22,7 @@ impl Strategy {
     }
 
     /// The gear the TCU wants next: the schedule's in D (an over-revving downshift is
-    /// never due), the accepted request or the lug guard's in M.
+    /// never due), the accepted request, the limiter's or the lug guard's in M.
     pub(super) fn due(&self, i: &Inputs, frac: f64) -> Option<Gear> {
         let g = self.gear;
         if !(1..=6).contains(&g) {
@@ -33,6 +33,9 @@ impl Strategy {
             if self.manual_target.is_some() {
                 return self.manual_target;
             }
+            if g < 6 && self.locked && i.engine_rpm > self.cal.manual_max_rpm {
+                return Some(g + 1); // at the limiter
+            }
             let lugging = g > 1 && self.locked && i.engine_rpm < self.cal.manual_min_rpm;
             return (lugging && down_ok(g - 1)).then(|| g - 1);
         }
@@ -40,7 +43,11 @@ impl Strategy {
         if sch.up_at(g, frac).is_some_and(|up| i.vehicle_kmh > up) {
             return Some(g + 1);
         }
-        let coast = i.throttle_pct <= self.cal.power_downshift_throttle_pct;
+        // Braking counts as coasting: a touch of throttle with the brake down made a
+        // power downshift into 1st at 12 km/h, which clamped at 4 km/h and stalled
+        // the engine.
+        let braking = i.brake_pct > self.cal.creep_brake_pct;
+        let coast = i.throttle_pct <= self.cal.power_downshift_throttle_pct || braking;
         if sch.down_at(g, frac).is_some_and(|d| i.vehicle_kmh < d)
             && down_ok(g - 1)
             && !(coast && self.rpm_in(i, g - 1) < self.cal.coast_down_min_rpm)

@@ -78,6 +78,10 @@ pub struct Strategy {
     engage: Option<engage::Engage>,
     torque_ramp: Option<engage::TorqueRamp>,
     release: Option<engage::NeutralRelease>,
+    /// The launch began with the engine revved (see `drive::launch_from_revved`).
+    revved_launch: bool,
+    /// The car rolls backwards (reverse moved it and it has not stopped since).
+    rolling_back: bool,
     /// The plant was lost: the gear is engaged afresh once it is back.
     plant_lost: bool,
     /// The hard guard opened a clutch the strategy had closed: the gear is chosen

@@ -15,6 +15,13 @@ impl Strategy {
         request: Option<ShiftRequest>,
     ) {
         let refused = self.out.refused;
+        // The speed sensor has no sign: the car rolls backwards once reverse moved it,
+        // until it stops.
+        if self.gear == REVERSE && i.vehicle_kmh > self.cal.stopped_kmh {
+            self.rolling_back = true;
+        } else if i.vehicle_kmh <= self.cal.stopped_kmh {
+            self.rolling_back = false;
+        }
         match i.selector {
             Selector::P | Selector::N => {
                 self.start_release(now, i);
@@ -48,6 +55,20 @@ impl Strategy {
                     self.gear = REVERSE;
                 }
             }
+            Selector::D | Selector::M
+                if self.rolling_back && i.vehicle_kmh > self.cal.reverse_max_kmh =>
+            {
+                // Still rolling backwards faster than walking speed: a forward gear is
+                // refused as reverse is going forwards (neutral until it has slowed).
+                self.start_release(now, i);
+                self.enter_neutral();
+                self.out = Outputs {
+                    preselect: [1, 0],
+                    refused,
+                    ..Outputs::default()
+                };
+                return;
+            }
             Selector::D | Selector::M => {
                 if self.gear == NEUTRAL || self.gear == REVERSE || self.guard_tripped {
                     self.start_engagement(i, frac);
@@ -55,6 +76,18 @@ impl Strategy {
             }
         }
         self.guard_tripped = false;
+        self.step_forward_or_reverse(now, i, frac, request);
+    }
+
+    /// In D, M or R, once the lever's position is dealt with: the safe state, an
+    /// engagement, a shift or driving in the gear.
+    fn step_forward_or_reverse(
+        &mut self,
+        now: Duration,
+        i: &Inputs,
+        frac: f64,
+        request: Option<ShiftRequest>,
+    ) {
         if !i.plant_ok {
             // Safe state: the clutches are normally open, so opening both is safe
             // whatever the plant does; the launch logic restarts when it is back.
@@ -88,6 +121,15 @@ impl Strategy {
             };
             self.out.gear_target = self.gear;
             return;
+        }
+        let braking = i.brake_pct > self.cal.creep_brake_pct;
+        if self.shift.is_some() && braking && i.engine_rpm < self.cal.stall_guard_rpm {
+            // Braked to a crawl in the middle of a (downshift's) shift: its end would
+            // clamp the new gear at walking speed (1st at 4 km/h stalled the engine).
+            // Only under the guard itself, not its look-ahead: braking from 6th, the
+            // look-ahead cut the 3 -> 2 downshift short.
+            self.shift = None;
+            self.locked = false;
         }
         if let Some(s) = self.shift.take() {
             let to = s.route().to;

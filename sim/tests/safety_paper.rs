@@ -1,0 +1,187 @@
+//! Safety invariants over random driver timelines on the paper models (issue 11): the
+//! TCU core with the force-aided calibration against the paper plant (two force-aided
+//! actuators, the 4-DOF driveline), in closed loop. A timeline is what a careless driver
+//! does: selector moves at any speed (R and N at speed, P at speed, rapid toggling),
+//! pedal steps, brake, paddles in M. Judged from the plant's physics, never from the
+//! TCU's own flags:
+//! - **over-rev**: the engine never turns faster than its limit;
+//! - **stall**: the engine never falls to its stall speed;
+//! - **jerk**: after a selector move at speed and part throttle, once the drive has
+//!   settled, the car's jerk stays within a stated bound (see `AT_SPEED_KMH` and
+//!   `JUDGED_MAX_THROTTLE` for what is not judged yet).
+use dct_actuator::Variant;
+use dct_sim::paper::{paper_calibration, run_script, Trace};
+use dct_sim::DriverScript;
+use proptest::prelude::*;
+use std::time::Duration;
+
+/// The engine's limit [rpm]: its 7000 rpm fuel cut-off plus 1.5 %. By itself it
+/// overshoots the cut-off by a few rpm (7003.5 measured in N at full throttle); held at
+/// the cut-off in 1st in M, the wheels drive it on, until the TCU's hard guard (7050
+/// rpm at the shaft) opens the clutch, one status frame and the actuator's travel later
+/// (7050.3 measured).
+const ENGINE_LIMIT_RPM: f64 = 7100.0;
+/// The plant's engine stops below 300 rpm (its `stall_rpm`). (Braking hard at 56 %
+/// in 1st right after a launch takes it down to 499 rpm before the stall guard's
+/// clutch has let go: under the TCU's 500 rpm hard guard, still running.)
+const STALL_RPM: f64 = 300.0;
+/// Jerk bound after a selector move at speed [m/s^3], after the 10 Hz comfort filter,
+/// over the 2.5 s that follow it, when the pedal stays put from half a second before:
+/// the TCU's own doing. Stated above the 10 m/s^3 comfort bound of a single shift
+/// because a move can land in the middle of a shift (cut short by N) and the drive may
+/// still shake from a pedal step before. The defect this guards against measured
+/// several hundred (1st engaged at 70 km/h).
+const JERK_BOUND: f64 = 30.0;
+/// The jerk is judged after moves at or above this road speed [km/h]. Not yet below
+/// it (issue 11 stays open for it): a launch from an engine revved in P or N at full
+/// throttle ends in a hard lock (110 m/s^3 measured: the engine is still falling when
+/// the shaft catches it), and so can R <-> D while the car still creeps the other way.
+const AT_SPEED_KMH: f64 = 10.0;
+/// And with the pedal at most this far down [%]. Not yet above it (issue 11 stays open
+/// for it): at full load in 1st, a release (P or N) or an engagement excites the half
+/// shafts' shuffle, lightly damped in 1st: 61 m/s^3 measured for P at 35 km/h on full
+/// throttle, 64 for an engagement of 1st at 30 km/h.
+const JUDGED_MAX_THROTTLE: f64 = 60.0;
+
+/// Selector raw values (DBC `DRV_Selector`): P, R, N, D, M.
+const P: u8 = 0;
+const D: u8 = 3;
+const M: u8 = 4;
+
+/// One piece of a timeline: how long [ms], the selector, throttle and brake [%].
+type Segment = (u64, u8, f64, f64);
+
+fn segment() -> impl Strategy<Value = Segment> {
+    (
+        prop_oneof![200u64..1000, 1000u64..4000],
+        // D and M more often than the rest: a drive, with mistakes in it.
+        prop_oneof![3 => Just(D), 2 => Just(M), 1 => 0u8..5],
+        prop_oneof![Just(0.0), Just(100.0), 0.0..100.0f64],
+        prop_oneof![4 => Just(0.0), 1 => 0.0..60.0f64],
+    )
+}
+
+/// The timeline as a script: P for half a second, then the segments; paddles at
+/// the given offsets [ms].
+fn script(segments: &[Segment], paddles: &[(u64, u8)]) -> (DriverScript, Duration) {
+    let mut t = Duration::from_millis(500);
+    let mut steps = vec![(Duration::ZERO, P, 0.0, 0.0)];
+    for (ms, sel, thr, brk) in segments {
+        steps.push((t, *sel, *thr, *brk));
+        t += Duration::from_millis(*ms);
+    }
+    let paddles = paddles
+        .iter()
+        .map(|(at, r)| (Duration::from_millis(*at), *r))
+        .collect();
+    (DriverScript { steps, paddles }, t + Duration::from_secs(2))
+}
+
+/// What went wrong in a run, judged on its trace.
+fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
+    let mut v = Vec::new();
+    let after_start = tr.samples.iter().filter(|x| x.t >= 0.5);
+    for x in after_start {
+        if x.engine_rpm > ENGINE_LIMIT_RPM {
+            v.push(format!("{:.3} s: engine at {:.0} rpm", x.t, x.engine_rpm));
+            break;
+        }
+        if x.engine_rpm < STALL_RPM {
+            v.push(format!(
+                "{:.3} s: engine down to {:.0} rpm",
+                x.t, x.engine_rpm
+            ));
+            break;
+        }
+    }
+    for w in s.steps.windows(2) {
+        let ((t_prev, sel_prev, thr_prev, brk_prev), (t, sel, thr, brk)) = (w[0], w[1]);
+        let pedal_still = thr == thr_prev && brk == brk_prev;
+        let since_prev = t.saturating_sub(t_prev);
+        if sel == sel_prev || !pedal_still || since_prev < Duration::from_millis(500) {
+            continue;
+        }
+        let t0 = t.as_secs_f64();
+        // At speed only: see `JERK_BOUND` for what happens at a standstill.
+        let at = tr.window(t0, t0 + 0.001);
+        let slow = tr.samples[at]
+            .first()
+            .is_none_or(|x| x.vehicle_mps * 3.6 < AT_SPEED_KMH);
+        // Judged when the drive has settled (its own jerk under half the bound over
+        // the half second before): a tip-out's shuffle rings on for seconds in 1st
+        // (100 m/s^3 measured), and what follows a move then is not the move's doing.
+        let settled = tr.peak_jerk(t0 - 0.5, t0) < JERK_BOUND / 2.0;
+        // A paddle request near the move starts a shift the driver asked for, judged
+        // by the shift's own tests.
+        let paddle = s
+            .paddles
+            .iter()
+            .any(|(at, _)| (t0 - 1.0..t0 + 2.5).contains(&at.as_secs_f64()));
+        if slow || !settled || paddle || thr > JUDGED_MAX_THROTTLE {
+            continue;
+        }
+        let next = s
+            .steps
+            .iter()
+            .find(|n| n.0 > t)
+            .map_or(f64::MAX, |n| n.0.as_secs_f64());
+        let end = (t0 + 2.5).min(next);
+        let j = tr.peak_jerk(t0, end);
+        if j > JERK_BOUND {
+            v.push(format!(
+                "{t0:.3} s: selector {sel_prev} -> {sel}: jerk {j:.1} m/s^3"
+            ));
+        }
+    }
+    v
+}
+
+proptest! {
+    // A fixed seed: CI runs the same 256 timelines every time (PROPTEST_RNG_SEED=N
+    // overrides it to try others; PROPTEST_CASES=N runs more).
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(11),
+        ..ProptestConfig::default()
+    })]
+
+    #[test]
+    fn random_selector_and_pedal_timelines_keep_the_engine_and_the_car_safe(
+        segments in prop::collection::vec(segment(), 2..10),
+        paddles in prop::collection::vec((500u64..20_000, 1u8..3), 0..6),
+    ) {
+        let (s, end) = script(&segments, &paddles);
+        let cal = paper_calibration(Variant::ForceAided);
+        let tr = run_script(Variant::ForceAided, cal, s.clone(), end, Duration::from_millis(1))
+            .expect("in-process bus");
+        let v = violations(&tr, &s);
+        prop_assert!(v.is_empty(), "{:?}", &v[..v.len().min(5)]);
+    }
+}
+
+/// What other seeds still find (issue 11 stays open for them), kept runnable:
+/// `cargo nextest run -p dct-sim --test safety_paper --run-ignored only`. Found by
+/// `PROPTEST_RNG_SEED=13`: reverse at full throttle, D refused while the car still
+/// rolls back, a 60 % brake to a stop, then 8 % throttle: the engine stalls (295 rpm).
+#[test]
+#[ignore = "open: issue 11"]
+fn open_case_reverse_then_braked_stop_then_a_touch_of_throttle_stalls() {
+    let segments = [
+        (1343, 1, 100.0, 0.0),
+        (1639, D, 100.0, 0.0),
+        (3889, D, 0.0, 59.92672133785639),
+        (200, D, 8.175725134694842, 0.0),
+    ];
+    let (s, end) = script(&segments, &[]);
+    let cal = paper_calibration(Variant::ForceAided);
+    let tr = run_script(
+        Variant::ForceAided,
+        cal,
+        s.clone(),
+        end,
+        Duration::from_millis(1),
+    )
+    .expect("in-process bus");
+    let v = violations(&tr, &s);
+    assert!(v.is_empty(), "{v:?}");
+}
