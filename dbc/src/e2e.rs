@@ -1,14 +1,18 @@
 //! End-to-end protection of the frames that carry driver inputs or command clutches and gears.
 //!
-//! Follows AUTOSAR E2E profile 1 in its "both bytes of the data ID" variant:
-//! byte 0 holds a CRC-8 SAE J1850 (polynomial 0x1D, init 0xFF, xor-out 0xFF)
-//! computed over the data ID (low byte, then high byte) followed by payload bytes
-//! 1..DLC-1, and a 4-bit alive counter counts 0..14 and wraps. The data ID of each
-//! message is the DBC attribute `E2E_DataID`. Receivers checking these values is
-//! the job of the safety layer; this module makes and verifies them.
-use crc::{Crc, CRC_8_SAE_J1850};
+//! AUTOSAR E2E profile 1, DataIDMode BOTH: byte 0 holds the CRC over the data ID
+//! (low byte, then high byte) followed by payload bytes 1..DLC-1, and the low nibble
+//! of byte 1 holds an alive counter that counts 0..14 and wraps. The data ID of each
+//! message is the DBC attribute `E2E_DataID`. The reference vectors in
+//! `dbc/e2e-vectors.json` (the PRS examples and frames protected by the third-party
+//! `autosar-e2e` package) are checked by the tests here and by tools/tests/test_e2e.py.
+use crc::{Crc, CRC_8_GSM_A};
 
-const CRC8: Crc<u8> = Crc::<u8>::new(&CRC_8_SAE_J1850);
+/// CRC-8/GSM-A (poly 0x1D, init 0x00, no xor-out), because the E2E library chains
+/// `Crc_CalculateCRC8` (SAE J1850, init and xor-out 0xFF) with IsFirstCall = FALSE and
+/// XORs the start and the result with 0xFF, which cancels both: the register starts
+/// at 0x00 and nothing is XORed at the end.
+const CRC8: Crc<u8> = Crc::<u8>::new(&CRC_8_GSM_A);
 
 /// Largest alive counter value: profile 1 counts 0..=14 (15 is reserved).
 pub const COUNTER_MAX: u8 = 14;
@@ -64,17 +68,66 @@ mod tests {
     use crate::DrvInputs;
 
     #[test]
-    fn crc_is_sae_j1850() {
-        // Check value of CRC-8/SAE-J1850 from the CRC catalogue.
-        assert_eq!(CRC8.checksum(b"123456789"), 0x4B);
-        // AUTOSAR CRC library specification examples for Crc_CalculateCRC8.
-        assert_eq!(CRC8.checksum(&[0x00, 0x00, 0x00, 0x00]), 0x59);
-        assert_eq!(CRC8.checksum(&[0xF2, 0x01, 0x83]), 0x37);
-        assert_eq!(CRC8.checksum(&[0x0F, 0xAA, 0x00, 0x55]), 0x79);
-        assert_eq!(
-            CRC8.checksum(&[0x33, 0x22, 0x55, 0xAA, 0xBB, 0xCC, 0xDD, 0xEE, 0xFF]),
-            0xCB
-        );
+    fn crc_is_gsm_a() {
+        // Check value of CRC-8/GSM-A in the CRC catalogue.
+        assert_eq!(CRC8.checksum(b"123456789"), 0x37);
+    }
+
+    fn prs_frame(counter: u8) -> [u8; 8] {
+        let mut f = [0u8; 8];
+        f[1] = counter;
+        f
+    }
+
+    #[test]
+    fn prs_profile_1_examples() {
+        // AUTOSAR E2E protocol specification, profile 1 examples: data ID 0x123,
+        // DataIDMode BOTH, 8 zero bytes but the counter.
+        assert_eq!(crc(0x123, &prs_frame(0)), 0xCC);
+        assert_eq!(crc(0x123, &prs_frame(1)), 0x91);
+    }
+
+    /// `(data ID, frame)` pairs of `dbc/e2e-vectors.json`, section `key`.
+    fn vectors(key: &str) -> Vec<(u16, Vec<u8>)> {
+        let v: serde_json::Value =
+            serde_json::from_str(include_str!("../e2e-vectors.json")).unwrap();
+        v[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| {
+                let id = u16::try_from(e["data_id"].as_u64().unwrap()).unwrap();
+                let hex = e["frame"].as_str().unwrap();
+                let bytes = (0..hex.len())
+                    .step_by(2)
+                    .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+                    .collect();
+                (id, bytes)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn shared_vectors_prs_and_autosar_e2e() {
+        let prs = vectors("prs");
+        assert_eq!(prs.len(), 2);
+        let lib = vectors("autosar_e2e");
+        assert!(lib.len() >= 100, "{} vectors", lib.len());
+        for (id, f) in prs.iter().chain(&lib) {
+            assert_eq!(crc(*id, f), f[0], "data ID {id:#x}, frame {f:02x?}");
+        }
+        // The PRS frames are the ones of the test above.
+        assert_eq!(prs[0], (0x123, vec![0xCC, 0, 0, 0, 0, 0, 0, 0]));
+        assert_eq!(prs[1], (0x123, vec![0x91, 1, 0, 0, 0, 0, 0, 0]));
+    }
+
+    #[test]
+    fn counter_is_the_low_nibble_of_byte_1() {
+        // Where autosar-e2e (and the PRS) put it; the DBC must agree.
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_selector_raw_val(0xA);
+        protect(&mut m, 7);
+        assert_eq!(m.raw()[1], 0xA7);
     }
 
     #[test]

@@ -1,11 +1,14 @@
-"""AUTOSAR E2E profile 1 style protection, parameterised entirely by the DBC.
+"""AUTOSAR E2E profile 1 (DataIDMode BOTH), parameterised entirely by the DBC.
 
 Why this exists: the TCU rejects frames whose checksum or alive counter is
 wrong, so every Python sender (the driver node, test generators) must protect
-its frames exactly like the Rust side (``crc`` crate, ``CRC_8_SAE_J1850``).
+its frames exactly like the Rust side (``dct_dbc::e2e``) and any profile-1 tool.
+The reference is the third-party ``autosar-e2e`` package: the shared vectors in
+``dbc/e2e-vectors.json`` come from it and tools/tests/test_e2e.py checks this
+module against them.
 
 Layout (see the DBC comments): a message is protected when it carries the
-``E2E_DataID`` attribute.  Byte 0 is ``<Msg>_Checksum`` = CRC-8 SAE J1850 over
+``E2E_DataID`` attribute.  Byte 0 is ``<Msg>_Checksum`` = CRC-8/GSM-A over
 ``[data_id & 0xFF, data_id >> 8] + payload[1:DLC]``; ``<Msg>_AliveCounter``
 (where the DBC puts it: the low nibble of byte 1 today) counts 0..14 and wraps 14 -> 0.
 ``Receiver`` is the receiving side, the same rules as the Rust ``dct_dbc::e2e::Receiver``.
@@ -17,7 +20,7 @@ from typing import Any, Mapping
 
 __all__ = [
     "COUNTER_MAX",
-    "crc8_sae_j1850",
+    "crc8_gsm_a",
     "data_id",
     "is_protected",
     "protected_messages",
@@ -50,12 +53,16 @@ def _make_table() -> list[int]:
 _TABLE = _make_table()
 
 
-def crc8_sae_j1850(data: bytes | bytearray | list[int]) -> int:
-    """CRC-8 SAE J1850: poly 0x1D, init 0xFF, xor-out 0xFF, not reflected (check 0x4B)."""
-    crc = 0xFF
+def crc8_gsm_a(data: bytes | bytearray | list[int]) -> int:
+    """CRC-8/GSM-A: poly 0x1D, init 0x00, no xor-out, not reflected (check 0x37).
+
+    Why this one: the E2E library chains ``Crc_CalculateCRC8`` (SAE J1850, init and
+    xor-out 0xFF) with IsFirstCall = FALSE and XORs the start value and the result
+    with 0xFF, which cancels both."""
+    crc = 0x00
     for byte in data:
         crc = _TABLE[crc ^ byte]
-    return crc ^ 0xFF
+    return crc
 
 
 def _message(db: Any, msg_name: str) -> Any:
@@ -100,7 +107,7 @@ def compute_checksum(msg: Any, data: bytes) -> int:
     did = data_id(msg)
     if did is None:
         raise ValueError(f"{msg.name} has no E2E_DataID attribute: it is not E2E protected")
-    return crc8_sae_j1850(bytes([did & 0xFF, (did >> 8) & 0xFF]) + bytes(data[1 : msg.length]))
+    return crc8_gsm_a(bytes([did & 0xFF, (did >> 8) & 0xFF]) + bytes(data[1 : msg.length]))
 
 
 def encode_protected(db: Any, msg_name: str, signals: Mapping[str, Any], counter: int) -> bytes:

@@ -1,23 +1,20 @@
-"""E2E protection: the CRC must match AUTOSAR's CRC-8 SAE J1850 and the Rust `crc` crate."""
+"""E2E profile 1: our CRC and layout against the PRS examples and the third-party autosar-e2e package."""
 
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
+import json
 import re
+from pathlib import Path
 
 import pytest
+from e2e.p01 import E2E_P01_DATAID_BOTH, e2e_p01_check, e2e_p01_protect
 
 from dct_tools import dbc_path, e2e, load_db
 
-# AUTOSAR "Specification of CRC Routines", CRC8 (SAE J1850) example table.
-AUTOSAR_VECTORS = [
-    (bytes([0x00, 0x00, 0x00, 0x00]), 0x59),
-    (bytes([0xF2, 0x01, 0x83]), 0x37),
-    (bytes([0x0F, 0xAA, 0x00, 0x55]), 0x79),
-    (bytes([0x00, 0xFF, 0x55, 0x11]), 0xB8),
-    (bytes([0x33, 0x22, 0x55, 0xAA, 0xBB, 0xCC, 0xDD, 0xEE, 0xFF]), 0xCB),
-    (bytes([0x92, 0x6B, 0x55]), 0x8C),
-    (bytes([0xFF, 0xFF, 0xFF, 0xFF]), 0x74),
-]
+REPO = Path(__file__).resolve().parents[2]
+VECTORS = REPO / "dbc" / "e2e-vectors.json"
 
 
 @pytest.fixture(scope="module")
@@ -25,29 +22,79 @@ def db():
     return load_db()
 
 
+@pytest.fixture(scope="module")
+def vectors():
+    return json.loads(VECTORS.read_text())
+
+
 def test_check_value():
-    assert e2e.crc8_sae_j1850(b"123456789") == 0x4B
+    assert e2e.crc8_gsm_a(b"123456789") == 0x37  # CRC-8/GSM-A in the CRC catalogue
 
 
-@pytest.mark.parametrize("data,crc", AUTOSAR_VECTORS, ids=[d.hex() for d, _ in AUTOSAR_VECTORS])
-def test_autosar_vectors(data, crc):
-    assert e2e.crc8_sae_j1850(data) == crc
+def _frame(counter: int) -> bytes:
+    return bytes([0, counter, 0, 0, 0, 0, 0, 0])
+
+
+def test_prs_profile_1_examples():
+    """Data ID 0x123, DataIDMode BOTH, 8 zero bytes but the counter: CRC 0xCC and 0x91."""
+    for counter, want in ((0, 0xCC), (1, 0x91)):
+        assert e2e.crc8_gsm_a(bytes([0x23, 0x01]) + _frame(counter)[1:]) == want
+        ref = bytearray(_frame(counter))
+        e2e_p01_protect(ref, 0x123, data_id_mode=E2E_P01_DATAID_BOTH, increment_counter=False)
+        assert ref[0] == want, "autosar-e2e agrees with the PRS"
+
+
+def test_autosar_e2e_puts_crc_in_byte_0_and_counter_in_the_low_nibble_of_byte_1(db):
+    ref = bytearray([0, 0xAE, 0, 0, 0, 0, 0, 0])
+    e2e_p01_protect(ref, 0x123, increment_counter=True)
+    assert ref[1] == 0xA0, "14 wraps to 0 in the low nibble, the high nibble untouched"
+    for name in ("DRV_Inputs", "TCU_ClutchCmd", "TCU_GearCmd"):
+        msg = db.get_message_by_name(name)
+        ctr = msg.get_signal_by_name(f"{name}_AliveCounter")
+        crc = msg.get_signal_by_name(f"{name}_Checksum")
+        assert (crc.start, crc.length, ctr.start, ctr.length) == (0, 8, 8, 4)
+
+
+def test_shared_vectors_file_is_what_autosar_e2e_computes(vectors):
+    loader = importlib.machinery.SourceFileLoader("gen_e2e_vectors", str(REPO / "tools" / "gen-e2e-vectors"))
+    spec = importlib.util.spec_from_loader("gen_e2e_vectors", loader)
+    gen = importlib.util.module_from_spec(spec)
+    loader.exec_module(gen)
+    assert VECTORS.read_text() == gen.render(), "run tools/gen-e2e-vectors"
+    assert len(vectors["prs"]) == 2 and len(vectors["autosar_e2e"]) == 120
+
+
+def test_shared_vectors_our_crc_and_autosar_e2e_check_agree(vectors):
+    for v in vectors["prs"] + vectors["autosar_e2e"]:
+        frame = bytes.fromhex(v["frame"])
+        did = v["data_id"]
+        assert e2e.crc8_gsm_a(bytes([did & 0xFF, did >> 8]) + frame[1:]) == frame[0], v
+        assert e2e_p01_check(bytearray(frame), did, data_id_mode=E2E_P01_DATAID_BOTH), v
+
+
+def test_our_encoder_is_accepted_by_autosar_e2e(db):
+    for name in ("DRV_Inputs", "TCU_ClutchCmd", "TCU_GearCmd"):
+        msg = db.get_message_by_name(name)
+        for c in range(15):
+            zeros = {s.name: 0 for s in msg.signals}
+            data = e2e.encode_protected(db, name, zeros, c) if name != "DRV_Inputs" else _drv(db, c)
+            assert e2e_p01_check(bytearray(data), e2e.data_id(msg)), (name, c)
 
 
 def test_bitwise_reference_agrees_with_table():
     """A straight bit-by-bit implementation of the definition, to guard the table."""
 
     def slow(data: bytes) -> int:
-        crc = 0xFF
+        crc = 0x00
         for b in data:
             crc ^= b
             for _ in range(8):
                 crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-        return crc ^ 0xFF
+        return crc
 
     for n in range(256):
         data = bytes([n, (n * 7) & 0xFF, 0xA5])
-        assert e2e.crc8_sae_j1850(data) == slow(data)
+        assert e2e.crc8_gsm_a(data) == slow(data)
 
 
 def test_counter_wraps_14_to_0():
@@ -79,7 +126,7 @@ def test_encode_and_check(db):
     assert raw["DRV_Selector"] == d and raw["DRV_ThrottlePedal"] == 250  # 25 % at 0.1 %/bit
     # Checksum over the data ID, low byte first, then bytes 1..7.
     did = e2e.data_id(db.get_message_by_name("DRV_Inputs"))
-    assert data[0] == e2e.crc8_sae_j1850(bytes([did & 0xFF, did >> 8]) + data[1:])
+    assert data[0] == e2e.crc8_gsm_a(bytes([did & 0xFF, did >> 8]) + data[1:])
     assert e2e.check(db, "DRV_Inputs", data)
 
 
