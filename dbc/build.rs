@@ -27,6 +27,50 @@ fn attr_int(dbc: &Dbc, id: MessageId, name: &str) -> Option<i64> {
     }
 }
 
+/// A message's integer attribute, else the attribute's `BA_DEF_DEF_` default: the E2E
+/// receiver parameters are written once, as defaults, and may be overridden per message.
+fn attr_or_default(dbc: &Dbc, id: MessageId, name: &str) -> i64 {
+    attr_int(dbc, id, name).unwrap_or_else(|| {
+        let d = dbc.attribute_defaults.iter().find(|d| d.name == name);
+        match d.map(|d| &d.value) {
+            Some(AttributeValue::Uint(v)) => *v as i64,
+            Some(AttributeValue::Int(v)) => *v,
+            Some(AttributeValue::Double(v)) => *v as i64,
+            _ => panic!("dct.dbc: no value and no default for attribute {name}"),
+        }
+    })
+}
+
+/// `crate::e2e::P01Config` and `SmConfig` fields, each from its DBC attribute.
+const CHECK_PARAMS: [(&str, &str); 3] = [
+    ("max_delta_counter_init", "E2E_MaxDeltaCounterInit"),
+    ("max_no_new_or_repeated_data", "E2E_MaxNoNewOrRepeatedData"),
+    ("sync_counter_init", "E2E_SyncCounterInit"),
+];
+const SM_PARAMS: [(&str, &str); 7] = [
+    ("window_size", "E2E_SM_WindowSize"),
+    ("min_ok_state_init", "E2E_SM_MinOkStateInit"),
+    ("max_error_state_init", "E2E_SM_MaxErrorStateInit"),
+    ("min_ok_state_valid", "E2E_SM_MinOkStateValid"),
+    ("max_error_state_valid", "E2E_SM_MaxErrorStateValid"),
+    ("min_ok_state_invalid", "E2E_SM_MinOkStateInvalid"),
+    ("max_error_state_invalid", "E2E_SM_MaxErrorStateInvalid"),
+];
+
+/// A struct literal of `ty` with `params` read from the message's attributes.
+fn params_literal(dbc: &Dbc, id: MessageId, ty: &str, params: &[(&str, &str)]) -> String {
+    let fields: Vec<String> = params
+        .iter()
+        .map(|(field, attr)| {
+            let v = attr_or_default(dbc, id, attr);
+            let v =
+                u8::try_from(v).unwrap_or_else(|_| panic!("dct.dbc: {attr} = {v} is not 0..255"));
+            format!("{field}: {v}")
+        })
+        .collect();
+    format!("crate::e2e::{ty} {{ {} }}", fields.join(", "))
+}
+
 fn raw_type(size: u64, signed: bool) -> &'static str {
     match (size, signed) {
         (0..=8, false) => "u8",
@@ -69,7 +113,7 @@ fn main() {
         nearest_setters(&mut o, &dbc, msg);
         by_name(&mut o, msg);
         if m.data_id.is_some() {
-            e2e_impl(&mut o, msg, &m);
+            e2e_impl(&mut o, &dbc, msg, &m);
         }
     }
     writeln!(table, "];").unwrap();
@@ -275,12 +319,16 @@ fn by_name(o: &mut String, msg: &Message) {
 }
 
 /// `crate::e2e::Protected` for a message with an E2E data ID.
-fn e2e_impl(o: &mut String, msg: &Message, m: &Meta) {
+fn e2e_impl(o: &mut String, dbc: &Dbc, msg: &Message, m: &Meta) {
     let ty = &m.ty;
     let cs = format!("{}_Checksum", msg.name).to_snake_case();
     let ac = format!("{}_AliveCounter", msg.name).to_snake_case();
     writeln!(o, "impl crate::e2e::Protected for {ty} {{").unwrap();
     writeln!(o, "    const DATA_ID: u16 = {ty}::E2E_DATA_ID;").unwrap();
+    let check = params_literal(dbc, msg.id, "P01Config", &CHECK_PARAMS);
+    writeln!(o, "    const CHECK: crate::e2e::P01Config = {check};").unwrap();
+    let sm = params_literal(dbc, msg.id, "SmConfig", &SM_PARAMS);
+    writeln!(o, "    const SM: crate::e2e::SmConfig = {sm};").unwrap();
     writeln!(o, "    fn bytes(&self) -> &[u8] {{ self.raw() }}").unwrap();
     writeln!(o, "    fn counter(&self) -> u8 {{ self.{ac}_raw_val() }}").unwrap();
     writeln!(

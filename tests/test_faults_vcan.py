@@ -236,8 +236,8 @@ def periods(ms: list[Msg]) -> tuple[float, float, int]:
 
 
 def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, count_to: float,
-                      max_delta: int = 2, accepted: list | None = None) -> tuple[int, int]:
-    """The TCU's profile 1 receiver (dct_dbc::e2e::Receiver) over the recorded
+                      accepted: list | None = None) -> tuple[int, int]:
+    """The TCU's profile 1 receiver (dct_dbc::e2e::Receiver: E2E_P01Check and E2E_SM) over the recorded
     DRV_Inputs sequence (every frame of the ID with the DBC length, valid or not), with
     the project's one Python receiver, dct_tools.e2e.Receiver.
 
@@ -246,7 +246,7 @@ def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, co
     the same gettimeofday clock), and the resync applies to the first frame after one.
     Returns (frames dropped with count_from < t <= count_to, resyncs in that span);
     the instants of the accepted frames are appended to ``accepted`` when given."""
-    rx = e2e.Receiver(DB, DRV.name, max_delta)
+    rx = e2e.Receiver(DB, DRV.name)
     dropped = resyncs = 0
     li = 0
     for m in drv:
@@ -255,10 +255,12 @@ def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, co
             rx.resync()
             if count_from < m.t <= count_to:
                 resyncs += 1
-        ok = rx.check(m.data) == "ok"
+        answer = rx.check(m.data)
+        ok = answer == "OK"
         if ok and accepted is not None:
             accepted.append(m.t)
-        if not ok and count_from < m.t <= count_to:
+        # The INITIAL frame after a resync is not acted on, and not counted as a drop.
+        if answer not in ("OK", "INITIAL") and count_from < m.t <= count_to:
             dropped += 1
     return dropped, resyncs
 
@@ -509,7 +511,7 @@ def analyse(c: Campaign) -> dict:
         fail(f"injection: incomplete ({counts})")
         r["inject"] = p6
         return r
-    expect = {"crc": counts["crc"], "repeat": counts["repeat"], "jump": 2 * counts["jump"]}
+    expect = {"crc": counts["crc"], "repeat": counts["repeat"], "jump": counts["jump"]}
     order = ["crc", "repeat", "jump"]
     base = c.last(["TCU_Diag"], begin["crc"] - 1.0, begin["crc"])
     marks = [base]
@@ -532,8 +534,9 @@ def analyse(c: Campaign) -> dict:
     sim, resyncs = simulate_receiver(drv_all, losses, base.t, marks[-1].t, accepted=accepted)
     per_sim = {k: simulate_receiver(drv_all, losses, marks[i].t, marks[i + 1].t) for i, k in enumerate(order)}
     n = sum(counts.values())
-    # Each injected frame is dropped once; a repeat or a jump also moves the receiver's
-    # last counter, so the genuine frame after it may be dropped too: at most 2 each.
+    # Each injected frame is dropped once, and E2E_P01Check keeps the last valid counter
+    # after a repeat or a jump, so the genuine frame after it is in sequence; the bound
+    # keeps room for one more drop per repeat or jump (a genuine frame delayed behind it).
     p6.update(dropped=got, expected=expect, total=total, simulated=sim, resyncs=resyncs,
               simulated_per_kind=per_sim, bound=(n, n + counts["repeat"] + counts["jump"]))
     p6["bad_crc_in_log"] = sum(1 for m in drv_all if base.t < m.t <= marks[-1].t and not e2e.check(DB, DRV.name, m.data))
@@ -576,8 +579,9 @@ def analyse(c: Campaign) -> dict:
     # about 25 ms. The TCU stamps a frame when it processes it, not with its arrival
     # time on the bus, so a TCU woken a few ms late sees a gap longer than the log's:
     # TCU_LATE_S of tolerance. For DRV_Inputs only the frames the E2E check accepts
-    # count: a jump costs two frames (itself and the genuine frame after it), which
-    # leaves a 20 ms gap, so a driver frame late by over 5 ms then trips the timeout.
+    # count: a dropped frame between two genuine ones leaves no gap, but a genuine
+    # frame dropped (a VM stall reordering frames) leaves 20 ms, so a driver frame
+    # late by over 5 ms then trips the timeout.
     # Faults are allowed only after such a gap (and are reported).
     TCU_LATE_S = 0.006
 
@@ -669,7 +673,7 @@ def table(r: dict) -> str:
     if p6.get("dropped"):
         for k, what in (("crc", "wrong CRC (counter +1)"), ("repeat", "repeated counter (replay)"),
                         ("jump", "counter jump (+7)")):
-            extra = "; the next genuine frame is dropped too (counter 9 behind the jumped value)" if k == "jump" else ""
+            extra = "; the next genuine frame is in sequence (the last valid counter is kept)" if k == "jump" else ""
             dist = ""
             if p6["simulated_per_kind"][k][1] or p6["out_of_order"][k]:
                 dist = (f" [{p6['simulated_per_kind'][k][1]} DRV_Inputs timeouts, {p6['out_of_order'][k]} frames out "

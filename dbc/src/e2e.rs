@@ -20,6 +20,9 @@ pub const COUNTER_MAX: u8 = 14;
 /// A message with an alive counter and a checksum signal.
 pub trait Protected {
     const DATA_ID: u16;
+    /// The receiver's parameters, from the DBC's `E2E_*` attributes.
+    const CHECK: P01Config;
+    const SM: SmConfig;
     fn bytes(&self) -> &[u8];
     fn counter(&self) -> u8;
     fn set_counter(&mut self, counter: u8);
@@ -150,121 +153,377 @@ mod tests {
     }
 }
 
-/// What a receiver concluded about one protected frame.
+/// Parameters of `E2E_P01Check` (DBC attributes of the same names with `E2E_` before).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Verdict {
-    /// Checksum right, counter advanced by 1..=max_delta (or first frame after a resync).
-    Ok,
-    /// Checksum wrong: the frame is dropped.
-    WrongCrc,
-    /// Same counter as the last accepted frame: a repeated (stuck) sender, dropped.
-    Repeated,
-    /// Counter jumped by more than the allowed gap: frames were lost, dropped; the
-    /// next frame that follows this one in sequence is accepted again.
-    Jump,
-    /// Counter value 15, which profile 1 never sends.
-    InvalidCounter,
+pub struct P01Config {
+    /// Counter gap accepted right after an accepted frame; widened by 1 per check.
+    pub max_delta_counter_init: u8,
+    /// Repeated (or missing) frames in a row after which the next in-sequence frame
+    /// starts a resynchronisation of `sync_counter_init` frames.
+    pub max_no_new_or_repeated_data: u8,
+    /// In-sequence frames reported `Sync` after a jump or too many repeats; 0 keeps the
+    /// last valid counter after a jump, so a forged jump does not move the sequence.
+    pub sync_counter_init: u8,
 }
 
-impl Verdict {
-    /// The verdict's name, for logs and events.
-    pub fn name(self) -> &'static str {
-        match self {
-            Verdict::Ok => "Ok",
-            Verdict::WrongCrc => "WrongCrc",
-            Verdict::Repeated => "Repeated",
-            Verdict::Jump => "Jump",
-            Verdict::InvalidCounter => "InvalidCounter",
+/// `E2E_P01CheckStatusType`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum P01Status {
+    /// Correct CRC, counter one ahead of the last valid one.
+    Ok,
+    /// Correct CRC, counter ahead by 2..=MaxDeltaCounter: frames were lost.
+    OkSomeLost,
+    /// Correct CRC, same counter as the last valid frame.
+    Repeated,
+    /// Correct CRC, counter ahead by more than MaxDeltaCounter.
+    WrongSequence,
+    WrongCrc,
+    /// The check ran without a new frame.
+    NoNewData,
+    /// The first correct frame after start or a reset: nothing to compare with yet.
+    Initial,
+    /// In sequence, but still resynchronising (only with `sync_counter_init > 0`).
+    Sync,
+}
+
+/// `E2E_E_INPUTERR_WRONG`: counter 15, which profile 1 never sends; the check state is
+/// left alone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InputError;
+
+/// What `E2E_P01Check` returned: a status, or the input error.
+pub type P01Result = Result<P01Status, InputError>;
+
+/// The `E2E_P01Check` state of one message.
+#[derive(Debug, Clone, Copy)]
+pub struct P01Check {
+    cfg: P01Config,
+    last_valid_counter: u8,
+    max_delta_counter: u8,
+    wait_for_first_data: bool,
+    /// Frames lost before the last `OkSomeLost` (kept for diagnosis, as in the spec).
+    lost_data: u8,
+    no_new_or_repeated_data: u8,
+    sync_counter: u8,
+}
+
+impl P01Check {
+    /// `E2E_P01CheckInit`.
+    pub fn new(cfg: P01Config) -> Self {
+        P01Check {
+            cfg,
+            last_valid_counter: 0,
+            max_delta_counter: 0,
+            wait_for_first_data: true,
+            lost_data: 0,
+            no_new_or_repeated_data: 0,
+            sync_counter: 0,
+        }
+    }
+
+    pub fn lost_data(&self) -> u8 {
+        self.lost_data
+    }
+
+    /// `E2E_P01Check` of a received frame (`Some`) or of a cycle without one (`None`).
+    pub fn check<M: Protected>(&mut self, msg: Option<&M>) -> P01Result {
+        let Some(msg) = msg else {
+            self.widen();
+            self.no_new_or_repeated_data = (self.no_new_or_repeated_data + 1).min(COUNTER_MAX);
+            return Ok(P01Status::NoNewData);
+        };
+        let received = msg.counter();
+        if received > COUNTER_MAX {
+            return Err(InputError);
+        }
+        self.widen();
+        if !verify(msg) {
+            return Ok(P01Status::WrongCrc);
+        }
+        if self.wait_for_first_data {
+            self.wait_for_first_data = false;
+            self.max_delta_counter = self.cfg.max_delta_counter_init;
+            self.last_valid_counter = received;
+            return Ok(P01Status::Initial);
+        }
+        let delta = (received + COUNTER_MAX + 1 - self.last_valid_counter) % (COUNTER_MAX + 1);
+        Ok(match delta {
+            0 => {
+                self.no_new_or_repeated_data = (self.no_new_or_repeated_data + 1).min(COUNTER_MAX);
+                P01Status::Repeated
+            }
+            d if d <= self.max_delta_counter => {
+                self.max_delta_counter = self.cfg.max_delta_counter_init;
+                self.last_valid_counter = received;
+                self.lost_data = d - 1;
+                let fine = if d == 1 {
+                    P01Status::Ok
+                } else {
+                    P01Status::OkSomeLost
+                };
+                self.in_sequence(fine)
+            }
+            _ => {
+                self.no_new_or_repeated_data = 0;
+                self.sync_counter = self.cfg.sync_counter_init;
+                if self.sync_counter > 0 {
+                    self.max_delta_counter = self.cfg.max_delta_counter_init;
+                    self.last_valid_counter = received;
+                }
+                P01Status::WrongSequence
+            }
+        })
+    }
+
+    /// Every check widens the accepted gap by one (up to 14): each check without an
+    /// accepted frame may stand for a lost one.
+    fn widen(&mut self) {
+        self.max_delta_counter = (self.max_delta_counter + 1).min(COUNTER_MAX);
+    }
+
+    /// Status of an in-sequence frame: `fine`, or `Sync` while resynchronising.
+    fn in_sequence(&mut self, fine: P01Status) -> P01Status {
+        if self.no_new_or_repeated_data > self.cfg.max_no_new_or_repeated_data {
+            self.sync_counter = self.cfg.sync_counter_init;
+        }
+        self.no_new_or_repeated_data = 0;
+        if self.sync_counter > 0 {
+            self.sync_counter -= 1;
+            P01Status::Sync
+        } else {
+            fine
         }
     }
 }
 
-/// Counts of a receiver's verdicts.
+/// `E2E_PCheckStatusType`: a profile's status as the state machine sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProfileStatus {
+    Ok,
+    Repeated,
+    WrongSequence,
+    Error,
+    NotAvailable,
+    NoNewData,
+}
+
+/// `E2E_P01MapStatusToSM` with the R4.2 profile behaviour: `Initial` is not `Ok` (the
+/// first frame proves nothing about the sequence), `Sync` is.
+pub fn map_status(r: P01Result) -> ProfileStatus {
+    match r {
+        Err(InputError) | Ok(P01Status::WrongCrc) => ProfileStatus::Error,
+        Ok(P01Status::Ok | P01Status::OkSomeLost | P01Status::Sync) => ProfileStatus::Ok,
+        Ok(P01Status::Repeated) => ProfileStatus::Repeated,
+        Ok(P01Status::NoNewData) => ProfileStatus::NoNewData,
+        Ok(P01Status::WrongSequence | P01Status::Initial) => ProfileStatus::WrongSequence,
+    }
+}
+
+/// Parameters of the E2E state machine (DBC attributes `E2E_SM_*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SmConfig {
+    /// Number of last statuses the OK and error counts are taken over (1..=16).
+    pub window_size: u8,
+    pub min_ok_state_init: u8,
+    pub max_error_state_init: u8,
+    pub min_ok_state_valid: u8,
+    pub max_error_state_valid: u8,
+    pub min_ok_state_invalid: u8,
+    pub max_error_state_invalid: u8,
+}
+
+/// `E2E_SMStateType`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SmState {
+    NoData,
+    Init,
+    Valid,
+    Invalid,
+}
+
+const MAX_WINDOW: usize = 16;
+
+/// The E2E state machine (`E2E_SMCheck`) of one message.
+#[derive(Debug, Clone, Copy)]
+pub struct Sm {
+    cfg: SmConfig,
+    window: [ProfileStatus; MAX_WINDOW],
+    next: usize,
+    state: SmState,
+}
+
+impl Sm {
+    /// `E2E_SMCheckInit`: no data, an empty window.
+    pub fn new(cfg: SmConfig) -> Self {
+        Sm {
+            cfg,
+            window: [ProfileStatus::NotAvailable; MAX_WINDOW],
+            next: 0,
+            state: SmState::NoData,
+        }
+    }
+
+    pub fn state(&self) -> SmState {
+        self.state
+    }
+
+    fn size(&self) -> usize {
+        usize::from(self.cfg.window_size).clamp(1, MAX_WINDOW)
+    }
+
+    /// (OK count, error count) over the window.
+    pub fn counts(&self) -> (u8, u8) {
+        let w = &self.window[..self.size()];
+        let n = |s| w.iter().filter(|x| **x == s).count() as u8;
+        (n(ProfileStatus::Ok), n(ProfileStatus::Error))
+    }
+
+    /// `E2E_SMCheck`: adds a status and moves between the states.
+    pub fn check(&mut self, status: ProfileStatus) -> SmState {
+        if self.state == SmState::NoData {
+            if !matches!(status, ProfileStatus::Error | ProfileStatus::NoNewData) {
+                self.state = SmState::Init;
+            }
+            return self.state;
+        }
+        self.window[self.next] = status;
+        self.next = (self.next + 1) % self.size();
+        let (ok, err) = self.counts();
+        let c = self.cfg;
+        self.state = match self.state {
+            SmState::Init if err <= c.max_error_state_init && ok >= c.min_ok_state_init => {
+                SmState::Valid
+            }
+            SmState::Init if err > c.max_error_state_init => SmState::Invalid,
+            SmState::Valid if err <= c.max_error_state_valid && ok >= c.min_ok_state_valid => {
+                SmState::Valid
+            }
+            SmState::Invalid
+                if err <= c.max_error_state_invalid && ok >= c.min_ok_state_invalid =>
+            {
+                SmState::Valid
+            }
+            SmState::Init => SmState::Init,
+            _ => SmState::Invalid,
+        };
+        self.state
+    }
+}
+
+/// What a receiver concluded about one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Outcome {
+    pub status: P01Result,
+    /// The state machine's state after this frame.
+    pub state: SmState,
+}
+
+impl Outcome {
+    /// The receiver acts on the frame: it is in sequence and the state machine VALID.
+    pub fn act(&self) -> bool {
+        self.state == SmState::Valid && map_status(self.status) == ProfileStatus::Ok
+    }
+
+    /// The INITIAL frame that starts a sequence (at start or after a reset): not acted
+    /// on, but the normal start of the check, not a fault.
+    pub fn is_start(&self) -> bool {
+        self.status == Ok(P01Status::Initial)
+    }
+
+    /// Why the frame was not acted on (or "OK"), for logs and events: the profile
+    /// status when it is not an OK one, else the state machine's state.
+    pub fn name(&self) -> &'static str {
+        match (self.status, self.state) {
+            (Err(InputError), _) => "INPUTERR_WRONG",
+            (Ok(P01Status::WrongCrc), _) => "WRONGCRC",
+            (Ok(P01Status::Repeated), _) => "REPEATED",
+            (Ok(P01Status::WrongSequence), _) => "WRONGSEQUENCE",
+            (Ok(P01Status::NoNewData), _) => "NONEWDATA",
+            (Ok(P01Status::Initial), _) => "INITIAL",
+            (_, SmState::Valid) => "OK",
+            (_, SmState::Init) => "SM_INIT",
+            (_, SmState::Invalid) => "SM_INVALID",
+            (_, SmState::NoData) => "SM_NODATA",
+        }
+    }
+}
+
+/// Counts of a receiver's outcomes.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct RxCounts {
-    pub ok: u64,
+    /// Frames acted on.
+    pub acted: u64,
     pub wrong_crc: u64,
     pub repeated: u64,
-    pub jumps: u64,
-    pub invalid_counter: u64,
+    pub wrong_sequence: u64,
+    pub initial: u64,
+    /// Counter 15.
+    pub input_error: u64,
+    /// OK frames not acted on because the state machine was not VALID.
+    pub not_valid: u64,
 }
 
 impl RxCounts {
-    /// Every frame dropped by the check.
+    /// Every frame not acted on because of E2E but the INITIAL ones, which only start
+    /// the sequence (so a healthy bus counts 0).
     pub fn dropped(&self) -> u64 {
-        self.wrong_crc + self.repeated + self.jumps + self.invalid_counter
+        self.wrong_crc + self.repeated + self.wrong_sequence + self.input_error + self.not_valid
     }
 }
 
-/// The receiving side of profile 1 for one message: checksum and counter sequence.
+/// The receiving side of profile 1 for one message: `E2E_P01Check` and the E2E state
+/// machine on top, parameterised by the message's DBC attributes.
 #[derive(Debug, Clone, Copy)]
 pub struct Receiver {
-    max_delta: u8,
-    last: Option<u8>,
+    p01: P01Check,
+    sm: Sm,
     counts: RxCounts,
 }
 
-/// Gap allowed between two accepted counters: one lost frame in between is tolerated
-/// (delta 2), like profile 1's `MaxDeltaCounter` of 2.
-pub const DEFAULT_MAX_DELTA: u8 = 2;
-
-impl Default for Receiver {
-    fn default() -> Self {
-        Receiver::new(DEFAULT_MAX_DELTA)
-    }
-}
-
 impl Receiver {
-    pub fn new(max_delta: u8) -> Self {
+    pub fn new(check: P01Config, sm: SmConfig) -> Self {
         Receiver {
-            max_delta: max_delta.clamp(1, COUNTER_MAX),
-            last: None,
+            p01: P01Check::new(check),
+            sm: Sm::new(sm),
             counts: RxCounts::default(),
         }
     }
 
-    /// Forgets the sequence, so the next correct frame is accepted whatever its counter
-    /// (after a timeout, when the sender may have restarted).
+    /// The receiver of message `M`, with its DBC parameters.
+    pub fn for_message<M: Protected>() -> Self {
+        Receiver::new(M::CHECK, M::SM)
+    }
+
+    /// Starts over (both inits) after a timeout, when the sender may have restarted.
     pub fn resync(&mut self) {
-        self.last = None;
+        self.p01 = P01Check::new(self.p01.cfg);
+        self.sm = Sm::new(self.sm.cfg);
     }
 
     pub fn counts(&self) -> RxCounts {
         self.counts
     }
 
-    /// Checks a frame and updates the sequence and the counts.
-    pub fn check<M: Protected>(&mut self, msg: &M) -> Verdict {
-        let v = self.judge(msg);
-        match v {
-            Verdict::Ok => self.counts.ok += 1,
-            Verdict::WrongCrc => self.counts.wrong_crc += 1,
-            Verdict::Repeated => self.counts.repeated += 1,
-            Verdict::Jump => self.counts.jumps += 1,
-            Verdict::InvalidCounter => self.counts.invalid_counter += 1,
-        }
-        v
+    pub fn state(&self) -> SmState {
+        self.sm.state()
     }
 
-    fn judge<M: Protected>(&mut self, msg: &M) -> Verdict {
-        if !verify(msg) {
-            return Verdict::WrongCrc;
+    /// Checks a frame, runs the state machine and updates the counts.
+    pub fn check<M: Protected>(&mut self, msg: &M) -> Outcome {
+        let status = self.p01.check(Some(msg));
+        let state = self.sm.check(map_status(status));
+        let out = Outcome { status, state };
+        let c = &mut self.counts;
+        match status {
+            _ if out.act() => c.acted += 1,
+            Err(InputError) => c.input_error += 1,
+            Ok(P01Status::WrongCrc) => c.wrong_crc += 1,
+            Ok(P01Status::Repeated) => c.repeated += 1,
+            Ok(P01Status::WrongSequence) => c.wrong_sequence += 1,
+            Ok(P01Status::Initial) => c.initial += 1,
+            Ok(_) => c.not_valid += 1,
         }
-        let c = msg.counter();
-        if c > COUNTER_MAX {
-            return Verdict::InvalidCounter;
-        }
-        let Some(last) = self.last else {
-            self.last = Some(c);
-            return Verdict::Ok;
-        };
-        let delta = (c + COUNTER_MAX + 1 - last) % (COUNTER_MAX + 1);
-        self.last = Some(c);
-        match delta {
-            0 => Verdict::Repeated,
-            d if d <= self.max_delta => Verdict::Ok,
-            _ => Verdict::Jump,
-        }
+        out
     }
 }
 
@@ -272,6 +531,7 @@ impl Receiver {
 mod receiver_tests {
     use super::*;
     use crate::DrvInputs;
+    use P01Status as S;
 
     fn frame(counter: u8) -> DrvInputs {
         let mut m = DrvInputs::zeroed();
@@ -279,45 +539,229 @@ mod receiver_tests {
         m
     }
 
-    #[test]
-    fn accepts_a_sequence_with_one_lost_frame_and_wraps() {
-        let mut r = Receiver::default();
-        for c in [13, 14, 0, 2, 3] {
-            assert_eq!(r.check(&frame(c)), Verdict::Ok, "counter {c}");
-        }
-        assert_eq!(r.counts().ok, 5);
+    fn bad_crc(counter: u8) -> DrvInputs {
+        let mut m = frame(counter);
+        m.set_drv_inputs_checksum_raw_val(m.drv_inputs_checksum_raw_val() ^ 0x55);
+        m
+    }
+
+    /// A frame with counter 15 and a CRC that matches it.
+    fn fifteen() -> DrvInputs {
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_inputs_alive_counter_raw_val(15);
+        m.set_drv_inputs_checksum_raw_val(crc(DrvInputs::E2E_DATA_ID, m.raw()));
+        m
+    }
+
+    fn statuses(p: &mut P01Check, frames: &[DrvInputs]) -> Vec<P01Result> {
+        frames.iter().map(|f| p.check(Some(f))).collect()
+    }
+
+    /// `E2E_P01Check` with the DBC's parameters, after frame 2 so 3 is in sequence.
+    fn after_2() -> P01Check {
+        let mut p = P01Check::new(DrvInputs::CHECK);
+        assert_eq!(p.check(Some(&frame(2))), Ok(S::Initial));
+        p
     }
 
     #[test]
-    fn drops_repeats_jumps_and_bad_crcs_then_resumes() {
-        let mut r = Receiver::default();
-        assert_eq!(r.check(&frame(5)), Verdict::Ok);
-        assert_eq!(r.check(&frame(5)), Verdict::Repeated);
-        assert_eq!(r.check(&frame(9)), Verdict::Jump);
+    fn a_start_is_initial_then_ok() {
+        let mut p = P01Check::new(DrvInputs::CHECK);
         assert_eq!(
-            r.check(&frame(10)),
-            Verdict::Ok,
-            "in sequence again after the jump"
+            statuses(&mut p, &[frame(3), frame(4)]),
+            [Ok(S::Initial), Ok(S::Ok)]
         );
-        let mut bad = frame(11);
-        bad.set_drv_brake_pedal_raw_val(3);
-        assert_eq!(r.check(&bad), Verdict::WrongCrc);
-        assert_eq!(r.check(&frame(11)), Verdict::Ok);
-        let mut fifteen = frame(0);
-        fifteen.set_drv_inputs_alive_counter_raw_val(15);
-        fifteen.set_drv_inputs_checksum_raw_val(crc(DrvInputs::E2E_DATA_ID, fifteen.raw()));
-        assert_eq!(r.check(&fifteen), Verdict::InvalidCounter);
-        let c = r.counts();
-        assert_eq!(
+    }
+
+    #[test]
+    fn statuses_of_the_issue_sequences() {
+        let seqs: [(&[DrvInputs], &[P01Result]); 4] = [
             (
-                c.ok,
-                c.repeated,
-                c.jumps,
-                c.wrong_crc,
-                c.invalid_counter,
-                c.dropped()
+                &[frame(3), frame(4), frame(5)],
+                &[Ok(S::Ok), Ok(S::Ok), Ok(S::Ok)],
             ),
-            (3, 1, 1, 1, 1, 4)
+            (&[frame(3), frame(3)], &[Ok(S::Ok), Ok(S::Repeated)]),
+            (
+                &[frame(3), frame(10), frame(4)],
+                &[Ok(S::Ok), Ok(S::WrongSequence), Ok(S::Ok)],
+            ),
+            (
+                &[frame(3), bad_crc(4), bad_crc(5), frame(6)],
+                &[
+                    Ok(S::Ok),
+                    Ok(S::WrongCrc),
+                    Ok(S::WrongCrc),
+                    Ok(S::OkSomeLost),
+                ],
+            ),
+        ];
+        for (frames, want) in seqs {
+            assert_eq!(statuses(&mut after_2(), frames), want);
+        }
+        let mut p = after_2();
+        statuses(&mut p, &[frame(3), bad_crc(4), bad_crc(5), frame(6)]);
+        assert_eq!(p.lost_data(), 2);
+    }
+
+    #[test]
+    fn the_accepted_gap_widens_by_one_per_check() {
+        // Right after 3 the gap may be 2 (one lost frame): 6 is out of sequence...
+        let mut p = after_2();
+        assert_eq!(
+            statuses(&mut p, &[frame(3), frame(6)]),
+            [Ok(S::Ok), Ok(S::WrongSequence)]
+        );
+        // ...but each check in between (4 bad CRCs) widens it by one: 8 is 5 ahead.
+        let mut p = after_2();
+        let bad: Vec<_> = (4..8).map(bad_crc).collect();
+        statuses(&mut p, &[frame(3)]);
+        statuses(&mut p, &bad);
+        assert_eq!(p.check(Some(&frame(8))), Ok(S::OkSomeLost));
+        // A check without a frame widens it too.
+        let mut p = after_2();
+        statuses(&mut p, &[frame(3)]);
+        assert_eq!(p.check::<DrvInputs>(None), Ok(S::NoNewData));
+        assert_eq!(p.check(Some(&frame(6))), Ok(S::OkSomeLost));
+    }
+
+    #[test]
+    fn counter_15_is_an_input_error_that_leaves_the_state_alone() {
+        let mut p = after_2();
+        assert_eq!(
+            statuses(&mut p, &[frame(3), fifteen(), frame(4)]),
+            [Ok(S::Ok), Err(InputError), Ok(S::Ok)]
+        );
+        assert_eq!(map_status(Err(InputError)), ProfileStatus::Error);
+    }
+
+    #[test]
+    fn a_sync_counter_adopts_the_jump_and_reports_sync() {
+        let cfg = P01Config {
+            sync_counter_init: 2,
+            ..DrvInputs::CHECK
+        };
+        let mut p = P01Check::new(cfg);
+        let got = statuses(
+            &mut p,
+            &[
+                frame(2),
+                frame(3),
+                frame(10),
+                frame(11),
+                frame(12),
+                frame(13),
+            ],
+        );
+        let want = [S::Initial, S::Ok, S::WrongSequence, S::Sync, S::Sync, S::Ok].map(Ok);
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn one_forged_counter_jump_costs_exactly_the_forged_frame() {
+        let mut r = Receiver::for_message::<DrvInputs>();
+        let mut acted = vec![];
+        for c in 0..30u8 {
+            let genuine = frame(c % 15);
+            acted.push((c, r.check(&genuine).act()));
+            if c == 5 {
+                // Valid CRC, other data, a counter 5 ahead.
+                let mut forged = DrvInputs::zeroed();
+                forged.set_drv_throttle_pedal_raw_val(999);
+                protect(&mut forged, 10);
+                let o = r.check(&forged);
+                assert_eq!((o.act(), o.name()), (false, "WRONGSEQUENCE"));
+            }
+        }
+        // Only the INITIAL frame at the start and the forged one are not acted on.
+        let not_acted: Vec<u8> = acted.iter().filter(|(_, a)| !a).map(|(c, _)| *c).collect();
+        assert_eq!(not_acted, [0]);
+        let n = r.counts();
+        assert_eq!(
+            (n.acted, n.initial, n.wrong_sequence, n.dropped()),
+            (29, 1, 1, 1)
+        );
+    }
+
+    #[test]
+    fn the_state_machine_is_valid_at_the_second_frame() {
+        let mut r = Receiver::for_message::<DrvInputs>();
+        assert_eq!(r.state(), SmState::NoData);
+        let a = r.check(&frame(0));
+        assert_eq!(
+            (a.state, a.act(), a.name()),
+            (SmState::Init, false, "INITIAL")
+        );
+        let b = r.check(&frame(1));
+        assert_eq!((b.state, b.act(), b.name()), (SmState::Valid, true, "OK"));
+        // Wrong CRCs before any good frame keep it in NODATA.
+        let mut r = Receiver::for_message::<DrvInputs>();
+        r.check(&bad_crc(0));
+        assert_eq!(r.state(), SmState::NoData);
+    }
+
+    /// Acted-on flags of `frames` fed to a receiver that is VALID after 0, 1, 2.
+    fn acted(frames: &[DrvInputs]) -> Vec<bool> {
+        let mut r = Receiver::for_message::<DrvInputs>();
+        for c in 0..3 {
+            r.check(&frame(c));
+        }
+        frames.iter().map(|f| r.check(f).act()).collect()
+    }
+
+    #[test]
+    fn two_wrong_crcs_in_the_window_keep_valid_three_make_invalid() {
+        let two = acted(&[bad_crc(3), bad_crc(4), frame(5), frame(6)]);
+        assert_eq!(two, [false, false, true, true]);
+        // Three: INVALID; 6, 7 leave errors in the window of 4; 8 is the third good frame.
+        let three = acted(&[
+            bad_crc(3),
+            bad_crc(4),
+            bad_crc(5),
+            frame(6),
+            frame(7),
+            frame(8),
+        ]);
+        assert_eq!(three, [false, false, false, false, false, true]);
+    }
+
+    #[test]
+    fn resync_starts_over_with_an_initial_frame() {
+        let mut r = Receiver::for_message::<DrvInputs>();
+        r.check(&frame(0));
+        r.check(&frame(1));
+        r.resync();
+        assert_eq!(r.state(), SmState::NoData);
+        let o = r.check(&frame(9));
+        assert_eq!((o.status, o.state), (Ok(S::Initial), SmState::Init));
+        assert!(r.check(&frame(10)).act());
+    }
+
+    #[test]
+    fn the_parameters_are_the_dbc_attribute_defaults() {
+        let dbc = include_str!("../dct.dbc");
+        let default = |name: &str| -> u8 {
+            let key = format!("BA_DEF_DEF_ \"{name}\" ");
+            let line = dbc.lines().find(|l| l.starts_with(&key)).unwrap();
+            line[key.len()..].trim_end_matches(';').parse().unwrap()
+        };
+        let c = DrvInputs::CHECK;
+        assert_eq!(c.max_delta_counter_init, default("E2E_MaxDeltaCounterInit"));
+        assert_eq!(
+            c.max_no_new_or_repeated_data,
+            default("E2E_MaxNoNewOrRepeatedData")
+        );
+        assert_eq!(c.sync_counter_init, default("E2E_SyncCounterInit"));
+        let s = crate::TcuGearCmd::SM;
+        assert_eq!(s.window_size, default("E2E_SM_WindowSize"));
+        assert_eq!(s.min_ok_state_init, default("E2E_SM_MinOkStateInit"));
+        assert_eq!(
+            s.max_error_state_valid,
+            default("E2E_SM_MaxErrorStateValid")
+        );
+        assert_eq!(s.min_ok_state_invalid, default("E2E_SM_MinOkStateInvalid"));
+        assert_eq!(
+            s.max_error_state_invalid,
+            default("E2E_SM_MaxErrorStateInvalid")
         );
     }
 }

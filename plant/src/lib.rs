@@ -19,7 +19,7 @@ pub mod simple;
 use dct_core::supervision::{Link, RxMonitor, Transition};
 use dct_core::timer::{Timer, TimerTable};
 use dct_core::{Event, EventKind, EventQueue, Frame, Node, Timestamp};
-use dct_dbc::e2e::{self, Verdict};
+use dct_dbc::e2e;
 use dct_dbc::*;
 use model::*;
 use std::collections::VecDeque;
@@ -131,8 +131,8 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             step,
             sim_time: Timestamp::ZERO,
             timers: TimerTable::all_at(Timestamp::ZERO),
-            clutch_e2e: e2e::Receiver::default(),
-            gear_e2e: e2e::Receiver::default(),
+            clutch_e2e: e2e::Receiver::for_message::<TcuClutchCmd>(),
+            gear_e2e: e2e::Receiver::for_message::<TcuGearCmd>(),
             monitors: [
                 RxMonitor::for_cycle(TcuClutchCmd::CYCLE),
                 RxMonitor::for_cycle(TcuGearCmd::CYCLE),
@@ -241,9 +241,12 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
     fn read(&mut self, now: Timestamp, msg: Messages) {
         match msg {
             Messages::TcuClutchCmd(m) => {
-                let verdict = self.clutch_e2e.check(&m);
-                if verdict != Verdict::Ok {
-                    self.e2e_dropped(now, CLUTCH, verdict);
+                let outcome = self.clutch_e2e.check(&m);
+                if !outcome.act() {
+                    if outcome.is_start() {
+                        return; // the INITIAL frame only starts the sequence
+                    }
+                    self.e2e_dropped(now, CLUTCH, outcome);
                     return;
                 }
                 if !self.frame_ok(now, CLUTCH) {
@@ -252,9 +255,12 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                 self.commands = clutch_commands(&m);
             }
             Messages::TcuGearCmd(m) => {
-                let verdict = self.gear_e2e.check(&m);
-                if verdict != Verdict::Ok {
-                    self.e2e_dropped(now, GEAR, verdict);
+                let outcome = self.gear_e2e.check(&m);
+                if !outcome.act() {
+                    if outcome.is_start() {
+                        return; // the INITIAL frame only starts the sequence
+                    }
+                    self.e2e_dropped(now, GEAR, outcome);
                     return;
                 }
                 if !self.frame_ok(now, GEAR) {
@@ -306,13 +312,14 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
         }
     }
 
-    fn e2e_dropped(&mut self, now: Timestamp, k: usize, verdict: Verdict) {
+    /// A frame of supervised message `k` that E2E did not let through.
+    fn e2e_dropped(&mut self, now: Timestamp, k: usize, outcome: e2e::Outcome) {
         self.rx.e2e_dropped += 1;
         self.events.push(
             now,
             EventKind::E2eDropped {
                 message: MONITORED[k],
-                verdict: verdict.name(),
+                verdict: outcome.name(),
             },
         );
     }
@@ -560,10 +567,11 @@ mod tests {
         let mut b = Bench::new();
         b.run(500 * MS, Some((2, 2000.0)));
         let first: Vec<_> = std::iter::from_fn(|| b.p.poll_event()).collect();
+        // The first frame (0 ms) is E2E's INITIAL one: the link starts with the second.
         assert_eq!(
             first.iter().map(|e| (e.at, &e.kind)).collect::<Vec<_>>(),
             [(
-                Duration::ZERO,
+                10 * MS,
                 &EventKind::LinkEstablished {
                     message: "TCU_ClutchCmd"
                 }
@@ -614,7 +622,7 @@ mod tests {
             .collect();
         assert_eq!(
             drops,
-            [("TCU_ClutchCmd", "WrongCrc"), ("TCU_ClutchCmd", "Repeated")]
+            [("TCU_ClutchCmd", "WRONGCRC"), ("TCU_ClutchCmd", "REPEATED")]
         );
     }
 

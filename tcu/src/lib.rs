@@ -15,7 +15,7 @@ pub mod strategy;
 use dct_core::supervision::{RxMonitor, Transition};
 use dct_core::timer::{Timer, TimerTable};
 use dct_core::{Event, EventKind, EventQueue, Frame, Node, Timestamp};
-use dct_dbc::e2e::{self, AliveCounter, Verdict};
+use dct_dbc::e2e::{self, AliveCounter};
 use dct_dbc::*;
 use dtc::{Dtc, DtcMemory};
 use std::collections::VecDeque;
@@ -81,7 +81,7 @@ impl Tcu {
             timers: TimerTable::all_at(Timestamp::ZERO),
             clutch_counter: AliveCounter::default(),
             gear_counter: AliveCounter::default(),
-            drv_e2e: e2e::Receiver::default(),
+            drv_e2e: e2e::Receiver::for_message::<DrvInputs>(),
             monitors: [
                 RxMonitor::for_cycle(DrvInputs::CYCLE),
                 RxMonitor::for_cycle(EngStatus::CYCLE),
@@ -240,14 +240,19 @@ impl Tcu {
         let i = &mut self.inputs;
         match msg {
             Messages::DrvInputs(m) => {
-                let verdict = self.drv_e2e.check(&m);
-                if verdict != Verdict::Ok {
+                // Only frames E2E lets through feed the timeout supervision: a stuck
+                // or forged sender must not keep the link alive.
+                let outcome = self.drv_e2e.check(&m);
+                if !outcome.act() {
+                    if outcome.is_start() {
+                        return; // the INITIAL frame only starts the sequence
+                    }
                     self.rx.e2e_dropped += 1;
                     self.events.push(
                         now,
                         EventKind::E2eDropped {
                             message: MONITORED[DRV],
-                            verdict: verdict.name(),
+                            verdict: outcome.name(),
                         },
                     );
                     return;
@@ -709,7 +714,7 @@ mod tests {
     }
 
     #[test]
-    fn a_lost_driver_is_an_event_at_the_timeout_instant_and_heals_after_three_frames() {
+    fn a_lost_driver_is_an_event_at_the_timeout_instant_and_heals_after_initial_and_three_frames() {
         let mut r = Rig::new();
         r.run(500 * MS, true, true);
         let start = events(&mut r.tcu);
@@ -763,8 +768,9 @@ mod tests {
             })
             .map(|e| e.at)
             .collect();
-        // Frames again from 600 ms; the third in a row (620 ms) ends the loss.
-        assert_eq!(healed, [620 * MS, 620 * MS], "{back:?}");
+        // Frames again from 600 ms: the loss reset E2E, so 600 ms is the INITIAL frame
+        // and the third frame acted on (630 ms) ends the loss.
+        assert_eq!(healed, [630 * MS, 630 * MS], "{back:?}");
     }
 
     #[test]
@@ -781,7 +787,7 @@ mod tests {
             ev.iter().map(|e| &e.kind).collect::<Vec<_>>(),
             [&EventKind::E2eDropped {
                 message: "DRV_Inputs",
-                verdict: "WrongCrc"
+                verdict: "WRONGCRC"
             }]
         );
     }
@@ -802,6 +808,30 @@ mod tests {
             30.0,
             "the bad frame's 99 % is not used"
         );
+    }
+
+    #[test]
+    fn a_forged_counter_jump_costs_the_forged_frame_only() {
+        let mut r = Rig::new();
+        r.run(100 * MS, true, true);
+        let mut peek = r.drv;
+        let next = peek.next_value();
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_selector_raw_val(3);
+        m.set_drv_throttle_pedal_nearest(99.0).unwrap();
+        e2e::protect(&mut m, next + 5); // protect wraps it mod 15
+        r.tcu.handle_frame(r.now, &Frame::from_frame(&m));
+        assert_eq!(
+            r.tcu.inputs().throttle_pct,
+            30.0,
+            "the forged 99 % is not used"
+        );
+        let before = r.tcu.driver_e2e().acted;
+        r.run(200 * MS, true, true);
+        let c = r.tcu.driver_e2e();
+        // The genuine frames after it (at 100, 110, .., 200 ms): all eleven acted on.
+        assert_eq!((c.wrong_sequence, c.acted - before), (1, 11));
+        assert_eq!(r.tcu.rx_stats().e2e_dropped, 1);
     }
 
     #[test]

@@ -11,7 +11,8 @@ Layout (see the DBC comments): a message is protected when it carries the
 ``E2E_DataID`` attribute.  Byte 0 is ``<Msg>_Checksum`` = CRC-8/GSM-A over
 ``[data_id & 0xFF, data_id >> 8] + payload[1:DLC]``; ``<Msg>_AliveCounter``
 (where the DBC puts it: the low nibble of byte 1 today) counts 0..14 and wraps 14 -> 0.
-``Receiver`` is the receiving side, the same rules as the Rust ``dct_dbc::e2e::Receiver``.
+``Receiver`` is the receiving side (``E2E_P01Check`` and the E2E state machine), the
+same rules as the Rust ``dct_dbc::e2e::Receiver``.
 """
 
 from __future__ import annotations
@@ -30,7 +31,10 @@ __all__ = [
     "check",
     "alive_counter",
     "with_counter",
-    "DEFAULT_MAX_DELTA",
+    "parameter",
+    "P01Check",
+    "map_status",
+    "StateMachine",
     "Receiver",
 ]
 
@@ -171,54 +175,154 @@ def with_counter(db: Any, msg_name: str, data: bytes, counter: int) -> bytearray
     return d
 
 
-#: Gap allowed between two accepted counters (one lost frame in between), profile 1's MaxDeltaCounter.
-DEFAULT_MAX_DELTA = 2
+CHECK_PARAMS = ("E2E_MaxDeltaCounterInit", "E2E_MaxNoNewOrRepeatedData", "E2E_SyncCounterInit")
+SM_PARAMS = ("E2E_SM_WindowSize", "E2E_SM_MinOkStateInit", "E2E_SM_MaxErrorStateInit", "E2E_SM_MinOkStateValid",
+             "E2E_SM_MaxErrorStateValid", "E2E_SM_MinOkStateInvalid", "E2E_SM_MaxErrorStateInvalid")
+
+
+def parameter(db: Any, msg: Any, name: str) -> int:
+    """A receiver parameter of ``msg``: its own ``BA_`` value, else the ``BA_DEF_DEF_`` default."""
+    own = (msg.dbc.attributes if msg.dbc is not None else {}).get(name)
+    if own is not None:
+        return int(own.value)
+    return int(db.dbc.attribute_definitions[name].default_value)
+
+
+class P01Check:
+    """``E2E_P01Check`` of one message, as ``dct_dbc::e2e::P01Check``.
+
+    ``check(data)`` returns the status name (OK, OKSOMELOST, REPEATED, WRONGSEQUENCE,
+    WRONGCRC, INITIAL, SYNC; NONEWDATA for ``data=None``) or INPUTERR_WRONG for
+    counter 15, which leaves the state alone.  A length other than the DBC's is WRONGCRC.
+    """
+
+    def __init__(self, db: Any, msg_name: str) -> None:
+        self.db, self.msg_name = db, msg_name
+        self.msg = _message(db, msg_name)
+        self.max_delta_init, self.max_no_new, self.sync_init = (parameter(db, self.msg, n) for n in CHECK_PARAMS)
+        self.last_valid = 0
+        self.max_delta = 0
+        self.wait_for_first = True
+        self.lost_data = 0
+        self.no_new_or_repeated = 0
+        self.sync_counter = 0
+
+    def _widen(self) -> None:
+        self.max_delta = min(self.max_delta + 1, COUNTER_MAX)
+
+    def check(self, data: bytes | None) -> str:
+        if data is None:
+            self._widen()
+            self.no_new_or_repeated = min(self.no_new_or_repeated + 1, COUNTER_MAX)
+            return "NONEWDATA"
+        received = alive_counter(self.db, self.msg_name, data) if len(data) == self.msg.length else 0
+        if received > COUNTER_MAX:
+            return "INPUTERR_WRONG"
+        self._widen()
+        if len(data) != self.msg.length or data[0] != compute_checksum(self.msg, bytes(data)):
+            return "WRONGCRC"
+        if self.wait_for_first:
+            self.wait_for_first = False
+            self.max_delta, self.last_valid = self.max_delta_init, received
+            return "INITIAL"
+        delta = (received - self.last_valid) % (COUNTER_MAX + 1)
+        if delta == 0:
+            self.no_new_or_repeated = min(self.no_new_or_repeated + 1, COUNTER_MAX)
+            return "REPEATED"
+        if delta <= self.max_delta:
+            self.max_delta, self.last_valid, self.lost_data = self.max_delta_init, received, delta - 1
+            if self.no_new_or_repeated > self.max_no_new:
+                self.sync_counter = self.sync_init
+            self.no_new_or_repeated = 0
+            if self.sync_counter > 0:
+                self.sync_counter -= 1
+                return "SYNC"
+            return "OK" if delta == 1 else "OKSOMELOST"
+        self.no_new_or_repeated = 0
+        self.sync_counter = self.sync_init
+        if self.sync_counter > 0:
+            self.max_delta, self.last_valid = self.max_delta_init, received
+        return "WRONGSEQUENCE"
+
+
+def map_status(status: str) -> str:
+    """``E2E_P01MapStatusToSM`` (R4.2 behaviour): the state machine's view of a status."""
+    return {"OK": "OK", "OKSOMELOST": "OK", "SYNC": "OK", "REPEATED": "REPEATED", "NONEWDATA": "NONEWDATA",
+            "WRONGSEQUENCE": "WRONGSEQUENCE", "INITIAL": "WRONGSEQUENCE"}.get(status, "ERROR")
+
+
+class StateMachine:
+    """The E2E state machine (``E2E_SMCheck``), as ``dct_dbc::e2e::Sm``: NODATA, INIT, VALID, INVALID."""
+
+    def __init__(self, db: Any, msg_name: str) -> None:
+        msg = _message(db, msg_name)
+        (self.window_size, self.min_ok_init, self.max_err_init, self.min_ok_valid, self.max_err_valid,
+         self.min_ok_invalid, self.max_err_invalid) = (parameter(db, msg, n) for n in SM_PARAMS)
+        self.window: list[str] = []
+        self.state = "NODATA"
+
+    def counts(self) -> tuple[int, int]:
+        return self.window.count("OK"), self.window.count("ERROR")
+
+    def check(self, profile_status: str) -> str:
+        if self.state == "NODATA":
+            if profile_status not in ("ERROR", "NONEWDATA"):
+                self.state = "INIT"
+            return self.state
+        self.window = (self.window + [profile_status])[-self.window_size:]
+        ok, err = self.counts()
+        if self.state == "INIT":
+            if err <= self.max_err_init and ok >= self.min_ok_init:
+                self.state = "VALID"
+            elif err > self.max_err_init:
+                self.state = "INVALID"
+        elif self.state == "VALID":
+            self.state = "VALID" if err <= self.max_err_valid and ok >= self.min_ok_valid else "INVALID"
+        else:
+            self.state = "VALID" if err <= self.max_err_invalid and ok >= self.min_ok_invalid else "INVALID"
+        return self.state
 
 
 class Receiver:
-    """Profile 1 receiver for one message, as ``dct_dbc::e2e::Receiver`` in Rust.
+    """Profile 1 receiver for one message, as ``dct_dbc::e2e::Receiver`` in Rust:
+    ``E2E_P01Check`` and the E2E state machine, parameterised by the DBC.
 
-    ``check(data)`` returns the verdict: "ok" (checksum right, counter advanced by
-    1..max_delta, or the first frame after a resync), "wrong_crc" (also a length
-    other than the DBC's), "invalid_counter" (15), "repeated" (same counter as the
-    last frame) or "jump" (more than max_delta).  The counter of a repeated or
-    jumped frame becomes the last one (so the frame after a jump is checked against
-    it); a wrong checksum or counter 15 leaves the sequence alone.  ``resync()``
-    forgets the sequence (after a timeout).  ``counts`` counts each verdict.
+    ``check(data)`` returns "OK" when a receiver acts on the frame (an OK, OKSOMELOST or
+    SYNC status and the state machine VALID), else why not: the profile status
+    (WRONGCRC, REPEATED, WRONGSEQUENCE, INITIAL, INPUTERR_WRONG) or, for an OK status,
+    the state (SM_INIT, SM_INVALID).  ``resync()`` starts both over (after a timeout).
+    ``counts`` counts each answer; ``dropped`` is every answer but OK and INITIAL (the
+    frame that starts a sequence), which is what TCU_Diag_E2eDropped counts.
     """
 
-    VERDICTS = ("ok", "wrong_crc", "invalid_counter", "repeated", "jump")
-
-    def __init__(self, db: Any, msg_name: str, max_delta: int = DEFAULT_MAX_DELTA) -> None:
+    def __init__(self, db: Any, msg_name: str) -> None:
         self.db, self.msg_name = db, msg_name
         self.msg = _message(db, msg_name)
         if data_id(self.msg) is None:
             raise ValueError(f"{msg_name} has no E2E_DataID attribute: it is not E2E protected")
         _signal_names(self.msg)  # both E2E signals where the CRC must be, or raise
-        self.max_delta = min(max(max_delta, 1), COUNTER_MAX)
-        self.last: int | None = None
-        self.counts = dict.fromkeys(self.VERDICTS, 0)
+        self.counts: dict[str, int] = {}
+        self.resync()
 
     def resync(self) -> None:
-        self.last = None
+        self.p01 = P01Check(self.db, self.msg_name)
+        self.sm = StateMachine(self.db, self.msg_name)
 
-    def _judge(self, data: bytes) -> str:
-        if len(data) != self.msg.length or data[0] != compute_checksum(self.msg, bytes(data)):
-            return "wrong_crc"
-        c = alive_counter(self.db, self.msg_name, data)
-        if c > COUNTER_MAX:
-            return "invalid_counter"
-        last, self.last = self.last, c
-        if last is None:
-            return "ok"
-        delta = (c - last) % (COUNTER_MAX + 1)
-        return "repeated" if delta == 0 else ("ok" if delta <= self.max_delta else "jump")
+    @property
+    def state(self) -> str:
+        return self.sm.state
 
     def check(self, data: bytes) -> str:
-        v = self._judge(data)
-        self.counts[v] += 1
-        return v
+        status = self.p01.check(bytes(data))
+        mapped = map_status(status)
+        state = self.sm.check(mapped)
+        if mapped == "OK":
+            answer = "OK" if state == "VALID" else f"SM_{state}"
+        else:
+            answer = status
+        self.counts[answer] = self.counts.get(answer, 0) + 1
+        return answer
 
     @property
     def dropped(self) -> int:
-        return sum(n for k, n in self.counts.items() if k != "ok")
+        return sum(n for k, n in self.counts.items() if k not in ("OK", "INITIAL"))

@@ -18,10 +18,10 @@ TCU_Diag shows each kind's count on its own):
 One frame is injected right after every ``--every``-th genuine frame, and only when
 that genuine frame is fresh (received within ``--fresh-ms`` of its kernel timestamp),
 so the injected frame lands between genuine frames c and c+1. With the TCU's
-profile 1 receiver (max delta 2; the last counter is updated by repeats and jumps,
-not by CRC errors) that gives per injected frame:
-  crc 1 drop; repeat 1 drop; jump 2 drops (the jump itself, then genuine c+1 is
-  9 counts behind the jumped value: a jump too, after which c+2 is in sequence).
+E2E_P01Check receiver (SyncCounterInit 0: a jump does not move the last valid
+counter) and its state machine (VALID stays VALID with one error in the window) that
+gives one drop per injected frame: crc WRONGCRC; repeat REPEATED; jump WRONGSEQUENCE,
+and genuine c+1 is in sequence again.
 
 Every injection is written as one line to stdout:
   ``<time.time()> <kind> <index> genuine=<hex> injected=<hex>``

@@ -167,23 +167,86 @@ def test_alive_counter_is_decoded_from_the_dbc(db):
         assert e2e.alive_counter(db, "DRV_Inputs", _drv(db, c)) == c
 
 
-def test_receiver_accepts_a_sequence_with_one_lost_frame_and_wraps(db):
-    r = e2e.Receiver(db, "DRV_Inputs")
-    assert [r.check(_drv(db, c)) for c in (13, 14, 0, 2, 3)] == ["ok"] * 5
-    assert r.counts["ok"] == 5 and r.dropped == 0
+def _bad(db, counter):
+    d = bytearray(_drv(db, counter))
+    d[0] ^= 0x55
+    return bytes(d)
 
 
-def test_receiver_drops_repeats_jumps_and_bad_crcs_then_resumes(db):
-    """The same sequence as dct_dbc's receiver_tests (Rust)."""
+def _after_2(db):
+    p = e2e.P01Check(db, "DRV_Inputs")
+    assert p.check(_drv(db, 2)) == "INITIAL"
+    return p
+
+
+def test_p01_a_start_is_initial_then_ok(db):
+    p = e2e.P01Check(db, "DRV_Inputs")
+    assert [p.check(_drv(db, c)) for c in (3, 4)] == ["INITIAL", "OK"]
+
+
+def test_p01_statuses_of_the_issue_sequences(db):
+    """The same sequences as dct_dbc's receiver_tests (Rust), after frame 2."""
+    seqs = [
+        ([_drv(db, 3), _drv(db, 4), _drv(db, 5)], ["OK", "OK", "OK"]),
+        ([_drv(db, 3), _drv(db, 3)], ["OK", "REPEATED"]),
+        ([_drv(db, 3), _drv(db, 10), _drv(db, 4)], ["OK", "WRONGSEQUENCE", "OK"]),
+        ([_drv(db, 3), _bad(db, 4), _bad(db, 5), _drv(db, 6)], ["OK", "WRONGCRC", "WRONGCRC", "OKSOMELOST"]),
+    ]
+    for frames, want in seqs:
+        p = _after_2(db)
+        assert [p.check(f) for f in frames] == want
+    assert p.lost_data == 2
+
+
+def test_p01_the_accepted_gap_widens_by_one_per_check(db):
+    p = _after_2(db)
+    assert [p.check(_drv(db, c)) for c in (3, 6)] == ["OK", "WRONGSEQUENCE"]
+    p = _after_2(db)
+    p.check(_drv(db, 3))
+    for c in range(4, 8):
+        assert p.check(_bad(db, c)) == "WRONGCRC"
+    assert p.check(_drv(db, 8)) == "OKSOMELOST"
+    p = _after_2(db)
+    p.check(_drv(db, 3))
+    assert p.check(None) == "NONEWDATA"
+    assert p.check(_drv(db, 6)) == "OKSOMELOST"
+
+
+def test_receiver_one_forged_jump_costs_exactly_the_forged_frame(db):
     r = e2e.Receiver(db, "DRV_Inputs")
-    bad = bytearray(_drv(db, 10))
-    bad[0] ^= 0xFF
-    got = [r.check(_drv(db, 5)), r.check(_drv(db, 5)), r.check(_drv(db, 9)), r.check(bytes(bad)), r.check(_drv(db, 10))]
-    assert got == ["ok", "repeated", "jump", "wrong_crc", "ok"]  # 10 follows the jumped 9
-    assert r.dropped == 3 and r.counts["jump"] == 1
+    answers = []
+    for c in range(30):
+        answers.append(r.check(_drv(db, c % 15)))
+        if c == 5:
+            assert r.check(_drv(db, 10, DRV_ThrottlePedal=99.0)) == "WRONGSEQUENCE"
+    assert answers == ["INITIAL"] + ["OK"] * 29
+    assert r.dropped == 1 and r.counts == {"INITIAL": 1, "OK": 29, "WRONGSEQUENCE": 1}
+
+
+def test_receiver_state_machine_valid_at_the_second_frame_invalid_after_three_bad(db):
+    r = e2e.Receiver(db, "DRV_Inputs")
+    assert r.state == "NODATA"
+    assert (r.check(_drv(db, 0)), r.state) == ("INITIAL", "INIT")
+    assert (r.check(_drv(db, 1)), r.state) == ("OK", "VALID")
+    r.check(_drv(db, 2))
+    two = [r.check(f) for f in (_bad(db, 3), _bad(db, 4), _drv(db, 5))]
+    assert two == ["WRONGCRC", "WRONGCRC", "OK"]
+    three = [r.check(f) for f in (_bad(db, 6), _bad(db, 7), _bad(db, 8), _drv(db, 9), _drv(db, 10), _drv(db, 11))]
+    assert three == ["WRONGCRC", "WRONGCRC", "WRONGCRC", "SM_INVALID", "SM_INVALID", "OK"]
     r.resync()
-    assert r.check(_drv(db, 3)) == "ok"  # any counter after a resync
-    assert r.check(_drv(db, 3)[:7]) == "wrong_crc"  # short frame
+    assert (r.check(_drv(db, 3)), r.check(_drv(db, 4))) == ("INITIAL", "OK")
+    assert r.check(_drv(db, 3)[:7]) == "WRONGCRC"  # short frame
+    with pytest.raises(ValueError):
+        e2e.Receiver(db, "TCU_Status")
+
+
+def test_receiver_parameters_come_from_the_dbc_defaults(db):
+    text = dbc_path().read_text()
+    msg = db.get_message_by_name("DRV_Inputs")
+    for name in e2e.CHECK_PARAMS + e2e.SM_PARAMS:
+        m = re.search(rf'^BA_DEF_DEF_ "{name}" (\d+);', text, re.M)
+        assert m, name
+        assert e2e.parameter(db, msg, name) == int(m.group(1))
 
 
 def _with_counter_15(db, name, data):
@@ -196,13 +259,11 @@ def _with_counter_15(db, name, data):
     return bytes(out)
 
 
-def test_receiver_rejects_counter_15_without_moving_the_sequence(db):
-    r = e2e.Receiver(db, "DRV_Inputs")
-    assert r.check(_drv(db, 4)) == "ok"
-    assert r.check(_with_counter_15(db, "DRV_Inputs", _drv(db, 4))) == "invalid_counter"
-    assert r.check(_drv(db, 5)) == "ok" and r.counts["invalid_counter"] == 1
-    with pytest.raises(ValueError):
-        e2e.Receiver(db, "TCU_Status")
+def test_p01_counter_15_is_an_input_error_that_leaves_the_state_alone(db):
+    p = _after_2(db)
+    assert p.check(_drv(db, 3)) == "OK"
+    assert p.check(_with_counter_15(db, "DRV_Inputs", _drv(db, 4))) == "INPUTERR_WRONG"
+    assert p.check(_drv(db, 4)) == "OK"
 
 
 def test_with_counter_sets_the_counter_where_the_dbc_puts_it(db):
