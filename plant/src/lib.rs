@@ -95,6 +95,7 @@ pub struct Plant<A: ClutchActuator, D: Driveline> {
     timers: TimerTable<Tx>,
     clutch_e2e: e2e::Receiver,
     gear_e2e: e2e::Receiver,
+    drv_e2e: e2e::Receiver,
     monitors: [RxMonitor; 3],
     tx: VecDeque<Frame>,
     rx: RxStats,
@@ -133,6 +134,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
             timers: TimerTable::all_at(Timestamp::ZERO),
             clutch_e2e: e2e::Receiver::for_message::<TcuClutchCmd>(),
             gear_e2e: e2e::Receiver::for_message::<TcuGearCmd>(),
+            drv_e2e: e2e::Receiver::for_message::<DrvInputs>(),
             monitors: [
                 RxMonitor::for_cycle(TcuClutchCmd::CYCLE),
                 RxMonitor::for_cycle(TcuGearCmd::CYCLE),
@@ -175,6 +177,11 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
     /// Counts of the E2E checks of `TCU_ClutchCmd` and `TCU_GearCmd`.
     pub fn command_e2e(&self) -> [e2e::RxCounts; 2] {
         [self.clutch_e2e.counts(), self.gear_e2e.counts()]
+    }
+
+    /// Counts of the E2E check of `DRV_Inputs`.
+    pub fn driver_e2e(&self) -> e2e::RxCounts {
+        self.drv_e2e.counts()
     }
 
     /// A valid frame of supervised message `k`; false while it is still recovering.
@@ -228,6 +235,7 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                 }
                 _ => {
                     self.inputs.throttle_pct = 0.0;
+                    self.drv_e2e.resync();
                 }
             }
         }
@@ -286,8 +294,16 @@ impl<A: ClutchActuator, D: Driveline> Plant<A, D> {
                     (self.monitors[CLUTCH].is_ok() && l < 400.0).then_some(l);
             }
             Messages::DrvInputs(m) => {
-                // The plant reads the pedals as the car would; the E2E check of
-                // driver inputs is the TCU's job.
+                // Pedals and grade reach the engine and the road only through the
+                // same E2E check as the TCU's: a forged pedal must not move the car.
+                let outcome = self.drv_e2e.check(&m);
+                if !outcome.act() {
+                    if outcome.is_start() {
+                        return; // the INITIAL frame only starts the sequence
+                    }
+                    self.e2e_dropped(now, DRIVER, outcome);
+                    return;
+                }
                 if !self.frame_ok(now, DRIVER) {
                     return;
                 }
@@ -624,6 +640,48 @@ mod tests {
             drops,
             [("TCU_ClutchCmd", "WRONGCRC"), ("TCU_ClutchCmd", "REPEATED")]
         );
+    }
+
+    fn drv(counter: u8, throttle: f64) -> Frame {
+        let mut m = DrvInputs::zeroed();
+        m.set_drv_throttle_pedal_nearest(throttle).unwrap();
+        e2e::protect(&mut m, counter);
+        Frame::from_frame(&m)
+    }
+
+    #[test]
+    fn driver_inputs_pass_the_same_e2e_check_as_at_the_tcu() {
+        let mut b = Bench::new();
+        let t = b.now;
+        b.p.handle_frame(t, &drv(0, 20.0));
+        assert_eq!(
+            b.p.inputs.throttle_pct, 0.0,
+            "the INITIAL frame is not acted on"
+        );
+        b.p.handle_frame(t, &drv(1, 20.0));
+        assert_eq!(b.p.inputs.throttle_pct, 20.0);
+        let mut bad = DrvInputs::zeroed();
+        bad.set_drv_throttle_pedal_nearest(90.0).unwrap();
+        e2e::protect(&mut bad, 2);
+        bad.set_drv_inputs_checksum_raw_val(bad.drv_inputs_checksum_raw_val() ^ 0x5A);
+        b.p.handle_frame(t, &Frame::from_frame(&bad));
+        b.p.handle_frame(t, &drv(9, 90.0)); // valid CRC, counter jump
+        b.p.handle_frame(t, &drv(1, 90.0)); // valid CRC, repeated counter
+        assert_eq!(
+            b.p.inputs.throttle_pct, 20.0,
+            "none of the three 90 % frames used"
+        );
+        b.p.handle_frame(t, &drv(2, 30.0));
+        assert_eq!(b.p.inputs.throttle_pct, 30.0);
+        let c = b.p.driver_e2e();
+        assert_eq!(
+            (c.acted, c.wrong_crc, c.wrong_sequence, c.repeated),
+            (2, 1, 1, 1)
+        );
+        assert_eq!(b.p.rx_stats().e2e_dropped, 3);
+        let diag = b.p.diag_frame();
+        let d = PlantDiag::try_from(embedded_can::Frame::data(&diag)).unwrap();
+        assert_eq!(d.plant_diag_e2e_dropped(), 3);
     }
 
     #[test]
