@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -84,3 +85,23 @@ def test_the_nodes_accept_a_drv_inputs_stream_protected_by_autosar_e2e(db, log):
     for diag, sig in (("TCU_Diag", "TCU_Diag_E2eDropped"), ("PLANT_Diag", "PLANT_Diag_E2eDropped")):
         values = [db.decode_message(diag, d)[sig] for d in log[diag]]
         assert len(values) >= 70 and max(values) == 0, (diag, max(values))
+
+
+def _readme_snippet() -> str:
+    text = (REPO / "README.md").read_text()
+    start = text.index("```python\nimport can, cantools, e2e.p01")
+    return text[start + len("```python\n"):text.index("```", start + 3)]
+
+
+def test_the_readme_snippet_checks_a_log_with_autosar_e2e(tmp_path):
+    """The five lines of the README, run as written (from the repository root) on a fresh log."""
+    if not os.access(SIM, os.X_OK):
+        pytest.skip(f"{SIM} not built")
+    code = _readme_snippet()
+    assert len(code.strip().splitlines()) == 5
+    log = tmp_path / "upshift.log"
+    subprocess.run([str(SIM), "--duration", "3", "--out", str(log)], check=True, capture_output=True, timeout=300)
+    code = code.replace('"dbc/dct.dbc"', repr(str(REPO / "dbc" / "dct.dbc"))).replace('"upshift.log"', repr(str(log)))
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    passed, _, total, *_ = out.split()
+    assert passed == total and int(total) > 3 * (100 + 100 + 50) - 5, out

@@ -279,3 +279,16 @@ def test_with_counter_sets_the_counter_where_the_dbc_puts_it(db):
     assert not e2e.check(db, "DRV_Inputs", bytes(e2e.with_counter(db, "DRV_Inputs", data, 15)))
     with pytest.raises(ValueError):
         e2e.with_counter(db, "DRV_Inputs", data, 16)
+
+
+def test_the_readme_states_the_dbc_parameters(db):
+    """The README's parameter table quotes the DBC's defaults: checked, so it cannot drift."""
+    text = (REPO / "README.md").read_text()
+    msg = db.get_message_by_name("DRV_Inputs")
+    rows = re.findall(r"^\| (`E2E_[^|]+) \| ([\d, ]+) \|", text, re.M)
+    quoted = {}
+    for names, values in rows:
+        for n, v in zip(re.findall(r"`(\w+)`", names), values.split(",")):
+            quoted[n] = int(v)
+    assert set(quoted) == set(e2e.CHECK_PARAMS + e2e.SM_PARAMS)
+    assert quoted == {n: e2e.parameter(db, msg, n) for n in quoted}
