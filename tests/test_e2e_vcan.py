@@ -154,3 +154,24 @@ def test_shift_phases_match_the_closed_loop_run_within_two_cycles(analysis):
     assert list(bus) == list(loop)
     for phase, ms in loop.items():
         assert abs(bus[phase] - ms) <= 20.0, f"{phase}: {bus[phase]} ms on vcan0, {ms} ms in the closed loop"
+
+
+@pytest.mark.vcan
+def test_autosar_e2e_accepts_every_protected_frame_and_the_tcu_drops_none(analysis):
+    """The third-party autosar-e2e package (PyPI) checks the two processes' log: every
+    frame of every protected message passes its profile 1 check, and TCU_Diag and
+    PLANT_Diag report 0 E2E drops (the INITIAL frame of each sequence is not a drop)."""
+    from e2e.p01 import E2E_P01_DATAID_BOTH, e2e_p01_check
+
+    from dct_tools import e2e
+
+    db = load_db()
+    frames, _ = candump.read_log(OUT / "bus.log")
+    for msg in e2e.protected_messages(db):
+        data = [f.data for f in frames if f.arbitration_id == msg.frame_id]
+        passed = sum(e2e_p01_check(bytearray(d), e2e.data_id(msg), data_id_mode=E2E_P01_DATAID_BOTH) for d in data)
+        assert len(data) > 100 and passed == len(data), f"{msg.name}: {passed} of {len(data)}"
+    for diag, sig in (("TCU_Diag", "TCU_Diag_E2eDropped"), ("PLANT_Diag", "PLANT_Diag_E2eDropped")):
+        m = db.get_message_by_name(diag)
+        values = [db.decode_message(m.frame_id, f.data)[sig] for f in frames if f.arbitration_id == m.frame_id]
+        assert values and max(values) == 0, (diag, max(values, default=None))

@@ -682,7 +682,7 @@ def table(r: dict) -> str:
                          f"dropped: TCU_Diag_E2eDropped +{p6['dropped'][k]} (expected +{p6['expected'][k]}){dist}{extra}",
                          "within the TCU_Diag cycle (100 ms)"))
         rows.append(("all injected frames", str(sum(p6["sent"].values())),
-                     f"E2eDropped +{p6['total']} (nominal {4 * N_INJECT}; receiver replayed over the log: {p6['simulated']}, "
+                     f"E2eDropped +{p6['total']} (nominal {3 * N_INJECT}; receiver replayed over the log: {p6['simulated']}, "
                      f"{p6['resyncs']} DRV_Inputs timeouts); gears {p6['gears']}, clutch modes {p6['modes']}; "
                      f"TCU_FaultActive in {p6['fault_frames']} TCU_Status ({p6['unexplained_fault_frames']} without a "
                      f"gap of about 25 ms in the monitored frames before them): {'; '.join(p6['fault_summary']) or 'none'}",
@@ -743,5 +743,7 @@ def test_injected_e2e_errors_dropped_and_counted(result):
     assert not fs, fs
     i = result["inject"]
     if not i["resyncs"] and not any(i["out_of_order"].values()):
-        assert i["total"] == 4 * N_INJECT
+        # One drop per injected frame (crc, repeat, jump): E2E_P01Check keeps the last
+        # valid counter after a jump, so the genuine frame after it is not dropped.
+        assert i["total"] == 3 * N_INJECT
     assert abs(i["total"] - i["simulated"]) <= i["resyncs"]
