@@ -4,8 +4,12 @@
 # 1 -> 2 upshift) it runs `runs` times (default 1) with fresh nodes each time and
 # writes OUT/<name>.<k>.log (virtual timestamps), OUT/<name>.<k>.out (summary, speed).
 # Run it where vcan0 is up (tools/with-vcan0 makes sure of that):
-#   tools/with-vcan0 -- tests/lockstep_vcan.sh OUT [RUNS] [SCENARIO...]
-# Exit status 1 when any run's expectations failed.
+#   tools/with-vcan0 -- tests/lockstep_vcan.sh OUT [RUNS] [SCENARIO...] [--one-process SCENARIO...]
+# The scenarios after --one-process run the same way (fresh nodes per run, the same
+# OUT/<name>.<k>.log) from one Python process (python -m dct_tools.lockstep_many): in
+# the VM a Python start costs seconds, more than a short timeline's run. Their
+# expectations are not checked and they write no .out summary.
+# Exit status 1 when any run's expectations failed (or a --one-process run failed).
 set -u
 out=${1:?usage: lockstep_vcan.sh OUT [RUNS] [SCENARIO...]}
 shift
@@ -19,7 +23,15 @@ mkdir -p "$out"
 ip link show vcan0 >/dev/null || exit 2
 . "$repo/tests/vcan-common.sh" # stop_nodes
 status=0
-for sc in "$@"; do
+while [ $# -gt 0 ]; do
+    sc=$1
+    shift
+    if [ "$sc" = --one-process ]; then
+        echo "lockstep: one process: $# scenarios x $runs runs"
+        "$py/python" -m dct_tools.lockstep_many "$out" "$runs" "$@" || status=1
+        echo "lockstep: one process: done"
+        break
+    fi
     name=$(basename "$sc" .yaml)
     k=1
     while [ "$k" -le "$runs" ]; do

@@ -9,27 +9,63 @@ senders): the two logs must be identical, byte for byte. Both run inside one VM 
 fails is run again, up to three runs (the emulated VM can still stall all processes at once for
 tens of ms, which the TCU rightly reports as a lost message); a product fault fails
 all three. Logs and summaries: out/scenarios/{realtime,lockstep}/.
+
+In the same VM boot as the lockstep runs of the files, the 64 random driver timelines of
+dct_tools.timeline (seeds 0..63, written to a temporary directory) run twice each in
+lockstep, from one Python process (`lockstep_vcan.sh --one-process`: a Python start costs
+seconds in the VM); their two logs must be identical too, and the dct-sim log of the
+same timeline must be the same frame for frame, but for the lockstep protocol's own
+SIM_* frames, which dct-sim's in-process bus does not carry. The host's wall time of
+those runs is measured from the script's output lines as they arrive.
 """
 from __future__ import annotations
 
 import os
 import subprocess
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from dct_tools import candump, load_db, timeline
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_SCENARIOS_OUT", REPO / "out" / "scenarios"))
 SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 NAMES = [p.stem for p in SCENARIOS]
+SEEDS = list(timeline.SEEDS)
+SIM = Path(os.environ.get("DCT_SIM", REPO / "target" / "release" / "dct-sim"))
+#: Host seconds the 64 x 2 random lockstep runs may add to the CI's VM step (measured
+#: 2026-12: see the README's test section); more means the timelines grew too long.
+RANDOM_BUDGET_S = 300.0
+REPRODUCE = ("reproduce: .venv/bin/python -m dct_tools.timeline --out /tmp/rt {seed} && "
+             "tools/with-vcan0 -- tests/lockstep_vcan.sh /tmp/rt/out 2 --one-process /tmp/rt/random_{seed:03d}.yaml && "
+             "cmp /tmp/rt/out/random_{seed:03d}.1.log /tmp/rt/out/random_{seed:03d}.2.log")
 
 
-def vm(script: str, out: Path, *args: str, smp: int = 2) -> subprocess.CompletedProcess:
+def vm(script: str, out: Path, *args: str, smp: int = 2, timeout: int = 1200) -> subprocess.CompletedProcess:
+    """Runs script OUT ARGS in the VM, killed after ``timeout`` host seconds (its files
+    are then lost: the guest syncs only at its end); the result's ``stamped`` holds (host
+    monotonic s, stdout line) as each line arrived (with-vcan0 streams the guest's output live)."""
     for b in ("tcu", "plant"):
         assert (REPO / "target" / "release" / b).exists(), "build first (cargo build --release --bins)"
     out.mkdir(parents=True, exist_ok=True)
-    run = subprocess.run([str(REPO / "tools" / "with-vcan0"), "--smp", str(smp), "--", str(REPO / script), str(out), *args],
-                         cwd=REPO, capture_output=True, text=True, timeout=1500)
+    cmd = [str(REPO / "tools" / "with-vcan0"), "--smp", str(smp), "--timeout", str(timeout), "--",
+           str(REPO / script), str(out), *args]
+    with tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=err, text=True)
+        watchdog = threading.Timer(timeout + 300, proc.kill)
+        watchdog.start()
+        stamped = [(time.monotonic(), line.rstrip("\n")) for line in proc.stdout]
+        rc = proc.wait()
+        watchdog.cancel()
+        err.seek(0)
+        stderr = err.read()
+    run = subprocess.CompletedProcess(cmd, rc, "\n".join(line for _, line in stamped) + "\n", stderr)
+    run.stamped = stamped
     print(run.stdout)
     print(run.stderr[-3000:])
     return run
@@ -55,13 +91,26 @@ def realtime() -> Path:
     return out
 
 
+@dataclass
+class Lockstep:
+    out: Path
+    timelines: dict[int, Path]  # seed -> its scenario file
+    random_s: float | None  # host seconds of the random timelines' runs
+
+
 @pytest.fixture(scope="module")
-def lockstep() -> Path:
+def lockstep(tmp_path_factory) -> Lockstep:
     out = OUT / "lockstep"
+    for old in out.glob("random_*"):
+        old.unlink()  # a run that writes nothing must not pass on an earlier run's logs
+    # /tmp is the same directory inside the VM
+    files = dict(zip(SEEDS, timeline.write(tmp_path_factory.mktemp("timelines"), SEEDS)))
     # Two vCPUs: the protocol must not depend on a global order of frames across
     # senders, which a multi-CPU vcan does not give (issue 11).
-    vm("tests/lockstep_vcan.sh", out, "2", *map(str, SCENARIOS))
-    return out
+    run = vm("tests/lockstep_vcan.sh", out, "2", *map(str, SCENARIOS), "--one-process", *map(str, files.values()),
+             timeout=3600)
+    marks = [t for t, line in run.stamped if line.startswith("lockstep: one process:")]
+    return Lockstep(out, files, marks[1] - marks[0] if len(marks) == 2 else None)
 
 
 @pytest.mark.vcan
@@ -74,18 +123,70 @@ def test_scenario_passes_in_real_time(realtime, name):
 @pytest.mark.vcan
 @pytest.mark.parametrize("name", NAMES)
 def test_scenario_passes_in_lockstep(lockstep, name):
-    out = (lockstep / f"{name}.1.out").read_text()
-    assert passed(lockstep, f"{name}.1.out"), out + (lockstep / f"{name}.1.err").read_text()[-2000:]
+    out = (lockstep.out / f"{name}.1.out").read_text()
+    assert passed(lockstep.out, f"{name}.1.out"), out + (lockstep.out / f"{name}.1.err").read_text()[-2000:]
 
 
 @pytest.mark.vcan
 @pytest.mark.parametrize("name", NAMES)
 def test_two_lockstep_runs_give_identical_logs(lockstep, name):
-    a = (lockstep / f"{name}.1.log").read_bytes()
-    b = (lockstep / f"{name}.2.log").read_bytes()
+    a = (lockstep.out / f"{name}.1.log").read_bytes()
+    b = (lockstep.out / f"{name}.2.log").read_bytes()
     assert len(a) > 100_000, "the lockstep log is nearly empty"
     if a != b:
-        la, lb = a.decode().splitlines(), b.decode().splitlines()
-        first = next((i for i, (x, y) in enumerate(zip(la, lb)) if x != y), min(len(la), len(lb)))
-        pytest.fail(f"logs differ from line {first + 1}: {la[first:first + 1]} vs {lb[first:first + 1]} "
-                    f"({len(la)} and {len(lb)} lines)")
+        pytest.fail(f"logs differ {first_difference(a, b)}")
+
+
+def first_difference(a: bytes, b: bytes) -> str:
+    la, lb = a.decode().splitlines(), b.decode().splitlines()
+    i = next((i for i, (x, y) in enumerate(zip(la, lb)) if x != y), min(len(la), len(lb)))
+    return (f"from line {i + 1}: {la[i] if i < len(la) else '(end)'} vs {lb[i] if i < len(lb) else '(end)'} "
+            f"({len(la)} and {len(lb)} lines)")
+
+
+@pytest.mark.vcan
+@pytest.mark.parametrize("seed", SEEDS, ids=[f"seed{s}" for s in SEEDS])
+def test_a_random_timeline_gives_identical_logs_in_two_lockstep_runs(lockstep, seed):
+    logs = [lockstep.out / f"random_{seed:03d}.{k}.log" for k in (1, 2)]
+    missing = [p.name for p in logs if not p.exists()]
+    assert not missing, f"seed {seed}: no log {missing} (see the lockstep lines above); {REPRODUCE.format(seed=seed)}"
+    a, b = (p.read_bytes() for p in logs)
+    frames, _ = candump.read_log(logs[0])
+    print(f"seed {seed}: {len(frames)} frames; {timeline.drive_summary(load_db(), frames)}")
+    assert len(frames) > 4000, f"seed {seed}: only {len(frames)} frames"
+    assert a == b, f"seed {seed}: the two lockstep logs differ {first_difference(a, b)}; {REPRODUCE.format(seed=seed)}"
+
+
+def without_sim_frames(text: str) -> list[str]:
+    """A log's lines without the lockstep protocol's frames (SIM_Step, SIM_TcuAck, SIM_PlantAck)."""
+    db = load_db()
+    ids = {f"{m.frame_id:08X}" if m.is_extended_frame else f"{m.frame_id:03X}"
+           for m in db.messages if m.name.startswith("SIM_")}
+    return [line for line in text.splitlines() if line.split(" ")[2].split("#")[0] not in ids]
+
+
+@pytest.mark.vcan
+@pytest.mark.parametrize("seed", SEEDS, ids=[f"seed{s}" for s in SEEDS])
+def test_the_dct_sim_log_of_a_random_timeline_is_the_lockstep_log(lockstep, tmp_path, seed):
+    if not os.access(SIM, os.X_OK):
+        pytest.skip(f"{SIM} not built")
+    vcan = lockstep.out / f"random_{seed:03d}.1.log"
+    assert vcan.exists(), f"seed {seed}: no lockstep log"
+    sim = tmp_path / "sim.log"
+    run = subprocess.run([str(SIM), "scenario", str(lockstep.timelines[seed]), "--out", str(sim)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    a, b = without_sim_frames(vcan.read_text()), sim.read_text().splitlines()
+    assert len(a) > 3000
+    if a != b:
+        i = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+        pytest.fail(f"seed {seed}: the lockstep log over vcan0 (SIM_* frames left out) and the dct-sim log differ "
+                    f"from frame {i + 1}: {a[i] if i < len(a) else '(end)'} vs {b[i] if i < len(b) else '(end)'} "
+                    f"({len(a)} and {len(b)} frames)")
+
+
+@pytest.mark.vcan
+def test_the_random_lockstep_runs_fit_the_time_budget(lockstep):
+    assert lockstep.random_s is not None, "the one-process lockstep runs did not start or end"
+    print(f"64 random timelines x 2 lockstep runs: {lockstep.random_s:.0f} s of host wall time")
+    assert lockstep.random_s < RANDOM_BUDGET_S
