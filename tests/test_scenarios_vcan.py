@@ -38,9 +38,10 @@ SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 NAMES = [p.stem for p in SCENARIOS]
 SEEDS = list(timeline.SEEDS)
 SIM = Path(os.environ.get("DCT_SIM", REPO / "target" / "release" / "dct-sim"))
-#: Host seconds the 64 x 2 random lockstep runs may add to the CI's VM step (measured
-#: 2026-12: see the README's test section); more means the timelines grew too long.
-RANDOM_BUDGET_S = 300.0
+#: Host seconds the 64 x 2 random lockstep runs may add to the CI's VM step: they took
+#: 881 s (108 s of the guest's clock) on 2 cores shared with other builds; more means the
+#: timelines grew longer or the lockstep step slower.
+RANDOM_BUDGET_S = 1200.0
 REPRODUCE = ("reproduce: .venv/bin/python -m dct_tools.timeline --out /tmp/rt {seed} && "
              "tools/with-vcan0 -- tests/lockstep_vcan.sh /tmp/rt/out 2 --one-process /tmp/rt/random_{seed:03d}.yaml && "
              "cmp /tmp/rt/out/random_{seed:03d}.1.log /tmp/rt/out/random_{seed:03d}.2.log")
