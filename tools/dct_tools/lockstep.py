@@ -83,56 +83,6 @@ class Tagger:
                 out.extend(f for k, f in queue if k <= n)
                 queue[:] = [(k, f) for k, f in queue if k > n]
         return out
-TCU_ACK = ("SIM_TcuAck", "SIM_TcuAckStep")
-#: The canonical order of a step's frames: by sender, each one's acknowledgement last.
-SENDERS = ("DRIVER", "TCU", "PLANT")
-
-
-class Tagger:
-    """Tags received frames with the step their sender sent them in, as the nodes do
-    (dct-io's lockstep ``Tags``), and gives a step's frames in a canonical order.
-
-    The bus gives no order across senders (vcan on several CPUs hands each sender's
-    frames to the receivers through that sender's CPU), only each sender's own order.
-    So a frame is tagged by its sender's control frames: the TCU's with the last
-    SIM_TcuAck seen + 1, the plant's with the last SIM_PlantAck seen + 1, any other
-    (driver side, unknown IDs) with the current step.  A step's frames are logged
-    SIM_Step and our own frames first (as sent), then the other driver-side frames,
-    the TCU's and SIM_TcuAck, the plant's and SIM_PlantAck, each sender's in arrival
-    order: on one CPU, the order they arrive in."""
-
-    def __init__(self, db: Any) -> None:
-        self.sender = {m.frame_id: m.senders[0] for m in db.messages if m.senders and not m.is_extended_frame}
-        self.ack_ids = {db.get_message_by_name(TCU_ACK[0]).frame_id: "TCU",
-                        db.get_message_by_name(END_ACK[0]).frame_id: "PLANT"}
-        self.last_ack = {"TCU": -1, "PLANT": -1}
-        self.step = 0
-        # sender -> [(step, (id, extended, data))] in arrival order; acknowledgements apart
-        self.pending: dict[str, list[tuple[int, tuple[int, bool, bytes]]]] = {s: [] for s in SENDERS}
-        self.acks: dict[str, list[tuple[int, tuple[int, bool, bytes]]]] = {s: [] for s in SENDERS}
-
-    def receive(self, can_id: int, ext: bool, data: bytes) -> bool:
-        """Tags a received frame; True for an acknowledgement (of any step)."""
-        frame = (can_id, ext, data)
-        who = None if ext else self.ack_ids.get(can_id)
-        if who is not None and len(data) >= 4:
-            n = int.from_bytes(data[:4], "little")  # SIM_*AckStep: bits 0..31, little endian
-            self.last_ack[who] = n
-            self.acks[who].append((n, frame))
-            return True
-        who = "DRIVER" if ext else self.sender.get(can_id, "DRIVER")
-        tag = self.step if who == "DRIVER" else self.last_ack[who] + 1
-        self.pending[who].append((tag, frame))
-        return False
-
-    def take(self, n: int) -> list[tuple[int, bool, bytes]]:
-        """The received frames of steps up to n, in the canonical order."""
-        out: list[tuple[int, bool, bytes]] = []
-        for who in SENDERS:
-            for queue in (self.pending[who], self.acks[who]):
-                out.extend(f for k, f in queue if k <= n)
-                queue[:] = [(k, f) for k, f in queue if k > n]
-        return out
 
 
 class LockstepError(Exception):
@@ -229,6 +179,7 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
     # Locals for the loop below (a dozen frames per step, and the VM's CPU is slow).
     append, Frame, mono, Message, send = frames.append, candump.Frame, time.monotonic, can.Message, bus.send
     enc_step, enc_ack, enc_tcu_ack, step_id = step_msg.encode, ack.encode, tcu_ack.encode, step_msg.frame_id
+    ack_id, tcu_ack_id = ack.frame_id, tcu_ack.frame_id
     receive = tagger.receive
     tcu_turn = turn_raw["Tcu"]
     wall0 = mono()
@@ -240,30 +191,29 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
         drv.t = t
         data = bytes(enc_step({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": tcu_turn},
                               scaling=False, strict=False))
-        expect = {bytes(enc_tcu_ack({TCU_ACK[1]: n}, scaling=False, strict=False)): "TCU",
-                  bytes(enc_ack({sig: n}, scaling=False, strict=False)): "PLANT"}
+        expect = {tcu_ack_id: bytes(enc_tcu_ack({TCU_ACK[1]: n}, scaling=False, strict=False)),
+                  ack_id: bytes(enc_ack({sig: n}, scaling=False, strict=False))}
         send(Message(arbitration_id=step_id, is_extended_id=False, data=data))
         append(Frame(t, channel, step_id, False, data))
         tagger.step = n
         if n % per == 0:
             drv.send(final(t) if n + per > last else signals(t))
         deadline = mono() + ack_timeout
-        acked: set[str] = set()
+        acked: set[int] = set()
         # The step ends with both acknowledgements, in either order (see Tagger).
         while len(acked) < 2:
             got = recv(max(0.0, deadline - mono()))
             if got is None:
-                who = "plant" if "TCU" in acked else "tcu"
-                raise LockstepError(f"no {'SIM_PlantAck' if 'TCU' in acked else 'SIM_TcuAck'} for step {n} "
+                tcu_done = tcu_ack_id in acked
+                who = "plant" if tcu_done else "tcu"
+                raise LockstepError(f"no {'SIM_PlantAck' if tcu_done else 'SIM_TcuAck'} for step {n} "
                                     f"(t = {t:.3f} s) within {ack_timeout:g} s: is the {who} running with "
                                     f"--clock lockstep on {channel}?")
             can_id, ext, data = got
             if can_id < 0:
                 continue  # error or remote frame: not recorded (as candump -L shows data frames)
-            if receive(can_id, ext, data):
-                who = expect.get(data)
-                if who is not None:
-                    acked.add(who)
+            if receive(can_id, ext, data) and expect.get(can_id) == data:
+                acked.add(can_id)
         for can_id, ext, data in tagger.take(n):
             append(Frame(t, channel, can_id, ext, data))
         if progress is not None and time.monotonic() >= next_progress:
