@@ -38,10 +38,6 @@ SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 NAMES = [p.stem for p in SCENARIOS]
 SEEDS = list(timeline.SEEDS)
 SIM = Path(os.environ.get("DCT_SIM", REPO / "target" / "release" / "dct-sim"))
-#: Host seconds the 64 x 2 random lockstep runs may add to the CI's VM step: they took
-#: 881 s (108 s of the guest's clock) on 2 cores shared with other builds; more means the
-#: timelines grew longer or the lockstep step slower.
-RANDOM_BUDGET_S = 1200.0
 REPRODUCE = ("reproduce: .venv/bin/python -m dct_tools.timeline --out /tmp/rt {seed} && "
              "tools/with-vcan0 -- tests/lockstep_vcan.sh /tmp/rt/out 2 --one-process /tmp/rt/random_{seed:03d}.yaml && "
              "cmp /tmp/rt/out/random_{seed:03d}.1.log /tmp/rt/out/random_{seed:03d}.2.log")
@@ -187,7 +183,9 @@ def test_the_dct_sim_log_of_a_random_timeline_is_the_lockstep_log(lockstep, tmp_
 
 
 @pytest.mark.vcan
-def test_the_random_lockstep_runs_fit_the_time_budget(lockstep):
+def test_the_random_lockstep_runs_ran_and_their_time_is_reported(lockstep):
+    # The time is a figure for the reader (881 s of host time measured on 2 cores shared
+    # with other builds, 108 s of the guest's clock), not a bound: wall time on a shared
+    # machine is no test.
     assert lockstep.random_s is not None, "the one-process lockstep runs did not start or end"
     print(f"64 random timelines x 2 lockstep runs: {lockstep.random_s:.0f} s of host wall time")
-    assert lockstep.random_s < RANDOM_BUDGET_S
