@@ -48,10 +48,11 @@ fn drive(steps: Vec<(Duration, u8, f64, f64)>, until: Duration) -> Trace {
     run_script(Variant::ForceAided, cal, script, until, ms(1)).expect("in-process bus")
 }
 
-/// P, D at 0.5 s, `throttle` % (off again after `lift_after`, if given): the first
-/// instant [ms] at or past `kmh` at which the drive has settled (its peak jerk over the
-/// half second before under half the bound), so what follows is the mistake's doing.
-fn settled_at(kmh: f64, throttle: f64, lift: bool) -> u64 {
+/// P, D at 0.5 s, `throttle` % (`lift`: the foot off once at `kmh`): when the car
+/// reaches `kmh` and the first instant after it at which the drive has settled (its
+/// peak jerk over the half second before under half the bound), both [ms], so what
+/// follows is the mistake's doing.
+fn settled_at(kmh: f64, throttle: f64, lift: bool) -> (u64, u64) {
     let d = sel(Selector::D);
     let mut steps = vec![
         (ms(0), sel(Selector::P), 0.0, 0.0),
@@ -63,9 +64,10 @@ fn settled_at(kmh: f64, throttle: f64, lift: bool) -> u64 {
     let reach = s
         .unwrap_or_else(|| panic!("{kmh} km/h not reached at {throttle} %"))
         .t;
+    let reach_ms = (reach * 1000.0) as u64;
     let tr = if lift {
         // Coasting: the foot comes off at the speed.
-        steps.push((ms((reach * 1000.0) as u64), d, 0.0, 0.0));
+        steps.push((ms(reach_ms), d, 0.0, 0.0));
         drive(steps, Duration::from_secs(60))
     } else {
         tr
@@ -76,7 +78,7 @@ fn settled_at(kmh: f64, throttle: f64, lift: bool) -> u64 {
         if j[k].abs() >= JERK_BOUND / 2.0 || s.phase != 0 {
             since = s.t;
         } else if s.t - since >= 0.5 {
-            return (s.t * 1000.0).round() as u64;
+            return (reach_ms, (s.t * 1000.0).round() as u64);
         }
     }
     panic!("{kmh} km/h at {throttle} %: the drive never settles")
@@ -105,7 +107,7 @@ struct Outcome {
 /// At `kmh` with `throttle` % (`lift`: coasting, the foot off), the selector to
 /// `mistake`, and back to D `back_ms` later.
 fn mistake(kmh: f64, throttle: f64, lift: bool, mistake: Selector, back_ms: u64) -> Outcome {
-    let t = settled_at(kmh, throttle, lift);
+    let (reach, t) = settled_at(kmh, throttle, lift);
     let d = sel(Selector::D);
     let mut steps = vec![
         (ms(0), sel(Selector::P), 0.0, 0.0),
@@ -114,11 +116,6 @@ fn mistake(kmh: f64, throttle: f64, lift: bool, mistake: Selector, back_ms: u64)
     ];
     let foot = if lift {
         // As in `settled_at`: the foot off at the speed, the mistake once settled.
-        let reach = drive(steps.clone(), ms(t))
-            .samples
-            .iter()
-            .find(|s| s.vehicle_mps * 3.6 >= kmh)
-            .map_or(t, |s| (s.t * 1000.0) as u64);
         steps.push((ms(reach), d, 0.0, 0.0));
         0.0
     } else {
@@ -143,16 +140,21 @@ fn mistake(kmh: f64, throttle: f64, lift: bool, mistake: Selector, back_ms: u64)
         .map_or(f64::MAX, |s| s.t);
     let end = (done.t + 1.0).min(next_shift);
     let w = &tr.samples[tr.window(t0, end)];
+    let j = tr.jerk();
+    let peak_jerk = |from, to| {
+        j[tr.window(from, to)]
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()))
+    };
     Outcome {
         kmh: w.first().map_or(0.0, |s| s.vehicle_mps * 3.6),
         gear: done.gear_actual,
         rpm_in_gear: done.engine_rpm,
         engaged_after_s: done.t - back,
         max_rpm: w.iter().map(|s| s.engine_rpm).fold(0.0, f64::max),
-        peak_jerk: tr.peak_jerk(t0, end),
-        jerk_before: tr.peak_jerk(t0 - 0.5, t0),
+        peak_jerk: peak_jerk(t0, end),
+        jerk_before: peak_jerk(t0 - 0.5, t0),
         jerk_at_s: {
-            let j = tr.jerk();
             let r = tr.window(t0, end);
             let k = r
                 .clone()

@@ -77,9 +77,30 @@ fn script(segments: &[Segment], paddles: &[(u64, u8)]) -> (DriverScript, Duratio
     (DriverScript { steps, paddles }, t + Duration::from_secs(2))
 }
 
+/// The timeline driven on the paper models: what went wrong.
+fn drive(segments: &[Segment], paddles: &[(u64, u8)]) -> Vec<String> {
+    let (s, end) = script(segments, paddles);
+    let cal = paper_calibration(Variant::ForceAided);
+    let tr = run_script(
+        Variant::ForceAided,
+        cal,
+        s.clone(),
+        end,
+        Duration::from_millis(1),
+    )
+    .expect("in-process bus");
+    violations(&tr, &s)
+}
+
 /// What went wrong in a run, judged on its trace.
 fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
     let mut v = Vec::new();
+    let jerk = tr.jerk();
+    let peak_jerk = |from, to| {
+        jerk[tr.window(from, to)]
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()))
+    };
     let after_start = tr.samples.iter().filter(|x| x.t >= 0.5);
     for x in after_start {
         if x.engine_rpm > ENGINE_LIMIT_RPM {
@@ -110,7 +131,7 @@ fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
         // Judged when the drive has settled (its own jerk under half the bound over
         // the half second before): a tip-out's shuffle rings on for seconds in 1st
         // (100 m/s^3 measured), and what follows a move then is not the move's doing.
-        let settled = tr.peak_jerk(t0 - 0.5, t0) < JERK_BOUND / 2.0;
+        let settled = peak_jerk(t0 - 0.5, t0) < JERK_BOUND / 2.0;
         // A paddle request near the move starts a shift the driver asked for, judged
         // by the shift's own tests.
         let paddle = s
@@ -126,7 +147,7 @@ fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
             .find(|n| n.0 > t)
             .map_or(f64::MAX, |n| n.0.as_secs_f64());
         let end = (t0 + 2.5).min(next);
-        let j = tr.peak_jerk(t0, end);
+        let j = peak_jerk(t0, end);
         if j > JERK_BOUND {
             v.push(format!(
                 "{t0:.3} s: selector {sel_prev} -> {sel}: jerk {j:.1} m/s^3"
@@ -150,11 +171,7 @@ proptest! {
         segments in prop::collection::vec(segment(), 2..10),
         paddles in prop::collection::vec((500u64..20_000, 1u8..3), 0..6),
     ) {
-        let (s, end) = script(&segments, &paddles);
-        let cal = paper_calibration(Variant::ForceAided);
-        let tr = run_script(Variant::ForceAided, cal, s.clone(), end, Duration::from_millis(1))
-            .expect("in-process bus");
-        let v = violations(&tr, &s);
+        let v = drive(&segments, &paddles);
         prop_assert!(v.is_empty(), "{:?}", &v[..v.len().min(5)]);
     }
 }
@@ -172,16 +189,6 @@ fn open_case_reverse_then_braked_stop_then_a_touch_of_throttle_stalls() {
         (3889, D, 0.0, 59.92672133785639),
         (200, D, 8.175725134694842, 0.0),
     ];
-    let (s, end) = script(&segments, &[]);
-    let cal = paper_calibration(Variant::ForceAided);
-    let tr = run_script(
-        Variant::ForceAided,
-        cal,
-        s.clone(),
-        end,
-        Duration::from_millis(1),
-    )
-    .expect("in-process bus");
-    let v = violations(&tr, &s);
+    let v = drive(&segments, &[]);
     assert!(v.is_empty(), "{v:?}");
 }

@@ -69,7 +69,7 @@ impl Strategy {
         let target_rpm =
             self.cal.launch_rpm.0 + frac * (self.cal.launch_rpm.1 - self.cal.launch_rpm.0);
         let torque = if frac < self.cal.pedal_off_frac {
-            if i.brake_pct > self.cal.creep_brake_pct {
+            if self.braking(i) {
                 0.0
             } else {
                 self.cal.creep_torque_nm
@@ -91,10 +91,16 @@ impl Strategy {
 }
 
 impl Strategy {
+    /// The brake is down: more than the creep's threshold, so the driver wants no
+    /// drive (creep stops, a downshift counts as coasting, the stall guard acts).
+    pub(super) fn braking(&self, i: &Inputs) -> bool {
+        i.brake_pct > self.cal.creep_brake_pct
+    }
+
     /// The stall guard: the engine under 700 rpm, or under more when its speed is
     /// falling (it opens that much earlier), with the foot off or the brake down.
     pub(super) fn stalling(&self, i: &Inputs, frac: f64) -> bool {
-        let braking = i.brake_pct > self.cal.creep_brake_pct;
+        let braking = self.braking(i);
         let release_s = if braking {
             self.cal.stall_release_braking_s
         } else {

@@ -46,8 +46,7 @@ impl Strategy {
         // Braking counts as coasting: a touch of throttle with the brake down made a
         // power downshift into 1st at 12 km/h, which clamped at 4 km/h and stalled
         // the engine.
-        let braking = i.brake_pct > self.cal.creep_brake_pct;
-        let coast = i.throttle_pct <= self.cal.power_downshift_throttle_pct || braking;
+        let coast = i.throttle_pct <= self.cal.power_downshift_throttle_pct || self.braking(i);
         if sch.down_at(g, frac).is_some_and(|d| i.vehicle_kmh < d)
             && down_ok(g - 1)
             && !(coast && self.rpm_in(i, g - 1) < self.cal.coast_down_min_rpm)

@@ -1,6 +1,7 @@
 //! The selector lever: P, N, R (refused above walking speed), D and M, and the safe state.
 use super::{
-    ClutchCmd, Inputs, Outputs, Phase, Refusal, Selector, ShiftRequest, Strategy, NEUTRAL, REVERSE,
+    ClutchCmd, Gear, Inputs, Outputs, Phase, Refusal, Selector, ShiftRequest, Strategy, NEUTRAL,
+    REVERSE,
 };
 use std::time::Duration;
 
@@ -24,29 +25,20 @@ impl Strategy {
         }
         match i.selector {
             Selector::P | Selector::N => {
-                self.start_release(now, i);
-                self.enter_neutral();
-                self.out = Outputs {
-                    preselect: self.neutral_preselect(i, frac),
-                    refused,
-                    ..Outputs::default()
+                let pre = if i.selector == Selector::P {
+                    [0, 0]
+                } else {
+                    self.neutral_preselect(i, frac)
                 };
-                if i.selector == Selector::P {
-                    self.out.preselect = [0, 0];
-                }
+                self.let_go_to_neutral(now, i, pre, refused);
                 return;
             }
             Selector::R if self.gear != REVERSE && i.vehicle_kmh > self.cal.reverse_max_kmh => {
                 // Reverse is refused while the car rolls faster than walking speed:
                 // neutral (both clutches open) until it has slowed down; the even
                 // shaft stays free for reverse.
-                self.start_release(now, i);
-                self.enter_neutral();
-                self.out = Outputs {
-                    preselect: [self.neutral_preselect(i, frac)[0], 0],
-                    refused,
-                    ..Outputs::default()
-                };
+                let pre = [self.neutral_preselect(i, frac)[0], 0];
+                self.let_go_to_neutral(now, i, pre, refused);
                 return;
             }
             Selector::R => {
@@ -60,13 +52,7 @@ impl Strategy {
             {
                 // Still rolling backwards faster than walking speed: a forward gear is
                 // refused as reverse is going forwards (neutral until it has slowed).
-                self.start_release(now, i);
-                self.enter_neutral();
-                self.out = Outputs {
-                    preselect: [1, 0],
-                    refused,
-                    ..Outputs::default()
-                };
+                self.let_go_to_neutral(now, i, [1, 0], refused);
                 return;
             }
             Selector::D | Selector::M => {
@@ -122,8 +108,7 @@ impl Strategy {
             self.out.gear_target = self.gear;
             return;
         }
-        let braking = i.brake_pct > self.cal.creep_brake_pct;
-        if self.shift.is_some() && braking && i.engine_rpm < self.cal.stall_guard_rpm {
+        if self.shift.is_some() && self.braking(i) && i.engine_rpm < self.cal.stall_guard_rpm {
             // Braked to a crawl in the middle of a (downshift's) shift: its end would
             // clamp the new gear at walking speed (1st at 4 km/h stalled the engine).
             // Only under the guard itself, not its look-ahead: braking from 6th, the
@@ -145,6 +130,24 @@ impl Strategy {
         self.out.gear_actual = self.shift.map_or(self.gear, |s| s.route().from);
         self.out.gear_target = self.shift.map_or(self.gear, |s| s.route().to);
         self.out.phase = self.shift.map_or(Phase::Idle, |s| s.phase());
+    }
+
+    /// Neutral for P, N or a refused gear: the clutches that carried torque let go
+    /// along the release, the shafts holding `preselect`.
+    fn let_go_to_neutral(
+        &mut self,
+        now: Duration,
+        i: &Inputs,
+        preselect: [Gear; 2],
+        refused: Refusal,
+    ) {
+        self.start_release(now, i);
+        self.enter_neutral();
+        self.out = Outputs {
+            preselect,
+            refused,
+            ..Outputs::default()
+        };
     }
 
     /// Both clutches open, no gear, no shift or engagement in progress.
