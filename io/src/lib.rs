@@ -6,7 +6,9 @@
 //!
 //! - [`Transport`]: the one small trait over which frames travel, with two
 //!   implementations, [`socketcan::SocketCanTransport`] (a real interface such as vcan0
-//!   or can0) and [`inproc::InProcessBus`] (unit tests and single-process runs);
+//!   or can0), [`udp_multicast::UdpMulticastTransport`] (python-can's `udp_multicast`
+//!   bus, no kernel CAN needed) and [`inproc::InProcessBus`] (unit tests and
+//!   single-process runs);
 //! - [`run`]: the real-time loop of a binary (node + transport + clock + shutdown) and
 //!   the lockstep loop that takes its time from the driver's `SIM_Step` frames;
 //! - [`inproc::Lockstep`]: several nodes stepped in virtual time in one process;
@@ -23,6 +25,8 @@ pub mod run;
 pub mod shell;
 #[cfg(feature = "socketcan")]
 pub mod socketcan;
+#[cfg(feature = "udp_multicast")]
+pub mod udp_multicast;
 
 pub use dct_core::{Frame, Node, Timestamp};
 
