@@ -198,9 +198,11 @@ impl EventSink {
     }
 }
 
-/// The whole life of a node binary on a SocketCAN interface: open it (or explain why
-/// not), run until SIGINT/SIGTERM, log what happened.
-#[cfg(feature = "socketcan")]
+/// The whole life of a node binary on an interface: open it (or explain why not), run
+/// until SIGINT/SIGTERM, log what happened. `iface` is a SocketCAN interface
+/// (`vcan0`, `can0`) or a python-can `udp_multicast` bus
+/// ([`crate::udp_multicast::Endpoint::from_iface`] has the syntax).
+#[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
 pub fn serve<N: Node>(
     name: &str,
     iface: &str,
@@ -220,38 +222,84 @@ pub fn serve<N: Node>(
         }
     };
     rt.block_on(async {
-        let mut transport = match crate::socketcan::SocketCanTransport::open(iface) {
-            Ok(t) => t,
-            Err(e) => {
-                eprintln!("{name}: {e}");
-                return std::process::ExitCode::from(2);
-            }
-        };
-        let stats = match &clock {
-            Clock::Realtime => {
-                tracing::info!("{name} running on {iface}");
-                realtime(&mut node, &mut transport, shutdown_signal(), &mut |e| {
-                    events.emit(e)
-                })
-                .await
-            }
-            Clock::Lockstep(p) => {
-                tracing::info!("{name} running on {iface} in lockstep time (waiting for SIM_Step)");
-                lockstep(&mut node, &mut transport, p, shutdown_signal(), &mut |e| {
-                    events.emit(e)
-                })
-                .await
-            }
-        };
-        tracing::info!(
-            received = stats.received,
-            sent = stats.sent,
-            send_errors = stats.send_errors,
-            receive_errors = stats.receive_errors,
-            max_lateness_us = stats.max_lateness.as_micros() as u64,
-            error_frames = transport.error_frames(),
-            "{name} stopped"
-        );
-        std::process::ExitCode::SUCCESS
+        #[cfg(feature = "udp_multicast")]
+        if let Some(endpoint) = crate::udp_multicast::Endpoint::from_iface(iface) {
+            let opened = endpoint.and_then(|e| {
+                crate::udp_multicast::UdpMulticastTransport::open(&e).map_err(|e| e.to_string())
+            });
+            let mut transport = match opened {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("{name}: {e}");
+                    return std::process::ExitCode::from(2);
+                }
+            };
+            let stats = run_on(name, &mut node, &mut transport, &clock, &mut events).await;
+            let udp = transport.stats();
+            tracing::info!(
+                received = stats.received,
+                sent = stats.sent,
+                send_errors = stats.send_errors,
+                receive_errors = stats.receive_errors,
+                max_lateness_us = stats.max_lateness.as_micros() as u64,
+                own_dropped = udp.own,
+                malformed = udp.malformed,
+                error_frames = udp.error_frames,
+                fd_frames = udp.fd_frames,
+                "{name} stopped"
+            );
+            return std::process::ExitCode::SUCCESS;
+        }
+        #[cfg(feature = "socketcan")]
+        {
+            let mut transport = match crate::socketcan::SocketCanTransport::open(iface) {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("{name}: {e}");
+                    return std::process::ExitCode::from(2);
+                }
+            };
+            let stats = run_on(name, &mut node, &mut transport, &clock, &mut events).await;
+            tracing::info!(
+                received = stats.received,
+                sent = stats.sent,
+                send_errors = stats.send_errors,
+                receive_errors = stats.receive_errors,
+                max_lateness_us = stats.max_lateness.as_micros() as u64,
+                error_frames = transport.error_frames(),
+                "{name} stopped"
+            );
+            std::process::ExitCode::SUCCESS
+        }
+        #[cfg(not(feature = "socketcan"))]
+        {
+            eprintln!("{name}: '{iface}': this build has no SocketCAN support");
+            std::process::ExitCode::from(2)
+        }
     })
+}
+
+/// Runs `node` on an open transport with the chosen clock.
+#[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
+async fn run_on<N: Node, T: crate::Transport>(
+    name: &str,
+    node: &mut N,
+    transport: &mut T,
+    clock: &Clock,
+    events: &mut EventSink,
+) -> crate::run::RunStats {
+    let on = transport.name().to_string();
+    match clock {
+        Clock::Realtime => {
+            tracing::info!("{name} running on {on}");
+            realtime(node, transport, shutdown_signal(), &mut |e| events.emit(e)).await
+        }
+        Clock::Lockstep(p) => {
+            tracing::info!("{name} running on {on} in lockstep time (waiting for SIM_Step)");
+            lockstep(node, transport, p, shutdown_signal(), &mut |e| {
+                events.emit(e)
+            })
+            .await
+        }
+    }
 }

@@ -12,8 +12,19 @@ use std::process::ExitCode;
 /// The options of every node binary.
 #[derive(clap::Args, Debug)]
 pub struct NodeArgs {
-    /// SocketCAN interface to use (vcan0 for a virtual bus, can0 on a bench).
-    #[arg(long, default_value = "vcan0")]
+    /// The bus: a SocketCAN interface (vcan0 for a virtual bus, can0 on a bench), or
+    /// python-can's udp_multicast bus, which needs no kernel CAN:
+    /// `udp_multicast` (python-can's default channel, the IPv6 group
+    /// ff15:7079:7468:6f6e:6465:6d6f:6d63:6173), `udp_multicast:GROUP` (e.g.
+    /// udp_multicast:239.74.163.2, python-can's IPv4 group), `udp_multicast:GROUP:PORT`
+    /// or `udp_multicast:[IPv6]:PORT` (default port 43113). The group is python-can's
+    /// `channel`; TTL/hop limit 1, so frames stay on the local network segment. A
+    /// node does not receive its own frames, as on SocketCAN.
+    //
+    // The prefix is python-can's interface name, so the same words select the same
+    // bus in both (`can.Bus(interface="udp_multicast", channel=GROUP)`), and ':' cannot
+    // occur in a Linux interface name, so vcan0 and can0 mean what they meant.
+    #[arg(long, default_value = "vcan0", value_name = "IFACE")]
     pub iface: String,
     /// Realtime: the wall clock. Lockstep: virtual time, advanced by the driver's
     /// SIM_Step frames (`dct-replay --clock lockstep`); nothing happens between steps.

@@ -1,4 +1,5 @@
-//! `plant`: the plant core on a SocketCAN interface, in real time or lockstep time.
+//! `plant`: the plant core on a SocketCAN interface or a udp_multicast bus, in real
+//! time or lockstep time.
 //! (The paper's actuator figures: `dct-paper actuator`.)
 use clap::{Parser, ValueEnum};
 use dct_io::lockstep::Participant;

@@ -1,4 +1,5 @@
-//! `tcu`: the TCU core on a SocketCAN interface, in real time or lockstep time.
+//! `tcu`: the TCU core on a SocketCAN interface or a udp_multicast bus, in real time
+//! or lockstep time.
 use clap::{Parser, ValueEnum};
 use dct_io::lockstep::Participant;
 use dct_nodes::NodeArgs;
