@@ -310,11 +310,13 @@ pub struct UdpMulticastTransport {
 }
 
 fn io_error(what: &str, endpoint: &Endpoint, e: std::io::Error) -> BusError {
-    let hint = if e.raw_os_error() == Some(19) || e.kind() == std::io::ErrorKind::NetworkUnreachable
-    {
-        " (no route for multicast: is a network up? on a host with loopback only: ip route add 224.0.0.0/4 dev lo)"
-    } else {
-        ""
+    // ENODEV from the join, ENETUNREACH from the connect: no route to the group.
+    let no_route =
+        e.raw_os_error() == Some(19) || e.kind() == std::io::ErrorKind::NetworkUnreachable;
+    let hint = match (no_route, endpoint.group) {
+        (false, _) => "",
+        (true, IpAddr::V4(_)) => " (no multicast route: is a network up? on a host with loopback only: ip route add 224.0.0.0/4 dev lo)",
+        (true, IpAddr::V6(_)) => " (no IPv6 multicast route: is a network up? or try the IPv4 group, udp_multicast:239.74.163.2)",
     };
     BusError::Interface(format!("{endpoint}: cannot {what}: {e}{hint}"))
 }
