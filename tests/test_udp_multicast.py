@@ -1,5 +1,6 @@
 """The Rust nodes on python-can's ``udp_multicast`` bus, against python-can itself
-(unmodified, the version installed in the venv; 4.6.1 when written).
+(unmodified, the version installed in the venv: 4.6.1 with msgpack 1.1.2 when
+written).
 
 One run (tests/udp_multicast_probe.py) inside a private network namespace with
 loopback only (``unshare --net``; multicast must not leave the machine): `plant` and
@@ -27,12 +28,13 @@ from pathlib import Path
 
 import pytest
 
-can = pytest.importorskip("can")
-pytest.importorskip("msgpack")  # python-can's udp_multicast needs it
+# python-can's udp_multicast needs msgpack (python-can[multicast], tools/pyproject.toml);
+# plain imports, so a venv without it fails rather than skips.
+import can
+import msgpack  # noqa: F401
+from can.interfaces.udp_multicast.utils import pack_message, unpack_message
 
-from can.interfaces.udp_multicast.utils import pack_message, unpack_message  # noqa: E402
-
-from dct_tools import load_db  # noqa: E402
+from dct_tools import load_db
 
 REPO = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(os.environ.get("DCT_UDP_BIN_DIR", REPO / "target" / "release"))

@@ -500,7 +500,7 @@ mod tests {
         Frame::new(ExtendedId::new(id).expect("valid test id"), data).expect("valid test frame")
     }
 
-    // Made once with python-can 4.6.1 (msgpack 1.2.4):
+    // Made once with python-can 4.6.1 (msgpack 1.2.4; 1.1.2 makes the same bytes):
     // can.interfaces.udp_multicast.utils.pack_message(can.Message(timestamp=T,
     // arbitration_id=ID, is_extended_id=X, data=D, ...)).hex(), the arguments in
     // each comment. The common tail `a569735f6664c2...` is is_fd, bitrate_switch and
