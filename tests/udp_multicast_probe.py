@@ -104,6 +104,15 @@ def inject(raw: GeneralPurposeUdpMulticastBus, drv_id: int) -> None:
     raw.send(pack_message(can.Message(arbitration_id=0x4, is_error_frame=True, dlc=8, data=bytes(8))))
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the probe dies, so that a probe killed
+    by the test's timeout leaves no node running in the namespace."""
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--bin-dir", type=Path, required=True)
@@ -127,9 +136,9 @@ def main() -> int:
     events.unlink(missing_ok=True)
     procs = {
         "plant": subprocess.Popen([str(args.bin_dir / "plant"), "--iface", iface],
-                                  stderr=logs["plant"].open("w")),
+                                  stderr=logs["plant"].open("w"), preexec_fn=_die_with_parent),
         "tcu": subprocess.Popen([str(args.bin_dir / "tcu"), "--iface", iface, "--events", str(events)],
-                                stderr=logs["tcu"].open("w")),
+                                stderr=logs["tcu"].open("w"), preexec_fn=_die_with_parent),
     }
     result: dict = {"python_can": can.__version__}
     try:
