@@ -69,6 +69,9 @@ UNITLESS_OK: dict[str, str] = {
     "SIM_StepNumber": "a step count (virtual time is the step number times SIM_StepSize)",
     "SIM_TcuAckStep": "the step number acknowledged",
     "SIM_PlantAckStep": "the step number acknowledged",
+    "SIM_StepDriverFrames": "a frame count",
+    "SIM_TcuAckFrames": "a frame count",
+    "SIM_PlantAckFrames": "a frame count",
 }
 
 

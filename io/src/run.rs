@@ -112,23 +112,25 @@ pub enum Sender {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Control {
     /// `SIM_Step`: step `number` of `size` (virtual time `number * size`), the turn of
-    /// node `turn`.
+    /// node `turn`; it closes the driver's step `number - 1`, in which the driver sent
+    /// `frames` frames after its `SIM_Step`.
     Step {
         number: u32,
         size: Duration,
         turn: u8,
+        frames: u32,
     },
     /// Its sender's acknowledgement of step `number` (`SIM_TcuAck`, `SIM_PlantAck`):
-    /// the last frame that sender sends in that step.
-    Ack { number: u32 },
+    /// the sender's last frame of that step, after `frames` others.
+    Ack { number: u32, frames: u32 },
     /// A malformed control frame: neither a step nor a frame for the node.
     Other,
 }
 
 /// A frame's sender, and whether it is a lockstep control frame (`Some`).
 pub type Classify = Box<dyn Fn(&Frame) -> (Sender, Option<Control>)>;
-/// Builds this node's acknowledgement of step n.
-pub type Ack = Box<dyn Fn(u32) -> Frame>;
+/// Builds this node's acknowledgement of step n, after the node's `frames` frames of it.
+pub type Ack = Box<dyn Fn(u32, u32) -> Frame>;
 
 /// How a node takes part in lockstep time over a real bus.
 pub struct LockstepProtocol {
@@ -143,20 +145,22 @@ pub struct LockstepProtocol {
 /// The tagging of received frames with their step, and when this node's turn is due.
 ///
 /// A frame is tagged with the step its *sender* sent it in, known from that sender's
-/// own control frames: a driver's frame with the last `SIM_Step` seen, a TCU frame
-/// with one more than the last `SIM_TcuAck` seen, a plant frame with one more than the
-/// last `SIM_PlantAck` seen. A sender's frames reach a socket in the order it sent
-/// them, but the bus gives no order across senders (vcan on several CPUs: each
-/// sender's frames go through its own CPU's backlog), so the TCU's frames of step n
-/// can reach the plant before `SIM_Step` n. With one global order (a CAN wire, one
-/// CPU) these are the old tags (the last `SIM_Step` seen): the TCU's frames of step n
-/// come after `SIM_Step` n and `SIM_PlantAck` n - 1 and before its `SIM_TcuAck` n, the
-/// plant's after `SIM_TcuAck` n and before `SIM_PlantAck` n, so both rules give n.
+/// own closing frames: `SIM_Step` n closes the driver's step n - 1, `SIM_TcuAck` n
+/// and `SIM_PlantAck` n close the TCU's and the plant's step n, and each says how many
+/// frames the step had. A frame that arrives while its sender's last closing frame
+/// still counts frames not received belongs to that closed step; any other to the
+/// sender's next step (the driver's current one). The bus keeps no order across
+/// senders, and on vcan not even one sender's: frames are queued per CPU, so a
+/// sender that moves to another CPU between two sends can see the second overtake
+/// the first, its acknowledgement overtake its last frame.
 ///
-/// Turn n hands over the frames tagged < n and needs every other sender's closing
-/// frame of step n - 1: the TCU waits for `SIM_Step` n (its turn) and `SIM_PlantAck`
-/// n - 1 (but not on its first turn); the plant for `SIM_TcuAck` n (its turn) and
-/// `SIM_Step` n, in either order.
+/// Turn n hands over the frames tagged < n and needs every other sender's frames of
+/// step n - 1 with their closing frames: the TCU waits for `SIM_Step` n (its turn)
+/// and `SIM_PlantAck` n - 1 (but not on its first turn); the plant for `SIM_TcuAck` n
+/// (its turn), also every TCU frame of step n, and `SIM_Step` n, in either order. The
+/// driver ends step n on both acknowledgements and every frame they count, and only
+/// then sends its own frames of step n. So no sender sends a frame of step n + 1 before
+/// every receiver holds all of its step n, which makes the count unambiguous.
 struct Tags {
     me: Sender,
     turn: u8,
@@ -164,6 +168,10 @@ struct Tags {
     step: Option<u32>,
     tcu_ack: Option<u32>,
     plant_ack: Option<u32>,
+    /// Per sender ([`Sender`] as index): frames received since its last closing frame.
+    open: [u32; 3],
+    /// Per sender: frames of its last closed step still to come.
+    owed: [u32; 3],
     /// The last step that gave this node its turn.
     due: Option<u32>,
     done: Option<u32>,
@@ -172,6 +180,11 @@ struct Tags {
     /// Frames whose tag differs from the last step number seen (the old rule): how
     /// often the bus reordered across senders, for the log at exit.
     crossed: u64,
+    /// Frames that arrived after their sender's closing frame of their step: how often
+    /// the bus reordered one sender's frames, for the log at exit.
+    late: u64,
+    /// Frames a closing frame did not count (another process on the bus).
+    uncounted: u64,
 }
 
 impl Tags {
@@ -183,13 +196,18 @@ impl Tags {
             step: None,
             tcu_ack: None,
             plant_ack: None,
+            open: [0; 3],
+            owed: [0; 3],
             due: None,
             done: None,
             pending: Vec::new(),
             crossed: 0,
+            late: 0,
+            uncounted: 0,
         }
     }
 
+    /// The step of a frame from `s` that its sender's last closing frame did not count.
     fn tag(&self, s: Sender) -> u32 {
         match s {
             Sender::Driver => self.step.unwrap_or(0),
@@ -198,10 +216,32 @@ impl Tags {
         }
     }
 
+    /// `s`'s closing frame, after `frames` frames of its step.
+    fn close(&mut self, s: Sender, frames: u32) {
+        let i = s as usize;
+        if self.owed[i] > 0 {
+            tracing::warn!(
+                "lockstep: {s:?} closed a step while {} frames of its previous one never arrived",
+                self.owed[i]
+            );
+        }
+        let open = std::mem::take(&mut self.open[i]);
+        self.owed[i] = frames.saturating_sub(open);
+        self.uncounted += u64::from(open.saturating_sub(frames));
+    }
+
     fn receive(&mut self, (sender, control): (Sender, Option<Control>), f: Frame) {
         let trigger = match (control, sender) {
             (None, _) => {
-                let k = self.tag(sender);
+                let i = sender as usize;
+                let k = if self.owed[i] > 0 {
+                    self.owed[i] -= 1;
+                    self.late += 1;
+                    self.tag(sender).saturating_sub(1)
+                } else {
+                    self.open[i] += 1;
+                    self.tag(sender)
+                };
                 let old = match self.me {
                     Sender::Plant => self.step.max(self.tcu_ack),
                     _ => self.step,
@@ -212,17 +252,28 @@ impl Tags {
                 None
             }
             (Some(Control::Other), _) => None,
-            (Some(Control::Step { number, size, turn }), _) => {
+            (
+                Some(Control::Step {
+                    number,
+                    size,
+                    turn,
+                    frames,
+                }),
+                _,
+            ) => {
+                self.close(Sender::Driver, frames);
                 self.step = Some(number);
                 self.size = size;
                 (turn == self.turn).then_some(number)
             }
-            (Some(Control::Ack { number }), Sender::Tcu) => {
+            (Some(Control::Ack { number, frames }), Sender::Tcu) => {
+                self.close(Sender::Tcu, frames);
                 self.tcu_ack = Some(number);
                 // The plant's turn follows the TCU's, without a round trip to the driver.
                 (self.me == Sender::Plant).then_some(number)
             }
-            (Some(Control::Ack { number }), Sender::Plant) => {
+            (Some(Control::Ack { number, frames }), Sender::Plant) => {
+                self.close(Sender::Plant, frames);
                 self.plant_ack = Some(number);
                 None
             }
@@ -240,11 +291,16 @@ impl Tags {
     /// The step whose turn can be taken now.
     fn ready(&self) -> Option<u32> {
         let n = self.due.filter(|&n| self.done.is_none_or(|d| n > d))?;
+        let complete = |s: Sender| self.owed[s as usize] == 0;
         let others = match self.me {
-            Sender::Plant => self.step.is_some_and(|s| s >= n),
-            _ => self.done.is_none() || n == 0 || self.plant_ack.is_some_and(|a| a >= n - 1),
+            Sender::Plant => self.step.is_some_and(|s| s >= n) && complete(Sender::Tcu),
+            _ => {
+                self.done.is_none()
+                    || n == 0
+                    || self.plant_ack.is_some_and(|a| a >= n - 1) && complete(Sender::Plant)
+            }
         };
-        others.then_some(n)
+        (others && complete(Sender::Driver)).then_some(n)
     }
 
     /// The frames for turn n (tagged < n), by step, then sender, then arrival.
@@ -310,13 +366,17 @@ pub async fn lockstep<N: Node, T: Transport>(
                     break;
                 }
             }
+            let mut sent = 0u32;
             while let Some(out) = node.poll_transmit() {
-                send_counted(transport, &out, &mut stats, &mut last_error_log).await;
+                // A frame that did not go out is not counted: the receivers would wait for it.
+                if send_counted(transport, &out, &mut stats, &mut last_error_log).await {
+                    sent = sent.saturating_add(1);
+                }
             }
             while let Some(e) = node.poll_event() {
                 on_event(e);
             }
-            let ack = (proto.ack)(number);
+            let ack = (proto.ack)(number, sent);
             send_counted(transport, &ack, &mut stats, &mut last_error_log).await;
         }
     }
@@ -326,21 +386,38 @@ pub async fn lockstep<N: Node, T: Transport>(
             tags.crossed
         );
     }
+    if tags.late > 0 {
+        tracing::info!(
+            "lockstep: {} frames arrived after their sender's own closing frame of their step (one sender's frames reordered by the bus; tagged by the count)",
+            tags.late
+        );
+    }
+    if tags.uncounted > 0 {
+        tracing::warn!(
+            "lockstep: {} frames were not counted by their sender's closing frame (another process sending on the bus?)",
+            tags.uncounted
+        );
+    }
     stats
 }
 
-/// Sends `frame`, counting it as sent or as a send error (logged at most once a second).
+/// Sends `frame`, counting it as sent or as a send error (logged at most once a second);
+/// true when it was sent.
 async fn send_counted<T: Transport>(
     transport: &mut T,
     frame: &Frame,
     stats: &mut RunStats,
     last_error_log: &mut Option<tokio::time::Instant>,
-) {
+) -> bool {
     match transport.send(frame).await {
-        Ok(()) => stats.sent += 1,
+        Ok(()) => {
+            stats.sent += 1;
+            true
+        }
         Err(e) => {
             stats.send_errors += 1;
             log_rate_limited(last_error_log, &e);
+            false
         }
     }
 }
@@ -567,15 +644,17 @@ mod tests {
     fn data(id: u16, k: u8) -> Frame {
         Frame::standard(id, &[k]).unwrap()
     }
-    fn step(n: u32) -> Frame {
+    /// `SIM_Step` n, closing the driver's step n - 1 after `frames` frames.
+    fn step(n: u32, frames: u16) -> Frame {
         let mut m = dct_dbc::SimStep::zeroed();
         m.set_sim_step_number_raw_val(n);
         m.set_sim_step_size_raw_val(10_000);
         m.set_sim_step_node_raw_val(1); // the TCU's turn
+        m.set_sim_step_driver_frames_raw_val(frames);
         Frame::from_frame(&m)
     }
-    fn ack(who: crate::lockstep::Participant, n: u32) -> Frame {
-        (crate::lockstep::protocol(who).ack)(n)
+    fn ack(who: crate::lockstep::Participant, n: u32, frames: u32) -> Frame {
+        (crate::lockstep::protocol(who).ack)(n, frames)
     }
 
     /// Runs `who` (sending `id`) on `script`; what it saw, and its sends.
@@ -605,20 +684,20 @@ mod tests {
     async fn the_plant_tags_frames_by_their_senders_acknowledgements() {
         use crate::lockstep::Participant::{Plant, Tcu};
         let script = vec![
-            step(0),
+            step(0, 0),
             data(DRV, 0),
             data(TCU, 0),
-            ack(Tcu, 0), // turn 0: nothing before step 0
+            ack(Tcu, 0, 1), // turn 0: nothing before step 0
             // Step 1: the TCU's reaction to SIM_Step 1 overtakes it, and its
             // acknowledgement comes first: no turn before SIM_Step 1, and its frame
             // belongs to step 1 (handed over at turn 2), not to step 0.
             data(TCU, 1),
-            ack(Tcu, 1),
-            step(1), // turn 1
+            ack(Tcu, 1, 1),
+            step(1, 1), // turn 1
             data(DRV, 1),
-            step(2),
+            step(2, 1),
             data(TCU, 2),
-            ack(Tcu, 2), // turn 2
+            ack(Tcu, 2, 1), // turn 2
         ];
         let (seen, sent) = run_script(Plant, PLANT, script).await;
         assert_eq!(
@@ -654,18 +733,18 @@ mod tests {
     async fn the_tcu_waits_for_the_plants_acknowledgement() {
         use crate::lockstep::Participant::{Plant, Tcu};
         let script = vec![
-            step(0), // turn 0: the first, nothing to wait for
+            step(0, 0), // turn 0: the first, nothing to wait for
             data(DRV, 0),
             // The plant's frames of step 0 come after SIM_Step 1 and the driver's
             // frames of step 1: no turn before SIM_PlantAck 0, and they belong to
             // step 0.
-            step(1),
+            step(1, 1),
             data(DRV, 1),
             data(PLANT, 0),
-            ack(Plant, 0), // turn 1
+            ack(Plant, 0, 1), // turn 1
             data(PLANT, 1),
-            ack(Plant, 1),
-            step(2), // turn 2
+            ack(Plant, 1, 1),
+            step(2, 1), // turn 2
         ];
         let (seen, sent) = run_script(Tcu, TCU, script).await;
         assert_eq!(
@@ -693,6 +772,86 @@ mod tests {
                 (9, tcu_ack)
             ]
         );
+    }
+
+    /// The acknowledgements a node sent: (frames delivered by then, step, frames counted).
+    fn acks_sent(sent: &[(usize, Frame)]) -> Vec<(usize, u32, u16)> {
+        sent.iter()
+            .filter_map(|(k, f)| {
+                match dct_dbc::decode(embedded_can::Frame::id(f), embedded_can::Frame::data(f)) {
+                    Ok(dct_dbc::Messages::SimPlantAck(a)) => {
+                        Some((*k, a.sim_plant_ack_step(), a.sim_plant_ack_frames()))
+                    }
+                    Ok(dct_dbc::Messages::SimTcuAck(a)) => {
+                        Some((*k, a.sim_tcu_ack_step(), a.sim_tcu_ack_frames()))
+                    }
+                    _ => None,
+                }
+            })
+            .collect()
+    }
+
+    /// Seed 35 of the CI's random timelines: the TCU's acknowledgement overtook its own
+    /// status frame on vcan, and the plant took its turn without that frame.
+    #[tokio::test(start_paused = true)]
+    async fn an_acknowledgement_that_overtakes_its_senders_frame_waits_for_it() {
+        use crate::lockstep::Participant::{Plant, Tcu};
+        let script = vec![
+            step(0, 0),
+            data(TCU, 0),
+            ack(Tcu, 0, 2), // two frames counted, one arrived
+            data(TCU, 9),   // the late one: step 0, and the plant's turn 0 after it
+            step(1, 0),
+            ack(Tcu, 1, 1), // overtakes the TCU's only frame of step 1
+            data(TCU, 1),   // turn 1
+            step(2, 0),
+            ack(Tcu, 2, 0), // turn 2
+        ];
+        let (seen, sent) = run_script(Plant, PLANT, script).await;
+        assert_eq!(
+            seen,
+            [
+                Seen::Turn(0),
+                Seen::Frame(0, u32::from(TCU), 0),
+                Seen::Frame(0, u32::from(TCU), 9),
+                Seen::Turn(10),
+                Seen::Frame(10, u32::from(TCU), 1),
+                Seen::Turn(20),
+            ]
+        );
+        // Each turn's acknowledgement counts the plant's one frame of it.
+        assert_eq!(acks_sent(&sent), [(4, 0, 1), (7, 1, 1), (9, 2, 1)]);
+    }
+
+    /// The driver's `SIM_Step` n may overtake its frames of step n - 1 just as well.
+    #[tokio::test(start_paused = true)]
+    async fn a_step_that_overtakes_the_drivers_frames_waits_for_them() {
+        use crate::lockstep::Participant::{Plant, Tcu};
+        let script = vec![
+            step(0, 0), // turn 0
+            ack(Plant, 0, 0),
+            step(1, 2),
+            data(DRV, 0), // one of the two counted
+            data(DRV, 1), // both: turn 1
+            ack(Plant, 1, 1),
+            data(PLANT, 1), // late, but SIM_Step 2 is not here yet either
+            data(DRV, 2),
+            step(2, 1), // turn 2
+        ];
+        let (seen, sent) = run_script(Tcu, TCU, script).await;
+        assert_eq!(
+            seen,
+            [
+                Seen::Turn(0),
+                Seen::Frame(0, u32::from(DRV), 0),
+                Seen::Frame(0, u32::from(DRV), 1),
+                Seen::Turn(10),
+                Seen::Frame(10, u32::from(DRV), 2),
+                Seen::Frame(10, u32::from(PLANT), 1),
+                Seen::Turn(20),
+            ]
+        );
+        assert_eq!(acks_sent(&sent), [(1, 0, 1), (5, 1, 1), (9, 2, 1)]);
     }
 
     #[tokio::test(start_paused = true)]

@@ -198,6 +198,28 @@ impl EventSink {
     }
 }
 
+/// Pins this process to the first CPU it may run on, and returns that CPU.
+///
+/// vcan hands a frame to the receivers through the sending CPU's backlog, so a process
+/// the scheduler moves to another CPU between two sends can see the second frame
+/// overtake the first (seen in CI: a node's acknowledgement before its own status
+/// frame). On one CPU a sender's frames keep their order. Lockstep runs one node at a
+/// time, so nodes sharing that CPU lose nothing; the first allowed CPU (not the current
+/// one) puts every node and the driver, which pins itself the same way, on the same CPU.
+#[cfg(feature = "socketcan")]
+fn pin_to_one_cpu() -> Result<usize, String> {
+    use nix::sched::{sched_getaffinity, sched_setaffinity, CpuSet};
+    use nix::unistd::Pid;
+    let allowed = sched_getaffinity(Pid::from_raw(0)).map_err(|e| e.to_string())?;
+    let cpu = (0..CpuSet::count())
+        .find(|&c| allowed.is_set(c).unwrap_or(false))
+        .ok_or("no CPU in this process's affinity mask")?;
+    let mut one = CpuSet::new();
+    one.set(cpu).map_err(|e| e.to_string())?;
+    sched_setaffinity(Pid::from_raw(0), &one).map_err(|e| e.to_string())?;
+    Ok(cpu)
+}
+
 /// The whole life of a node binary on a SocketCAN interface: open it (or explain why
 /// not), run until SIGINT/SIGTERM, log what happened.
 #[cfg(feature = "socketcan")]
@@ -236,6 +258,10 @@ pub fn serve<N: Node>(
                 .await
             }
             Clock::Lockstep(p) => {
+                match pin_to_one_cpu() {
+                    Ok(cpu) => tracing::info!("lockstep: pinned to CPU {cpu}, so that this node's frames keep their order on {iface}"),
+                    Err(e) => tracing::warn!("lockstep: cannot pin to one CPU ({e}): on vcan this node's frames may reach the others out of order, which the step's frame count catches but a log's order within a step may show"),
+                }
                 tracing::info!("{name} running on {iface} in lockstep time (waiting for SIM_Step)");
                 lockstep(&mut node, &mut transport, p, shutdown_signal(), &mut |e| {
                     events.emit(e)

@@ -155,6 +155,12 @@ class Stats:
     send_errors: int = 0
     max_late: float = 0.0
     last_error: str = ""
+    #: lockstep only: received frames that arrived after their sender's acknowledgement of
+    #: their step (the bus reordered one sender's frames; the count in the acknowledgement
+    #: still tagged them right)
+    reordered: int = 0
+    #: lockstep only: received frames no acknowledgement counted (another sender on the bus)
+    uncounted: int = 0
 
     def summary(self, period: float) -> str:
         return (

@@ -4,29 +4,35 @@ With ``--clock lockstep`` the nodes never look at the wall clock: time is the
 step number times the step size, and it advances only when the driver says so,
 with the DBC's SIM_Step frame.  One step n (virtual time t = n * step):
 
-  1. ``SIM_Step(n, Tcu)``, then our DRV_Inputs of t (at its DBC cycle time);
+  1. ``SIM_Step(n, Tcu)``, with the number of frames we sent in step n - 1;
   2. the TCU hands itself every frame tagged with an earlier step, runs its
-     timers up to t, sends its frames and ``SIM_TcuAck(n)``;
-  3. on that acknowledgement the plant does the same and sends ``SIM_PlantAck(n)``,
-     which ends the step (the plant's turn needs no round trip through Python).
+     timers up to t, sends its frames and ``SIM_TcuAck(n)`` with their number;
+  3. on that acknowledgement the plant does the same and sends ``SIM_PlantAck(n)``
+     (the plant's turn needs no round trip through Python);
+  4. once we hold both acknowledgements and every frame they count, we send our
+     DRV_Inputs of t (at its DBC cycle time), which ends the step.
 
 A frame is tagged with the step its sender sent it in, by that sender's own
-control frames (see Tagger): on vcan with several CPUs, only each sender's own
-frames keep their order at a receiver.  So a node waits for every other sender's
-closing frame of step n - 1 before its turn n (the TCU: SIM_Step n and
-SIM_PlantAck n - 1; the plant: SIM_TcuAck n and SIM_Step n, in either order), and
+closing frames (see Tagger), which count the step's frames: on vcan a frame can
+overtake an earlier one of the same sender (frames are queued per CPU), so no
+arrival order is trusted.  A node waits for every other sender's frames of step
+n - 1 before its turn n (the TCU: SIM_Step n and SIM_PlantAck n - 1; the plant:
+SIM_TcuAck n, every TCU frame of step n, and SIM_Step n, in either order), and
 computes step n from what was sent up to step n - 1 (the order of the in-process
-lockstep of dct-sim).  Only one node sends at a time, and everything it sends
-comes before its acknowledgement: the frames and their bytes are the same on every
-run, and the recording puts each step's frames in a canonical order (Tagger.take),
-with virtual timestamps (t of the step).  Nothing waits for the wall clock: the
-run takes as long as the nodes and this script need per step.
+lockstep of dct-sim).  Only one node sends at a time, and nobody sends a frame of
+step n + 1 before every receiver holds all of step n: the frames and their bytes
+are the same on every run, and the recording puts each step's frames in a
+canonical order (Tagger.take), with virtual timestamps (t of the step).  Nothing
+waits for the wall clock: the run takes as long as the nodes and this script need
+per step.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
-from typing import IO, Any, Callable
+from typing import IO, Any, Callable, Iterator
 
 from . import candump
 from .drive import MESSAGE, E2ESender, Stats, _Stop
@@ -42,20 +48,28 @@ class Tagger:
     """Tags received frames with the step their sender sent them in, as the nodes do
     (dct-io's lockstep ``Tags``), and gives a step's frames in a canonical order.
 
-    The bus gives no order across senders (vcan on several CPUs hands each sender's
-    frames to the receivers through that sender's CPU), only each sender's own order.
-    So a frame is tagged by its sender's control frames: the TCU's with the last
-    SIM_TcuAck seen + 1, the plant's with the last SIM_PlantAck seen + 1, any other
-    (driver side, unknown IDs) with the current step.  A step's frames are logged
-    SIM_Step and our own frames first (as sent), then the other driver-side frames,
-    the TCU's and SIM_TcuAck, the plant's and SIM_PlantAck, each sender's in arrival
-    order: on one CPU, the order they arrive in."""
+    The bus gives no order across senders, and on vcan not even one sender's (frames
+    are queued per CPU; a sender moved to another CPU between two sends can see the
+    second overtake the first).  So a frame is tagged by its sender's closing frames,
+    which count the frames of their step: a TCU or plant frame that arrives while its
+    sender's last acknowledgement still counts frames not received belongs to that
+    step, any other to the next (last acknowledgement + 1); any other frame (driver
+    side, unknown IDs) to the current step.  A step's frames are logged SIM_Step and
+    our own frames first (as sent), then the other driver-side frames, the TCU's and
+    SIM_TcuAck, the plant's and SIM_PlantAck, each sender's in arrival order."""
 
     def __init__(self, db: Any) -> None:
         self.sender = {m.frame_id: m.senders[0] for m in db.messages if m.senders and not m.is_extended_frame}
         self.ack_ids = {db.get_message_by_name(TCU_ACK[0]).frame_id: "TCU",
                         db.get_message_by_name(END_ACK[0]).frame_id: "PLANT"}
         self.last_ack = {"TCU": -1, "PLANT": -1}
+        #: frames received since the sender's last acknowledgement, and those it counted still to come
+        self.open = {"TCU": 0, "PLANT": 0}
+        self.owed = {"TCU": 0, "PLANT": 0}
+        #: frames that arrived after their sender's acknowledgement of their step (reordered by the bus)
+        self.late = 0
+        #: frames no acknowledgement counted (another process sending as the TCU or the plant)
+        self.uncounted = 0
         self.step = 0
         # sender -> [(step, (id, extended, data))] in arrival order; acknowledgements apart
         self.pending: dict[str, list[tuple[int, tuple[int, bool, bytes]]]] = {s: [] for s in SENDERS}
@@ -66,14 +80,31 @@ class Tagger:
         frame = (can_id, ext, data)
         who = None if ext else self.ack_ids.get(can_id)
         if who is not None and len(data) >= 4:
-            n = int.from_bytes(data[:4], "little")  # SIM_*AckStep: bits 0..31, little endian
+            # SIM_*AckStep: bits 0..31, SIM_*AckFrames: bits 32..47, little endian
+            n = int.from_bytes(data[:4], "little")
+            counted = int.from_bytes(data[4:6], "little")
             self.last_ack[who] = n
             self.acks[who].append((n, frame))
+            self.owed[who] = max(0, counted - self.open[who])
+            self.uncounted += max(0, self.open[who] - counted)
+            self.open[who] = 0
             return True
         who = "DRIVER" if ext else self.sender.get(can_id, "DRIVER")
-        tag = self.step if who == "DRIVER" else self.last_ack[who] + 1
+        if who == "DRIVER":
+            tag = self.step
+        elif self.owed[who] > 0:
+            self.owed[who] -= 1
+            self.late += 1
+            tag = self.last_ack[who]
+        else:
+            self.open[who] += 1
+            tag = self.last_ack[who] + 1
         self.pending[who].append((tag, frame))
         return False
+
+    def complete(self) -> bool:
+        """True when every frame the last acknowledgements counted has arrived."""
+        return not any(self.owed.values())
 
     def take(self, n: int) -> list[tuple[int, bool, bytes]]:
         """The received frames of steps up to n, in the canonical order."""
@@ -83,6 +114,28 @@ class Tagger:
                 out.extend(f for k, f in queue if k <= n)
                 queue[:] = [(k, f) for k, f in queue if k > n]
         return out
+
+
+@contextlib.contextmanager
+def _one_cpu(bus: Any) -> Iterator[None]:
+    """On a SocketCAN bus, runs on the first CPU this process may use, as the nodes do
+    with --clock lockstep (dct-io's ``pin_to_one_cpu``): vcan queues a frame on the
+    sending CPU, so a sender moved to another CPU between SIM_Step and its DRV_Inputs
+    could see the second overtake the first.  The old mask is restored afterwards
+    (child processes started later inherit it)."""
+    if getattr(bus, "socket", None) is None or not hasattr(os, "sched_setaffinity"):
+        yield
+        return
+    old = os.sched_getaffinity(0)
+    try:
+        os.sched_setaffinity(0, {min(old)})
+    except OSError:
+        old = set()  # cannot pin: the count in SIM_Step still tags every frame right
+    try:
+        yield
+    finally:
+        if old:
+            os.sched_setaffinity(0, old)
 
 
 class LockstepError(Exception):
@@ -150,6 +203,19 @@ def _receiver(bus: Any) -> Callable[[float], tuple[int, bool, bytes] | None]:
     return fast
 
 
+def _missing(n: int, t: float, acked: set[int], tcu_ack_id: int, tagger: Tagger, timeout: float,
+             channel: str) -> str:
+    """Why step n did not end within the timeout, for LockstepError."""
+    if len(acked) == 2:
+        owed = ", ".join(f"{k} of the {who}'s" for who, k in tagger.owed.items() if k)
+        return (f"step {n} (t = {t:.3f} s): both acknowledgements arrived, but not {owed} frames they "
+                f"count, within {timeout:g} s: a frame was lost on {channel} (receive buffer overrun?)")
+    tcu_done = tcu_ack_id in acked
+    who = "plant" if tcu_done else "tcu"
+    return (f"no {'SIM_PlantAck' if tcu_done else 'SIM_TcuAck'} for step {n} (t = {t:.3f} s) within "
+            f"{timeout:g} s: is the {who} running with --clock lockstep on {channel}?")
+
+
 def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],
         final: Callable[[float], dict[str, Any]], step_s: float = 0.01, stop: _Stop | None = None,
         ack_timeout: float = 5.0, progress: IO[str] | None = None) -> tuple[list[candump.Frame], Stats, float]:
@@ -158,6 +224,13 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
     ``signals(t)`` are the DRV_Inputs values at t; the last DRV_Inputs frame carries
     ``final(t)`` (foot off), as the real-time replay ends.  Raises LockstepError when a
     node does not acknowledge within ``ack_timeout`` s (wall clock)."""
+    with _one_cpu(bus):
+        return _run(db, bus, channel, duration, signals, final, step_s, stop, ack_timeout, progress)
+
+
+def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],
+         final: Callable[[float], dict[str, Any]], step_s: float, stop: _Stop | None,
+         ack_timeout: float, progress: IO[str] | None) -> tuple[list[candump.Frame], Stats, float]:
     import can
 
     stop = stop or _Stop()
@@ -167,7 +240,7 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
     if per < 1 or abs(per * step_s - period) > 1e-9:
         raise ValueError(f"the step ({step_s * 1e3:g} ms) must divide {MESSAGE}'s cycle time ({period * 1e3:g} ms)")
     size_us = int(round(step_s * 1e6))
-    ack, sig = db.get_message_by_name(END_ACK[0]), END_ACK[1]
+    ack = db.get_message_by_name(END_ACK[0])
     tcu_ack = db.get_message_by_name(TCU_ACK[0])
     turn_raw = {str(v): k for k, v in step_msg.get_signal_by_name("SIM_StepNode").choices.items()}
     frames: list[candump.Frame] = []
@@ -178,42 +251,46 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
     tagger = Tagger(db)
     # Locals for the loop below (a dozen frames per step, and the VM's CPU is slow).
     append, Frame, mono, Message, send = frames.append, candump.Frame, time.monotonic, can.Message, bus.send
-    enc_step, enc_ack, enc_tcu_ack, step_id = step_msg.encode, ack.encode, tcu_ack.encode, step_msg.frame_id
+    enc_step, step_id = step_msg.encode, step_msg.frame_id
     ack_id, tcu_ack_id = ack.frame_id, tcu_ack.frame_id
+    ack_ids = (ack_id, tcu_ack_id)
+    driver_frames_max = int(step_msg.get_signal_by_name("SIM_StepDriverFrames").maximum)
     receive = tagger.receive
     tcu_turn = turn_raw["Tcu"]
     wall0 = mono()
     next_progress = wall0 + 1.0
+    own = 0  # our frames of the step before, counted in the next SIM_Step
     for n in range(last + 1):
         if stop.requested:
             break
         t = n * step_s
         drv.t = t
-        data = bytes(enc_step({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": tcu_turn},
+        data = bytes(enc_step({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": tcu_turn,
+                               "SIM_StepDriverFrames": min(own, driver_frames_max)},
                               scaling=False, strict=False))
-        expect = {tcu_ack_id: bytes(enc_tcu_ack({TCU_ACK[1]: n}, scaling=False, strict=False)),
-                  ack_id: bytes(enc_ack({sig: n}, scaling=False, strict=False))}
+        number = n.to_bytes(4, "little")
         send(Message(arbitration_id=step_id, is_extended_id=False, data=data))
         append(Frame(t, channel, step_id, False, data))
         tagger.step = n
-        if n % per == 0:
-            drv.send(final(t) if n + per > last else signals(t))
         deadline = mono() + ack_timeout
         acked: set[int] = set()
-        # The step ends with both acknowledgements, in either order (see Tagger).
-        while len(acked) < 2:
+        # The step ends with both acknowledgements, in either order, and every frame
+        # they count (see Tagger).
+        while len(acked) < 2 or not tagger.complete():
             got = recv(max(0.0, deadline - mono()))
             if got is None:
-                tcu_done = tcu_ack_id in acked
-                who = "plant" if tcu_done else "tcu"
-                raise LockstepError(f"no {'SIM_PlantAck' if tcu_done else 'SIM_TcuAck'} for step {n} "
-                                    f"(t = {t:.3f} s) within {ack_timeout:g} s: is the {who} running with "
-                                    f"--clock lockstep on {channel}?")
+                raise LockstepError(_missing(n, t, acked, tcu_ack_id, tagger, ack_timeout, channel))
             can_id, ext, data = got
             if can_id < 0:
                 continue  # error or remote frame: not recorded (as candump -L shows data frames)
-            if receive(can_id, ext, data) and expect.get(can_id) == data:
+            if receive(can_id, ext, data) and can_id in ack_ids and data[:4] == number:
                 acked.add(can_id)
+        # Our frames of step n go out only now: both nodes have taken their turn n, so
+        # none of them can arrive at a node before SIM_Step n (nor be taken for step n + 1's).
+        before = len(frames)
+        if n % per == 0:
+            drv.send(final(t) if n + per > last else signals(t))
+        own = len(frames) - before
         for can_id, ext, data in tagger.take(n):
             append(Frame(t, channel, can_id, ext, data))
         if progress is not None and time.monotonic() >= next_progress:
@@ -223,4 +300,5 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
             next_progress += 1.0
     if progress is not None:
         print(file=progress)
+    stats.reordered, stats.uncounted = tagger.late, tagger.uncounted
     return frames, stats, time.monotonic() - wall0

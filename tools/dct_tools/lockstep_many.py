@@ -69,8 +69,9 @@ def _stop(procs: Sequence[subprocess.Popen]) -> None:
             p.wait()
 
 
-def run_one(db, sc, path: Path, k: int, out: Path, bindir: Path, channel: str) -> str | None:
-    """One lockstep run with fresh nodes; None when it ran to the end, else what failed."""
+def run_one(db, sc, path: Path, k: int, out: Path, bindir: Path, channel: str) -> tuple[str | None, str]:
+    """One lockstep run with fresh nodes: (None when it ran to the end, else what failed;
+    what the recorder saw of the bus's reordering)."""
     import can
 
     name = path.stem
@@ -79,21 +80,24 @@ def run_one(db, sc, path: Path, k: int, out: Path, bindir: Path, channel: str) -
     try:
         why = _ready(logs, procs)
         if why is not None:
-            return f"nodes: {why}"
+            return f"nodes: {why}", ""
         bus = open_bus(PROG, "socketcan", channel)
         if bus is None:
-            return f"cannot open {channel}"
+            return f"cannot open {channel}", ""
         try:
-            frames, _stats, wall = lockstep.run(db, bus, channel, sc.duration, sc.signals,
+            frames, stats, _wall = lockstep.run(db, bus, channel, sc.duration, sc.signals,
                                                 lambda t: final_values(sc, t))
         except (lockstep.LockstepError, can.CanError, OSError) as exc:
-            return str(exc)
+            return str(exc), ""
         finally:
             bus.shutdown()
     finally:
         _stop(procs)
     candump.write_log(out / f"{name}.{k}.log", frames)
-    return None if frames else "no frames"
+    seen = f"; {stats.reordered} frames arrived after their sender's acknowledgement"
+    if stats.uncounted:
+        seen += f", {stats.uncounted} uncounted"
+    return (None if frames else "no frames"), seen
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -121,10 +125,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     for path, sc in scenarios:
         for k in range(1, args.runs + 1):
             t0 = time.monotonic()
-            why = run_one(db, sc, path, k, out, bindir, args.channel)
+            why, seen = run_one(db, sc, path, k, out, bindir, args.channel)
             # the guest's clock: what the run cost in the VM, starts included
             print(f"lockstep: {path.stem} run {k}: {'ok' if why is None else 'FAILED: ' + why} "
-                  f"({sc.duration:g} s virtual in {time.monotonic() - t0:.2f} s)", flush=True)
+                  f"({sc.duration:g} s virtual in {time.monotonic() - t0:.2f} s{seen})", flush=True)
             status = status if why is None else 1
     return status
 

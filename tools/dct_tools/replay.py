@@ -609,7 +609,9 @@ def main_lockstep(args: argparse.Namespace, db: Any, sc: Scenario) -> int:
     res = lockstep_result(db, sc, frames, stats)
     res.stopped_by = stop.signame
     speed = (f"{PROG}: lockstep: {sc.duration:g} s of virtual time in {wall:.2f} s of wall time "
-             f"({sc.duration / wall if wall else float('inf'):.1f}x real time), {len(frames)} frames")
+             f"({sc.duration / wall if wall else float('inf'):.1f}x real time), {len(frames)} frames, "
+             f"{stats.reordered} of them after their sender's acknowledgement"
+             + (f", {stats.uncounted} not counted by one" if stats.uncounted else ""))
     return finish(args, db, sc, res, title=f"{sc.name} ({Path(args.scenario).name}, lockstep)", extra=[speed])
 
 

@@ -43,7 +43,7 @@ class FakeNode(threading.Thread):
             self.bus.send(can.Message(arbitration_id=self.status.frame_id, is_extended_id=False,
                                       data=bytes([n % 256]) + bytes(self.status.length - 1)))
             self.bus.send(can.Message(arbitration_id=self.ack.frame_id, is_extended_id=False,
-                                      data=self.ack.encode({self.ack_sig: n})))
+                                      data=self.ack.encode({self.ack_sig: n, self.ack_sig.replace("Step", "Frames"): 1})))
 
     def close(self) -> None:
         self.stop.set()
@@ -106,8 +106,9 @@ def test_the_step_must_divide_the_driver_cycle():
 
 class ScriptedBus:
     """A bus as a multi-CPU vcan may deliver it to the recorder: after each SIM_Step n,
-    the plant's frame of step n first, its SIM_PlantAck before the TCU's frame and
-    SIM_TcuAck (each sender's frames stay in their order, as the kernel keeps them)."""
+    the plant's frame of step n first, its SIM_PlantAck before the TCU's frames, and the
+    TCU's SIM_TcuAck before its own TCU_Diag (frames are queued per CPU, and a sender
+    that moved to another CPU between two sends sees the second overtake the first)."""
 
     def __init__(self) -> None:
         self.queue: list[can.Message] = []
@@ -122,10 +123,12 @@ class ScriptedBus:
         def frame(name: str, data: bytes) -> can.Message:
             return can.Message(arbitration_id=db.get_message_by_name(name).frame_id, is_extended_id=False, data=data)
         self.queue += [frame("ACT1_Status", bytes([n, 1]) + bytes(6)),
-                       frame("SIM_PlantAck", db.encode_message("SIM_PlantAck", {"SIM_PlantAckStep": n})),
+                       frame("SIM_PlantAck", db.encode_message("SIM_PlantAck", {"SIM_PlantAckStep": n,
+                                                                                 "SIM_PlantAckFrames": 1})),
                        frame("TCU_Status", bytes([n, 2]) + bytes(6)),
-                       frame("TCU_Diag", bytes([n]) + bytes(7)),
-                       frame("SIM_TcuAck", db.encode_message("SIM_TcuAck", {"SIM_TcuAckStep": n}))]
+                       frame("SIM_TcuAck", db.encode_message("SIM_TcuAck", {"SIM_TcuAckStep": n,
+                                                                             "SIM_TcuAckFrames": 2})),
+                       frame("TCU_Diag", bytes([n]) + bytes(7))]
 
     def recv(self, timeout: float = 0.0) -> can.Message | None:
         return self.queue.pop(0) if self.queue else None
@@ -133,8 +136,9 @@ class ScriptedBus:
 
 def test_the_recording_is_in_the_canonical_order_whatever_the_arrival_order():
     bus = ScriptedBus()
-    frames, _, _ = lockstep.run(db, bus, "vcan0", 0.02, lambda t: {"DRV_ThrottlePedal": 25.0, "DRV_Selector": "D"},
-                                lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01)
+    frames, stats, _ = lockstep.run(db, bus, "vcan0", 0.02, lambda t: {"DRV_ThrottlePedal": 25.0, "DRV_Selector": "D"},
+                                    lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01)
+    assert (stats.reordered, stats.uncounted) == (3, 0)  # each step's TCU_Diag came after SIM_TcuAck
     got = [(round(f.timestamp * 100), db.get_message_by_frame_id(f.arbitration_id).name, f.data[0]) for f in frames]
     per_step = ["SIM_Step", "DRV_Inputs", "TCU_Status", "TCU_Diag", "SIM_TcuAck", "ACT1_Status", "SIM_PlantAck"]
     assert [(k, name) for k, name, _ in got] == [(n, name) for n in range(3) for name in per_step]
@@ -147,8 +151,8 @@ def test_frames_are_tagged_by_their_senders_acknowledgements():
     ids = {name: db.get_message_by_name(name).frame_id for name in
            ("SIM_TcuAck", "SIM_PlantAck", "TCU_Status", "ACT1_Status")}
 
-    def ack(name: str, n: int) -> tuple[int, bool, bytes]:
-        return ids[name], False, n.to_bytes(4, "little")
+    def ack(name: str, n: int, frames: int = 1) -> tuple[int, bool, bytes]:
+        return ids[name], False, n.to_bytes(4, "little") + frames.to_bytes(2, "little")
     tagger.step = 0
     tagger.receive(ids["TCU_Status"], False, b"t0")
     tagger.receive(*ack("SIM_TcuAck", 0))
@@ -158,3 +162,26 @@ def test_frames_are_tagged_by_their_senders_acknowledgements():
     tagger.receive(*ack("SIM_PlantAck", 0))
     assert [d for _, _, d in tagger.take(0)] == [b"u0", b"t0", ack("SIM_TcuAck", 0)[2], b"p0", ack("SIM_PlantAck", 0)[2]]
     assert [d for _, _, d in tagger.take(1)] == [b"t1"]
+
+
+def test_a_frame_after_its_senders_acknowledgement_belongs_to_the_acknowledged_step():
+    # CI's seed 35: the TCU's SIM_TcuAck overtook its TCU_Status on vcan.
+    tagger = lockstep.Tagger(db)
+    status, tcu_ack = (db.get_message_by_name(n).frame_id for n in ("TCU_Status", "SIM_TcuAck"))
+    tagger.receive(status, False, b"a0")
+    tagger.receive(tcu_ack, False, (0).to_bytes(4, "little") + (2).to_bytes(2, "little"))
+    assert not tagger.complete()  # one of the two frames counted is still to come
+    tagger.receive(status, False, b"b0")
+    assert tagger.complete() and tagger.late == 1
+    tagger.receive(status, False, b"a1")  # counted by nothing yet: step 1's
+    assert [d for _, _, d in tagger.take(0)][:2] == [b"a0", b"b0"]
+    assert [d for _, _, d in tagger.take(1)] == [b"a1"]
+
+
+def test_frames_no_acknowledgement_counted_are_reported():
+    tagger = lockstep.Tagger(db)
+    status, tcu_ack = (db.get_message_by_name(n).frame_id for n in ("TCU_Status", "SIM_TcuAck"))
+    for data in (b"x", b"y", b"z"):
+        tagger.receive(status, False, data)
+    tagger.receive(tcu_ack, False, (0).to_bytes(4, "little") + (1).to_bytes(2, "little"))
+    assert tagger.complete() and tagger.uncounted == 2
