@@ -5,7 +5,9 @@ Real time: tools/scenarios/run-on-vcan.sh (dct-replay on the wall clock, DRV_Inp
 the kernel's broadcast manager). Lockstep:
 tests/lockstep_vcan.sh (`plant`/`tcu` --clock lockstep, dct-replay --clock lockstep as
 their clock), every scenario twice on two vCPUs (where vcan gives no order across
-senders): the two logs must be identical, byte for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
+senders, nor one sender's when it moves between CPUs: the step's acknowledgements count
+its frames, and the nodes pin themselves to one CPU): the two logs must be identical,
+byte for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
 fails is run again, up to three runs (the emulated VM can still stall all processes at once for
 tens of ms, which the TCU rightly reports as a lost message); a product fault fails
 all three. Logs and summaries: out/scenarios/{realtime,lockstep}/.
