@@ -250,49 +250,23 @@ pub fn serve<N: Node>(
             let opened = endpoint.and_then(|e| {
                 crate::udp_multicast::UdpMulticastTransport::open(&e).map_err(|e| e.to_string())
             });
-            let mut transport = match opened {
-                Ok(t) => t,
-                Err(e) => {
-                    eprintln!("{name}: {e}");
-                    return std::process::ExitCode::from(2);
-                }
-            };
-            let stats = run_on(name, &mut node, &mut transport, &clock, &mut events).await;
-            let udp = transport.stats();
-            tracing::info!(
-                received = stats.received,
-                sent = stats.sent,
-                send_errors = stats.send_errors,
-                receive_errors = stats.receive_errors,
-                max_lateness_us = stats.max_lateness.as_micros() as u64,
-                own_dropped = udp.own,
-                malformed = udp.malformed,
-                error_frames = udp.error_frames,
-                fd_frames = udp.fd_frames,
-                "{name} stopped"
-            );
-            return std::process::ExitCode::SUCCESS;
+            return serve_on(name, &mut node, opened, &clock, &mut events, |t| {
+                let udp = t.stats();
+                format!(
+                    "own_dropped={} malformed={} error_frames={} fd_frames={}",
+                    udp.own, udp.malformed, udp.error_frames, udp.fd_frames
+                )
+            })
+            .await;
         }
         #[cfg(feature = "socketcan")]
         {
-            let mut transport = match crate::socketcan::SocketCanTransport::open(iface) {
-                Ok(t) => t,
-                Err(e) => {
-                    eprintln!("{name}: {e}");
-                    return std::process::ExitCode::from(2);
-                }
-            };
-            let stats = run_on(name, &mut node, &mut transport, &clock, &mut events).await;
-            tracing::info!(
-                received = stats.received,
-                sent = stats.sent,
-                send_errors = stats.send_errors,
-                receive_errors = stats.receive_errors,
-                max_lateness_us = stats.max_lateness.as_micros() as u64,
-                error_frames = transport.error_frames(),
-                "{name} stopped"
-            );
-            std::process::ExitCode::SUCCESS
+            let opened =
+                crate::socketcan::SocketCanTransport::open(iface).map_err(|e| e.to_string());
+            serve_on(name, &mut node, opened, &clock, &mut events, |t| {
+                format!("error_frames={}", t.error_frames())
+            })
+            .await
         }
         #[cfg(not(feature = "socketcan"))]
         {
@@ -300,6 +274,38 @@ pub fn serve<N: Node>(
             std::process::ExitCode::from(2)
         }
     })
+}
+
+/// Runs `node` on the transport `opened` (or says why it could not be opened, exit
+/// status 2) with the chosen clock, and logs the run's counts at the end: the loop's,
+/// then the transport's own (`counts`, as `key=value` pairs).
+#[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
+async fn serve_on<N: Node, T: crate::Transport>(
+    name: &str,
+    node: &mut N,
+    opened: Result<T, String>,
+    clock: &Clock,
+    events: &mut EventSink,
+    counts: impl Fn(&T) -> String,
+) -> std::process::ExitCode {
+    let mut transport = match opened {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            return std::process::ExitCode::from(2);
+        }
+    };
+    let stats = run_on(name, node, &mut transport, clock, events).await;
+    tracing::info!(
+        received = stats.received,
+        sent = stats.sent,
+        send_errors = stats.send_errors,
+        receive_errors = stats.receive_errors,
+        max_lateness_us = stats.max_lateness.as_micros() as u64,
+        "{name} stopped {}",
+        counts(&transport)
+    );
+    std::process::ExitCode::SUCCESS
 }
 
 /// Runs `node` on an open transport with the chosen clock.
