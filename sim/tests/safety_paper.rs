@@ -6,9 +6,8 @@
 //! TCU's own flags:
 //! - **over-rev**: the engine never turns faster than its limit;
 //! - **stall**: the engine never falls to its stall speed;
-//! - **jerk**: after a selector move at speed and part throttle, once the drive has
-//!   settled, the car's jerk stays within a stated bound (see `AT_SPEED_KMH` and
-//!   `JUDGED_MAX_THROTTLE` for what is not judged yet).
+//! - **jerk**: after a selector move, at any speed and pedal, once the drive has
+//!   settled, the car's jerk stays within a stated bound.
 use dct_actuator::Variant;
 use dct_sim::paper::{paper_calibration, run_script, Trace};
 use dct_sim::DriverScript;
@@ -25,26 +24,18 @@ const ENGINE_LIMIT_RPM: f64 = 7100.0;
 /// in 1st right after a launch takes it down to 499 rpm before the stall guard's
 /// clutch has let go: under the TCU's 500 rpm hard guard, still running.)
 const STALL_RPM: f64 = 300.0;
-/// Jerk bound after a selector move at speed [m/s^3], after the 10 Hz comfort filter,
-/// over the 2.5 s that follow it, when the pedal stays put from half a second before:
-/// the TCU's own doing. Stated above the 10 m/s^3 comfort bound of a single shift
-/// because a move can land in the middle of a shift (cut short by N) and the drive may
-/// still shake from a pedal step before. The defect this guards against measured
-/// several hundred (1st engaged at 70 km/h).
+/// Jerk bound after a selector move [m/s^3], after the 10 Hz comfort filter, over the
+/// 2.5 s that follow it, when the pedal stays put from half a second before: the TCU's
+/// own doing. Stated above the 10 m/s^3 comfort bound of a single shift because a move
+/// can land in the middle of a shift (cut short by N) and the drive may still shake
+/// from a pedal step before. The defects this guards against measured several hundred
+/// (1st engaged at 70 km/h) and up to 148 (D after N or P with the pedal held: the
+/// clutch took the revved engine's torque at once, or locked on a falling engine).
 const JERK_BOUND: f64 = 30.0;
-/// The jerk is judged after moves at or above this road speed [km/h]. Not yet below
-/// it (issue 11 stays open for it): a launch from an engine revved in P or N at full
-/// throttle ends in a hard lock (110 m/s^3 measured: the engine is still falling when
-/// the shaft catches it), and so can R <-> D while the car still creeps the other way.
-const AT_SPEED_KMH: f64 = 10.0;
-/// And with the pedal at most this far down [%]. Not yet above it (issue 11 stays open
-/// for it): at full load in 1st, a release (P or N) or an engagement excites the half
-/// shafts' shuffle, lightly damped in 1st: 61 m/s^3 measured for P at 35 km/h on full
-/// throttle, 64 for an engagement of 1st at 30 km/h.
-const JUDGED_MAX_THROTTLE: f64 = 60.0;
 
 /// Selector raw values (DBC `DRV_Selector`): P, R, N, D, M.
 const P: u8 = 0;
+const N: u8 = 2;
 const D: u8 = 3;
 const M: u8 = 4;
 
@@ -77,8 +68,9 @@ fn script(segments: &[Segment], paddles: &[(u64, u8)]) -> (DriverScript, Duratio
     (DriverScript { steps, paddles }, t + Duration::from_secs(2))
 }
 
-/// The timeline driven on the paper models: what went wrong.
-fn drive(segments: &[Segment], paddles: &[(u64, u8)]) -> Vec<String> {
+/// The timeline driven on the paper models: what went wrong, and how many selector
+/// moves were judged for jerk.
+fn drive(segments: &[Segment], paddles: &[(u64, u8)]) -> (Vec<String>, usize) {
     let (s, end) = script(segments, paddles);
     let cal = paper_calibration(Variant::ForceAided);
     let tr = run_script(
@@ -92,9 +84,10 @@ fn drive(segments: &[Segment], paddles: &[(u64, u8)]) -> Vec<String> {
     violations(&tr, &s)
 }
 
-/// What went wrong in a run, judged on its trace.
-fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
+/// What went wrong in a run, judged on its trace, and how many moves were judged.
+fn violations(tr: &Trace, s: &DriverScript) -> (Vec<String>, usize) {
     let mut v = Vec::new();
+    let mut judged = 0;
     let jerk = tr.jerk();
     let peak_jerk = |from, to| {
         jerk[tr.window(from, to)]
@@ -123,11 +116,6 @@ fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
             continue;
         }
         let t0 = t.as_secs_f64();
-        // At speed only: see `JERK_BOUND` for what happens at a standstill.
-        let at = tr.window(t0, t0 + 0.001);
-        let slow = tr.samples[at]
-            .first()
-            .is_none_or(|x| x.vehicle_mps * 3.6 < AT_SPEED_KMH);
         // Judged when the drive has settled (its own jerk under half the bound over
         // the half second before): a tip-out's shuffle rings on for seconds in 1st
         // (100 m/s^3 measured), and what follows a move then is not the move's doing.
@@ -138,7 +126,7 @@ fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
             .paddles
             .iter()
             .any(|(at, _)| (t0 - 1.0..t0 + 2.5).contains(&at.as_secs_f64()));
-        if slow || !settled || paddle || thr > JUDGED_MAX_THROTTLE {
+        if !settled || paddle {
             continue;
         }
         let next = s
@@ -148,13 +136,14 @@ fn violations(tr: &Trace, s: &DriverScript) -> Vec<String> {
             .map_or(f64::MAX, |n| n.0.as_secs_f64());
         let end = (t0 + 2.5).min(next);
         let j = peak_jerk(t0, end);
+        judged += 1;
         if j > JERK_BOUND {
             v.push(format!(
                 "{t0:.3} s: selector {sel_prev} -> {sel}: jerk {j:.1} m/s^3"
             ));
         }
     }
-    v
+    (v, judged)
 }
 
 proptest! {
@@ -171,7 +160,7 @@ proptest! {
         segments in prop::collection::vec(segment(), 2..10),
         paddles in prop::collection::vec((500u64..20_000, 1u8..3), 0..6),
     ) {
-        let v = drive(&segments, &paddles);
+        let (v, _) = drive(&segments, &paddles);
         prop_assert!(v.is_empty(), "{:?}", &v[..v.len().min(5)]);
     }
 }
@@ -190,7 +179,85 @@ fn reverse_then_braked_stop_then_a_touch_of_throttle_does_not_stall() {
             (3889, D, 0.0, 59.92672133785639),
             (200, D, 8.175725134694842, 0.0),
         ];
-        let v = drive(&segments, &[]);
+        let (v, _) = drive(&segments, &[]);
         assert!(v.is_empty(), "D for {d_ms} ms: {v:?}");
+    }
+}
+
+/// A careless launch: the pedal held down in N or P (0.6 s: the engine still rising; 2 s:
+/// at or near its 7000 rpm cut-off), then D at a standstill with the pedal kept there.
+/// Each move is judged like the random timelines'. Measured before the fix: up to 148
+/// m/s^3 (N at 20 % for 2 s), 111 (N at 30 % for 0.6 s), 110 (P at 75 % for 2 s).
+#[test]
+fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
+    let mut failures = Vec::new();
+    for held in [N, P] {
+        for ms in [600, 2000] {
+            for thr in [20.0, 30.0, 45.0, 60.0, 75.0, 90.0, 100.0] {
+                let (v, judged) = drive(&[(ms, held, thr, 0.0), (4000, D, thr, 0.0)], &[]);
+                assert!(
+                    judged >= 1,
+                    "{held} for {ms} ms at {thr} %: the move to D was not judged"
+                );
+                failures.extend(
+                    v.into_iter()
+                        .map(|v| format!("{held} {ms} ms {thr} %: {v}")),
+                );
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// Timelines that other proptest seeds found once the speed and pedal exclusions were
+/// gone (`PROPTEST_RNG_SEED=1..6`), each with what it measured then:
+/// - P at full throttle in 1st at 45 km/h: the car drove the engine into its fuel cut
+///   during the release, and the hard guard opened the clutch at once (49 m/s^3);
+/// - M at full throttle held to 50 km/h, then P (30.1);
+/// - D right after R on full throttle at a standstill, reverse's clutch opened at once
+///   (46, and 33 with the forward creep still being let go);
+/// - N at full throttle, then D at 10 km/h with the engine at 5500 rpm: the rolling
+///   engagement took 39 Nm in one cycle (45);
+/// - D after P while coasting at 13 km/h: the engagement's clamp began with the clutch
+///   open for a cycle (32);
+/// - reverse at 35 km/h on full throttle, then D: the slipping clutch locked as it was
+///   let go (30.7).
+#[test]
+fn timelines_found_by_other_seeds_stay_within_the_invariants() {
+    let found: [&[Segment]; 7] = [
+        &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
+        &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
+        &[
+            (417, D, 100.0, 0.0),
+            (500, 1, 100.0, 0.0),
+            (200, D, 100.0, 0.0),
+        ],
+        &[
+            (301, D, 0.0, 0.0),
+            (670, 1, 100.0, 0.0),
+            (200, D, 100.0, 0.0),
+        ],
+        &[
+            (200, D, 100.0, 0.0),
+            (874, D, 100.0, 0.0),
+            (1362, N, 100.0, 0.0),
+            (200, D, 100.0, 0.0),
+        ],
+        &[
+            (1081, D, 100.0, 0.0),
+            (550, D, 100.0, 0.0),
+            (1182, D, 0.0, 0.0),
+            (1668, P, 0.0, 0.0),
+            (200, D, 0.0, 0.0),
+        ],
+        &[
+            (211, D, 100.0, 0.0),
+            (2320, 1, 100.0, 0.0),
+            (200, D, 100.0, 0.0),
+        ],
+    ];
+    for segments in found {
+        let (v, _) = drive(segments, &[]);
+        assert!(v.is_empty(), "{segments:?}: {v:?}");
     }
 }

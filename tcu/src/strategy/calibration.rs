@@ -176,6 +176,23 @@ pub struct Calibration {
     /// measured 14.7 m/s^3 after the 10 Hz comfort filter, 0.6 s from the holding
     /// force 16.8).
     pub neutral_release_time: Duration,
+    /// During that release the engine torque limit falls linearly from full at the
+    /// first engine speed to zero at the second [rpm], below the 7000 rpm cut-off and
+    /// the 7050 rpm hard guard: 180 Nm over 800 rpm, with the engine rising 1400
+    /// rpm/s locked in 1st, falls at 315 Nm/s (about 10 m/s^3 through 1st).
+    pub release_rev_limit_rpm: (f64, f64),
+    /// The fastest that limit falls [Nm/s]: through 1st (overall 15.2, 1600 kg,
+    /// 0.312 m tyres) 600 Nm/s is 18 m/s^3.
+    pub release_torque_rate_nm_s: f64,
+    /// A slipping clutch's release starts at this times the force that carries the
+    /// engine torque [-]: under it, so the engine does not slow into a lock.
+    pub slipping_release_margin: f64,
+    /// A release whose clutch carries less than `full_release_share` of the holding
+    /// force takes that much less of `neutral_release_time`, and at least
+    /// `min_release_share` of it [-]: 15 Nm of creep (0.064 of 234 Nm) goes in 0.21 s;
+    /// 70 Nm and more take the whole second, as before.
+    pub full_release_share: f64,
+    pub min_release_share: f64,
     /// While a rolling engagement's plan needs no clutch torque (the engine slows down
     /// by itself), the plates touch with this force [N]: 1.6 Nm at 0.078 Nm/N. A force
     /// target of 0 retracts the force-aided actuator through its clearance, and the
@@ -208,6 +225,30 @@ pub struct Calibration {
     /// How far the command may run ahead of the carried torque, in time at that rate:
     /// two TCU cycles, the lag of the status it is measured from.
     pub revved_launch_lead: Duration,
+    /// A revved launch ends when the engine has come down to this much above the
+    /// launch's target [rpm]: the launch's own slip gain (0.3 Nm/rpm) then adds 15 Nm.
+    pub revved_near_rpm: f64,
+    /// Time constant of a revved launch's approach to its target engine speed: the
+    /// clutch carries the engine torque plus J * (w - w_target) / tau. 0.3 s brings
+    /// 7000 rpm to a 3500 rpm target with 244 Nm of extra torque at the start, falling
+    /// as the engine arrives.
+    pub revved_approach: Duration,
+    /// Time constant of a limited launch's slip as it closes: the clutch torque
+    /// comes to T_e - J * a_in plus J * slip / tau, so the engine meets the input
+    /// shaft without a torque step at the lock.
+    pub sync_approach: Duration,
+    /// And it closes at least this fast [rpm/s], so the lock comes before the next
+    /// upshift: the exponential alone took 0.64 s from 250 rpm to the lock, and the
+    /// 1 -> 2 upshift began from a slipping clutch (30 m/s^3 at 60 % throttle). The
+    /// step at the lock is J times it: 0.2 kg m^2 at 500 rpm/s is 10 Nm.
+    pub sync_min_rate_rpm_s: f64,
+    /// A launch is rate-limited when, as it begins, the engine will pass its target
+    /// within this time at its present rate.
+    pub launch_look_ahead: Duration,
+    /// How far a limited launch's command may run ahead of (or behind) what its
+    /// clutch carries [Nm]: three TCU cycles at `revved_launch_rate_nm_s`, so the
+    /// plates close their clearance without waiting, and touch with at most this.
+    pub launch_max_lead_nm: f64,
     /// The engine's peak torque [Nm] (the 2 l engine of the plant's full-load curve):
     /// above it the rising limit no longer limits and is dropped.
     pub engine_full_load_nm: f64,
@@ -318,6 +359,11 @@ impl Calibration {
             inertia_timeout_factor: 2,
             down_torque_timeout_factor: 2,
             neutral_release_time: Duration::from_millis(1000),
+            release_rev_limit_rpm: (6000.0, 6800.0),
+            release_torque_rate_nm_s: 600.0,
+            slipping_release_margin: 0.9,
+            full_release_share: 0.3,
+            min_release_share: 0.1,
             touch_force_n: 20.0,
             engage_slip_gain: 0.1,
             engage_slip_rate_rpm_s: 2000.0,
@@ -328,6 +374,12 @@ impl Calibration {
             revved_margin_rpm: 800.0,
             revved_launch_rate_nm_s: 600.0,
             revved_launch_lead: Duration::from_millis(20),
+            revved_near_rpm: 50.0,
+            revved_approach: Duration::from_millis(300),
+            sync_approach: Duration::from_millis(350),
+            sync_min_rate_rpm_s: 500.0,
+            launch_look_ahead: Duration::from_millis(200),
+            launch_max_lead_nm: 40.0,
             over_rev_guard_rpm: 7050.0,
             under_rev_guard_rpm: 500.0,
         }

@@ -1,5 +1,5 @@
 //! Driving in a gear without a shift: launch, creep, hold, stall guard and interlock.
-use super::{clutch_of, ClutchCmd, Inputs, Strategy, REVERSE};
+use super::{clutch_of, ClutchCmd, Inputs, Strategy, NEUTRAL, REVERSE};
 use std::time::Duration;
 
 impl Strategy {
@@ -21,6 +21,14 @@ impl Strategy {
         let other = 1 - k;
         let mut pre = self.out.preselect;
         pre[k] = self.gear;
+        // Reverse goes in only once no forward clutch is being let go and the car is
+        // down to walking speed: the release after R drives the car on for a second
+        // (reverse was engaged at 7.5 km/h).
+        let forward_releasing = self.release.is_some_and(|r| r.active[other]);
+        let too_fast = i.vehicle_kmh > self.cal.reverse_max_kmh && !self.rolling_back;
+        if self.gear == REVERSE && (forward_releasing || too_fast) {
+            pre[k] = NEUTRAL;
+        }
         // The idle shaft holds the next gear up, or reverse's neighbour, ready.
         pre[other] = match self.gear {
             REVERSE => 1,
@@ -64,6 +72,8 @@ impl Strategy {
             }
         }
         // Launch or creep: hold the engine at a target speed by slipping the clutch.
+        // It starts from an open clutch (last cycle's command).
+        let starts = matches!(self.out.clutch[k], ClutchCmd::Open);
         let target_rpm =
             self.cal.launch_rpm.0 + frac * (self.cal.launch_rpm.1 - self.cal.launch_rpm.0);
         let torque = if frac < self.cal.pedal_off_frac {
@@ -75,7 +85,7 @@ impl Strategy {
         } else {
             (i.engine_torque_nm + self.cal.slip_gain * (i.engine_rpm - target_rpm)).max(0.0)
         };
-        let torque = self.launch_from_revved(now, i, k, target_rpm, torque);
+        let torque = self.launch_from_revved(now, i, k, target_rpm, torque, starts);
         // Never locked where it would unlock at once, judged from the road speed too:
         // a launch from an engine still winding down shook the driveline (the input
         // and output shafts' speeds swung through the engine's), a momentary sync at
@@ -88,6 +98,9 @@ impl Strategy {
             && !(self.gear == 1 && self.rpm_at_road_speed(i, 1) < self.unlock_rpm())
         {
             self.locked = true;
+            self.revved_launch = false;
+            self.limited_launch = false;
+            self.launch_cmd = None;
             self.out.clutch[k] = ClutchCmd::Force(self.cal.hold_force_n);
         } else {
             self.out.clutch[k] = ClutchCmd::Force(self.cal.force_for(torque));
@@ -138,6 +151,7 @@ impl Strategy {
         k: usize,
         target_rpm: f64,
         torque: f64,
+        starts: bool,
     ) -> f64 {
         // Or against the car's motion (R while it still rolls forwards, D while it
         // still rolls back, both allowed under walking speed): the clutch has to turn
@@ -145,22 +159,92 @@ impl Strategy {
         let moving = i.vehicle_kmh > self.cal.stopped_kmh;
         let against = moving && (self.gear == REVERSE) != self.rolling_back;
         // Revved when the launch begins (the clutch still open): a full-throttle
-        // launch flares past the margin once under way, and is left alone.
+        // launch flares past the margin once under way, and is left alone. It stays
+        // revved until the engine is near its target: handing over to the launch's
+        // own slip gain at the margin commanded its full torque at once (111 m/s^3
+        // measured at 30 % throttle).
         let above = i.engine_rpm > target_rpm + self.cal.revved_margin_rpm;
+        let near = i.engine_rpm < target_rpm + self.cal.revved_near_rpm;
         let open = i.normal_force_n[k] < self.cal.interlock_force_n;
-        self.revved_launch = above && (open || self.revved_launch);
-        if !self.revved_launch && !against {
+        let was_revved = self.revved_launch;
+        self.revved_launch = (above && open) || (was_revved && !near);
+        let carried = i.normal_force_n[k] * self.cal.torque_per_newton;
+        let step = self.cal.revved_launch_rate_nm_s * self.cal.revved_launch_lead.as_secs_f64();
+        // A launch whose first command is more than the rate allows (the pedal was
+        // down before D: N at 30 % for 0.6 s, the engine at 1863 rpm and rising, took
+        // 110 Nm at once, 111 m/s^3) stays rate-limited until the clutch locks.
+        // So does one that begins with the engine rising through its target (N at
+        // 20 % for 0.6 s: 1448 rpm and rising 1700 rpm/s against a 1580 rpm target;
+        // the launch's gain grabbed as it flared past, 37.8 m/s^3).
+        // A creep (the foot off) is never limited.
+        let pedal = i.throttle_pct / 100.0 >= self.cal.pedal_off_frac;
+        let ahead = self.rpm_rate.max(0.0) * self.cal.launch_look_ahead.as_secs_f64();
+        let flaring = pedal && (torque > carried + step || i.engine_rpm + ahead > target_rpm);
+        self.limited_launch = flaring || (self.limited_launch && !starts);
+        if !self.revved_launch && !against && !self.limited_launch {
+            self.launch_cmd = None;
             return torque;
         }
-        if self.torque_ramp.is_none() {
+        // The engine torque limit ramps up from zero once, as a revved launch begins:
+        // the ramp is dropped when it reaches full load, and must not start again (the
+        // engine torque fell from 244 to 2 Nm mid-launch, 105 m/s^3).
+        let entering = self.revved_launch && !was_revved;
+        if self.torque_ramp.is_none() && (entering || against) {
             self.torque_ramp = Some(super::engage::TorqueRamp {
                 since: now,
                 from_nm: 0.0,
             });
         }
-        let carried = i.normal_force_n[k] * self.cal.torque_per_newton;
-        let lead = self.cal.revved_launch_lead.as_secs_f64();
-        torque.min(carried + self.cal.revved_launch_rate_nm_s * lead)
+        let torque = if self.revved_launch {
+            // Bring the engine down to its target along an exponential of time
+            // constant `revved_approach`: the clutch takes the engine's torque plus
+            // J * (w - w_target) / tau, which falls to nothing as it arrives (the
+            // launch's own gain undershot the target and opened the clutch: 148 m/s^3).
+            let rpm_to_rad_s = std::f64::consts::PI / 30.0;
+            let gain = self.cal.engine_inertia / self.cal.revved_approach.as_secs_f64();
+            (i.engine_torque_nm + gain * (i.engine_rpm - target_rpm) * rpm_to_rad_s).max(0.0)
+        } else {
+            torque
+        };
+        // As the slip closes, the clutch torque comes to what it carries once locked,
+        // T_e - J * a_in, and the slip to zero along an exponential of time constant
+        // `sync_approach`: locking with the engine still falling at the full clamp
+        // (234 Nm carried, 176 Nm from the engine) shook the half shafts, 41 m/s^3.
+        let slip = i.engine_rpm - i.input_rpm[k];
+        let torque = if slip > 0.0 {
+            let j = self.cal.engine_inertia;
+            let rpm_to_rad_s = std::f64::consts::PI / 30.0;
+            let sync = i.engine_torque_nm - j * self.input_rate[k] * rpm_to_rad_s
+                + j * (slip / self.cal.sync_approach.as_secs_f64() + self.cal.sync_min_rate_rpm_s)
+                    * rpm_to_rad_s;
+            torque.min(sync.max(0.0))
+        } else {
+            torque
+        };
+        // Both ways at a bounded rate from the last command, and never more than
+        // `launch_max_lead_nm` from what the clutch carries: the jerk through the
+        // driveline follows the clutch torque's rate. (Against the carried torque
+        // alone, the command waited on the plates' clearance: 117 Nm/s, and the
+        // engine flared to its cut-off at 80 %.)
+        let (last, at) = match self.launch_cmd {
+            Some(c) if !starts => c,
+            // (The first limited cycle may rise as far as the rate allows over the
+            // lead.)
+            _ => (carried, now.saturating_sub(self.cal.revved_launch_lead)),
+        };
+        let rise = self.cal.revved_launch_rate_nm_s * now.saturating_sub(at).as_secs_f64();
+        // A revved launch holds its engine down with the torque limit, and its
+        // command stays closer (the rate times `revved_launch_lead`).
+        let lead = if self.revved_launch {
+            step
+        } else {
+            self.cal.launch_max_lead_nm
+        };
+        let hi = (last + rise).min(carried + lead);
+        let lo = (last - rise).max(carried - lead).max(0.0).min(hi);
+        let cmd = torque.clamp(lo, hi);
+        self.launch_cmd = Some((cmd, now));
+        cmd
     }
 }
 
@@ -192,8 +276,10 @@ mod tests {
         assert_eq!(out.clutch[0], ClutchCmd::Force(0.0));
         i.engine_rpm = 2320.0;
         let out = s.step(Duration::from_millis(20), &i);
-        // 500 rpm above the target: 150 Nm, over 0.078 Nm/N.
-        assert!((force(out.clutch[0]) - 150.0 / 0.078).abs() < 1e-6);
+        // 500 rpm above the target, the launch's gain asks 150 Nm; a launch that
+        // flares past its target rises from what the clutch carries (nothing) at 600
+        // Nm/s, 20 ms ahead: 12 Nm, over 0.078 Nm/N.
+        assert!((force(out.clutch[0]) - 12.0 / 0.078).abs() < 1e-6);
     }
 
     #[test]

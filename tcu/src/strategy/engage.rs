@@ -31,6 +31,9 @@ pub(crate) enum Stage {
         since: Duration,
         plan: SlipPlan,
         sign: f64,
+        /// The last torque command [Nm] and when it was given: it rises at a bounded
+        /// rate.
+        last: (f64, Duration),
     },
     /// Locked: the force rises from `force0` [N] to the holding force over the end
     /// time (a step would run the actuator at its current limit).
@@ -61,7 +64,11 @@ pub(crate) struct TorqueRamp {
 /// step) and the actuator would run at its current limit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct NeutralRelease {
-    pub(crate) since: Duration,
+    /// When each clutch's release began, and how long its surplus and its torque
+    /// take to go.
+    pub(crate) since: [Duration; 2],
+    pub(crate) surplus_time: [Duration; 2],
+    pub(crate) release_time: [Duration; 2],
     /// Normal forces [N] when it began, and the gears the shafts held: a shaft keeps
     /// its gear until its clutch is open (a synchroniser does not let go under load).
     pub(crate) force0: [f64; 2],
@@ -72,14 +79,17 @@ pub(crate) struct NeutralRelease {
     pub(crate) active: [bool; 2],
     /// The engine's drive torque when it began [Nm], 0 when it was braking.
     pub(crate) torque0: f64,
+    /// The engine torque limit of the last step [Nm], and when it was set.
+    pub(crate) cap_nm: f64,
+    pub(crate) cap_at: Duration,
 }
 
 impl Strategy {
-    /// Starts releasing the clutches that the last step had closed.
+    /// Starts releasing the clutches that the last step had closed. A release in
+    /// progress takes on a clutch that has closed since (R, then D while reverse's
+    /// launch was under way and the forward creep still being let go: reverse's
+    /// clutch was opened at once, 33 m/s^3).
     pub(super) fn start_release(&mut self, now: Duration, i: &Inputs) {
-        if self.release.is_some() {
-            return;
-        }
         let mut active = self.out.clutch.map(|c| c != ClutchCmd::Open);
         if active == [true, true] {
             // In the middle of a shift: the clutch that holds more is ramped, the other
@@ -97,14 +107,50 @@ impl Strategy {
         // carries nothing more, and ramping through it would squeeze the whole torque
         // drop into the end.
         let carry = self.cal.force_for(i.engine_torque_nm.abs()) * self.cal.up_off_margin;
-        self.release = active.contains(&true).then_some(NeutralRelease {
-            since: now,
+        let torque = i.engine_torque_nm.max(0.0);
+        let mut r = self.release.unwrap_or(NeutralRelease {
+            since: [now; 2],
+            surplus_time: [Duration::ZERO; 2],
+            release_time: [Duration::ZERO; 2],
             force0: i.normal_force_n,
             carry0: i.normal_force_n.map(|f| f.min(carry)),
             gear: self.out.preselect,
-            active,
-            torque0: i.engine_torque_nm.max(0.0),
+            active: [false; 2],
+            torque0: torque,
+            cap_nm: torque,
+            cap_at: now,
         });
+        for (k, closed) in active.into_iter().enumerate() {
+            if closed && !r.active[k] {
+                r.since[k] = now;
+                r.force0[k] = i.normal_force_n[k];
+                // A clutch that slips under a driving engine starts under the engine
+                // torque instead, so the engine, its torque limit falling with the
+                // clutch's force, never slows into a lock halfway (reverse at 35 km/h
+                // on full throttle, then D: the clutch locked as it was let go, 31 m/s^3).
+                let slipping = i.engine_rpm - i.input_rpm[k] > 3.0 * self.cal.sync_slip_rpm;
+                let carry = if slipping {
+                    self.cal.force_for(i.engine_torque_nm.abs()) * self.cal.slipping_release_margin
+                } else {
+                    carry
+                };
+                r.carry0[k] = i.normal_force_n[k].min(carry);
+                // Small torques go faster: a creeping clutch (15 Nm) let go over the
+                // full second kept the next gear's clutch waiting (the interlock) for
+                // 1.3 s after R -> D.
+                let hold = self.cal.hold_force_n;
+                let excess = ((r.force0[k] - r.carry0[k]) / (0.5 * hold)).clamp(0.0, 1.0);
+                r.surplus_time[k] = self.cal.end_time.mul_f64(excess);
+                let load = (r.carry0[k] / (hold * self.cal.full_release_share))
+                    .clamp(self.cal.min_release_share, 1.0);
+                r.release_time[k] = self.cal.neutral_release_time.mul_f64(load);
+                r.gear[k] = self.out.preselect[k];
+                r.active[k] = true;
+                r.torque0 = r.torque0.max(torque);
+                r.cap_nm = r.cap_nm.max(torque);
+            }
+        }
+        self.release = r.active.contains(&true).then_some(r);
     }
 
     /// The release's commands for the clutches the strategy has left open. A clutch is
@@ -123,19 +169,38 @@ impl Strategy {
         // force ramp, so it falls linearly (a ramp of the motor angle, as the upshift's
         // quick release uses, drops most of the force in its last quarter, where the
         // diaphragm is stiff: 66 m/s^3).
-        let t = now.saturating_sub(r.since);
-        let surplus = ramp(t, self.cal.end_time);
-        let x = ramp(
-            t.saturating_sub(self.cal.end_time),
-            self.cal.neutral_release_time,
-        );
+        let (since, surplus_time, release_time) = (r.since, r.surplus_time, r.release_time);
+        let progress = |k: usize| {
+            let t = now.saturating_sub(since[k]);
+            let surplus = ramp(t, surplus_time[k]);
+            let x = ramp(t.saturating_sub(surplus_time[k]), release_time[k]);
+            (surplus, x)
+        };
+        // The engine torque follows the clutch released last.
+        let x = (0..2)
+            .filter(|&k| r.active[k])
+            .map(|k| progress(k).1)
+            .fold(1.0f64, f64::min);
         // The engine's torque follows the clutch's down: an engine left at full load
         // over a clutch let go flares up to its cut-off as the plates slip, and the
         // cut-off's torque drop jolts the car (13 m/s^3 measured at 40 km/h, full throttle).
+        // And it falls to nothing as the engine nears its cut-off: locked in 1st at
+        // full throttle (P at 45 km/h), the car drove the engine into its fuel cut
+        // before the release was over, the clutch took the cut's drag torque, and the
+        // hard over-rev guard opened it in one step (49 m/s^3).
+        // The limit never falls faster than `release_torque_rate_nm_s`: N at 6500 rpm
+        // would otherwise step it down at once.
         if r.torque0 > 0.0 {
-            self.cap_torque(r.torque0 * (1.0 - x));
+            let (from, to) = self.cal.release_rev_limit_rpm;
+            let rev = ((to - i.engine_rpm) / (to - from)).clamp(0.0, 1.0);
+            let dt = now.saturating_sub(r.cap_at).as_secs_f64();
+            let fall = self.cal.release_torque_rate_nm_s * dt;
+            r.cap_nm = (r.torque0 * (1.0 - x).min(rev)).max(r.cap_nm - fall);
+            r.cap_at = now;
+            self.cap_torque(r.cap_nm);
         }
         for k in 0..2 {
+            let (surplus, x) = progress(k);
             let carrying = x < 1.0 || i.normal_force_n[k] > self.cal.interlock_force_n;
             r.active[k] &= carrying && self.out.clutch[k] == ClutchCmd::Open;
             if r.active[k] {
@@ -273,12 +338,20 @@ impl Strategy {
                     Stage::Fill(a)
                 }
             }
-            Stage::Slip { since, plan, sign } => {
+            Stage::Slip {
+                since,
+                plan,
+                sign,
+                last,
+            } => {
                 self.out.phase = Phase::Inertia;
                 let t = now.saturating_sub(since);
                 let slip = i.engine_rpm - i.input_rpm[k];
-                if slip.abs() < self.cal.sync_slip_rpm {
-                    // Synchronised: clamp, and the gear is in.
+                // Synchronised, or just past it (the input shaft shakes with the half
+                // shafts: re-planning from a touch force dropped 33 Nm in one cycle
+                // at 13 km/h, 32 m/s^3): clamp, and the gear is in.
+                let past = slip * sign < 0.0 && slip.abs() < 3.0 * self.cal.sync_slip_rpm;
+                if slip.abs() < self.cal.sync_slip_rpm || past {
                     self.locked = true;
                     Stage::Clamp {
                         since: now,
@@ -288,7 +361,11 @@ impl Strategy {
                     // Overtaken (the engine fell through the shaft's speed on its own)
                     // or late: plan again from here.
                     self.out.clutch[k] = ClutchCmd::Force(self.cal.touch_force_n);
-                    self.slip_stage(now, slip)
+                    self.slip_stage(
+                        now,
+                        slip,
+                        self.cal.touch_force_n * self.cal.torque_per_newton,
+                    )
                 } else {
                     // The clutch torque that moves the engine along the plan: J
                     // dw/dt = Te - sign * Tc, plus feedback on the slip.
@@ -296,9 +373,28 @@ impl Strategy {
                     let tc = sign
                         * (i.engine_torque_nm - speed_up
                             + self.cal.engage_slip_gain * (slip - slip_ref));
+                    // Rising no faster than a launch's clutch torque, from what the
+                    // clutch carries: the first command at 10 km/h with the engine at
+                    // 5500 rpm took 39 Nm in one cycle through 1st (45 m/s^3).
+                    // (From the last command, and no further than a launch's lead from
+                    // what the clutch carries.)
+                    let carried = i.normal_force_n[k] * self.cal.torque_per_newton;
+                    let dt = now.saturating_sub(last.1).as_secs_f64();
+                    // Both ways: taking over a slipping clutch still being let go (P at
+                    // 14 km/h, then D) dropped 110 Nm in 0.12 s (47 m/s^3).
+                    let rise = self.cal.revved_launch_rate_nm_s * dt;
+                    let lead = self.cal.launch_max_lead_nm;
+                    let hi = (last.0 + rise).min(carried + lead);
+                    let lo = (last.0 - rise).max(carried - lead).max(0.0).min(hi);
+                    let tc = tc.clamp(lo, hi);
                     let f = self.cal.force_for(tc).max(self.cal.touch_force_n);
                     self.out.clutch[k] = ClutchCmd::Force(f);
-                    Stage::Slip { since, plan, sign }
+                    Stage::Slip {
+                        since,
+                        plan,
+                        sign,
+                        last: (tc.max(0.0), now),
+                    }
                 }
             }
             Stage::Clamp { since, force0 } => {
@@ -314,6 +410,13 @@ impl Strategy {
                 Stage::Clamp { since, force0 }
             }
         };
+        if let Stage::Clamp { since, force0 } = e.stage {
+            if since == now {
+                // The clamp's first cycle holds the force the clutch has: left at the
+                // stage's Open, the plates let go for a cycle at the sync (32 m/s^3).
+                self.out.clutch[k] = ClutchCmd::Force(force0);
+            }
+        }
         self.engage = Some(e);
     }
 
@@ -337,18 +440,20 @@ impl Strategy {
                 force0: i.normal_force_n[k],
             }
         } else {
-            self.slip_stage(now, slip)
+            self.slip_stage(now, slip, capacity)
         }
     }
 
-    /// The slip stage from `slip` [rpm] at `now`: a plan at the calibration's rate.
-    fn slip_stage(&self, now: Duration, slip: f64) -> Stage {
+    /// The slip stage from `slip` [rpm] at `now`: a plan at the calibration's rate,
+    /// the clutch carrying `from_nm`.
+    fn slip_stage(&self, now: Duration, slip: f64, from_nm: f64) -> Stage {
         let rate = self.cal.engage_slip_rate_rpm_s;
         let total = Duration::from_secs_f64(slip.abs() / rate).max(self.cal.engage_min_time);
         Stage::Slip {
             since: now,
             plan: SlipPlan { slip0: slip, total },
             sign: if slip >= 0.0 { 1.0 } else { -1.0 },
+            last: (from_nm, now),
         }
     }
 

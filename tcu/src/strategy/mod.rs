@@ -74,12 +74,21 @@ pub struct Strategy {
     /// Engine speed and when it was seen, and its filtered rate of change [rpm/s].
     last_rpm: Option<(Duration, f64)>,
     rpm_rate: f64,
+    /// The input shafts' speeds at the last step [rpm], and their filtered rates
+    /// [rpm/s] (the same filter as the engine's).
+    last_input_rpm: [f64; 2],
+    input_rate: [f64; 2],
     /// A rolling engagement in progress, and the torque limit of the drive coming back.
     engage: Option<engage::Engage>,
     torque_ramp: Option<engage::TorqueRamp>,
     release: Option<engage::NeutralRelease>,
     /// The launch began with the engine revved (see `drive::launch_from_revved`).
     revved_launch: bool,
+    /// The launch's clutch torque is rate-limited both ways until it locks (see
+    /// `drive::launch_from_revved`).
+    limited_launch: bool,
+    /// The last command of a limited launch [Nm], and when it was given.
+    launch_cmd: Option<(f64, Duration)>,
     /// The car rolls backwards (reverse moved it and it has not stopped since).
     rolling_back: bool,
     /// The plant was lost: the gear is engaged afresh once it is back.
@@ -125,9 +134,14 @@ impl Strategy {
                 // difference jumps when a clutch grabs.
                 let a = (dt / self.cal.rpm_rate_filter_s).min(1.0);
                 self.rpm_rate += a * ((i.engine_rpm - r0) / dt - self.rpm_rate);
+                for k in 0..2 {
+                    let raw = (i.input_rpm[k] - self.last_input_rpm[k]) / dt;
+                    self.input_rate[k] += a * (raw - self.input_rate[k]);
+                }
             }
         }
         self.last_rpm = Some((now, i.engine_rpm));
+        self.last_input_rpm = i.input_rpm;
         let mut refused = self.out.refused;
         if i.selector != Selector::M {
             self.manual_target = None;

@@ -18,7 +18,9 @@ impl Strategy {
         let refused = self.out.refused;
         // The speed sensor has no sign: the car rolls backwards once reverse moved it,
         // until it stops.
-        if self.gear == REVERSE && i.vehicle_kmh > self.cal.stopped_kmh {
+        // Reverse engaged, not just selected: a forward clutch still being let go
+        // after R drives the car forwards.
+        if self.gear == REVERSE && i.engaged[1] == REVERSE && i.vehicle_kmh > self.cal.stopped_kmh {
             self.rolling_back = true;
         } else if i.vehicle_kmh <= self.cal.stopped_kmh {
             self.rolling_back = false;
@@ -43,6 +45,9 @@ impl Strategy {
             }
             Selector::R => {
                 if self.gear != REVERSE {
+                    // A forward clutch that carries torque is ramped out as for N, and
+                    // reverse's clutch waits for it (the interlock).
+                    self.start_release(now, i);
                     self.enter_neutral();
                     self.gear = REVERSE;
                 }
@@ -56,6 +61,12 @@ impl Strategy {
                 return;
             }
             Selector::D | Selector::M => {
+                if self.gear == REVERSE {
+                    // Reverse's clutch is ramped out as for N: opened at once under a
+                    // full-throttle reverse launch, it dropped 745 Nm at the wheels in
+                    // 20 ms (46 m/s^3).
+                    self.start_release(now, i);
+                }
                 if self.gear == NEUTRAL || self.gear == REVERSE || self.guard_tripped {
                     self.start_engagement(i, frac);
                 }
