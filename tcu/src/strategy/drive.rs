@@ -1,4 +1,5 @@
 //! Driving in a gear without a shift: launch, creep, hold, stall guard and interlock.
+use super::slip_plan::{bounded_torque, RAD_S_PER_RPM};
 use super::{clutch_of, ClutchCmd, Inputs, Strategy, NEUTRAL, REVERSE};
 use std::time::Duration;
 
@@ -200,9 +201,8 @@ impl Strategy {
             // constant `revved_approach`: the clutch takes the engine's torque plus
             // J * (w - w_target) / tau, which falls to nothing as it arrives (the
             // launch's own gain undershot the target and opened the clutch: 148 m/s^3).
-            let rpm_to_rad_s = std::f64::consts::PI / 30.0;
             let gain = self.cal.engine_inertia / self.cal.revved_approach.as_secs_f64();
-            (i.engine_torque_nm + gain * (i.engine_rpm - target_rpm) * rpm_to_rad_s).max(0.0)
+            (i.engine_torque_nm + gain * (i.engine_rpm - target_rpm) * RAD_S_PER_RPM).max(0.0)
         } else {
             torque
         };
@@ -213,10 +213,9 @@ impl Strategy {
         let slip = i.engine_rpm - i.input_rpm[k];
         let torque = if slip > 0.0 {
             let j = self.cal.engine_inertia;
-            let rpm_to_rad_s = std::f64::consts::PI / 30.0;
-            let sync = i.engine_torque_nm - j * self.input_rate[k] * rpm_to_rad_s
+            let sync = i.engine_torque_nm - j * self.input_rate[k] * RAD_S_PER_RPM
                 + j * (slip / self.cal.sync_approach.as_secs_f64() + self.cal.sync_min_rate_rpm_s)
-                    * rpm_to_rad_s;
+                    * RAD_S_PER_RPM;
             torque.min(sync.max(0.0))
         } else {
             torque
@@ -240,9 +239,7 @@ impl Strategy {
         } else {
             self.cal.launch_max_lead_nm
         };
-        let hi = (last + rise).min(carried + lead);
-        let lo = (last - rise).max(carried - lead).max(0.0).min(hi);
-        let cmd = torque.clamp(lo, hi);
+        let cmd = bounded_torque(torque, last, rise, carried, lead);
         self.launch_cmd = Some((cmd, now));
         cmd
     }

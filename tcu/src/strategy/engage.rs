@@ -16,7 +16,7 @@
 //! step. D again while the clutch is still being let go (N for half a second) takes
 //! that clutch over where it is.
 use super::shift::KissApproach;
-use super::slip_plan::{ramp, SlipPlan};
+use super::slip_plan::{bounded_torque, ramp, SlipPlan};
 use super::{clutch_of, ClutchCmd, Gear, Inputs, Phase, Strategy};
 use std::time::Duration;
 
@@ -383,10 +383,7 @@ impl Strategy {
                     // Both ways: taking over a slipping clutch still being let go (P at
                     // 14 km/h, then D) dropped 110 Nm in 0.12 s (47 m/s^3).
                     let rise = self.cal.revved_launch_rate_nm_s * dt;
-                    let lead = self.cal.launch_max_lead_nm;
-                    let hi = (last.0 + rise).min(carried + lead);
-                    let lo = (last.0 - rise).max(carried - lead).max(0.0).min(hi);
-                    let tc = tc.clamp(lo, hi);
+                    let tc = bounded_torque(tc, last.0, rise, carried, self.cal.launch_max_lead_nm);
                     let f = self.cal.force_for(tc).max(self.cal.touch_force_n);
                     self.out.clutch[k] = ClutchCmd::Force(f);
                     Stage::Slip {

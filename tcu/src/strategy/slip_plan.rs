@@ -11,6 +11,20 @@ pub(crate) fn ramp(t: Duration, total: Duration) -> f64 {
     }
 }
 
+/// A clutch torque command [Nm] moved towards `demand` from the `last` one by at most
+/// `rise` either way, and kept within `lead` of what the clutch `carried`: the jerk
+/// through the driveline follows the clutch torque's rate, and a command that ran on
+/// while the plates closed their clearance would land on them in one step. Used by the
+/// limited launches and the rolling engagement's slip stage.
+pub(crate) fn bounded_torque(demand: f64, last: f64, rise: f64, carried: f64, lead: f64) -> f64 {
+    let hi = (last + rise).min(carried + lead);
+    let lo = (last - rise).max(carried - lead).max(0.0).min(hi);
+    demand.clamp(lo, hi)
+}
+
+/// Engine and shaft speeds are in rpm, the inertia torques in rad/s^2.
+pub(crate) const RAD_S_PER_RPM: f64 = std::f64::consts::PI / 30.0;
+
 /// Planned slip of an inertia phase: a half cosine from `slip0` [rpm] to zero over
 /// `total`, so the slip rate (and the extra clutch torque that changes the engine
 /// speed) rises from zero and falls back to zero at the synchronisation: no step in
