@@ -26,6 +26,9 @@ ip link show vcan0 >/dev/null
 # The log goes to the VM's memory first: writes to the shared host folder cost the
 # emulated CPU far more, and are copied once at the end.
 live=$(mktemp -p /dev/shm bus.XXXXXX 2>/dev/null || mktemp)
+# The stall probe (tests/vcan-common.sh), the only evidence on which the test may run again.
+start_probe "$out/e2e"
+trap stop_probe EXIT # an early exit must not leave a SCHED_FIFO 90 process behind
 rt 60 candump -r 4194304 -L vcan0 > "$live" &
 dump=$!
 # P for 3 s (while the nodes start), then D, then 25 % throttle 0.5 s later.
@@ -47,6 +50,7 @@ wait "$plant" || status=$?
 kill -INT "$dump" 2>/dev/null || true
 wait "$dump" 2>/dev/null || true
 cp "$live" "$out/bus.log" && rm -f "$live"
+stop_probe
 
 # A down interface: a one-line error that names it and says how to bring it up.
 ip link add dev vcan9 type vcan

@@ -29,7 +29,7 @@ py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 throttle=${DCT_FAULT_THROTTLE:-25}
 flood_s=${DCT_FLOOD_S:-30}
 mkdir -p "$out"
-rm -f "$out"/bus.log "$out"/events.txt "$out"/*.log "$out"/alive.txt "$out"/*.events
+rm -f "$out"/bus.log "$out"/events.txt "$out"/*.log "$out"/alive.txt "$out"/*.events "$out"/*.probe
 ip link show vcan0 >/dev/null
 . "$repo/tests/vcan-common.sh"
 
@@ -56,6 +56,9 @@ start_plant() { RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 --ev
 start_tcu() { RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 --events "$shm/tcu.events" 2>>"$out/tcu.log" & tcu=$!; ev tcu_started pid=$tcu; }
 
 ev campaign_start
+# The stall probe (tests/vcan-common.sh), the only evidence on which the test may run again.
+start_probe "$out/faults"
+trap stop_probe EXIT # an early exit must not leave a SCHED_FIFO 90 process behind
 # -D: candump keeps running while vcan0 is down; -d: reports its own drops in the log.
 rt 60 candump -D -d -r 8388608 -L vcan0 >"$live" &
 dump=$!
@@ -163,5 +166,6 @@ cp "$shm/inject.log" "$out/inject.log"
 cp "$shm/inject_status.log" "$out/inject_status.log"
 cp "$shm/alive.txt" "$out/alive.txt"
 rm -rf "$shm"
+stop_probe
 echo "faults: $(wc -l <"$out/bus.log") frames recorded; driver: $(tail -n 1 "$out/drive.log")"
 exit "$status"

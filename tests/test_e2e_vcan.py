@@ -14,34 +14,29 @@ from pathlib import Path
 
 import pytest
 
-from dct_tools import analysis as analysis_mod
+import stall_evidence
 from dct_tools import candump, load_db, upshift_check
-from dct_tools import events as node_events
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_E2E_OUT", REPO / "out" / "e2e"))
 
 
 # The VM's CPUs are emulated, inside a machine that is itself virtual: now and then
-# the whole VM pauses for 30-50 ms (every sender's frames stop at the same instant),
-# which breaks "no gap over three periods" through no fault of the nodes (and, when it
-# outlasts the 25 ms timeouts, makes the nodes react to a loss that was none). A run
-# whose only failures are message periods, or whose log shows the whole bus silent
-# for over 30 ms, is therefore tried again, up to ATTEMPTS runs; every attempt's
-# failures are printed, and a product fault fails every attempt.
+# the whole VM pauses for 30-50 ms, which breaks "no gap over three periods" through
+# no fault of the nodes. A failed run is tried again, up to ATTEMPTS runs, only when its
+# failures are all gaps in message periods and the stall probe (tests/stall_evidence.py:
+# no part of the product) saw, for each gap, a stall that overlapped it and lasted the gap
+# less one cycle; every attempt's verdict and evidence are printed, and every retry goes
+# into the ledger that tools/test-all prints at its end.
 ATTEMPTS = 3
 # Each sender's first 2 s are process start-up in the emulated CPU (the Python driver
 # imports cantools, the binaries page in over 9p): periods are measured after that.
 SKIP_START_S = 2.0
 
 
-# A silence of the whole bus (every sender at once) longer than this is the VM pausing,
-# not a node: the nodes' fastest messages come every 10 ms from three processes.
-VM_PAUSE_S = 0.030
-
-
 def bus_wide_silence_s(frames) -> float:
-    """Longest time with no frame at all on the bus, after the first second."""
+    """Longest time with no frame at all on the bus, after the first second (printed
+    next to the probe's evidence; a product symptom, so never a reason to retry)."""
     ts = sorted(f.timestamp for f in frames)
     if len(ts) < 2:
         return 0.0
@@ -50,14 +45,34 @@ def bus_wide_silence_s(frames) -> float:
     return max(gaps, default=0.0)
 
 
+def unexplained_failures(out: dict, probe: stall_evidence.Probe, opt: upshift_check.Options) -> tuple[list, list]:
+    """(the failing period gaps as (message, start s, ms, cycle ms), the failures no stall
+    explains) of an upshift_check result. Only a run whose failures are all gaps in
+    message periods may run again, and only when the probe saw, for each gap, a stall
+    that overlapped it and lasted the gap less one cycle (stall_evidence.explains_gap).
+    An upshift, clutch or E2E failure, or a median period off its cycle, never is."""
+    if out["pass"]:
+        return [], []
+    bad = [r for r in out["periods"] if not r.passed]
+    others = [r for r in [out["upshift"], *out["clutches"], *out["frames"]] if not r.passed]
+    medians = [r for r in bad if r.data.get("max_gap_at_s") is None or r.data.get("median_ms") is None
+               or abs(r.data["median_ms"] - r.data["cycle_ms"]) > opt.period_tol * r.data["cycle_ms"]]
+    if others or medians or not bad:
+        return [], [r.name for r in others + medians] or ["a failure outside the checks"]
+    gaps = [(r.data["message"], out["t0"] + r.data["max_gap_at_s"], r.data["max_gap_ms"], r.data["cycle_ms"])
+            for r in bad]
+    return gaps, [g for g in gaps if not stall_evidence.explains_gap(probe, g[1], g[1] + g[2] / 1e3, g[3])]
+
+
 def run_once(out: Path) -> Path:
     binaries = [REPO / "target" / "release" / b for b in ("tcu", "plant")]
     missing = [str(b) for b in binaries if not b.exists()]
     assert not missing, f"build first (cargo build --release): missing {missing}"
     out.mkdir(parents=True, exist_ok=True)
     log = out / "bus.log"
-    if log.exists():
-        log.unlink()
+    # a run that writes nothing must not be judged on an earlier run's files
+    for old in (log, out / "e2e.probe"):
+        old.unlink(missing_ok=True)
     run = subprocess.run(
         [str(REPO / "tools" / "with-vcan0"), "--", str(REPO / "tests" / "e2e_vcan.sh"), str(out)],
         cwd=REPO,
@@ -89,17 +104,18 @@ def analysis():
         print(f"--- attempt {attempt} of {ATTEMPTS}\n{text}")
         (OUT / "check.txt").write_text(text + "\n")
         (OUT / "check.json").write_text(json.dumps(upshift_check.to_json(out, str(log), stats, opt), indent=2))
-        only_periods = all(r.passed for r in [out["upshift"], *out["clutches"], *out["frames"]])
-        stall = bus_wide_silence_s(frames)
-        # No fault is injected here: a plant-status loss the TCU reported means a process
-        # of the VM was stalled past the 25 ms timeout.
-        plant_lost = analysis_mod.choice_value(load_db(), "TCU_Status", "TCU_ActiveDtc", "PlantStatusLost")
-        tcu_events = node_events.read(OUT / "tcu.events") if (OUT / "tcu.events").exists() else []
-        vm_paused = stall > VM_PAUSE_S or bool(node_events.select(tcu_events, "DtcRaised", code=plant_lost))
-        if out["pass"] or not (only_periods or vm_paused) or attempt == ATTEMPTS:
+        probe = stall_evidence.read(OUT / "e2e.probe")
+        gaps, unexplained = unexplained_failures(out, probe, opt)
+        evidence = probe.summary(min(f.timestamp for f in frames) + SKIP_START_S, end)
+        if gaps:
+            evidence += f"; failing gaps {[(m, round(ms, 1)) for m, _, ms, _ in gaps]}, unexplained by a stall: {len(unexplained)}"
+        retry = not out["pass"] and not unexplained and attempt < ATTEMPTS
+        print(f"attempt {attempt} of {ATTEMPTS}: {'passed' if out['pass'] else 'FAILED'}; {evidence}; "
+              f"longest bus-wide silence {bus_wide_silence_s(frames) * 1e3:.1f} ms (a symptom, not evidence); "
+              f"{'running again' if retry else 'final'}")
+        if not retry:
             return out
-        print(f"attempt {attempt}: failed with {'only message periods' if only_periods else 'a VM pause'} "
-              f"(longest bus-wide silence {stall * 1e3:.1f} ms); running again")
+        stall_evidence.record_retry("tests/test_e2e_vcan.py", attempt, evidence)
     raise AssertionError("unreachable")
 
 

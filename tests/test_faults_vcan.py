@@ -21,13 +21,15 @@ from pathlib import Path
 
 import pytest
 
+import stall_evidence
 from dct_tools import analysis, candump, e2e, load_db
 from dct_tools import events as node_events
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_FAULTS_OUT", REPO / "out" / "faults"))
-# Runs of the whole campaign: a second one only when the only failures are the flood's
-# period criteria (the emulated VM pauses now and then for 30-50 ms).
+# Runs of the whole campaign: a second one only when the only failures are gaps in the
+# flood's message periods, each overlapped by a stall the probe saw that lasted the gap
+# less one cycle (the emulated VM pauses now and then for 30-50 ms).
 ATTEMPTS = 2
 
 # Everything about the frames comes from dbc/dct.dbc: the messages on the bus in real time
@@ -54,6 +56,9 @@ def _choice(msg: str, signal: str, name: str) -> int:
 DTC_PLANT_LOST = _choice("TCU_Status", "TCU_ActiveDtc", "PlantStatusLost")
 DTC_DRIVER_LOST = _choice("TCU_Status", "TCU_ActiveDtc", "DriverInputsLost")
 DTC_GEAR = _choice("TCU_Status", "TCU_ActiveDtc", "GearImplausible")
+# The TCU stores each code once (with its occurrence count): never more DTCs than the
+# DBC's value table of TCU_ActiveDtc names, "None" aside.
+N_DTC_CODES = sum(1 for v in DB.get_message_by_name("TCU_Status").get_signal_by_name("TCU_ActiveDtc").choices if v != 0)
 STATUS = DB.get_message_by_name("DCT_Status")
 # What the forged DCT_Status frames claim (tests/faults_vcan.sh passes these to inject.py).
 FORGED_GEARS = (_choice("DCT_Status", "DCT_OddGearEngaged", "Gear1"), _choice("DCT_Status", "DCT_EvenGearEngaged", "Reverse"))
@@ -91,6 +96,13 @@ class Campaign:
         hits = [t for t, n, _ in self.events if n == name]
         assert len(hits) > nth, f"event {name} #{nth} missing from events.txt"
         return hits[nth]
+
+    def raw(self, msg, t_from: float, t_to: float = float("inf")) -> list[Msg]:
+        """Every frame on ``msg``'s ID with its DBC length, valid or not (what a receiver
+        sees), t_from <= t < t_to; signals not decoded."""
+        return [Msg(f.timestamp, msg.name, bytes(f.data), {}) for f in self.frames
+                if f.arbitration_id == msg.frame_id and f.is_extended == msg.is_extended_frame
+                and len(f.data) == msg.length and t_from <= f.timestamp < t_to]
 
     def tcu_loss_times(self, message: str) -> list[float]:
         """Instants (gettimeofday, the candump clock) at which the TCU detected the loss
@@ -145,7 +157,7 @@ DIAG_COUNTERS = {
 
 
 def plausible_diag(name: str, accepted: list[Msg], t: float, sig: dict) -> bool:
-    if name == "TCU_Diag" and sig["TCU_Diag_DtcStored"] > 2:
+    if name == "TCU_Diag" and sig["TCU_Diag_DtcStored"] > N_DTC_CODES:
         return False
     if not accepted or t - accepted[-1].t > 0.3:
         return True  # the first frame of a (re)started sender
@@ -313,7 +325,7 @@ def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, co
 
 
 def analyse(c: Campaign) -> dict:
-    r: dict = {"failures": [], "period_failures": [], "rows": []}
+    r: dict = {"failures": [], "period_failures": [], "gap_failures": [], "median_failures": 0, "rows": []}
     fail = r["failures"].append
 
     # --- 2. plant killed
@@ -496,14 +508,18 @@ def analyse(c: Campaign) -> dict:
     p5 = {"flood_frames": flood_frames, "duration_s": dur, "rate_fps": flood_frames / dur if dur > 0 else 0,
           "candump_drops": c.drops_reported, "periods": {}}
     t0, t1 = first_flood + 0.1, t_fe
+    r["flood_window"] = (t0, t1)
     for name in ("TCU_ClutchCmd", "TCU_Status", "TCU_GearCmd", "TCU_Diag"):
         cyc = CYCLE_MS[name]
         med, gap, n = periods(c.between(name, t0, t1))
         p5["periods"][name] = (med, gap, n)
         if abs(med - cyc) > 0.05 * cyc:
             r["period_failures"].append(f"flood: {name} median period {med:.2f} ms (cycle {cyc} ms)")
+            r["median_failures"] += 1
         if gap > 3 * cyc:
             r["period_failures"].append(f"flood: {name} gap {gap:.1f} ms over 3 cycles ({3 * cyc} ms)")
+            ps = analysis.period_stats([m.t for m in c.between(name, t0, t1)], min_frames=2)
+            r["gap_failures"].append((name, ps.max_gap_at, ps.max_gap_at + ps.max_gap, cyc))
     p5["stalls_ms"] = [round(d * 1e3, 1) for _, d in c.silences(t0, t1, 0.030)]
     d0 = c.last(["TCU_Diag"], t_fs - 1.0, t_fs)
     d1 = c.last(["TCU_Diag"], t_fe - 0.5, t_fe + 0.3)
@@ -551,7 +567,30 @@ def analyse(c: Campaign) -> dict:
     foreign, changes = foreign_gear_changes(fl_st, c.between("TCU_GearCmd", t0 - 1.0, t1), plant_losses)
     p5["gear_changes"] = [(round(t - t0, 3), a, b) for t, a, b in changes]
     p5["foreign_gear_changes"] = [(round(t - t0, 3), a, b) for t, a, b in foreign]
+    # A random flood frame on DCT_Status's ID passes E2E profile 1 (8-bit CRC, counter
+    # window) now and then: about 1 in 256 of those with the right length. When its gears
+    # are not the plant's, the TCU rightly raises GearImplausible and keeps its own gears
+    # (foreign_gear_changes). Such an impostor is a frame the TCU's receiver accepts
+    # (dct_tools.e2e.Receiver replayed over every frame of the ID, as the TCU saw them)
+    # whose gears differ from both accepted neighbours' (the plant changes one shaft's
+    # gear at a time and keeps it for cycles). Every GearImplausible the TCU raised in the
+    # flood (its DtcRaised events, on the same guest clock as the log) must come within
+    # 50 ms after one (the TCU acts on its next 10 ms cycle; the events are written by the
+    # process after that, and the TCU process may wait behind the flood for the CPU).
+    raw = c.raw(STATUS, t0 - 1.0, t1)
+    accepted_t: list[float] = []
+    simulate_receiver(raw, c.tcu_loss_times(STATUS.name), t0, t1, accepted=accepted_t, name=STATUS.name)
+    by_t = {m.t: m for m in raw}
+    st = [by_t[t] for t in accepted_t]
+    shafts = [(int(sig["DCT_OddGearEngaged"]), int(sig["DCT_EvenGearEngaged"]))
+              for sig in (DB.decode_message(STATUS.frame_id, m.data, decode_choices=False) for m in st)]
+    odd_ones = [k for k in range(1, len(st) - 1) if shafts[k] != shafts[k - 1] and shafts[k] != shafts[k + 1]]
+    impostors = [st[k].t for k in odd_ones]
+    raised = [e["wall"] for e in node_events.select(c.tcu_events, "DtcRaised", code=DTC_GEAR) if t0 <= e["wall"] < t1]
+    p5["impostors"] = [(round(st[k].t - t0, 3), shafts[k]) for k in odd_ones]
     p5["gear_dtc_frames"] = sum(1 for m in fl_st if int(m.sig["TCU_ActiveDtc"]) == DTC_GEAR)
+    p5["gear_dtc_raised"] = len(raised)
+    p5["gear_dtc_unexplained"] = [round(t - t0, 3) for t in raised if not any(0 <= t - ti <= 0.05 for ti in impostors)]
     if foreign:
         fail(f"flood: the TCU's gear changed without a shift of its own: {p5['foreign_gear_changes']}")
     r["flood"] = p5
@@ -582,11 +621,7 @@ def analyse(c: Campaign) -> dict:
         return r
     got = {k: int(marks[i + 1].sig["TCU_Diag_E2eDropped"] - marks[i].sig["TCU_Diag_E2eDropped"]) for i, k in enumerate(order)}
     total = int(marks[-1].sig["TCU_Diag_E2eDropped"] - base.sig["TCU_Diag_E2eDropped"])
-    drv_all = []
-    for f in c.frames:
-        if (f.arbitration_id == DRV.frame_id and f.is_extended == DRV.is_extended_frame and len(f.data) == DRV.length
-                and begin["crc"] - 0.5 <= f.timestamp):
-            drv_all.append(Msg(f.timestamp, DRV.name, bytes(f.data), {}))
+    drv_all = c.raw(DRV, begin["crc"] - 0.5)
     losses = c.tcu_loss_times("DRV_Inputs")
     accepted: list[float] = []
     sim, resyncs = simulate_receiver(drv_all, losses, base.t, marks[-1].t, accepted=accepted)
@@ -719,9 +754,7 @@ def analyse_status_injection(c: Campaign, r: dict) -> dict:
         return p7
     got = {k: int(marks[i + 1].sig["TCU_Diag_E2eDropped"] - marks[i].sig["TCU_Diag_E2eDropped"])
            for i, k in enumerate(order)}
-    frames = [Msg(f.timestamp, STATUS.name, bytes(f.data), {}) for f in c.frames
-              if f.arbitration_id == STATUS.frame_id and not f.is_extended and len(f.data) == STATUS.length
-              and begin["crc"] - 0.5 <= f.timestamp]
+    frames = c.raw(STATUS, begin["crc"] - 0.5)
     losses = c.tcu_loss_times(STATUS.name)
     per_sim = {k: simulate_receiver(frames, losses, marks[i].t, marks[i + 1].t, name=STATUS.name)
                for i, k in enumerate(order)}
@@ -817,7 +850,10 @@ def table(r: dict) -> str:
         f"TCU_Diag_Unknown +{cnt.get('TCU_Diag_Unknown')}, _Malformed +{cnt.get('TCU_Diag_Malformed')}, "
         f"_E2eDropped +{cnt.get('TCU_Diag_E2eDropped')}, _Timeouts +{cnt.get('TCU_Diag_Timeouts')}; "
         f"TCU_FaultActive in {p5['fault_frames']} of {p5['status_frames']} TCU_Status {p5['dtcs']}; "
-        f"(gear actual, target) went through {len(p5['gears'])} states, {p5['gears'][0]} to {p5['gears'][-1]}",
+        f"(gear actual, target) went through {len(p5['gears'])} states, {p5['gears'][0]} to {p5['gears'][-1]}; "
+        f"{len(p5['impostors'])} flood frame(s) on DCT_Status passed E2E with gears not the plant's "
+        f"{[g for _, g in p5['impostors']]}, GearImplausible raised {p5['gear_dtc_raised']} time(s) after them "
+        f"(in {p5['gear_dtc_frames']} TCU_Status)",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
         + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"
         + (f", longest {max(p5['stalls_ms']):.1f} ms" if p5["stalls_ms"] else ""),
@@ -870,9 +906,25 @@ def result():
             print(k, r.get(k))
         print("failures:", r["failures"], "period failures:", r["period_failures"])
         (OUT / "reliability.md").write_text(text + "\n")
-        if r["failures"] or not r["period_failures"] or attempt == ATTEMPTS:
+        # Run again only when the flood's period criteria were all that failed and the
+        # stall probe (tests/stall_evidence.py, no part of the product) saw the VM stall
+        # within the flood's judged window.
+        # Each failing gap must be explained by a stall that overlapped it and lasted the
+        # gap less one cycle (stall_evidence.explains_gap); a median off its cycle never is.
+        probe = stall_evidence.read(OUT / "faults.probe")
+        t0, t1 = r.get("flood_window", (None, None))
+        gaps = r["gap_failures"]
+        explained = [g for g in gaps if stall_evidence.explains_gap(probe, g[1], g[2], g[3])]
+        evidence = probe.summary(t0, t1) + (f"; {len(explained)} of {len(gaps)} failing gaps explained by a stall"
+                                            if gaps else "")
+        retry = (not r["failures"] and bool(r["period_failures"]) and not r["median_failures"]
+                 and bool(gaps) and len(explained) == len(gaps) and attempt < ATTEMPTS)
+        failed = bool(r["failures"] or r["period_failures"])
+        print(f"attempt {attempt} of {ATTEMPTS}: {'FAILED' if failed else 'passed'}; {evidence}; "
+              f"{'running again' if retry else 'final'}")
+        if not retry:
             return r
-        print(f"attempt {attempt}: only the flood's period criteria failed (VM pause?); running again")
+        stall_evidence.record_retry("tests/test_faults_vcan.py", attempt, evidence)
     raise AssertionError("unreachable")
 
 
@@ -921,7 +973,8 @@ def test_flood_changes_the_tcu_gears_only_through_its_own_shifts(result):
     assert not fs, fs
     f = result["flood"]
     assert f["foreign_gear_changes"] == [], f["gear_changes"]
-    assert f["gear_dtc_frames"] == 0
+    # GearImplausible only right after a flood frame that E2E cannot tell from the plant's
+    assert f["gear_dtc_unexplained"] == [], (f["gear_dtc_frames"], f["impostors"])
 
 
 @pytest.mark.vcan

@@ -8,9 +8,12 @@ their clock), every scenario twice on two vCPUs (where vcan gives no order acros
 senders, nor one sender's when it moves between CPUs: the step's acknowledgements count
 its frames, and the nodes pin themselves to one CPU): the two logs must be identical,
 byte for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
-fails is run again, up to three runs (the emulated VM can still stall all processes at once for
-tens of ms, which the TCU rightly reports as a lost message); a product fault fails
-all three. Logs and summaries: out/scenarios/{realtime,lockstep}/.
+fails is run again, up to three runs, only when the stall probe (tests/stall_evidence.py,
+no part of the product) saw the VM stall while its log was recorded: the emulated VM can
+stall all processes at once for tens of ms, which the TCU rightly reports as a lost
+message. Every attempt's verdict (exit status and expectations) and evidence are printed;
+every retry goes into the ledger tools/test-all prints. Logs and summaries:
+out/scenarios/{realtime,lockstep}/.
 
 In the same VM boot as the lockstep runs of the files, the 64 random driver timelines of
 dct_tools.timeline (seeds 0..63, written to a temporary directory) run twice each in
@@ -23,6 +26,7 @@ those runs is measured from the script's output lines as they arrive.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import tempfile
 import threading
@@ -32,6 +36,7 @@ from pathlib import Path
 
 import pytest
 
+import stall_evidence
 from dct_tools import candump, load_db, replay, scenario, timeline
 
 REPO = Path(__file__).resolve().parents[1]
@@ -70,24 +75,77 @@ def vm(script: str, out: Path, *args: str, smp: int = 2, timeout: int = 1200) ->
     return run
 
 
-def passed(out: Path, name: str) -> bool:
-    f = out / name
-    return f.exists() and "expectations passed" in f.read_text() and "FAILED" not in f.read_text()
+def verdict(out: Path, name: str, rc: int | None) -> tuple[bool, str]:
+    """A run passes when run-on-vcan.sh reported its exit status 0 and its summary says
+    every expectation passed: both, on every attempt."""
+    f = out / f"{name}.out"
+    text = f.read_text() if f.exists() else ""
+    ok = rc == 0 and "expectations passed" in text and "FAILED" not in text
+    return ok, f"exit {rc if rc is not None else 'not reported'}, " + (
+        "expectations passed" if "expectations passed" in text and "FAILED" not in text else "expectations FAILED")
+
+
+def exit_codes(run: subprocess.CompletedProcess) -> dict[str, int]:
+    """Each scenario's exit status from run-on-vcan.sh's 'run-on-vcan: NAME (SENDER): exit RC;' lines."""
+    codes = {}
+    for line in run.stdout.splitlines():
+        m = re.match(r"run-on-vcan: (\S+) \(\w+\): exit (\d+);", line)
+        if m:
+            codes[m.group(1)] = int(m.group(2))
+    return codes
+
+
+def log_span(log: Path) -> tuple[float | None, float | None]:
+    """The wall-clock span of a run's log (the scenario from its t = 0), or (None, None)."""
+    if not log.exists():
+        return None, None
+    frames, _ = candump.read_log(log)
+    ts = [f.timestamp for f in frames]
+    return (min(ts), max(ts)) if ts else (None, None)
+
+
+@dataclass
+class Realtime:
+    out: Path
+    verdicts: dict[str, tuple[bool, str]]  # scenario -> its last attempt's (passed, what)
 
 
 @pytest.fixture(scope="module")
-def realtime() -> Path:
+def realtime() -> Realtime:
+    """Every scenario once; a failed one again, up to three runs, only when its stall probe
+    saw the VM stall while its log was recorded (tests/stall_evidence.py)."""
     out = OUT / "realtime"
-    vm("tools/scenarios/run-on-vcan.sh", out, "auto", *map(str, SCENARIOS))
-    for attempt in (2, 3):
-        again = [p for p in SCENARIOS if not passed(out, f"{p.stem}.out")]
+    for old in [*out.glob("*.out"), *out.glob("*.probe"), *out.glob("*.log")]:
+        old.unlink()  # nothing may be judged on an earlier run's files
+    todo = list(SCENARIOS)
+    retries = 0
+    verdicts: dict[str, tuple[bool, str]] = {}
+    for attempt in (1, 2, 3):
+        run = vm("tools/scenarios/run-on-vcan.sh", out, "auto", *map(str, todo))
+        codes = exit_codes(run)
+        again = []
+        for p in todo:
+            ok, what = verdict(out, p.stem, codes.get(p.stem))
+            verdicts[p.stem] = (ok, what)
+            probe = stall_evidence.read(out / f"{p.stem}.probe")
+            t0, t1 = log_span(out / f"{p.stem}.log")
+            evidence = probe.summary(t0, t1)
+            retry = not ok and attempt < 3 and t0 is not None and stall_evidence.stalled(probe, t0, t1)
+            print(f"realtime {p.stem}: attempt {attempt}: {'passed' if ok else 'FAILED'} ({what}); {evidence}; "
+                  f"{'running again' if retry else 'final'}")
+            if retry:
+                again.append(p)
+                stall_evidence.record_retry(f"tests/test_scenarios_vcan.py realtime {p.stem}", attempt, evidence)
+                for ext in ("out", "probe", "log"):
+                    f = out / f"{p.stem}.{ext}"
+                    if f.exists():
+                        f.replace(out / f"{p.stem}.attempt{attempt}.{ext}")
         if not again:
             break
-        print(f"attempt {attempt}: running again: {[p.stem for p in again]}")
-        for p in again:
-            (out / f"{p.stem}.out").replace(out / f"{p.stem}.attempt{attempt - 1}.out")
-        vm("tools/scenarios/run-on-vcan.sh", out, "auto", *map(str, again))
-    return out
+        retries += len(again)
+        todo = again
+    print(f"realtime: {len(SCENARIOS)} scenarios, {retries} retried on the probe's evidence")
+    return Realtime(out, verdicts)
 
 
 @dataclass
@@ -119,8 +177,9 @@ def lockstep(tmp_path_factory) -> Lockstep:
 @pytest.mark.vcan
 @pytest.mark.parametrize("name", NAMES)
 def test_scenario_passes_in_real_time(realtime, name):
-    out = (realtime / f"{name}.out").read_text()
-    assert passed(realtime, f"{name}.out"), out
+    f = realtime.out / f"{name}.out"
+    ok, what = realtime.verdicts[name]
+    assert ok, f"{what}\n{f.read_text() if f.exists() else '(no summary)'}"
 
 
 @pytest.mark.vcan

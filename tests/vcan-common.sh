@@ -22,18 +22,48 @@ wait_for_driver() {
     done
 }
 
-# start_nodes PREFIX: starts plant and tcu on vcan0, SCHED_FIFO 60 (see rt), logging to
-# PREFIX.plant.log and PREFIX.tcu.log; their pids in $plant and $tcu.
+# start_probe PREFIX: starts the stall probe (tools/stall-probe: no part of the product),
+# SCHED_FIFO 90, above every process of a run, writing PREFIX.probe; its pid in $probe.
+# The tests retry a run only when its probe saw the machine stall (issue 14).
+# The records go to the VM's memory first (as the bus logs do: a write to the 9p share
+# would cost the probe's own writer thread at that priority), and are copied at the stop.
+start_probe() {
+    probe= probe_dest=$1.probe
+    if [ ! -x "$bin/stall-probe" ]; then
+        echo "error no $bin/stall-probe (cargo build --release)" > "$probe_dest"
+        return 0
+    fi
+    probe_live=$(mktemp -p /dev/shm probe.XXXXXX 2>/dev/null || mktemp)
+    rt 90 "$bin/stall-probe" --out "$probe_live" &
+    probe=$!
+}
+
+# stop_probe: SIGTERM to $probe (its records are written as they happen), waits, and
+# copies them to PREFIX.probe.
+stop_probe() {
+    [ -n "${probe:-}" ] || return 0
+    kill -TERM "$probe" 2>/dev/null || true
+    wait "$probe" 2>/dev/null || true
+    cp "$probe_live" "$probe_dest" && rm -f "$probe_live"
+    probe=
+}
+
+# start_nodes PREFIX: starts the stall probe (start_probe), then plant and tcu on vcan0,
+# SCHED_FIFO 60 (see rt), logging to PREFIX.plant.log and PREFIX.tcu.log; their pids in
+# $plant and $tcu.
 start_nodes() {
+    start_probe "$1"
     RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 2> "$1.plant.log" &
     plant=$!
     RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 2> "$1.tcu.log" &
     tcu=$!
 }
 
-# stop_nodes: SIGTERM to $tcu and $plant, and waits for both, whatever their status.
+# stop_nodes: SIGTERM to $tcu and $plant, and waits for both, whatever their status;
+# then stops the probe.
 stop_nodes() {
     kill -TERM "$tcu" "$plant" 2>/dev/null || true
     wait "$tcu" 2>/dev/null || true
     wait "$plant" 2>/dev/null || true
+    stop_probe
 }
