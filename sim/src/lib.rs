@@ -10,6 +10,7 @@
 
 pub mod analysis;
 pub mod paper;
+pub mod readme;
 pub mod scenario;
 
 use dct_core::{Frame, Node, Timestamp};

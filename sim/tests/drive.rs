@@ -120,8 +120,17 @@ fn after(tr: &Trace, t: f64) -> &[Sample] {
     &tr.samples[i..]
 }
 
+/// What a launch to 100 km/h measured (the README's drive table).
+struct Launch {
+    t100: f64,
+    gears: Vec<u8>,
+    lo: f64,
+    hi: f64,
+    tie: f64,
+}
+
 /// The launch of `file` (P, D at 0.5 s, a throttle held from 1 s), driven on to 80 s.
-fn check_launch(file: &str, last_gear: u8) {
+fn check_launch(file: &str, last_gear: u8) -> Launch {
     let sc = scenario(file);
     let throttle = sc.inputs_at(sc.duration_s).throttle;
     let tr = run_file(sc.with_duration(80.0));
@@ -147,6 +156,13 @@ fn check_launch(file: &str, last_gear: u8) {
         "{throttle} %: both clutches carry {tie:.1} Nm at {at:.2} s outside a torque phase"
     );
     println!("{throttle} %: 100 km/h at {t100:.1} s, gears {g:?}, engine {lo:.0}..{hi:.0} rpm, worst overlap outside torque phases {tie:.1} Nm");
+    Launch {
+        t100,
+        gears: g,
+        lo,
+        hi,
+        tie,
+    }
 }
 
 #[test]
@@ -159,8 +175,20 @@ fn launch_to_100_kmh_at_full_throttle_shifts_through_every_gear_in_order() {
     check_launch("full_throttle_launch", 3);
 }
 
+/// What braking to a stop measured.
+struct Braking {
+    gears: Vec<u8>,
+    open_kmh: f64,
+    lo: f64,
+    idle_rpm: f64,
+}
+
 #[test]
 fn braking_to_a_stop_downshifts_to_first_and_opens_before_the_engine_stalls() {
+    check_braking();
+}
+
+fn check_braking() -> Braking {
     // 40 % up to 5th or 6th, lift off (a lift-foot upshift may follow), then brake at
     // 30 % to a stop.
     let (p, d) = (sel(Selector::P), sel(Selector::D));
@@ -227,6 +255,12 @@ fn braking_to_a_stop_downshifts_to_first_and_opens_before_the_engine_stalls() {
     );
     println!("braking from gear {top}: {g:?}, clutches open at {:.2} s ({:.1} km/h, engine {:.0} rpm), stopped at {:.2} s, engine min {lo:.0} rpm",
         opened.t, kmh(opened), opened.engine_rpm, stop.t);
+    Braking {
+        gears: g,
+        open_kmh: kmh(opened),
+        lo,
+        idle_rpm: end.engine_rpm,
+    }
 }
 
 /// Phases of the shift that starts first at or after `t`, in order, and its span.
@@ -247,8 +281,20 @@ fn phases_from(tr: &Trace, t: f64) -> (Vec<u8>, f64, f64) {
     (p, s[i0].t, s[i0 + len].t)
 }
 
+/// What the kick-down measured.
+struct KickDown {
+    from: u8,
+    start_s: f64,
+    duration_s: f64,
+    hi: f64,
+}
+
 #[test]
 fn kick_down_is_a_power_on_downshift_with_the_inertia_phase_first() {
+    check_kick_down();
+}
+
+fn check_kick_down() -> KickDown {
     let (p, d) = (sel(Selector::P), sel(Selector::D));
     let tr = run(
         vec![
@@ -282,6 +328,12 @@ fn kick_down_is_a_power_on_downshift_with_the_inertia_phase_first() {
     assert!(tie < TIE_UP_NM, "both clutches carry {tie:.1} Nm at {at:.2} s (phase {}, forces {:?}, torques {:?}, engine {:.0} inputs {:?})",
         x.phase, x.normal_force_n, x.clutch_torque_nm, x.engine_rpm, x.input_rpm);
     println!("kick-down {before} -> {}: starts {:.2} s after the pedal, takes {:.2} s, engine up to {hi:.0} rpm", before - 1, t0 - 20.0, t1 - t0);
+    KickDown {
+        from: before,
+        start_s: t0 - 20.0,
+        duration_s: t1 - t0,
+        hi,
+    }
 }
 
 /// Refusal shown within 20 ms (two TCU cycles) of a request at `t`.
@@ -289,8 +341,19 @@ fn refusal_after(tr: &Trace, t: f64) -> u8 {
     after(tr, t + 0.02)[0].refused
 }
 
+/// What manual mode measured: the time to each honoured Up, the refused Down.
+struct Manual {
+    up_s: Vec<(u8, f64)>,
+    down_kmh: f64,
+    down_rpm: f64,
+}
+
 #[test]
 fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
+    check_manual();
+}
+
+fn check_manual() -> Manual {
     // M at 60 %: Up at 1.2 s (standstill: 2nd would lug), 4.0 s (to 2nd), 4.3 s (while
     // that shift runs), 7.0 s (to 3rd), Down at 12 s (fast in 3rd: 2nd would over-rev),
     // D at 16 s, Up at 16.5 s (in D).
@@ -299,6 +362,7 @@ fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
     // One shift time: the calibrated phases (0.1 + 0.2 + 0.7 + 0.3 s) plus the
     // synchroniser's preselection (0.2 s) when the gear is not yet on the idle shaft.
     let shift_time = 1.5;
+    let mut up_s = Vec::new();
     for (t, to) in [(4.0, 2u8), (7.0, 3)] {
         let done = after(&tr, t)
             .iter()
@@ -311,6 +375,7 @@ fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
         );
         assert_eq!(refusal_after(&tr, t), refused(Refused::None), "Up at {t} s");
         println!("Up at {t} s: gear {to} after {done:.2} s");
+        up_s.push((to, done));
     }
     assert_eq!(refusal_after(&tr, 4.3), refused(Refused::ShiftInProgress));
     let s12 = after(&tr, 12.0)[0];
@@ -335,6 +400,11 @@ fn manual_requests_are_honoured_within_a_shift_time_or_refused_with_a_reason() {
         kmh(&s12),
         s12.engine_rpm
     );
+    Manual {
+        up_s,
+        down_kmh: kmh(&s12),
+        down_rpm: s12.engine_rpm,
+    }
 }
 
 #[test]
@@ -353,8 +423,14 @@ fn manual_down_request_is_honoured_with_the_gear_below_not_preselected() {
 
 #[test]
 fn stop_and_go_at_40_percent_braking_keeps_the_engine_above_600_rpm() {
+    check_stop_and_go();
+}
+
+/// Each cycle's gears and lowest engine speed.
+fn check_stop_and_go() -> Vec<(Vec<u8>, f64)> {
     // Three cycles of 30 % for 5 s, then the brake ramped to 40 % to a stop.
     let tr = run_file(scenario("stop_and_go"));
+    let mut cycles = Vec::new();
     for start in [1.0, 13.0, 25.0] {
         let s: Vec<Sample> = after(&tr, start + 5.0)
             .iter()
@@ -375,5 +451,98 @@ fn stop_and_go_at_40_percent_braking_keeps_the_engine_above_600_rpm() {
             1,
             "cycle from {start} s"
         );
+        let cycle: Vec<Sample> = after(&tr, start)
+            .iter()
+            .take_while(|x| x.t < start + 12.0)
+            .copied()
+            .collect();
+        cycles.push((gears(&cycle), lo));
     }
+    cycles
+}
+
+/// "1, 2, 3": the gears driven, neutral left out.
+fn list(g: &[u8]) -> String {
+    let g: Vec<String> = g.iter().filter(|x| **x != 0).map(u8::to_string).collect();
+    g.join(", ")
+}
+
+fn ordinal(g: u8) -> String {
+    match g {
+        1 => "1st".into(),
+        2 => "2nd".into(),
+        3 => "3rd".into(),
+        _ => format!("{g}th"),
+    }
+}
+
+/// The README's table of whole drives, rendered from fresh runs of the checks above.
+fn drive_table() -> String {
+    let slow = check_launch("paper_upshift", 5);
+    let fast = check_launch("full_throttle_launch", 3);
+    let b = check_braking();
+    let sg = check_stop_and_go();
+    let k = check_kick_down();
+    let m = check_manual();
+    // 2nd and 3rd drive through different final drives
+    let car = dct_vehicle::Vehicle::builtin();
+    let rpm_in_2nd = m.down_rpm * car.overall_ratio(1) / car.overall_ratio(2);
+    let sg_lo = sg.iter().map(|c| c.1).fold(f64::MAX, f64::min);
+    let rows = [
+        ("launch at 25 % throttle".to_string(), format!(
+            "100 km/h after {:.1} s; gears {} in order; engine {:.0}-{:.0} rpm",
+            slow.t100, list(&slow.gears), slow.lo, slow.hi
+        )),
+        ("launch at 100 %".to_string(), format!(
+            "100 km/h after {:.1} s; gears {}; engine {:.0}-{:.0} rpm (cut-off {REDLINE_RPM:.0})",
+            fast.t100, list(&fast.gears), fast.lo, fast.hi
+        )),
+        ("both clutches carrying torque outside a torque phase".to_string(), format!(
+            "at most {:.1} Nm (the on-coming plates at the kiss point at the end of a fill); the bound is {TIE_UP_NM:.0} Nm",
+            slow.tie.max(fast.tie)
+        )),
+        (format!("braking at 30 % from {} to a stop", ordinal(b.gears[0])), format!(
+            "{}; both clutches open at {:.1} km/h, before the car stops; engine never under {:.0} rpm, idling at {:.0} rpm at standstill",
+            list(&b.gears), b.open_kmh, b.lo, b.idle_rpm
+        )),
+        ("stop and go (30 % for 5 s, braking at 40 %)".to_string(), format!(
+            "{}; engine never under {sg_lo:.0} rpm (the stall guard opens earlier the faster the engine speed falls)",
+            list(&sg[0].0)
+        )),
+        (format!("kick-down (20 % -> 100 % in {})", ordinal(k.from)), format!(
+            "{} -> {} starts {:.2} s after the pedal, Fill, Inertia, Torque, End in {:.2} s, engine up to {:.0} rpm",
+            k.from, k.from - 1, k.start_s, k.duration_s, k.hi
+        )),
+        ("M: Up in 1st, Up in 2nd".to_string(), format!(
+            "{} {:.2} s and {} {:.2} s after the request (bound: one shift time, 1.5 s)",
+            ordinal(m.up_s[0].0), m.up_s[0].1, ordinal(m.up_s[1].0), m.up_s[1].1
+        )),
+        ("M: refused requests".to_string(), format!(
+            "Up at standstill: Lug; Up during a shift: ShiftInProgress; Down in 3rd at {:.0} km/h ({:.0} rpm; 2nd would turn {:.0}): OverRev; Up in D: NotInManual (each in TCU_ShiftRefused within 20 ms)",
+            m.down_kmh, m.down_rpm, (rpm_in_2nd / 100.0).round() * 100.0
+        )),
+    ];
+    let mut t = String::from("| drive | measured |\n|---|---|\n");
+    for (what, measured) in rows {
+        t += &format!("| {what} | {measured} |\n");
+    }
+    t
+}
+
+const TABLE_BEGIN: &str =
+    "<!-- drive table: generated by sim/tests/drive.rs (readme_drive_table_is_a_fresh_run) -->\n";
+const TABLE_END: &str = "<!-- end of drive table -->";
+
+/// Every figure of the README's drive table comes from a fresh run, to the digits it
+/// prints (the tolerance the README states: half the last digit; the closed loop is
+/// deterministic). `DCT_UPDATE_README=1` writes the fresh table into the README.
+#[test]
+fn readme_drive_table_is_a_fresh_run() {
+    dct_sim::readme::check_generated_block(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"),
+        TABLE_BEGIN,
+        TABLE_END,
+        &drive_table(),
+        "DCT_UPDATE_README=1 cargo test --release -p dct-sim --test drive readme",
+    );
 }
