@@ -15,13 +15,16 @@ message. Every attempt's verdict (exit status and expectations) and evidence are
 every retry goes into the ledger tools/test-all prints. Logs and summaries:
 out/scenarios/{realtime,lockstep}/.
 
-In the same VM boot as the lockstep runs of the files, the 64 random driver timelines of
-dct_tools.timeline (seeds 0..63, written to a temporary directory) run twice each in
-lockstep, from one Python process (`lockstep_vcan.sh --one-process`: a Python start costs
-seconds in the VM); their two logs must be identical too, and the dct-sim log of the
-same timeline must be the same frame for frame, but for the lockstep protocol's own
-SIM_* frames, which dct-sim's in-process bus does not carry. The host's wall time of
-those runs is measured from the script's output lines as they arrive.
+In the same VM boot as the lockstep runs of the files, the first 8 of the 64 random driver
+timelines of dct_tools.timeline (seeds 0..7, written to a temporary directory) run twice
+each in lockstep, from one Python process (`lockstep_vcan.sh --one-process`: a Python
+start costs seconds in the VM); their two logs must be identical too, and the dct-sim log
+of the same timeline must be the same frame for frame, but for the lockstep protocol's
+own SIM_* frames, which dct-sim's in-process bus does not carry. That is the real-bus
+slice: all 64 timelines run the same checks over python-can's udp_multicast on the host
+(tests/test_lockstep_udp.py), as separate processes at native speed, where 128 runs in
+the VM's emulated CPU cost 11 minutes of CI. The host's wall time of the VM's runs is
+measured from the script's output lines as they arrive.
 """
 from __future__ import annotations
 
@@ -38,12 +41,14 @@ import pytest
 
 import stall_evidence
 from dct_tools import candump, load_db, replay, scenario, timeline
+from lockstep_logs import first_difference, sim_difference
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_SCENARIOS_OUT", REPO / "out" / "scenarios"))
 SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 NAMES = [p.stem for p in SCENARIOS]
-SEEDS = list(timeline.SEEDS)
+#: The real-bus slice of the random timelines; tests/test_lockstep_udp.py runs all of them.
+SEEDS = list(timeline.SEEDS)[:8]
 SIM = Path(os.environ.get("DCT_SIM", REPO / "target" / "release" / "dct-sim"))
 REPRODUCE = ("reproduce: .venv/bin/python -m dct_tools.timeline --out /tmp/rt {seed} && "
              "tools/with-vcan0 -- tests/lockstep_vcan.sh /tmp/rt/out 2 --one-process /tmp/rt/random_{seed:03d}.yaml && "
@@ -207,13 +212,6 @@ def test_two_lockstep_runs_give_identical_logs(lockstep, name):
         pytest.fail(f"logs differ {first_difference(a, b)}")
 
 
-def first_difference(a: bytes, b: bytes) -> str:
-    la, lb = a.decode().splitlines(), b.decode().splitlines()
-    i = next((i for i, (x, y) in enumerate(zip(la, lb)) if x != y), min(len(la), len(lb)))
-    return (f"from line {i + 1}: {la[i] if i < len(la) else '(end)'} vs {lb[i] if i < len(lb) else '(end)'} "
-            f"({len(la)} and {len(lb)} lines)")
-
-
 @pytest.mark.vcan
 @pytest.mark.parametrize("seed", SEEDS, ids=[f"seed{s}" for s in SEEDS])
 def test_a_random_timeline_gives_identical_logs_in_two_lockstep_runs(lockstep, seed):
@@ -227,14 +225,6 @@ def test_a_random_timeline_gives_identical_logs_in_two_lockstep_runs(lockstep, s
     assert a == b, f"seed {seed}: the two lockstep logs differ {first_difference(a, b)}; {REPRODUCE.format(seed=seed)}"
 
 
-def without_sim_frames(text: str) -> list[str]:
-    """A log's lines without the lockstep protocol's frames (SIM_Step, SIM_TcuAck, SIM_PlantAck)."""
-    db = load_db()
-    ids = {f"{m.frame_id:08X}" if m.is_extended_frame else f"{m.frame_id:03X}"
-           for m in db.messages if m.name.startswith("SIM_")}
-    return [line for line in text.splitlines() if line.split(" ")[2].split("#")[0] not in ids]
-
-
 @pytest.mark.vcan
 @pytest.mark.parametrize("seed", SEEDS, ids=[f"seed{s}" for s in SEEDS])
 def test_the_dct_sim_log_of_a_random_timeline_is_the_lockstep_log(lockstep, tmp_path, seed):
@@ -246,19 +236,15 @@ def test_the_dct_sim_log_of_a_random_timeline_is_the_lockstep_log(lockstep, tmp_
     run = subprocess.run([str(SIM), "scenario", str(lockstep.timelines[seed]), "--out", str(sim)],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    a, b = without_sim_frames(vcan.read_text()), sim.read_text().splitlines()
-    assert len(a) > 3000
-    if a != b:
-        i = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
-        pytest.fail(f"seed {seed}: the lockstep log over vcan0 (SIM_* frames left out) and the dct-sim log differ "
-                    f"from frame {i + 1}: {a[i] if i < len(a) else '(end)'} vs {b[i] if i < len(b) else '(end)'} "
-                    f"({len(a)} and {len(b)} frames)")
+    diff, n = sim_difference(vcan.read_text(), sim.read_text())
+    assert n > 3000, f"seed {seed}: only {n} frames without SIM_*"
+    assert diff is None, (f"seed {seed}: the lockstep log over vcan0 (SIM_* frames left out) and the dct-sim log "
+                          f"differ {diff}")
 
 
 @pytest.mark.vcan
 def test_the_random_lockstep_runs_ran_and_their_time_is_reported(lockstep):
-    # The time is a figure for the reader (881 s of host time measured on 2 cores shared
-    # with other builds, 108 s of the guest's clock), not a bound: wall time on a shared
-    # machine is no test.
+    # The time is a figure for the reader, not a bound: wall time on a shared machine is
+    # no test.
     assert lockstep.random_s is not None, "the one-process lockstep runs did not start or end"
-    print(f"64 random timelines x 2 lockstep runs: {lockstep.random_s:.0f} s of host wall time")
+    print(f"{len(SEEDS)} random timelines x 2 lockstep runs: {lockstep.random_s:.0f} s of host wall time")

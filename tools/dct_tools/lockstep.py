@@ -224,8 +224,52 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
     ``signals(t)`` are the DRV_Inputs values at t; the last DRV_Inputs frame carries
     ``final(t)`` (foot off), as the real-time replay ends.  Raises LockstepError when a
     node does not acknowledge within ``ack_timeout`` s (wall clock)."""
+    if type(bus).__name__ == "UdpMulticastBus":
+        bus = _WithoutEcho(bus)
     with _one_cpu(bus):
         return _run(db, bus, channel, duration, signals, final, step_s, stop, ack_timeout, progress)
+
+
+class _WithoutEcho:
+    """A python-can bus that does not hear its own frames, for python-can's udp_multicast.
+
+    That bus sends and receives on one socket, and the kernel loops its multicast
+    datagrams back to it (python-can says own messages are unsupported, yet they
+    arrive), where a SocketCAN bus does not hear itself.  The datagrams carry nothing
+    that tells our own apart from another sender's, so each frame sent is owed once:
+    the first received frame with the same ID and bytes pays it and is dropped.  Over
+    loopback a datagram comes back after every one sent before it; a frame another
+    sender sent with the same ID and bytes would be taken for the echo only in a race
+    with ours, and in lockstep only the driver sends its IDs."""
+
+    def __init__(self, bus: Any) -> None:
+        self._bus = bus
+        self._owed: dict[tuple[int, bytes], int] = {}
+
+    def send(self, msg: Any, timeout: float | None = None) -> None:
+        key = (msg.arbitration_id, bytes(msg.data))
+        self._bus.send(msg, timeout)
+        self._owed[key] = self._owed.get(key, 0) + 1
+
+    def recv(self, timeout: float | None = None) -> Any:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            msg = self._bus.recv(timeout=left)
+            if msg is None:
+                return None
+            key = (msg.arbitration_id, bytes(msg.data))
+            n = self._owed.get(key, 0)
+            if n == 0:
+                return msg
+            if n == 1:
+                del self._owed[key]
+            else:
+                self._owed[key] = n - 1
+            # past the deadline the next recv only polls: what is queued still comes out
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._bus, name)
 
 
 def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],

@@ -10,6 +10,12 @@ stops the nodes and writes OUT/<name>.<k>.log (and the nodes' stderr beside it).
 The expectations are not evaluated here (the caller reads the logs).
 
     python -m dct_tools.lockstep_many OUT RUNS SCENARIO... [--bin DIR] [--channel vcan0]
+    python -m dct_tools.lockstep_many OUT RUNS SCENARIO... --interface udp_multicast --channel 239.74.163.2
+
+On python-can's udp_multicast bus the nodes get ``--iface udp_multicast:CHANNEL``
+(run it in a network namespace with loopback only, as tests/test_lockstep_udp.py
+does: multicast follows the routing table, and here the default route leaves the
+machine).
 
 Prints one line per run; exit status 1 when a run failed (a node did not start or
 did not acknowledge), 2 for bad usage or a bad scenario file.
@@ -36,10 +42,15 @@ READY = "lockstep time"  # what both nodes log once they listen for SIM_Step
 START_TIMEOUT = 30.0  # s of the guest's clock; an exec under the VM's TCG takes up to 0.3 s
 
 
-def _start(binary: Path, channel: str, err: Path) -> subprocess.Popen:
+def node_iface(interface: str, channel: str) -> str:
+    """The nodes' --iface for python-can's (interface, channel)."""
+    return f"udp_multicast:{channel}" if interface == "udp_multicast" else channel
+
+
+def _start(binary: Path, iface: str, err: Path) -> subprocess.Popen:
     env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "info"))
     with open(err, "w", encoding="utf-8") as fh:
-        return subprocess.Popen([str(binary), "--iface", channel, "--clock", "lockstep"], stderr=fh,
+        return subprocess.Popen([str(binary), "--iface", iface, "--clock", "lockstep"], stderr=fh,
                                 stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL, env=env)
 
 
@@ -69,19 +80,21 @@ def _stop(procs: Sequence[subprocess.Popen]) -> None:
             p.wait()
 
 
-def run_one(db, sc, path: Path, k: int, out: Path, bindir: Path, channel: str) -> tuple[str | None, str]:
+def run_one(db, sc, path: Path, k: int, out: Path, bindir: Path, channel: str,
+            interface: str = "socketcan") -> tuple[str | None, str]:
     """One lockstep run with fresh nodes: (None when it ran to the end, else what failed;
     what the recorder saw of the bus's reordering)."""
     import can
 
     name = path.stem
     logs = [out / f"{name}.{k}.{node}.log" for node in ("plant", "tcu")]
-    procs = [_start(bindir / node, channel, log) for node, log in zip(("plant", "tcu"), logs)]
+    iface = node_iface(interface, channel)
+    procs = [_start(bindir / node, iface, log) for node, log in zip(("plant", "tcu"), logs)]
     try:
         why = _ready(logs, procs)
         if why is not None:
             return f"nodes: {why}", ""
-        bus = open_bus(PROG, "socketcan", channel)
+        bus = open_bus(PROG, interface, channel)
         if bus is None:
             return f"cannot open {channel}", ""
         try:
@@ -106,8 +119,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("runs", type=int, help="runs per scenario, each with fresh nodes")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     p.add_argument("--bin", default=None, help="directory of plant and tcu (default: $DCT_BIN, else target/release)")
-    p.add_argument("--channel", default="vcan0")
+    p.add_argument("--interface", choices=("socketcan", "udp_multicast"), default="socketcan",
+                   help="python-can interface of the bus (default: socketcan)")
+    p.add_argument("--channel", default=None,
+                   help="SocketCAN interface (default vcan0) or udp_multicast group (default 239.74.163.2, "
+                        "python-can's IPv4 group)")
     args = p.parse_args(argv)
+    channel = args.channel or ("239.74.163.2" if args.interface == "udp_multicast" else "vcan0")
     if args.runs < 1:
         print(f"{PROG}: RUNS must be >= 1, got {args.runs}", file=sys.stderr)
         return 2
@@ -125,7 +143,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for path, sc in scenarios:
         for k in range(1, args.runs + 1):
             t0 = time.monotonic()
-            why, seen = run_one(db, sc, path, k, out, bindir, args.channel)
+            why, seen = run_one(db, sc, path, k, out, bindir, channel, args.interface)
             # the guest's clock: what the run cost in the VM, starts included
             print(f"lockstep: {path.stem} run {k}: {'ok' if why is None else 'FAILED: ' + why} "
                   f"({sc.duration:g} s virtual in {time.monotonic() - t0:.2f} s{seen})", flush=True)

@@ -185,3 +185,31 @@ def test_frames_no_acknowledgement_counted_are_reported():
         tagger.receive(status, False, data)
     tagger.receive(tcu_ack, False, (0).to_bytes(4, "little") + (1).to_bytes(2, "little"))
     assert tagger.complete() and tagger.uncounted == 2
+
+
+class _LoopbackBus:
+    """A bus that hears its own frames, as python-can's udp_multicast does over loopback."""
+
+    def __init__(self) -> None:
+        self.queue: list[can.Message] = []
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.queue.append(msg)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self.queue.pop(0) if self.queue else None
+
+
+def test_a_bus_that_hears_itself_drops_one_received_copy_per_frame_sent():
+    raw = _LoopbackBus()
+    bus = lockstep._WithoutEcho(raw)
+    mine = can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False)
+    bus.send(mine)
+    bus.send(mine)
+    # another node's frames, one of them with another ID's bytes equal to ours
+    raw.queue.append(can.Message(arbitration_id=0x200, data=b"\x01", is_extended_id=False))
+    raw.queue.append(can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False))
+    got = [bus.recv(timeout=0) for _ in range(3)]
+    # both echoes dropped; the third 0x100 frame is owed nothing and comes through
+    assert [(m.arbitration_id, bytes(m.data)) for m in got if m is not None] == [(0x200, b"\x01"), (0x100, b"\x01")]
+    assert got[2] is None
