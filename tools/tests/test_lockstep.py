@@ -201,15 +201,18 @@ class _LoopbackBus:
 
 
 def test_a_bus_that_hears_itself_drops_one_received_copy_per_frame_sent():
+    db = load_db()
+    ours = db.get_message_by_name("DRV_Inputs").frame_id
+    theirs = db.get_message_by_name("ACT1_Status").frame_id
     raw = _LoopbackBus()
     bus = lockstep._WithoutEcho(raw)
-    mine = can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False)
+    mine = can.Message(arbitration_id=ours, data=b"\x01", is_extended_id=False)
     bus.send(mine)
     bus.send(mine)
-    # another node's frames, one of them with another ID's bytes equal to ours
-    raw.queue.append(can.Message(arbitration_id=0x200, data=b"\x01", is_extended_id=False))
-    raw.queue.append(can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False))
+    # another node's frames: one with our bytes under its ID, one the same as ours
+    raw.queue.append(can.Message(arbitration_id=theirs, data=b"\x01", is_extended_id=False))
+    raw.queue.append(can.Message(arbitration_id=ours, data=b"\x01", is_extended_id=False))
     got = [bus.recv(timeout=0) for _ in range(3)]
-    # both echoes dropped; the third 0x100 frame is owed nothing and comes through
-    assert [(m.arbitration_id, bytes(m.data)) for m in got if m is not None] == [(0x200, b"\x01"), (0x100, b"\x01")]
+    # both echoes dropped; the third frame like ours is owed nothing and comes through
+    assert [(m.arbitration_id, bytes(m.data)) for m in got if m is not None] == [(theirs, b"\x01"), (ours, b"\x01")]
     assert got[2] is None
