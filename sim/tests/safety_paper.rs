@@ -221,10 +221,14 @@ fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
 /// - D after P while coasting at 13 km/h: the engagement's clamp began with the clutch
 ///   open for a cycle (32);
 /// - reverse at 35 km/h on full throttle, then D: the slipping clutch locked as it was
-///   let go (30.7).
+///   let go (30.7);
+/// - a kick-down 3 -> 2 at 31 km/h whose pedal came off as the shift began
+///   (`PROPTEST_RNG_SEED=4`, M selected during it): the power-on inertia phase waited
+///   0.8 s in neutral for an engine that could not rise, then the end phase clamped on
+///   900 rpm of slip (63.9).
 #[test]
 fn timelines_found_by_other_seeds_stay_within_the_invariants() {
-    let found: [&[Segment]; 7] = [
+    let found: [&[Segment]; 8] = [
         &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[
@@ -254,6 +258,13 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
             (211, D, 100.0, 0.0),
             (2320, 1, 100.0, 0.0),
             (200, D, 100.0, 0.0),
+        ],
+        &[
+            (2221, D, 61.97163829940419, 0.0),
+            (2300, D, 0.0, 0.0),
+            (340, D, 59.513049923993194, 0.0),
+            (641, D, 0.0, 0.0),
+            (200, M, 0.0, 0.0),
         ],
     ];
     for segments in found {

@@ -44,7 +44,13 @@ impl UpInertia {
 }
 
 /// The inertia phase of a power-on downshift, before the torque phase: the off-going
-/// clutch slips and lets the engine run up along the plan.
+/// clutch slips and lets the engine run up along the plan. Should the pedal come off
+/// before the engine is up (a kick-down cut short), nothing would bring it up: the
+/// off-going clutch opens for want of torque to carry, the on-coming one waits, and the
+/// car rolls in neutral until the phase times out and the end phase clamps on the
+/// whole slip (0.8 s without drive, then 64 m/s^3 measured: PROPTEST_RNG_SEED=4). The
+/// shift then goes on as a coast downshift: torque phase, then the on-coming clutch
+/// pulls the engine up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct PowerInertia {
     pub(super) route: Route,
@@ -70,12 +76,14 @@ impl PowerInertia {
         let t_off = te - accel + cal.slip_gain * (slip - slip_ref);
         let f = cal.force_for(t_off.max(0.0));
         out.clutch[off] = ClutchCmd::Force(f);
-        if inertia_over(down_synced(slip, cal), &self.plan, t, cal) {
+        let synced = down_synced(slip, cal);
+        let pedal_off = i.throttle_pct <= cal.power_downshift_throttle_pct;
+        if inertia_over(synced, &self.plan, t, cal) || (pedal_off && !synced) {
             return Shift::DownTorque(DownTorque {
                 route: self.route,
                 since: now,
                 off_force0: f,
-                power: true,
+                power: synced,
             });
         }
         Shift::PowerInertia(self)
@@ -212,6 +220,38 @@ mod tests {
                 assert!(t.power);
                 assert_eq!(ClutchCmd::Force(t.off_force0), out.clutch[0]);
             }
+            s => panic!("{s:?}"),
+        }
+    }
+
+    #[test]
+    fn a_power_on_downshift_whose_pedal_comes_off_goes_on_as_a_coast_downshift() {
+        let cal = Calibration::default();
+        let s = PowerInertia {
+            route: DOWN,
+            since: ms(0),
+            plan: plan(),
+        };
+        // 400 rpm short of the lower gear, the pedal off: the torque phase at once,
+        // and the coast inertia phase after it.
+        let mut i = steady(0.0);
+        i.engine_torque_nm = -15.0;
+        i.input_rpm[1] = 2400.0;
+        let mut out = Outputs::default();
+        match s.step(ms(20), &i, &cal, &mut out) {
+            Shift::DownTorque(t) => assert!(!t.power),
+            s => panic!("{s:?}"),
+        }
+        // A pedal just above the power-on threshold keeps the power-on inertia phase.
+        i.throttle_pct = cal.power_downshift_throttle_pct + 1.0;
+        assert!(matches!(
+            s.step(ms(20), &i, &cal, &mut out),
+            Shift::PowerInertia(_)
+        ));
+        // Timed out short of sync with the pedal down: the coast path too, never an
+        // end phase that clamps on the slip.
+        match s.step(ms(800), &i, &cal, &mut out) {
+            Shift::DownTorque(t) => assert!(!t.power),
             s => panic!("{s:?}"),
         }
     }

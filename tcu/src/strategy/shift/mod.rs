@@ -4,7 +4,9 @@
 //! not measured yet, and the phase order is written in the transitions.
 //!
 //! - upshift: [`UpFill`] -> [`UpTorque`] -> [`UpInertia`] -> [`End`];
-//! - power-on downshift: [`DownFill`] -> [`PowerInertia`] -> [`DownTorque`] -> [`End`];
+//! - power-on downshift: [`DownFill`] -> [`PowerInertia`] -> [`DownTorque`] -> [`End`],
+//!   going on as a coast downshift ([`DownTorque`] -> [`CoastInertia`]) when the pedal
+//!   comes off, or the phase times out, before the engine is up;
 //! - coast downshift: [`DownFill`] -> [`DownTorque`] -> [`CoastInertia`] -> [`End`].
 mod end;
 mod fill;
