@@ -38,7 +38,9 @@ def gear_sequence(path: Path) -> list[int]:
 def logs():
     for b in ("tcu", "plant"):
         assert (REPO / "target" / "release" / b).exists(), "build first (cargo build --release --bins)"
-    run = subprocess.run([str(REPO / "tools" / "with-vcan0"), "--", str(REPO / "tests" / "canplayer_vcan.sh"), str(OUT)],
+    # the VM's own timeout (840 s) first, so qemu is gone when this one gives up
+    run = subprocess.run([str(REPO / "tools" / "with-vcan0"), "--timeout", "840", "--",
+                          str(REPO / "tests" / "canplayer_vcan.sh"), str(OUT)],
                          cwd=REPO, capture_output=True, text=True, timeout=900)
     print(run.stdout)
     print(run.stderr[-3000:])

@@ -74,7 +74,8 @@ def run_once(out: Path) -> Path:
     for old in (log, out / "e2e.probe"):
         old.unlink(missing_ok=True)
     run = subprocess.run(
-        [str(REPO / "tools" / "with-vcan0"), "--", str(REPO / "tests" / "e2e_vcan.sh"), str(out)],
+        # the VM's own timeout first, so qemu is gone when this one gives up
+        [str(REPO / "tools" / "with-vcan0"), "--timeout", "840", "--", str(REPO / "tests" / "e2e_vcan.sh"), str(out)],
         cwd=REPO,
         capture_output=True,
         text=True,

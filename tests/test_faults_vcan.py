@@ -228,8 +228,11 @@ def run_campaign(out: Path) -> None:
     assert not missing, f"build first (cargo build --release --bins): missing {missing}"
     out.mkdir(parents=True, exist_ok=True)
     run = subprocess.run(
-        [str(REPO / "tools" / "with-vcan0"), "--", str(REPO / "tests" / "faults_vcan.sh"), str(out)],
-        cwd=REPO, capture_output=True, text=True, timeout=900,
+        # The VM's own timeout first, so qemu is gone when this one gives up. The campaign
+        # took 454 s in one CI run and 869 s on 2026-12-22 on a machine of the same kind
+        # (the 30 s flood in the emulated CPU is most of it): 1500 s leaves room for both.
+        [str(REPO / "tools" / "with-vcan0"), "--timeout", "1500", "--", str(REPO / "tests" / "faults_vcan.sh"), str(out)],
+        cwd=REPO, capture_output=True, text=True, timeout=1560,
     )
     print(run.stdout)
     print(run.stderr)
