@@ -4,7 +4,7 @@ lockstep time, with fresh `plant` and `tcu` processes per run.
 Real time: tools/scenarios/run-on-vcan.sh (dct-replay on the wall clock, DRV_Inputs timed by
 the kernel's broadcast manager). Lockstep:
 tests/lockstep_vcan.sh (`plant`/`tcu` --clock lockstep, dct-replay --clock lockstep as
-their clock), every scenario twice on two vCPUs (where vcan gives no order across
+their clock), the real-bus slice below twice on two vCPUs (where vcan gives no order across
 senders, nor one sender's when it moves between CPUs: the step's acknowledgements count
 its frames, and the nodes pin themselves to one CPU): the two logs must be identical,
 byte for byte. Both run inside one VM each (tools/with-vcan0). A real-time scenario that
@@ -15,15 +15,17 @@ message. Every attempt's verdict (exit status and expectations) and evidence are
 every retry goes into the ledger tools/test-all prints. Logs and summaries:
 out/scenarios/{realtime,lockstep}/.
 
-In the same VM boot as the lockstep runs of the files, the first 8 of the 64 random driver
+The lockstep runs over vcan0 are the real-bus slice: two scenario files (the paper's
+upshift and selector_at_speed, issue 11's defects) and, in the same VM boot, the first 8 of the 64 random driver
 timelines of dct_tools.timeline (seeds 0..7, written to a temporary directory) run twice
 each in lockstep, from one Python process (`lockstep_vcan.sh --one-process`: a Python
 start costs seconds in the VM); their two logs must be identical too, and the dct-sim log
 of the same timeline must be the same frame for frame, but for the lockstep protocol's
 own SIM_* frames, which dct-sim's in-process bus does not carry. That is the real-bus
-slice: all 64 timelines run the same checks over python-can's udp_multicast on the host
-(tests/test_lockstep_udp.py), as separate processes at native speed, where 128 runs in
-the VM's emulated CPU cost 11 minutes of CI. The host's wall time of the VM's runs is
+slice: every scenario file and all 64 timelines run the same checks over python-can's
+udp_multicast on the host (tests/test_lockstep_udp.py), as separate processes at native
+speed, where 128 runs in the VM's emulated CPU cost 11 minutes of CI and the other seven
+files another nine. The host's wall time of the VM's runs is
 measured from the script's output lines as they arrive.
 """
 from __future__ import annotations
@@ -47,7 +49,11 @@ REPO = Path(__file__).resolve().parents[1]
 OUT = Path(os.environ.get("DCT_SCENARIOS_OUT", REPO / "out" / "scenarios"))
 SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 NAMES = [p.stem for p in SCENARIOS]
-#: The real-bus slice of the random timelines; tests/test_lockstep_udp.py runs all of them.
+#: The real-bus slice of the lockstep runs: the paper's upshift, the scenario of issue 11's
+#: defects and 8 of the random timelines; tests/test_lockstep_udp.py runs every file and seed.
+LOCKSTEP_NAMES = ["paper_upshift", "selector_at_speed"]
+LOCKSTEP_SCENARIOS = [p for p in SCENARIOS if p.stem in LOCKSTEP_NAMES]
+assert len(LOCKSTEP_SCENARIOS) == len(LOCKSTEP_NAMES), f"missing in tools/scenarios/: {LOCKSTEP_NAMES}"
 SEEDS = list(timeline.SEEDS)[:8]
 SIM = Path(os.environ.get("DCT_SIM", REPO / "target" / "release" / "dct-sim"))
 REPRODUCE = ("reproduce: .venv/bin/python -m dct_tools.timeline --out /tmp/rt {seed} && "
@@ -173,7 +179,7 @@ def lockstep(tmp_path_factory) -> Lockstep:
         old.unlink()
     # One Python process for all: a dct-replay start costs 35-40 s in the VM, 18 of
     # them were 11 of CI's 45 minutes. The expectations are judged here, from the log.
-    run = vm("tests/lockstep_vcan.sh", out, "2", "--one-process", *map(str, SCENARIOS), *map(str, files.values()),
+    run = vm("tests/lockstep_vcan.sh", out, "2", "--one-process", *map(str, LOCKSTEP_SCENARIOS), *map(str, files.values()),
              timeout=3600)
     marks = [t for t, line in run.stamped if line.startswith("lockstep: one process:")]
     return Lockstep(out, files, marks[1] - marks[0] if len(marks) == 2 else None)
@@ -188,7 +194,7 @@ def test_scenario_passes_in_real_time(realtime, name):
 
 
 @pytest.mark.vcan
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", LOCKSTEP_NAMES)
 def test_scenario_passes_in_lockstep(lockstep, name):
     log = lockstep.out / f"{name}.1.log"
     assert log.exists(), f"{name}: no lockstep log (see the lockstep lines above)"
@@ -203,7 +209,7 @@ def test_scenario_passes_in_lockstep(lockstep, name):
 
 
 @pytest.mark.vcan
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", LOCKSTEP_NAMES)
 def test_two_lockstep_runs_give_identical_logs(lockstep, name):
     a = (lockstep.out / f"{name}.1.log").read_bytes()
     b = (lockstep.out / f"{name}.2.log").read_bytes()
