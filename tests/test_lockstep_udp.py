@@ -21,7 +21,6 @@ CI=true, where it fails. Logs: out/lockstep-udp/.
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -32,6 +31,7 @@ import pytest
 
 from dct_tools import candump, load_db, replay, scenario, timeline
 from lockstep_logs import first_difference, sim_difference
+import netns
 
 REPO = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(os.environ.get("DCT_UDP_BIN_DIR", REPO / "target" / "release"))
@@ -41,18 +41,11 @@ SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 NAMES = [p.stem for p in SCENARIOS]
 SEEDS = list(timeline.SEEDS)
 GROUP = "239.74.163.2"
-#: Loopback only, and an IPv4 multicast route to it (as tests/test_udp_multicast.py).
-NETNS_SETUP = "ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec \"$@\""
 REPRODUCE = ("reproduce: .venv/bin/python -m dct_tools.timeline --out /tmp/rt {seed} && "
              "unshare --net sh -c 'ip link set lo up && ip route add 224.0.0.0/4 dev lo && "
              ".venv/bin/python -m dct_tools.lockstep_many /tmp/rt/out 2 /tmp/rt/random_{seed:03d}.yaml "
              "--interface udp_multicast' && cmp /tmp/rt/out/random_{seed:03d}.1.log /tmp/rt/out/random_{seed:03d}.2.log")
 
-
-def _unavailable(reason: str):
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"lockstep over udp_multicast cannot run under CI: {reason}")
-    pytest.skip(reason)
 
 
 @dataclass
@@ -64,20 +57,15 @@ class Runs:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> Runs:
-    if os.geteuid() != 0 or shutil.which("unshare") is None or shutil.which("ip") is None:
-        _unavailable("needs root, unshare and ip for a private network namespace")
-    if subprocess.run(["unshare", "--net", "true"], capture_output=True).returncode != 0:
-        _unavailable("unshare --net failed")
-    missing = [b for b in ("tcu", "plant") if not (BIN_DIR / b).exists()]
-    assert not missing, f"build first (cargo build --release --bins): missing {missing} in {BIN_DIR}"
+    netns.require("lockstep over udp_multicast", BIN_DIR)
     OUT.mkdir(parents=True, exist_ok=True)
     for old in OUT.glob("*.log"):
         old.unlink()  # nothing may pass on an earlier run's logs
     files = dict(zip(SEEDS, timeline.write(tmp_path_factory.mktemp("timelines"), SEEDS)))
-    cmd = ["unshare", "--net", "sh", "-c", NETNS_SETUP, "sh",
+    cmd = netns.in_private_netns(
            sys.executable, "-m", "dct_tools.lockstep_many", str(OUT), "2",
            *map(str, SCENARIOS), *map(str, files.values()),
-           "--interface", "udp_multicast", "--channel", GROUP, "--bin", str(BIN_DIR)]
+           "--interface", "udp_multicast", "--channel", GROUP, "--bin", str(BIN_DIR))
     t0 = time.monotonic()
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
     wall = time.monotonic() - t0

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -35,25 +34,18 @@ import msgpack  # noqa: F401
 from can.interfaces.udp_multicast.utils import pack_message, unpack_message
 
 from dct_tools import load_db
+import netns
 
 REPO = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(os.environ.get("DCT_UDP_BIN_DIR", REPO / "target" / "release"))
 PROBE = Path(__file__).with_name("udp_multicast_probe.py")
 DURATION = 5.0
-#: Loopback only, and a multicast route to it (IPv4; IPv6 multicast over lo is not
-#: delivered by the kernel, for python-can's bus either, so it is not tested here).
-NETNS_SETUP = "ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec \"$@\""
 #: Mean period over the run: the nodes' deadlines are absolute, so only lost frames
 #: or a late start/stop move it. Median: one late wake-up on a loaded 2-core
 #: machine shortens the next interval, so the median is looser.
 MEAN_TOLERANCE = 0.05
 MEDIAN_TOLERANCE = 0.20
 
-
-def _unavailable(reason: str):
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"udp_multicast test cannot run under CI: {reason}")
-    pytest.skip(reason)
 
 
 @pytest.fixture(scope="module")
@@ -63,16 +55,11 @@ def db():
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> dict:
-    if os.geteuid() != 0 or shutil.which("unshare") is None or shutil.which("ip") is None:
-        _unavailable("needs root, unshare and ip for a private network namespace")
-    if subprocess.run(["unshare", "--net", "true"], capture_output=True).returncode != 0:
-        _unavailable("unshare --net failed")
-    missing = [b for b in ("tcu", "plant") if not (BIN_DIR / b).exists()]
-    assert not missing, f"build first (cargo build --release --bins): missing {missing} in {BIN_DIR}"
+    netns.require("udp_multicast test", BIN_DIR)
     out = tmp_path_factory.mktemp("udp") / "run.json"
-    cmd = ["unshare", "--net", "sh", "-c", NETNS_SETUP, "sh",
+    cmd = netns.in_private_netns(
            sys.executable, str(PROBE), "--bin-dir", str(BIN_DIR), "--out", str(out),
-           "--duration", str(DURATION)]
+           "--duration", str(DURATION))
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, f"probe failed ({p.returncode}): {p.stderr[-3000:]}"
     r = json.loads(out.read_text())

@@ -1,0 +1,39 @@
+"""A private network namespace with loopback only, for the udp_multicast tests
+(test_udp_multicast.py, test_lockstep_udp.py): multicast follows the routing table,
+and here the default route leaves the machine, so no such test runs outside one.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+#: Loopback only, and an IPv4 multicast route to it (IPv6 multicast over lo is not
+#: delivered by the kernel, for python-can's bus either). Run as
+#: ``unshare --net sh -c NETNS_SETUP sh CMD...``.
+NETNS_SETUP = "ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec \"$@\""
+
+
+def in_private_netns(*cmd: str) -> list[str]:
+    """CMD run in a fresh network namespace holding loopback and its multicast route."""
+    return ["unshare", "--net", "sh", "-c", NETNS_SETUP, "sh", *cmd]
+
+
+def require(what: str, bin_dir: Path) -> None:
+    """Skips (fails under CI=true) where no private namespace can be made; asserts the
+    nodes are built in ``bin_dir``."""
+    reason = None
+    if os.geteuid() != 0 or shutil.which("unshare") is None or shutil.which("ip") is None:
+        reason = "needs root, unshare and ip for a private network namespace"
+    elif subprocess.run(["unshare", "--net", "true"], capture_output=True).returncode != 0:
+        reason = "unshare --net failed"
+    if reason is not None:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"{what} cannot run under CI: {reason}")
+        pytest.skip(reason)
+    missing = [b for b in ("tcu", "plant") if not (bin_dir / b).exists()]
+    assert not missing, f"build first (cargo build --release --bins): missing {missing} in {bin_dir}"
