@@ -225,10 +225,16 @@ fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
 /// - a kick-down 3 -> 2 at 31 km/h whose pedal came off as the shift began
 ///   (`PROPTEST_RNG_SEED=4`, M selected during it): the power-on inertia phase waited
 ///   0.8 s in neutral for an engine that could not rise, then the end phase clamped on
-///   900 rpm of slip (63.9).
+///   900 rpm of slip (63.9);
+/// - M, then D while coasting down 2 -> 1 at 12 km/h (`PROPTEST_RNG_SEED=1`): the
+///   on-coming clutch's shaft swung with the half shafts, a peak of it passed for sync,
+///   and the end phase clamped on 300 rpm of slip (30.6);
+/// - P at full throttle right after a launch, then D at 4.5 km/h with the clutch still
+///   being let go (`PROPTEST_RNG_SEED=8`): the launch took up the command of the
+///   launch before P and stepped from 47 to 87 Nm (32.9).
 #[test]
 fn timelines_found_by_other_seeds_stay_within_the_invariants() {
-    let found: [&[Segment]; 8] = [
+    let found: [&[Segment]; 10] = [
         &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[
@@ -265,6 +271,18 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
             (340, D, 59.513049923993194, 0.0),
             (641, D, 0.0, 0.0),
             (200, M, 0.0, 0.0),
+        ],
+        &[
+            (901, D, 67.08788118126462, 0.0),
+            (700, D, 13.09474291565715, 0.0),
+            (200, D, 0.0, 0.0),
+            (1330, M, 0.0, 0.0),
+            (293, D, 0.0, 0.0),
+        ],
+        &[
+            (681, D, 100.0, 0.0),
+            (517, P, 100.0, 0.0),
+            (200, D, 100.0, 0.0),
         ],
     ];
     for segments in found {

@@ -392,6 +392,16 @@ impl Calibration {
     pub fn force_for(&self, torque_nm: f64) -> f64 {
         (torque_nm / self.torque_per_newton).clamp(0.0, self.hold_force_n)
     }
+
+    /// Engine speed [rpm] in forward gear `g` at `vehicle_kmh` over ground (0 for no
+    /// gear): smooth where the shafts' speeds swing with the half shafts' shuffle.
+    pub fn engine_rpm_at_road_speed(&self, vehicle_kmh: f64, g: u8) -> f64 {
+        let wheel_rpm = vehicle_kmh / 3.6 / self.tyre_radius_m * 60.0 / std::f64::consts::TAU;
+        usize::from(g)
+            .checked_sub(1)
+            .and_then(|k| self.overall_ratio.get(k))
+            .map_or(0.0, |r| wheel_rpm * r)
+    }
 }
 
 #[cfg(test)]

@@ -225,8 +225,11 @@ impl Strategy {
         // driveline follows the clutch torque's rate. (Against the carried torque
         // alone, the command waited on the plates' clearance: 117 Nm/s, and the
         // engine flared to its cut-off at 80 %.)
+        // A command older than the lead is another launch's: D again while P or N
+        // was letting the clutch go (at 47 Nm) took the command of the launch before P,
+        // half a second old, and stepped to 87 Nm in one cycle (32.9 m/s^3).
         let (last, at) = match self.launch_cmd {
-            Some(c) if !starts => c,
+            Some(c) if !starts && now.saturating_sub(c.1) <= self.cal.revved_launch_lead => c,
             // (The first limited cycle may rise as far as the rate allows over the
             // lead.)
             _ => (carried, now.saturating_sub(self.cal.revved_launch_lead)),

@@ -224,8 +224,7 @@ impl Strategy {
     /// Engine speed [rpm] in forward gear `g` at the vehicle's speed over ground: smooth
     /// where the shafts' speeds swing with the driveline's shuffle.
     pub(super) fn rpm_at_road_speed(&self, i: &Inputs, g: Gear) -> f64 {
-        let wheel_rpm = i.vehicle_kmh / 3.6 / self.cal.tyre_radius_m * 60.0 / std::f64::consts::TAU;
-        self.engine_rpm_in(g, wheel_rpm)
+        self.cal.engine_rpm_at_road_speed(i.vehicle_kmh, g)
     }
 
     /// Engine speed [rpm] in forward gear `g` with the final drive output at `output_rpm`.

@@ -1,5 +1,5 @@
 //! Helpers shared by the strategy's unit tests.
-use super::{ClutchCmd, Inputs, Selector};
+use super::{Calibration, ClutchCmd, Gear, Inputs, Selector};
 use std::time::Duration;
 
 /// `v` milliseconds: the time unit the phase tests speak in.
@@ -39,4 +39,9 @@ pub(crate) fn position(c: ClutchCmd) -> f64 {
 /// `a` and `b` agree to 1e-9 (relative, or absolute near zero).
 pub(crate) fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * b.abs().max(1.0)
+}
+
+/// The road speed [km/h] at which gear `g` turns the engine at `rpm` under `cal`.
+pub(crate) fn road_kmh(cal: &Calibration, rpm: f64, g: Gear) -> f64 {
+    rpm / cal.engine_rpm_at_road_speed(1.0, g)
 }

@@ -91,7 +91,12 @@ impl PowerInertia {
 }
 
 /// The inertia phase of a coast downshift, after the torque phase: the on-coming
-/// clutch pulls the engine up to the lower gear's speed.
+/// clutch pulls the engine up to the lower gear's speed. That speed is taken from the
+/// road speed, not from the on-coming clutch's shaft: the clutch's drag torque winds the
+/// half shafts up, and in a low gear the shaft swings with them (±160 rpm in 2 -> 1 at
+/// 12 km/h). Fed back, the swing grew with every cycle, and one of its peaks crossed the
+/// engine's speed: a false sync, and the end phase clamped on 300 rpm of real slip
+/// (30.6 m/s^3, `PROPTEST_RNG_SEED=1`; 14 m/s^3 measured against the road speed).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct CoastInertia {
     pub(super) route: Route,
@@ -110,7 +115,7 @@ impl CoastInertia {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
         let te = i.engine_torque_nm;
-        let slip = self.route.slip(i);
+        let slip = i.engine_rpm - cal.engine_rpm_at_road_speed(i.vehicle_kmh, self.route.to);
         out.clutch[off] = ClutchCmd::Open;
         let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
         let t_on = -te + accel + cal.slip_gain * (slip_ref - slip);
@@ -126,7 +131,7 @@ impl CoastInertia {
 mod tests {
     use super::super::tests::{steady, DOWN, UP};
     use super::*;
-    use crate::strategy::test_util::{close, force, ms};
+    use crate::strategy::test_util::{close, force, ms, road_kmh};
     use crate::strategy::Phase;
 
     fn up_inertia(te0: f64) -> UpInertia {
@@ -263,6 +268,7 @@ mod tests {
         let mut i = steady(0.0);
         i.engine_torque_nm = -39.0;
         i.input_rpm[1] = 2400.0;
+        i.vehicle_kmh = road_kmh(&cal, 2400.0, DOWN.to);
         let s = CoastInertia {
             route: DOWN,
             since: ms(0),
@@ -274,5 +280,35 @@ mod tests {
         assert_eq!(out.clutch[0], ClutchCmd::Open);
         assert_eq!(s.step(ms(790), &i, &cal, &mut out).phase(), Phase::Inertia);
         assert_eq!(s.step(ms(800), &i, &cal, &mut out).phase(), Phase::End);
+    }
+
+    #[test]
+    fn a_coast_downshift_syncs_on_the_road_speed_not_on_the_shaking_shaft() {
+        let cal = Calibration::default();
+        let mut out = Outputs::default();
+        let mut i = steady(0.0);
+        i.engine_torque_nm = -20.0;
+        i.engine_rpm = 1200.0;
+        // The road puts the on-coming shaft at 1500 rpm; the half shafts' swing has it
+        // at the engine's speed for a moment.
+        i.vehicle_kmh = road_kmh(&cal, 1500.0, DOWN.to);
+        i.input_rpm[1] = 1200.0;
+        let s = CoastInertia {
+            route: DOWN,
+            since: ms(0),
+            plan: SlipPlan {
+                slip0: -300.0,
+                total: ms(400),
+            },
+        };
+        assert_eq!(s.step(ms(10), &i, &cal, &mut out).phase(), Phase::Inertia);
+        // Pulled by the 300 rpm still to go, not by the shaft's reading.
+        let f_short = force(out.clutch[1]);
+        i.input_rpm[1] = 1800.0;
+        s.step(ms(10), &i, &cal, &mut out);
+        assert!(close(force(out.clutch[1]), f_short));
+        // Synchronised once the engine is at the road's speed, whatever the shaft reads.
+        i.engine_rpm = 1480.0;
+        assert_eq!(s.step(ms(200), &i, &cal, &mut out).phase(), Phase::End);
     }
 }

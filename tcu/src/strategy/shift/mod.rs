@@ -167,7 +167,7 @@ impl Shift {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::strategy::test_util::rolling;
+    use crate::strategy::test_util::{road_kmh, rolling};
     use crate::strategy::Selector;
 
     /// 1st -> 2nd: clutch 1 off, clutch 2 on.
@@ -250,7 +250,8 @@ pub(crate) mod tests {
     #[test]
     fn a_coast_downshift_runs_the_torque_phase_before_the_inertia_phase() {
         // 5 % is the power-on threshold itself: still coasting.
-        let i = steady(5.0);
+        let mut i = steady(5.0);
+        i.vehicle_kmh = road_kmh(&Calibration::default(), 2000.0, DOWN.to);
         let s = Shift::start(DOWN, Duration::ZERO, &i, &Calibration::default());
         assert!(matches!(s, Shift::DownFill(DownFill { power: false, .. })));
         use Phase::*;
