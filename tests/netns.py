@@ -1,5 +1,6 @@
 """A private network namespace with loopback only, for the udp_multicast tests
-(test_udp_multicast.py, test_lockstep_udp.py): multicast follows the routing table,
+(test_udp_multicast.py, test_lockstep_udp.py, and the skip rule of test_run_upshift_udp.py,
+test_two_hosts_udp.py, test_monitor_tmux.py): multicast follows the routing table,
 and here the default route leaves the machine, so no such test runs outside one.
 """
 
@@ -23,6 +24,21 @@ def in_private_netns(*cmd: str) -> list[str]:
     return ["unshare", "--net", "sh", "-c", NETNS_SETUP, "sh", *cmd]
 
 
+def unavailable(what: str, reason: str | None) -> None:
+    """Skips the test for ``reason`` (fails it under CI=true, where every test must run);
+    nothing when ``reason`` is None."""
+    if reason is not None:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"{what} cannot run under CI: {reason}")
+        pytest.skip(reason)
+
+
+def require_nodes(bin_dir: Path) -> None:
+    """Asserts `tcu` and `plant` are built in ``bin_dir``."""
+    missing = [b for b in ("tcu", "plant") if not (bin_dir / b).exists()]
+    assert not missing, f"build first (cargo build --release --bins): missing {missing} in {bin_dir}"
+
+
 def require(what: str, bin_dir: Path) -> None:
     """Skips (fails under CI=true) where no private namespace can be made; asserts the
     nodes are built in ``bin_dir``."""
@@ -31,9 +47,5 @@ def require(what: str, bin_dir: Path) -> None:
         reason = "needs root, unshare and ip for a private network namespace"
     elif subprocess.run(["unshare", "--net", "true"], capture_output=True).returncode != 0:
         reason = "unshare --net failed"
-    if reason is not None:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"{what} cannot run under CI: {reason}")
-        pytest.skip(reason)
-    missing = [b for b in ("tcu", "plant") if not (bin_dir / b).exists()]
-    assert not missing, f"build first (cargo build --release --bins): missing {missing} in {bin_dir}"
+    unavailable(what, reason)
+    require_nodes(bin_dir)

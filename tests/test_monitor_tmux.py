@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+import netns
+
 REPO = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(os.environ.get("DCT_BIN", REPO / "target" / "release"))
 VENV_BIN = REPO / ".venv" / "bin"
@@ -40,16 +42,14 @@ def _wait_for(session: str, text: str, timeout: float) -> str:
 
 
 @pytest.fixture(scope="module")
-def netns():
+def bus_ns():
     reason = None
     if os.geteuid() != 0 or shutil.which("ip") is None:
         reason = "needs root and ip for a network namespace"
     elif shutil.which("tmux") is None:
         reason = "needs tmux (apt-get install tmux)"
-    if reason is not None:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"dct-monitor test cannot run under CI: {reason}")
-        pytest.skip(reason)
+    netns.unavailable("dct-monitor test", reason)
+    netns.require_nodes(BIN_DIR)
     name = f"dct-monitor-{os.getpid()}"
     subprocess.run(["ip", "netns", "add", name], check=True)
     try:
@@ -69,15 +69,15 @@ def _monitor_session(ns: str, session: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def upshift(netns):
+def upshift(bus_ns):
     session = f"dctmon{os.getpid()}"
     iface = f"udp_multicast:{GROUP}"
-    nodes = [subprocess.Popen(["ip", "netns", "exec", netns, str(BIN_DIR / b), "--iface", iface],
+    nodes = [subprocess.Popen(["ip", "netns", "exec", bus_ns, str(BIN_DIR / b), "--iface", iface],
                               stderr=subprocess.DEVNULL) for b in ("plant", "tcu")]
-    _monitor_session(netns, session)
+    _monitor_session(bus_ns, session)
     try:
         _wait_for(session, "dct-monitor  (q quits)", 20)
-        drive = subprocess.Popen(["ip", "netns", "exec", netns, str(VENV_BIN / "dct-drive"), "--interface",
+        drive = subprocess.Popen(["ip", "netns", "exec", bus_ns, str(VENV_BIN / "dct-drive"), "--interface",
                                   "udp_multicast", "--channel", GROUP, "--selector", "D", "--throttle", "25",
                                   "--duration", "8"], stderr=subprocess.DEVNULL)
         live: list[tuple[str, str]] = []
@@ -147,9 +147,9 @@ def test_q_quits_cleanly(upshift):
     assert "MONITOR_EXIT=0" in after_q
 
 
-def test_ctrl_c_quits_cleanly(netns):
+def test_ctrl_c_quits_cleanly(bus_ns):
     session = f"dctmonc{os.getpid()}"
-    _monitor_session(netns, session)
+    _monitor_session(bus_ns, session)
     try:
         _wait_for(session, "dct-monitor  (q quits)", 20)
         _tmux("send-keys", "-t", session, "C-c")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+import netns
 from dct_tools import candump, load_db
 
 REPO = Path(__file__).resolve().parents[1]
@@ -37,11 +38,8 @@ def _private_netns_possible() -> bool:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     if not _private_netns_possible():
-        if os.environ.get("CI") == "true":
-            pytest.fail("run-upshift over udp_multicast cannot run under CI: no private network namespace")
-        pytest.skip("no private network namespace (unshare) here")
-    missing = [b for b in ("tcu", "plant") if not (BIN_DIR / b).exists()]
-    assert not missing, f"build first (cargo build --release --bins): missing {missing}"
+        netns.unavailable("run-upshift over udp_multicast", "no private network namespace (unshare) here")
+    netns.require_nodes(BIN_DIR)
     out = tmp_path_factory.mktemp("upshift_udp") / "upshift.log"
     p = subprocess.run([str(REPO / "tools" / "run-upshift"), "--bus", "udp_multicast", "--out", str(out)],
                        cwd=REPO, capture_output=True, text=True, timeout=600)

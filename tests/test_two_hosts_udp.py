@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+import netns
 from dct_tools import candump, load_db
 
 REPO = Path(__file__).resolve().parents[1]
@@ -33,15 +34,9 @@ def _sh(*cmd: str) -> None:
 
 @pytest.fixture(scope="module")
 def hosts():
-    reason = None
     if os.geteuid() != 0 or shutil.which("ip") is None:
-        reason = "needs root and ip to make network namespaces and a veth pair"
-    if reason is not None:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"two-host test cannot run under CI: {reason}")
-        pytest.skip(reason)
-    missing = [b for b in ("tcu", "plant") if not (BIN_DIR / b).exists()]
-    assert not missing, f"build first (cargo build --release --bins): missing {missing}"
+        netns.unavailable("two-host test", "needs root and ip to make network namespaces and a veth pair")
+    netns.require_nodes(BIN_DIR)
     tag = os.getpid()
     ns = {"a": f"dct-host-a-{tag}", "b": f"dct-host-b-{tag}"}
     veth = {"a": f"dctva{tag % 100000}", "b": f"dctvb{tag % 100000}"}
