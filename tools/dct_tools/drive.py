@@ -116,7 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Exit status: 0 ok, 1 send errors occurred, 2 bad arguments or the bus could not be opened.",
     )
     p.add_argument("--interface", default="socketcan", help="python-can interface (default: %(default)s; 'virtual' for a dry run)")
-    p.add_argument("--channel", default="vcan0", help="python-can channel (default: %(default)s)")
+    p.add_argument("--channel", default=None,
+                   help="python-can channel (default: vcan0; for udp_multicast 239.74.163.2, python-can's IPv4 group)")
     p.add_argument("--dbc", default=None, help=f"CAN matrix (default: $DCT_DBC, else {dbc_path(None)})")
     p.add_argument("--selector", choices=SELECTORS, default="D", help="selector position after --selector-delay (default: %(default)s)")
     p.add_argument("--throttle", type=_percent, default=25.0, metavar="PCT", help="accelerator pedal %% once it starts (default: %(default)s)")
@@ -368,7 +369,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     db = load_db_or_exit(args.dbc, "dct-drive")
     plan = Plan(args.selector, args.throttle, args.brake, args.selector_delay, args.throttle_delay,
                 tuple(args.paddle), args.paddle_hold, args.grade)
-    bus = open_bus("dct-drive", args.interface, args.channel)
+    channel = args.channel or ("239.74.163.2" if args.interface == "udp_multicast" else "vcan0")
+    bus = open_bus("dct-drive", args.interface, channel)
     if bus is None:
         return 2
     try:
