@@ -27,7 +27,10 @@ repo=$(cd "$(dirname "$0")/.." && pwd)
 bin=${DCT_BIN:-$repo/target/release}
 py=${DCT_PYTHON_BIN:-$repo/.venv/bin}
 throttle=${DCT_FAULT_THROTTLE:-25}
-flood_s=${DCT_FLOOD_S:-30}
+# 10 s: ~220,000 random frames. The emulated CPU runs flat out through the flood, so each
+# of its guest seconds costs the host many: with 30 s the campaign took 869-885 s on
+# 2026-12-22, with 10 s 356 s.
+flood_s=${DCT_FLOOD_S:-10}
 mkdir -p "$out"
 rm -f "$out"/bus.log "$out"/events.txt "$out"/*.log "$out"/alive.txt "$out"/*.events "$out"/*.probe
 ip link show vcan0 >/dev/null

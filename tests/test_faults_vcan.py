@@ -3,7 +3,7 @@
 tests/faults_vcan.sh runs plant, tcu, the python-can driver (D, steady throttle) and
 candump on vcan0 (inside a throwaway VM when this kernel has no CAN: tools/with-vcan0)
 and, one after the other: kill -9 of the plant and its restart, kill -9 of the TCU and
-its restart, vcan0 down for 2 s and up, a 30 s flood from cangen -g 0, DRV_Inputs
+its restart, vcan0 down for 2 s and up, a 10 s flood from cangen -g 0, DRV_Inputs
 frames with a wrong CRC, a repeated counter and a counter jump injected by
 tools/dct_tools/inject.py, and forged DCT_Status frames (wrong CRC, counter jump, each
 claiming gears the TCU never commanded) injected the same way. This module decodes the candump log with cantools from
@@ -230,7 +230,8 @@ def run_campaign(out: Path) -> None:
     run = subprocess.run(
         # The VM's own timeout first, so qemu is gone when this one gives up. The campaign
         # took 454 s in one CI run and 869 s on 2026-12-22 on a machine of the same kind
-        # (the 30 s flood in the emulated CPU is most of it): 1500 s leaves room for both.
+        # with its flood at 30 s (most of it), 356 s with the flood at 10 s: 1500 s leaves
+        # room for the slow case.
         [str(REPO / "tools" / "with-vcan0"), "--timeout", "1500", "--", str(REPO / "tests" / "faults_vcan.sh"), str(out)],
         cwd=REPO, capture_output=True, text=True, timeout=1560,
     )
