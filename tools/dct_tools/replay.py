@@ -467,7 +467,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", help="scenario file (YAML, see tools/scenarios/README.md)")
     p.add_argument("--interface", default="socketcan", help="python-can interface (default: %(default)s; 'virtual' for a dry run)")
-    p.add_argument("--channel", default="vcan0", help="python-can channel (default: %(default)s)")
+    p.add_argument("--channel", default=None,
+                   help="python-can channel (default: vcan0; for udp_multicast 239.74.163.2, python-can's IPv4 group)")
     p.add_argument("--log", metavar="OUT.log", default=None, help="write every recorded frame here, candump -l format")
     p.add_argument("--report", action="store_true", help="print the dct-report of the recording at the end")
     p.add_argument("--png", metavar="OUT.png", default=None, help="also write the dct-report plot of the recording")
@@ -495,6 +496,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.channel is None:
+        args.channel = "239.74.163.2" if args.interface == "udp_multicast" else "vcan0"
     db = load_db_or_exit(args.dbc, PROG)
     try:
         sc = load(args.scenario, db)
