@@ -24,6 +24,17 @@ def in_private_netns(*cmd: str) -> list[str]:
     return ["unshare", "--net", "sh", "-c", NETNS_SETUP, "sh", *cmd]
 
 
+def private_netns_possible() -> bool:
+    """A private network namespace can be made here the ways tools/run-upshift tries:
+    ``unshare --net`` (root) or ``unshare --user --map-root-user --net``."""
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return False
+    for cmd in (["unshare", "--net", "true"], ["unshare", "--user", "--map-root-user", "--net", "true"]):
+        if subprocess.run(cmd, capture_output=True).returncode == 0:
+            return True
+    return False
+
+
 def unavailable(what: str, reason: str | None) -> None:
     """Skips the test for ``reason`` (fails it under CI=true, where every test must run);
     nothing when ``reason`` is None."""

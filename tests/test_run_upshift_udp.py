@@ -13,7 +13,6 @@ counters right), and, decoded here with cantools, neither node counted an E2E dr
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -26,18 +25,9 @@ REPO = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(os.environ.get("DCT_BIN", REPO / "target" / "release"))
 
 
-def _private_netns_possible() -> bool:
-    if shutil.which("unshare") is None or shutil.which("ip") is None:
-        return False
-    for cmd in (["unshare", "--net", "true"], ["unshare", "--user", "--map-root-user", "--net", "true"]):
-        if subprocess.run(cmd, capture_output=True).returncode == 0:
-            return True
-    return False
-
-
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    if not _private_netns_possible():
+    if not netns.private_netns_possible():
         netns.unavailable("run-upshift over udp_multicast", "no private network namespace (unshare) here")
     netns.require_nodes(BIN_DIR)
     out = tmp_path_factory.mktemp("upshift_udp") / "upshift.log"

@@ -16,6 +16,16 @@ __all__ = ["dbc_path", "load_db", "load_db_or_exit"]
 DBC_ENV = "DCT_DBC"
 
 
+#: python-can's IPv4 udp_multicast group, every tool's channel for that interface unless told.
+UDP_MULTICAST_GROUP = "239.74.163.2"
+
+
+def default_channel(interface: str) -> str:
+    """The channel a tool opens when given none: python-can's IPv4 group for
+    udp_multicast, vcan0 for anything else."""
+    return UDP_MULTICAST_GROUP if interface == "udp_multicast" else "vcan0"
+
+
 def dbc_path(override: str | os.PathLike[str] | None = None) -> Path:
     """Return the DBC to use: ``override``, else ``$DCT_DBC``, else ``<repo>/dbc/dct.dbc``.
 

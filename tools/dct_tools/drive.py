@@ -27,7 +27,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
-from . import dbc_path, e2e, load_db_or_exit
+from . import dbc_path, default_channel, e2e, load_db_or_exit
 
 MESSAGE = "DRV_Inputs"
 SELECTORS = ("P", "R", "N", "D", "M")
@@ -369,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     db = load_db_or_exit(args.dbc, "dct-drive")
     plan = Plan(args.selector, args.throttle, args.brake, args.selector_delay, args.throttle_delay,
                 tuple(args.paddle), args.paddle_hold, args.grade)
-    channel = args.channel or ("239.74.163.2" if args.interface == "udp_multicast" else "vcan0")
+    channel = args.channel or default_channel(args.interface)
     bus = open_bus("dct-drive", args.interface, channel)
     if bus is None:
         return 2

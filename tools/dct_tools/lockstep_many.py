@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from . import candump, load_db_or_exit, lockstep
+from . import candump, default_channel, load_db_or_exit, lockstep
 from .drive import open_bus
 from .replay import final_values
 from .scenario import ScenarioError, load
@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="SocketCAN interface (default vcan0) or udp_multicast group (default 239.74.163.2, "
                         "python-can's IPv4 group)")
     args = p.parse_args(argv)
-    channel = args.channel or ("239.74.163.2" if args.interface == "udp_multicast" else "vcan0")
+    channel = args.channel or default_channel(args.interface)
     if args.runs < 1:
         print(f"{PROG}: RUNS must be >= 1, got {args.runs}", file=sys.stderr)
         return 2

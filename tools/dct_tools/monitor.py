@@ -28,7 +28,7 @@ from typing import Any
 
 import can
 
-from . import dbc_path, load_db_or_exit
+from . import dbc_path, default_channel, load_db_or_exit
 
 SPARKS = " ▁▂▃▄▅▆▇█"
 #: A message is late when its last gap, or the time since it, exceeds this many cycles.
@@ -60,7 +60,9 @@ class View:
         self.db = db
         self.by_id = {m.frame_id: m for m in db.messages}
         self.signals: dict[str, dict[str, Any]] = {}
-        self.gaps: dict[str, deque[float]] = {m.name: deque(maxlen=100) for m in db.messages if m.cycle_time}
+        # The cyclic messages in frame-ID order, with their DBC cycles [ms].
+        self.cycle_ms = {m.name: m.cycle_time for m in sorted(db.messages, key=lambda m: m.frame_id) if m.cycle_time}
+        self.gaps: dict[str, deque[float]] = {name: deque(maxlen=100) for name in self.cycle_ms}
         self.last_seen: dict[str, float] = {}
         self.counts: dict[str, int] = {}
         self.unknown = 0
@@ -111,8 +113,7 @@ class View:
             self.spark[f"c{k}_actual"].append(_num(self.signals.get(f"ACT{k}_Status", {}).get(f"ACT{k}_NormalForce")))
 
     def late(self, name: str, now: float) -> bool:
-        m = self.db.get_message_by_name(name)
-        cycle = m.cycle_time / 1000.0
+        cycle = self.cycle_ms[name] / 1000.0
         gaps = self.gaps.get(name)
         last = self.last_seen.get(name)
         if last is None or not gaps:
@@ -150,9 +151,8 @@ class View:
         lines.append(f"fault {st.get('TCU_FaultActive', '-')}  active DTC {st.get('TCU_ActiveDtc', '-')}")
         lines.append("")
         lines.append(f"{'message':15s} {'cycle':>6s} {'median':>7s} {'max':>7s} {'count':>7s}")
-        for name in sorted(self.gaps, key=lambda n: self.db.get_message_by_name(n).frame_id):
+        for name, cycle in self.cycle_ms.items():
             gaps = self.gaps[name]
-            cycle = self.db.get_message_by_name(name).cycle_time
             med = f"{statistics.median(gaps) * 1000:7.2f}" if gaps else f"{'-':>7s}"
             mx = f"{max(gaps) * 1000:7.2f}" if gaps else f"{'-':>7s}"
             flag = "  LATE" if self.late(name, now) else ""
@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         print("dct-monitor: --refresh must be positive", file=sys.stderr)
         return 2
     db = load_db_or_exit(args.dbc, "dct-monitor")
-    channel = args.channel or ("239.74.163.2" if args.interface == "udp_multicast" else "vcan0")
+    channel = args.channel or default_channel(args.interface)
     try:
         bus = can.Bus(interface=args.interface, channel=channel)
     except (can.CanError, OSError, ValueError, ImportError) as exc:

@@ -23,7 +23,7 @@ from types import FrameType
 
 import can
 
-from . import candump
+from . import UDP_MULTICAST_GROUP, candump
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -33,7 +33,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--interface", default="udp_multicast",
                    help="python-can interface (default: %(default)s)")
-    p.add_argument("--channel", default="239.74.163.2",
+    p.add_argument("--channel", default=UDP_MULTICAST_GROUP,
                    help="python-can channel; for udp_multicast the group (default: %(default)s, python-can's IPv4 group)")
     p.add_argument("--out", required=True, type=Path, help="log file to write (overwritten)")
     p.add_argument("--label", default=None,

@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Callable, Sequence
 
-from . import analysis, candump, dbc_path, e2e, load_db_or_exit
+from . import analysis, candump, dbc_path, default_channel, e2e, load_db_or_exit
 from .drive import MESSAGE, E2ESender, Stats, _Stop, deadline_loop, open_bus, stop_on_signals
 from .scenario import Outcome, Scenario, ScenarioError, evaluate, load
 
@@ -497,7 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.channel is None:
-        args.channel = "239.74.163.2" if args.interface == "udp_multicast" else "vcan0"
+        args.channel = default_channel(args.interface)
     db = load_db_or_exit(args.dbc, PROG)
     try:
         sc = load(args.scenario, db)

@@ -397,10 +397,16 @@ impl Calibration {
     /// gear): smooth where the shafts' speeds swing with the half shafts' shuffle.
     pub fn engine_rpm_at_road_speed(&self, vehicle_kmh: f64, g: u8) -> f64 {
         let wheel_rpm = vehicle_kmh / 3.6 / self.tyre_radius_m * 60.0 / std::f64::consts::TAU;
+        self.engine_rpm_in(g, wheel_rpm)
+    }
+
+    /// Engine speed [rpm] in forward gear `g` with the final drive's output at
+    /// `output_rpm` (0 for no gear).
+    pub fn engine_rpm_in(&self, g: u8, output_rpm: f64) -> f64 {
         usize::from(g)
             .checked_sub(1)
             .and_then(|k| self.overall_ratio.get(k))
-            .map_or(0.0, |r| wheel_rpm * r)
+            .map_or(0.0, |r| output_rpm * r)
     }
 }
 

@@ -218,21 +218,13 @@ impl Strategy {
 
     /// Engine speed [rpm] in forward gear `g` at the current output shaft speed.
     pub(super) fn rpm_at_output(&self, i: &Inputs, g: Gear) -> f64 {
-        self.engine_rpm_in(g, i.output_rpm)
+        self.cal.engine_rpm_in(g, i.output_rpm)
     }
 
     /// Engine speed [rpm] in forward gear `g` at the vehicle's speed over ground: smooth
     /// where the shafts' speeds swing with the driveline's shuffle.
     pub(super) fn rpm_at_road_speed(&self, i: &Inputs, g: Gear) -> f64 {
         self.cal.engine_rpm_at_road_speed(i.vehicle_kmh, g)
-    }
-
-    /// Engine speed [rpm] in forward gear `g` with the final drive output at `output_rpm`.
-    fn engine_rpm_in(&self, g: Gear, output_rpm: f64) -> f64 {
-        usize::from(g)
-            .checked_sub(1)
-            .and_then(|k| self.cal.overall_ratio.get(k))
-            .map_or(0.0, |r| output_rpm * r)
     }
 
     /// Lowers this step's engine torque limit to `limit` [Nm] (the lowest request wins).
