@@ -297,9 +297,15 @@ fn by_name(o: &mut String, msg: &Message) {
         "    /// Sets a signal's raw value by its DBC name; false if there is no such signal."
     )
     .unwrap();
+    // A message without signals (the diagnostic ISO-TP frames) takes no value.
+    let raw = if msg.signals.is_empty() {
+        "_raw"
+    } else {
+        "raw"
+    };
     writeln!(
         o,
-        "    pub fn set_raw_by_name(&mut self, name: &str, raw: i64) -> bool {{"
+        "    pub fn set_raw_by_name(&mut self, name: &str, {raw}: i64) -> bool {{"
     )
     .unwrap();
     writeln!(o, "        match name {{").unwrap();

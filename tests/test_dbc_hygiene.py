@@ -128,9 +128,10 @@ def test_send_types_are_the_standard_list(db):
     assert definition.default_value == "NoMsgSendType"
     for m in db.messages:
         name = STANDARD_SEND_TYPES[m.dbc.attributes["GenMsgSendType"].value]
-        # The lockstep frames are sent when their sender triggers them (no message send
-        # type of their own); every other message is cyclic.
-        want = "NoMsgSendType" if m.name.startswith("SIM_") else "Cyclic"
+        # The lockstep frames and the diagnostic (ISO-TP) frames are sent when their
+        # sender triggers them (no message send type of their own); every other message
+        # is cyclic.
+        want = "NoMsgSendType" if m.name.startswith(("SIM_", "DIAG_")) else "Cyclic"
         assert name == want, f"{m.name}: {name}"
         assert (m.cycle_time or 0) > 0 if want == "Cyclic" else not m.cycle_time, m.name
 

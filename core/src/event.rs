@@ -55,6 +55,12 @@ pub enum EventKind {
     EncodeFailed { detail: String },
     /// Events were dropped because nobody drained the queue.
     Overflow { dropped: u64 },
+    /// A diagnostic ECUReset: `kind` "hard" (silent for `silence`, then a restart)
+    /// or "soft" (restarted at once).
+    EcuReset {
+        kind: &'static str,
+        silence: Duration,
+    },
 }
 
 impl EventKind {
@@ -71,6 +77,7 @@ impl EventKind {
             EventKind::E2eDropped { .. } => "E2eDropped",
             EventKind::EncodeFailed { .. } => "EncodeFailed",
             EventKind::Overflow { .. } => "Overflow",
+            EventKind::EcuReset { .. } => "EcuReset",
         }
     }
 

@@ -89,6 +89,12 @@ pub fn log_event(name: &str, e: &Event) {
         EventKind::Overflow { dropped } => {
             tracing::warn!(t, "{name}: {dropped} events dropped (queue full)")
         }
+        EventKind::EcuReset { kind, silence } => {
+            tracing::info!(
+                t,
+                "ECUReset ({kind}): silent for {silence:?}, then restarted"
+            )
+        }
         other => tracing::info!(t, "{other:?}"),
     }
 }
@@ -146,6 +152,10 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
         }
         EventKind::EncodeFailed { detail } => put("detail", detail.as_str().into()),
         EventKind::Overflow { dropped } => put("dropped", (*dropped).into()),
+        EventKind::EcuReset { kind, silence } => {
+            put("kind", (*kind).into());
+            put("silence_ms", (silence.as_secs_f64() * 1e3).into());
+        }
         other => put("debug", format!("{other:?}").into()),
     }
     serde_json::Value::Object(o).to_string()

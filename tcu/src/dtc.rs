@@ -6,6 +6,17 @@
 use dct_core::Timestamp;
 pub use dct_dbc::TcuStatusTcuActiveDtc as Dtc;
 
+/// What the TCU saw when a code first failed (since the last clear): the DTC
+/// snapshot record of ReadDTCInformation 0x04.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Snapshot {
+    pub vehicle_kmh: f64,
+    pub gear_actual: u8,
+    /// `TCU_ShiftPhase` raw value.
+    pub phase: u8,
+    pub at: Timestamp,
+}
+
 /// Status of one code.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DtcRecord {
@@ -16,6 +27,7 @@ pub struct DtcRecord {
     pub occurrences: u32,
     pub first_seen: Timestamp,
     pub last_seen: Timestamp,
+    pub snapshot: Option<Snapshot>,
 }
 
 /// The fault memory.
@@ -40,6 +52,7 @@ impl DtcMemory {
                     occurrences: 0,
                     first_seen: now,
                     last_seen: now,
+                    snapshot: None,
                 });
                 self.records.last_mut().expect("just pushed")
             }
@@ -53,6 +66,14 @@ impl DtcMemory {
         rec.last_seen = now;
         self.active_order.push(code);
         true
+    }
+
+    /// Keeps `snapshot` as the code's first-failure snapshot unless it has one.
+    pub fn freeze(&mut self, code: Dtc, snapshot: Snapshot) {
+        let code = u16::from(code);
+        if let Some(r) = self.records.iter_mut().find(|r| r.code == code) {
+            r.snapshot.get_or_insert(snapshot);
+        }
     }
 
     /// Marks `code` no longer active; true if it was active.
@@ -84,6 +105,23 @@ impl DtcMemory {
     pub fn records(&self) -> &[DtcRecord] {
         &self.records
     }
+
+    /// ClearDiagnosticInformation of every code (`None`) or one: a code whose fault is
+    /// gone is forgotten; one still active stays, as if it occurred once at `now` (its
+    /// monitor would fail again at once; the monitors report transitions only).
+    pub fn clear(&mut self, now: Timestamp, code: Option<u16>) {
+        self.records.retain_mut(|r| {
+            if code.is_some_and(|c| c != r.code) {
+                return true;
+            }
+            if r.active {
+                r.occurrences = 1;
+                r.first_seen = now;
+                r.last_seen = now;
+            }
+            r.active
+        });
+    }
 }
 
 #[cfg(test)]
@@ -110,5 +148,27 @@ mod tests {
             (true, true, 2, t(10), t(60))
         );
         assert_eq!(m.records().len(), 2);
+    }
+
+    #[test]
+    fn a_clear_forgets_healed_codes_and_restarts_active_ones() {
+        let mut m = DtcMemory::default();
+        let t = Duration::from_millis;
+        m.raise(Dtc::PlantStatusLost, t(10));
+        m.heal(Dtc::PlantStatusLost, t(20));
+        m.raise(Dtc::PlantStatusLost, t(30));
+        m.raise(Dtc::GearImplausible, t(40));
+        m.heal(Dtc::GearImplausible, t(50));
+        m.clear(t(60), Some(0xC402));
+        assert_eq!(m.records().len(), 1);
+        m.clear(t(70), None);
+        let r = m.records()[0];
+        assert_eq!(
+            (r.code, r.active, r.occurrences, r.first_seen),
+            (0xC100, true, 1, t(70))
+        );
+        m.heal(Dtc::PlantStatusLost, t(80));
+        m.clear(t(90), None);
+        assert!(m.records().is_empty());
     }
 }

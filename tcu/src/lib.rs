@@ -8,6 +8,7 @@
 //! threads, clocks or logging: the `tcu` binary (crate dct-nodes) owns those.
 #![forbid(unsafe_code)]
 
+pub mod diag;
 pub mod dtc;
 pub mod plausibility;
 pub mod schedule;
@@ -18,6 +19,7 @@ use dct_core::timer::{Timer, TimerTable};
 use dct_core::{Event, EventKind, EventQueue, Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, AliveCounter};
 use dct_dbc::*;
+use diag::{Diagnostics, Live};
 use dtc::{Dtc, DtcMemory};
 use plausibility::{GearCheck, Verdict};
 use std::collections::VecDeque;
@@ -77,6 +79,9 @@ pub struct Tcu {
     /// (actual gear, target gear, phase) last reported as an event.
     shift_state: (u8, u8, u8),
     refused: u8,
+    diag: Diagnostics,
+    /// After an ECUReset hardReset: silent (no frames out, none taken) until then.
+    rebooting_until: Option<Timestamp>,
 }
 
 impl Tcu {
@@ -109,6 +114,8 @@ impl Tcu {
             events: EventQueue::default(),
             shift_state: (0, 0, 0),
             refused: 0,
+            diag: Diagnostics::default(),
+            rebooting_until: None,
         }
     }
 
@@ -128,6 +135,25 @@ impl Tcu {
     /// The fault memory.
     pub fn dtcs(&self) -> &DtcMemory {
         &self.dtc
+    }
+
+    /// The diagnostic port (UDS over ISO-TP).
+    pub fn diagnostics(&self) -> &Diagnostics {
+        &self.diag
+    }
+
+    /// The state a diagnostic request may read or change, borrowed apart from the
+    /// port so that both can be handed to it.
+    fn live(&mut self) -> (&mut Diagnostics, Live<'_>, &mut VecDeque<Frame>) {
+        let timeouts = self.monitors.iter().map(|m| m.losses()).sum();
+        let live = Live {
+            inputs: &self.inputs,
+            strategy: &self.strategy,
+            dtc: &mut self.dtc,
+            rx: &self.rx,
+            timeouts,
+        };
+        (&mut self.diag, live, &mut self.tx)
     }
 
     /// Counts of the E2E check of `DRV_Inputs`.
@@ -237,7 +263,19 @@ impl Tcu {
     }
 
     fn raise(&mut self, code: Dtc, now: Timestamp, detail: String) {
+        // ControlDTCSetting off: no DTC changes status (the loss events still go out).
+        if !self.diag.server().dtc_setting_on() {
+            return;
+        }
         if self.dtc.raise(code, now) {
+            let out = self.strategy.outputs();
+            let snapshot = dtc::Snapshot {
+                vehicle_kmh: self.inputs.vehicle_kmh,
+                gear_actual: out.gear_actual,
+                phase: out.phase.raw(),
+                at: now,
+            };
+            self.dtc.freeze(code, snapshot);
             let code = u16::from(code);
             let occurrences = self
                 .dtc
@@ -257,6 +295,9 @@ impl Tcu {
     }
 
     fn heal(&mut self, code: Dtc, now: Timestamp) {
+        if !self.diag.server().dtc_setting_on() {
+            return;
+        }
         if self.dtc.heal(code, now) {
             let code = u16::from(code);
             self.events.push(now, EventKind::DtcHealed { code });
@@ -383,6 +424,58 @@ impl Tcu {
         }
     }
 
+    /// A cyclic frame goes out unless CommunicationControl disabled normal TX (the
+    /// strategy and the alive counters run on meanwhile, as lost frames would).
+    fn send_cyclic(&mut self, f: Frame) {
+        if self.diag.server().normal_tx_enabled() {
+            self.tx.push_back(f);
+        }
+    }
+
+    /// Performs an ECUReset the diagnostic server asked for (its positive response
+    /// is already queued): a hard reset first falls silent, a soft one restarts now.
+    fn reset_if_asked(&mut self, now: Timestamp) {
+        match self.diag.take_reset() {
+            Some(dct_uds::Reset::Hard) => {
+                let silence = self.diag.hard_reset_silence();
+                self.rebooting_until = Some(now + silence);
+                self.events.push(
+                    now,
+                    EventKind::EcuReset {
+                        kind: "hard",
+                        silence,
+                    },
+                );
+            }
+            Some(dct_uds::Reset::Soft) => {
+                let silence = Timestamp::ZERO;
+                self.events.push(
+                    now,
+                    EventKind::EcuReset {
+                        kind: "soft",
+                        silence,
+                    },
+                );
+                self.restart(now);
+            }
+            None => {}
+        }
+    }
+
+    /// The TCU as after power-on at `now`, keeping what is not volatile: the
+    /// calibration, the fault memory and the diagnostic identity and delay.
+    fn restart(&mut self, now: Timestamp) {
+        let cal = self.strategy.calibration().clone();
+        let mut fresh = Tcu::new(cal);
+        fresh.dtc = std::mem::take(&mut self.dtc);
+        fresh.diag = self.diag.restarted();
+        fresh.timers = TimerTable::all_at(now);
+        // The response that asked for it, and events not drained yet, still go out.
+        fresh.tx = std::mem::take(&mut self.tx);
+        fresh.events = std::mem::take(&mut self.events);
+        *self = fresh;
+    }
+
     fn send_control(&mut self, now: Timestamp) {
         for k in 0..2 {
             self.inputs.motor_age[k] = now.saturating_sub(self.act_rx[k]);
@@ -427,7 +520,7 @@ impl Tcu {
             }
         }
         e2e::protect(&mut cmd, self.clutch_counter.next_value());
-        self.tx.push_back(Frame::from_frame(&cmd));
+        self.send_cyclic(Frame::from_frame(&cmd));
     }
 
     fn send_status(&mut self, now: Timestamp) {
@@ -441,7 +534,7 @@ impl Tcu {
         st.set_tcu_active_dtc_raw_val(self.dtc.active_code());
         // 400 Nm is the DBC's "no limit".
         let _ = st.set_tcu_engine_torque_limit_saturating(out.torque_limit_nm.unwrap_or(400.0));
-        self.tx.push_back(Frame::from_frame(&st));
+        self.send_cyclic(Frame::from_frame(&st));
         self.report_shift_state(now, &st);
     }
 
@@ -489,7 +582,7 @@ impl Tcu {
         d.set_tcu_diag_dtc_stored_raw_val(
             u8::try_from(self.dtc.records().len()).unwrap_or(u8::MAX),
         );
-        self.tx.push_back(Frame::from_frame(&d));
+        self.send_cyclic(Frame::from_frame(&d));
     }
 
     fn send_gear_cmd(&mut self, now: Timestamp) {
@@ -499,7 +592,7 @@ impl Tcu {
         g.set_tcu_even_gear_target_raw_val(out.preselect[1]);
         self.gears.sent(now, out.preselect);
         e2e::protect(&mut g, self.gear_counter.next_value());
-        self.tx.push_back(Frame::from_frame(&g));
+        self.send_cyclic(Frame::from_frame(&g));
     }
 }
 
@@ -521,6 +614,16 @@ impl Default for Tcu {
 impl Node for Tcu {
     fn handle_frame(&mut self, now: Timestamp, frame: &Frame) {
         self.rx.frames += 1;
+        if self.rebooting_until.is_some() {
+            self.rx.ignored += 1;
+            return;
+        }
+        if let Some(id) = frame.standard_id().filter(|id| Diagnostics::takes(*id)) {
+            let (diag, mut live, tx) = self.live();
+            diag.handle_frame(now, id, embedded_can::Frame::data(frame), &mut live, tx);
+            self.reset_if_asked(now);
+            return;
+        }
         match receive(frame) {
             Ok(m) => self.read(now, m),
             Err(why) => self.rx.count_rejected(why),
@@ -528,7 +631,15 @@ impl Node for Tcu {
     }
 
     fn handle_timeout(&mut self, now: Timestamp) {
+        match self.rebooting_until {
+            Some(t) if now < t => return,
+            Some(_) => self.restart(now),
+            None => {}
+        }
         self.supervise(now);
+        let (diag, mut live, tx) = self.live();
+        diag.handle_timeout(now, &mut live, tx);
+        self.reset_if_asked(now);
         // One control step per TcuClutchCmd cycle; status and gear command at their own.
         for timer in Tx::ALL {
             if !self.timers.is_due(*timer, now) {
@@ -561,10 +672,14 @@ impl Node for Tcu {
     }
 
     fn poll_timeout(&self) -> Option<Timestamp> {
+        if let Some(t) = self.rebooting_until {
+            return Some(t);
+        }
         // The schedule, and the supervision deadlines: a loss is acted on at the
         // instant it happens, not at the next cycle.
         let deadlines = self.monitors.iter().filter_map(|m| m.deadline());
-        deadlines.chain(self.timers.next()).min()
+        let diag = self.diag.poll_timeout();
+        deadlines.chain(self.timers.next()).chain(diag).min()
     }
 
     fn poll_event(&mut self) -> Option<Event> {

@@ -59,7 +59,10 @@ class Tagger:
     SIM_TcuAck, the plant's and SIM_PlantAck, each sender's in arrival order."""
 
     def __init__(self, db: Any) -> None:
-        self.sender = {m.frame_id: m.senders[0] for m in db.messages if m.senders and not m.is_extended_frame}
+        # The TCU and the plant are nodes with turns; any other sender (the driver, a
+        # diagnostic tester) is on the driver's side.
+        self.sender = {m.frame_id: m.senders[0] if m.senders[0] in ("TCU", "PLANT") else "DRIVER"
+                       for m in db.messages if m.senders and not m.is_extended_frame}
         self.ack_ids = {db.get_message_by_name(TCU_ACK[0]).frame_id: "TCU",
                         db.get_message_by_name(END_ACK[0]).frame_id: "PLANT"}
         self.last_ack = {"TCU": -1, "PLANT": -1}

@@ -13,7 +13,10 @@ use std::process::ExitCode;
 ///
 /// Reads DRV_Inputs and the plant's ACT1/ACT2/ENG/DCT status frames, runs the shift
 /// strategy every TCU_ClutchCmd cycle, and sends TCU_ClutchCmd, TCU_GearCmd,
-/// TCU_Status and TCU_Diag at their DBC cycle times. Logs go to standard error,
+/// TCU_Status and TCU_Diag at their DBC cycle times. It answers a UDS diagnostic
+/// tester over ISO-TP on DIAG_TcuPhysReq/DIAG_FunctionalReq (0x7E1/0x7DF, response
+/// 0x7E9), as uds/diagnostics.toml describes (dct-diag, udsoncan, isotpsend).
+/// Logs go to standard error,
 /// filtered by RUST_LOG (for example RUST_LOG=debug). SIGINT or SIGTERM stop it cleanly.
 #[derive(Parser, Debug)]
 #[command(version)]

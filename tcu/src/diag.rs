@@ -1,0 +1,495 @@
+//! Diagnostics: the UDS server (crate dct-uds) on the DBC's DIAG_* frames, through
+//! the sans-IO ISO-TP transport (crate isotp), serving the TCU's live state.
+//!
+//! Physical requests arrive on `DIAG_TcuPhysReq` (0x7E1) as ISO-TP messages of any
+//! length; functional ones on `DIAG_FunctionalReq` (0x7DF) as single frames only
+//! (ISO 15765-2 allows nothing else there). Every response and flow control goes on
+//! `DIAG_TcuPhysResp` (0x7E9), padded with 0xCC.
+use crate::dtc::DtcMemory;
+use crate::strategy::{ClutchCmd, Inputs, Outputs, Strategy};
+use dct_core::{Frame, Timestamp};
+use dct_dbc::{DiagFunctionalReq, DiagTcuPhysReq, DiagTcuPhysResp, RxStats};
+use dct_uds::{Addressing, Application, Description, DtcState, Server, Value};
+use isotp::pdu::Pdu;
+
+/// What the TCU says about itself (F190, F18C, F195).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Identity {
+    pub vin: String,
+    pub serial: String,
+    pub software_version: String,
+}
+
+impl Default for Identity {
+    fn default() -> Self {
+        Identity {
+            // 17 characters without I, O and Q, as a VIN has.
+            vin: "DCT0EMU0000000001".into(),
+            serial: "TCU0000001".into(),
+            software_version: env!("CARGO_PKG_VERSION").into(),
+        }
+    }
+}
+
+/// SecurityAccess seeds come from this and each request's instant: the same
+/// requests at the same instants give the same seeds (lockstep), while a tester in
+/// real time cannot predict them to the microsecond. Not cryptographic.
+const SEED: u64 = 0xD1A6_5EED_0000_0001;
+
+/// The TCU's diagnostic port.
+pub struct Diagnostics {
+    phys: isotp::Channel,
+    server: Server,
+    identity: Identity,
+}
+
+impl Default for Diagnostics {
+    fn default() -> Self {
+        Diagnostics {
+            phys: isotp::Channel::new(isotp::Config {
+                tx_id: u32::from(DiagTcuPhysResp::RAW_ID),
+                rx_id: u32::from(DiagTcuPhysReq::RAW_ID),
+                ..isotp::Config::default()
+            }),
+            server: Server::new(Description::tcu(), SEED),
+            identity: Identity::default(),
+        }
+    }
+}
+
+/// The TCU state a request may read or change.
+pub(crate) struct Live<'a> {
+    pub inputs: &'a Inputs,
+    pub strategy: &'a Strategy,
+    pub dtc: &'a mut DtcMemory,
+    pub rx: &'a RxStats,
+    pub timeouts: u64,
+}
+
+impl Diagnostics {
+    /// True for the IDs this port takes (before any DBC decoding: ISO-TP frames
+    /// may be shorter than the DBC's 8 bytes).
+    pub fn takes(id: u16) -> bool {
+        id == DiagTcuPhysReq::RAW_ID || id == DiagFunctionalReq::RAW_ID
+    }
+
+    pub fn server(&self) -> &Server {
+        &self.server
+    }
+
+    pub(crate) fn take_reset(&mut self) -> Option<dct_uds::Reset> {
+        self.server.take_reset()
+    }
+
+    pub(crate) fn hard_reset_silence(&self) -> std::time::Duration {
+        self.server.description().hard_reset_silence
+    }
+
+    /// The port after an ECU reset: a fresh ISO-TP channel (the reset's response is
+    /// a single frame, already handed out), the server restarted (see
+    /// [`Server::restarted`]).
+    pub(crate) fn restarted(&self) -> Diagnostics {
+        Diagnostics {
+            phys: isotp::Channel::new(self.phys.config().clone()),
+            server: self.server.restarted(),
+            identity: self.identity.clone(),
+        }
+    }
+
+    pub(crate) fn handle_frame(
+        &mut self,
+        now: Timestamp,
+        id: u16,
+        data: &[u8],
+        live: &mut Live<'_>,
+        tx: &mut impl Extend<Frame>,
+    ) {
+        if id == DiagTcuPhysReq::RAW_ID {
+            self.phys.handle_frame(now, data);
+        } else if let Ok(Pdu::Single(req)) = Pdu::decode(data) {
+            let req = req.to_vec();
+            self.serve(now, &req, Addressing::Functional, live);
+            self.drain(now, tx);
+            return;
+        }
+        self.pump(now, live, tx);
+    }
+
+    pub(crate) fn handle_timeout(
+        &mut self,
+        now: Timestamp,
+        live: &mut Live<'_>,
+        tx: &mut impl Extend<Frame>,
+    ) {
+        self.phys.handle_timeout(now);
+        self.server.handle_timeout(now);
+        self.pump(now, live, tx);
+    }
+
+    pub fn poll_timeout(&self) -> Option<Timestamp> {
+        [self.phys.poll_timeout(), self.server.poll_timeout()]
+            .into_iter()
+            .flatten()
+            .min()
+    }
+
+    /// Serves every message the channel received, then hands out its frames.
+    fn pump(&mut self, now: Timestamp, live: &mut Live<'_>, tx: &mut impl Extend<Frame>) {
+        while let Some(ev) = self.phys.poll_event() {
+            if let isotp::Event::Received(req) = ev {
+                self.serve(now, &req, Addressing::Physical, live);
+            }
+        }
+        self.drain(now, tx);
+    }
+
+    fn drain(&mut self, now: Timestamp, tx: &mut impl Extend<Frame>) {
+        while let Some(f) = self.phys.poll_transmit(now) {
+            tx.extend(Frame::standard(DiagTcuPhysResp::RAW_ID, f.data()));
+        }
+    }
+
+    fn serve(&mut self, now: Timestamp, req: &[u8], addressing: Addressing, live: &mut Live<'_>) {
+        let mut app = App {
+            live,
+            identity: &self.identity,
+            now,
+        };
+        if let Some(resp) = self.server.handle_request(now, req, addressing, &mut app) {
+            // A response while the previous one is still going out is dropped: the
+            // tester broke the request-response order (ISO 14229-2 leaves it to us).
+            let _ = self.phys.send(now, &resp);
+        }
+    }
+}
+
+struct App<'a, 'b> {
+    live: &'b mut Live<'a>,
+    identity: &'b Identity,
+    now: Timestamp,
+}
+
+fn force_target(cmd: ClutchCmd) -> f64 {
+    match cmd {
+        ClutchCmd::Force(f) => f,
+        ClutchCmd::Open | ClutchCmd::Position(_) => 0.0,
+    }
+}
+
+impl Application for App<'_, '_> {
+    fn value(&self, did: &str) -> Option<Value> {
+        let i = self.live.inputs;
+        let o: &Outputs = self.live.strategy.outputs();
+        let n = |x: f64| Some(Value::Number(x));
+        let t = |s: &str| Some(Value::Text(s.as_bytes().to_vec()));
+        match did {
+            "VIN" => t(&self.identity.vin),
+            "EcuSerialNumber" => t(&self.identity.serial),
+            "SoftwareVersion" => t(&self.identity.software_version),
+            "GearActual" => n(f64::from(o.gear_actual)),
+            "GearTarget" => n(f64::from(o.gear_target)),
+            "ShiftPhase" => n(f64::from(o.phase.raw())),
+            "EngineSpeed" => n(i.engine_rpm),
+            "EngineTorque" => n(i.engine_torque_nm),
+            "InputShaft1Speed" => n(i.input_rpm[0]),
+            "InputShaft2Speed" => n(i.input_rpm[1]),
+            "OutputShaftSpeed" => n(i.output_rpm),
+            "VehicleSpeed" => n(i.vehicle_kmh),
+            "Clutch1ForceTarget" => n(force_target(o.clutch[0])),
+            "Clutch2ForceTarget" => n(force_target(o.clutch[1])),
+            "Clutch1Force" => n(i.normal_force_n[0]),
+            "Clutch2Force" => n(i.normal_force_n[1]),
+            "Motor1Angle" => n(i.motor_angle_rad[0]),
+            "Motor2Angle" => n(i.motor_angle_rad[1]),
+            "Motor1Speed" => n(i.motor_speed_rad_s[0]),
+            "Motor2Speed" => n(i.motor_speed_rad_s[1]),
+            "KissPointAngle" => n(self.live.strategy.calibration().kiss_angle_rad),
+            "E2eDroppedFrames" => n(self.live.rx.e2e_dropped as f64),
+            "RxTimeouts" => n(self.live.timeouts as f64),
+            "OperatingTime" => n(self.now.as_secs_f64()),
+            _ => None,
+        }
+    }
+
+    fn dtc_state(&self, name: &str) -> Option<DtcState> {
+        let code = dtc_code(name)?;
+        let r = self.live.dtc.records().iter().find(|r| r.code == code)?;
+        // A record exists only for a code that occurred in this process's life and
+        // since the last clear: one operation cycle is the process's life.
+        Some(DtcState {
+            test_failed: r.active,
+            failed_this_cycle: true,
+            failed_since_clear: true,
+            confirmed: r.stored,
+        })
+    }
+
+    fn dtc_snapshot(&self, name: &str, did: &str) -> Option<Value> {
+        let code = dtc_code(name)?;
+        let r = self.live.dtc.records().iter().find(|r| r.code == code)?;
+        let s = r.snapshot?;
+        let x = match did {
+            "VehicleSpeed" => s.vehicle_kmh,
+            "GearActual" => f64::from(s.gear_actual),
+            "ShiftPhase" => f64::from(s.phase),
+            "OperatingTime" => s.at.as_secs_f64(),
+            _ => return None,
+        };
+        Some(Value::Number(x))
+    }
+
+    fn dtc_extended_data(&self, name: &str, record: &str) -> Option<u32> {
+        let code = dtc_code(name)?;
+        let r = self.live.dtc.records().iter().find(|r| r.code == code)?;
+        match record {
+            "OccurrenceCounter" => Some(r.occurrences),
+            _ => None,
+        }
+    }
+
+    fn clear_dtcs(&mut self, now: Timestamp, name: Option<&str>) {
+        match name {
+            None => self.live.dtc.clear(now, None),
+            Some(n) => {
+                if let Some(code) = dtc_code(n) {
+                    self.live.dtc.clear(now, Some(code));
+                }
+            }
+        }
+    }
+}
+
+/// The DBC code of a DTC named in the description (its TCU_ActiveDtc value name).
+fn dtc_code(name: &str) -> Option<u16> {
+    use crate::dtc::Dtc;
+    [
+        Dtc::PlantStatusLost,
+        Dtc::DriverInputsLost,
+        Dtc::GearImplausible,
+    ]
+    .into_iter()
+    .find(|d| format!("{d:?}") == name)
+    .map(u16::from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_described_did_snapshot_did_and_extended_record_is_served() {
+        use crate::dtc::{Dtc, DtcMemory, Snapshot};
+        let d = Description::tcu();
+        let mut dtc = DtcMemory::default();
+        let t = Timestamp::from_millis(1500);
+        dtc.raise(Dtc::PlantStatusLost, t);
+        let snap = Snapshot {
+            vehicle_kmh: 42.0,
+            gear_actual: 3,
+            phase: 0,
+            at: t,
+        };
+        dtc.freeze(Dtc::PlantStatusLost, snap);
+        let strategy = Strategy::new(crate::strategy::Calibration::default());
+        let mut live = Live {
+            inputs: &Inputs::default(),
+            strategy: &strategy,
+            dtc: &mut dtc,
+            rx: &RxStats::default(),
+            timeouts: 0,
+        };
+        let identity = Identity::default();
+        let app = App {
+            live: &mut live,
+            identity: &identity,
+            now: t,
+        };
+        for did in &d.dids {
+            // F186 is the server's own.
+            assert!(
+                did.id == 0xF186 || app.value(&did.name).is_some(),
+                "{} not served",
+                did.name
+            );
+        }
+        for name in &d.snapshot.dids {
+            assert!(
+                app.dtc_snapshot("PlantStatusLost", name).is_some(),
+                "snapshot {name}"
+            );
+        }
+        let speed = app.dtc_snapshot("PlantStatusLost", "VehicleSpeed");
+        assert_eq!(speed, Some(Value::Number(42.0)));
+        assert_eq!(app.dtc_snapshot("GearImplausible", "VehicleSpeed"), None);
+        for e in &d.extended_data {
+            let v = app.dtc_extended_data("PlantStatusLost", &e.name);
+            assert_eq!(v, Some(1), "{}", e.name);
+        }
+    }
+
+    #[test]
+    fn every_described_dtc_is_a_code_of_the_dbc() {
+        for d in &Description::tcu().dtcs {
+            let code = dtc_code(&d.name).unwrap_or_else(|| panic!("{}: no DBC code", d.name));
+            assert_eq!(u32::from(code) << 8, d.number, "{}", d.name);
+        }
+    }
+}
+
+#[cfg(test)]
+mod over_frames {
+    use crate::Tcu;
+    use dct_core::{Frame, Node};
+    use dct_dbc::{DiagFunctionalReq, DiagTcuPhysReq, DiagTcuPhysResp};
+    use std::time::Duration;
+
+    /// Carries one request from a tester's ISO-TP channel to the TCU and the answer
+    /// back, in virtual time; returns the response and when it was complete.
+    fn ask(tcu: &mut Tcu, t0: Duration, to: u16, req: &[u8]) -> Option<(Vec<u8>, Duration)> {
+        let mut tester = isotp::Channel::new(isotp::Config {
+            tx_id: u32::from(to),
+            rx_id: u32::from(DiagTcuPhysResp::RAW_ID),
+            ..isotp::Config::default()
+        });
+        tester.send(t0, req).ok()?;
+        let mut now = t0;
+        // Twice P2 (50 ms): an answer later than that is no answer.
+        while now < t0 + Duration::from_millis(100) {
+            // Frames both ways until neither side has more at this instant.
+            let mut moved = true;
+            while moved {
+                moved = false;
+                while let Some(f) = tester.poll_transmit(now) {
+                    tcu.handle_frame(now, &Frame::standard(to, f.data())?);
+                    moved = true;
+                }
+                while let Some(f) = tcu.poll_transmit() {
+                    if f.standard_id() == Some(DiagTcuPhysResp::RAW_ID) {
+                        tester.handle_frame(now, embedded_can::Frame::data(&f));
+                        moved = true;
+                    }
+                }
+            }
+            while let Some(ev) = tester.poll_event() {
+                if let isotp::Event::Received(resp) = ev {
+                    return Some((resp, now));
+                }
+            }
+            now += Duration::from_millis(1);
+            tester.handle_timeout(now);
+            tcu.handle_timeout(now);
+        }
+        None
+    }
+
+    #[test]
+    fn a_tester_reads_the_vin_over_iso_tp_in_the_same_millisecond() {
+        let mut tcu = Tcu::default();
+        let t0 = Duration::from_millis(100);
+        let (resp, at) = ask(
+            &mut tcu,
+            t0,
+            DiagTcuPhysReq::RAW_ID,
+            &[0x22, 0xF1, 0x90, 0xF1, 0x95],
+        )
+        .expect("answer");
+        let mut want = vec![0x62, 0xF1, 0x90];
+        want.extend_from_slice(b"DCT0EMU0000000001");
+        want.extend_from_slice(&[0xF1, 0x95]);
+        want.extend_from_slice(format!("{:<8}", env!("CARGO_PKG_VERSION")).as_bytes());
+        assert_eq!(resp, want);
+        // FF, FC and all CFs (STmin 0) within the step the request arrived in.
+        assert_eq!(at, t0);
+    }
+
+    #[test]
+    fn functional_requests_are_answered_physically_and_unsupported_ones_stay_silent() {
+        let mut tcu = Tcu::default();
+        let t = Duration::from_millis(5);
+        let (resp, _) = ask(&mut tcu, t, DiagFunctionalReq::RAW_ID, &[0x3E, 0x00]).expect("3E");
+        assert_eq!(resp, vec![0x7E, 0x00]);
+        assert_eq!(
+            ask(
+                &mut tcu,
+                t,
+                DiagFunctionalReq::RAW_ID,
+                &[0x31, 0x01, 0xFF, 0x00]
+            ),
+            None
+        );
+        let (resp, _) = ask(
+            &mut tcu,
+            t,
+            DiagTcuPhysReq::RAW_ID,
+            &[0x31, 0x01, 0xFF, 0x00],
+        )
+        .expect("NRC");
+        assert_eq!(resp, vec![0x7F, 0x31, 0x11]);
+    }
+
+    /// Steps the TCU alone from `from` to `to` (1 ms); its cyclic (non-diagnostic)
+    /// frames sent meanwhile.
+    fn cyclic_frames(tcu: &mut Tcu, from: Duration, to: Duration) -> usize {
+        let mut n = 0;
+        let mut now = from;
+        while now < to {
+            tcu.handle_timeout(now);
+            n += std::iter::from_fn(|| tcu.poll_transmit())
+                .filter(|f| f.standard_id() != Some(DiagTcuPhysResp::RAW_ID))
+                .count();
+            now += Duration::from_millis(1);
+        }
+        n
+    }
+
+    #[test]
+    fn communication_control_silences_the_cyclic_frames_but_not_the_answers() {
+        let mut tcu = Tcu::default();
+        let ms = Duration::from_millis;
+        let phys = DiagTcuPhysReq::RAW_ID;
+        // TCU_ClutchCmd and TCU_Status every 10 ms, TCU_GearCmd 20, TCU_Diag 100
+        // (all four at 0 ms).
+        assert_eq!(cyclic_frames(&mut tcu, ms(0), ms(100)), 10 + 10 + 5 + 1);
+        assert_eq!(
+            ask(&mut tcu, ms(100), phys, &[0x10, 0x03]).map(|r| r.0[0]),
+            Some(0x50)
+        );
+        assert_eq!(
+            ask(&mut tcu, ms(101), phys, &[0x28, 0x01, 0x01]).map(|r| r.0),
+            Some(vec![0x68, 0x01])
+        );
+        assert_eq!(cyclic_frames(&mut tcu, ms(102), ms(300)), 0);
+        let (resp, _) = ask(&mut tcu, ms(300), phys, &[0x22, 0xF1, 0x86]).expect("answer");
+        assert_eq!(resp, vec![0x62, 0xF1, 0x86, 0x03]);
+        ask(&mut tcu, ms(301), phys, &[0x28, 0x00, 0x01]);
+        // All four at once (each was due while silent), then at their cycles again.
+        assert_eq!(cyclic_frames(&mut tcu, ms(302), ms(303)), 4);
+        assert_eq!(cyclic_frames(&mut tcu, ms(303), ms(403)), 10 + 10 + 5 + 1);
+    }
+
+    #[test]
+    fn a_hard_reset_falls_silent_for_its_time_then_restarts_in_default_session() {
+        let mut tcu = Tcu::default();
+        let ms = Duration::from_millis;
+        let phys = DiagTcuPhysReq::RAW_ID;
+        cyclic_frames(&mut tcu, ms(0), ms(50));
+        ask(&mut tcu, ms(50), phys, &[0x10, 0x03]);
+        let (resp, at) = ask(&mut tcu, ms(51), phys, &[0x11, 0x01]).expect("answer");
+        assert_eq!((resp, at), (vec![0x51, 0x01], ms(51)));
+        let silence = tcu.diag.hard_reset_silence();
+        assert_eq!(silence, ms(500));
+        assert_eq!(cyclic_frames(&mut tcu, ms(52), ms(300)), 0);
+        let answer = ask(&mut tcu, ms(300), phys, &[0x3E, 0x00]);
+        assert_eq!(answer, None, "no answers while rebooting");
+        assert_eq!(cyclic_frames(&mut tcu, ms(400), ms(51) + silence), 0);
+        assert!(
+            cyclic_frames(&mut tcu, ms(551), ms(552)) > 0,
+            "back at 551 ms"
+        );
+        assert_eq!(tcu.diagnostics().server().session(), 0x01);
+        let events: Vec<_> = std::iter::from_fn(|| tcu.poll_event())
+            .map(|e| e.kind.name())
+            .collect();
+        assert!(events.contains(&"EcuReset"), "{events:?}");
+    }
+}

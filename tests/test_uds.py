@@ -1,0 +1,252 @@
+"""The TCU's UDS server against third-party testers: udsoncan's Client over can-isotp
+(PyPI, unmodified), the `tcu` and `plant` binaries running, the car driving off in D
+meanwhile. One session (tests/uds_probe.py) per bus:
+
+- ``udp``: python-can's udp_multicast bus inside a private network namespace with
+  loopback only, the tester on can-isotp's own ISO-TP (CanStack);
+- ``vcan`` (marker vcan, in tools/test-all's VM step): vcan0 in the project's VM
+  (tools/with-vcan0), the tester on the Linux kernel's ISO-TP (module can-isotp)
+  through can-isotp's socket; the TCU runs its own sans-IO ISO-TP on raw frames.
+
+Each test asserts one service's answers on each bus: a positive response and at least
+two NRCs, byte for byte where the standard fixes the bytes. The expected values come
+from uds/diagnostics.toml (read with tomllib, as the tester does).
+
+The udp session needs root (``unshare --net``) and target/release/{tcu,plant}; it
+skips without them, except under CI=true, where it fails.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from dct_tools import load_db
+import netns
+
+REPO = Path(__file__).resolve().parents[1]
+BIN_DIR = Path(os.environ.get("DCT_UDP_BIN_DIR", REPO / "target" / "release"))
+PROBE = Path(__file__).with_name("uds_probe.py")
+DESC = tomllib.loads((REPO / "uds" / "diagnostics.toml").read_text())
+PLANT_LOST = 0xC10000
+#: ISO 14229-1 DTC status bits.
+TEST_FAILED, CONFIRMED = 0x01, 0x08
+
+
+def _session(out: Path, bus: str) -> list[str]:
+    probe = [sys.executable, str(PROBE), "--bin-dir", str(BIN_DIR), "--out", str(out)]
+    if bus == "udp":
+        netns.require("UDS test", BIN_DIR)
+        return netns.in_private_netns(*probe, "--bus", "udp_multicast:239.74.163.4")
+    # The VM's own timeout first, so qemu is gone when this one gives up.
+    return [str(REPO / "tools" / "with-vcan0"), "--timeout", "420", "--",
+            *probe, "--bus", "socketcan:vcan0", "--kernel-isotp"]
+
+
+@pytest.fixture(scope="module", params=["udp", pytest.param("vcan", marks=pytest.mark.vcan)])
+def run(request, tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp(f"uds_{request.param}") / "run.json"
+    p = subprocess.run(_session(out, request.param), cwd=REPO, capture_output=True, text=True, timeout=480)
+    assert p.returncode == 0, f"probe failed ({p.returncode}): {p.stderr[-3000:]}"
+    r = json.loads(out.read_text())
+    print(f"{request.param}: udsoncan {r['udsoncan']}")
+    for step in r["raw"]:
+        print(f"{step['name']:28} {step['req']:>14} -> {step['resp']}")
+    return r
+
+
+def answers(run) -> dict[str, str | None]:
+    return {s["name"]: s["resp"] for s in run["raw"]}
+
+
+def test_session_control_states_the_description_timing_and_refuses_bad_sessions(run):
+    s = run["session_extended"]
+    assert s["positive"]
+    assert s["p2"] == pytest.approx(DESC["timing"]["p2_ms"] / 1000)
+    assert s["p2_star"] == pytest.approx(DESC["timing"]["p2_star_ms"] / 1000)
+    a = answers(run)
+    assert a["session programming"] == "7f1022"  # conditionsNotCorrect: no flashing
+    assert a["session 05"] == "7f1012"
+    assert a["session short"] == "7f1013"
+
+
+def test_tester_present_and_its_suppress_bit(run):
+    a = answers(run)
+    assert a["tester present"] == "7e00"
+    assert a["tester present suppressed"] is None
+    assert a["tester present 01"] == "7f3e12"
+    assert a["tester present long"] == "7f3e13"
+
+
+def test_functional_requests_are_answered_and_unsupported_ones_stay_silent(run):
+    a = answers(run)
+    assert a["functional tester present"] == "7e00"
+    assert a["functional unsupported"] is None
+    assert a["functional 3E 01"] is None
+    assert a["unsupported service"] == "7f3111"
+
+
+def test_read_data_by_identifier_through_udsoncan_codecs(run):
+    reads = run["reads"]
+    assert all(r["positive"] for r in reads)
+    v = reads[0]["values"]
+    assert len(v["VIN"]) == 17
+    assert v["ActiveDiagnosticSession"] == 3
+    assert v["KissPointAngle"] != 0
+    assert max(r["values"]["VehicleSpeed"] for r in reads) > 5, "the car drove off during the reads"
+    a = answers(run)
+    assert a["read unknown DID"] == "7f2231"
+    assert a["read odd length"] == "7f2213"
+
+
+def _decoded(run, name):
+    db = load_db()
+    m = db.get_message_by_name(name)
+    return [(t, m.decode(bytes.fromhex(d), decode_choices=False)) for t, i, d in run["frames"] if i == m.frame_id]
+
+
+def test_dids_match_the_cyclic_frames_within_one_cycle(run):
+    """Each DID read equals, to the coarser of the two resolutions, the signal of a
+    frame heard within one 10 ms cycle of the request-response window."""
+    pairs = [("EngineSpeed", "ENG_Status", "ENG_Speed", 0.25),
+             ("VehicleSpeed", "DCT_Status", "DCT_VehicleSpeed", 0.25),
+             ("GearActual", "TCU_Status", "TCU_GearActual", 0)]
+    for did, msg, sig, res in pairs:
+        frames = _decoded(run, msg)
+        for r in run["reads"]:
+            window = [f[sig] for t, f in frames if r["t_req"] - 0.010 <= t <= r["t_resp"] + 0.010]
+            assert window, f"no {msg} near a read"
+            got = r["values"][did]
+            assert min(abs(got - x) for x in window) <= res + 1e-9, f"{did} {got} vs {msg}.{sig} {window}"
+
+
+def test_security_access_lockout_delay_and_unlock_are_exact(run):
+    a = answers(run)
+    level = DESC["security_level"][0]
+    assert a["key without seed"] == "7f2724"
+    for i in (1, 2, 3):
+        assert a[f"seed {i}"][:4] == "6701" and len(a[f"seed {i}"]) == 4 + 2 * level["seed_bytes"]
+        assert a[f"seed {i}"][4:] != "00" * level["seed_bytes"]
+    assert [a[f"wrong key {i}"] for i in (1, 2, 3)] == ["7f2735", "7f2735", "7f2736"]
+    assert a["seed in delay"] == "7f2737"
+    assert a["seed for empty key"][:4] == "6701"
+    assert a["empty key"] == "7f2713"
+    assert run["unlock"]["positive"], "udsoncan's unlock with the documented key algorithm"
+    assert a["seed when unlocked"] == "6701" + "00" * level["seed_bytes"]
+
+
+def test_s3_falls_back_to_the_default_session(run):
+    a = answers(run)
+    assert a["seed after 4.5 s"] == "670100000000", "still extended and unlocked"
+    assert a["seed after 5.5 s"] == "7f277f", "back in default: 0x27 not supported there"
+
+
+def test_the_plant_loss_dtc_lifecycle_and_clear(run):
+    lost = dict(run["dtcs_plant_lost"])
+    assert lost[PLANT_LOST] & TEST_FAILED and lost[PLANT_LOST] & CONFIRMED
+    back = dict(run["dtcs_plant_back"])
+    assert not back[PLANT_LOST] & TEST_FAILED and back[PLANT_LOST] & CONFIRMED
+    a = answers(run)
+    assert a["clear unknown group"] == "7f1431"
+    assert a["clear short"] == "7f1413"
+    assert run["clear"]["positive"]
+    assert run["dtc_count_after_clear"] == 0
+    assert a["dtc short"] == "7f1913"
+    assert a["dtc 42"] == "7f1912"
+    supported = bytes.fromhex(a["dtc supported"])
+    assert supported[:3] == bytes([0x59, 0x0A, 0x2F])
+    numbers = [int.from_bytes(supported[i:i + 3], "big") for i in range(3, len(supported), 4)]
+    assert numbers == sorted(d["number"] for d in DESC["dtc"])
+
+
+def _times(run, name):
+    db = load_db()
+    fid = db.get_message_by_name(name).frame_id
+    return [t for t, i, _ in run["frames"] if i == fid]
+
+
+def _step(run, name):
+    return next(s for s in run["raw"] if s["name"] == name)
+
+
+def test_ecu_reset_silences_the_tcu_for_its_time_and_keeps_the_fault_memory(run):
+    a = answers(run)
+    assert a["reset 02"] == "7f1112"
+    assert a["reset long"] == "7f1113"
+    assert a["hard reset"] == "5101"
+    assert a["soft reset"] == "5103"
+    assert a["session after reset"] == "62f18601", "default session after the reset"
+    after = dict(run["dtcs_after_reset"])
+    assert after[PLANT_LOST] & CONFIRMED, "the fault memory survives the reset"
+    # The longest gap of TCU_Status around the reset: the description's silence.
+    reset = _step(run, "hard reset")
+    status = [t for t in _times(run, "TCU_Status") if reset["t_req"] - 0.5 < t < reset["t_resp"] + 1.5]
+    gap = max(b - a for a, b in zip(status, status[1:]))
+    silence = DESC["reset"]["hard_silence_ms"] / 1000
+    assert silence <= gap <= silence + 0.05, gap
+
+
+def test_communication_control_stops_the_cyclic_frames_and_the_plant_reacts(run):
+    a = answers(run)
+    assert a["comm control in default"] == "7f287f"
+    assert a["comm control 02"] == "7f2812"
+    assert a["comm control NM"] == "7f2831"
+    assert a["comm control short"] == "7f2813"
+    assert a["tx off"] == "6801"
+    assert a["read while tx off"] == "62f18603", "diagnostics still answer"
+    assert a["tx on"] == "6800"
+    off, on = _step(run, "tx off"), _step(run, "tx on")
+    cmds = _times(run, "TCU_ClutchCmd")
+    assert not [t for t in cmds if off["t_resp"] + 0.02 < t < on["t_req"]], "TCU_ClutchCmd while TX is off"
+    assert [t for t in cmds if on["t_resp"] < t < on["t_resp"] + 0.1], "TCU_ClutchCmd back"
+    db = load_db()
+    diag = db.get_message_by_name("PLANT_Diag")
+    lost = [t for t, i, d in run["frames"] if i == diag.frame_id and off["t_req"] < t < on["t_req"]
+            and diag.decode(bytes.fromhex(d))["PLANT_Diag_CommandsLost"]]
+    assert lost, "the plant saw the TCU's commands lost"
+
+
+def test_dtc_setting_off_freezes_the_fault_memory(run):
+    a = answers(run)
+    assert a["dtc setting 03"] == "7f8512"
+    assert a["dtc setting long"] == "7f8513"
+    assert a["dtc setting off"] == "c502"
+    assert a["dtcs with setting off"] == "59022f", "a plant loss with DTC setting off set no DTC"
+    assert a["dtc setting on"] == "c501"
+
+
+def test_can_utils_isotpsend_and_isotprecv_read_the_vin(run, request):
+    if "can_utils_vin" not in run:
+        pytest.skip("can-utils' ISO-TP tools need the kernel's ISO-TP: the vcan session only")
+    data = bytes.fromhex(run["can_utils_vin"].replace(" ", ""))
+    assert data[:3] == bytes([0x62, 0xF1, 0x90]) and len(data) == 3 + 17, run["can_utils_vin"]
+
+
+def test_the_plant_loss_snapshot_is_what_the_tcu_saw_when_the_plant_died(run):
+    """0x19 04: speed, gear, phase and time of the first failure, decoded by udsoncan
+    with the description's codecs; 0x19 06: the occurrence counter."""
+    did = {d["name"]: d["id"] for d in DESC["did"]}
+    snap = {int(k): v for k, v in run["snapshot"].items()}
+    assert sorted(snap) == sorted(did[n] for n in DESC["snapshot"]["dids"])
+    killed = run["plant_killed_at"]
+    # The TCU's clock: OperatingTime read at a known wall time.
+    r = run["reads"][-1]
+    start = (r["t_req"] + r["t_resp"]) / 2 - r["values"]["OperatingTime"]
+    failed = start + snap[did["OperatingTime"]]
+    # The loss is detected at the supervision timeout after the last status frame.
+    assert killed < failed < killed + 0.2, (killed, failed)
+    speeds = [(t, f["DCT_VehicleSpeed"]) for t, f in _decoded(run, "DCT_Status") if t < killed]
+    assert abs(snap[did["VehicleSpeed"]] - speeds[-1][1]) <= 0.25 + 1e-9, (snap, speeds[-3:])
+    gears = [f["TCU_GearActual"] for t, f in _decoded(run, "TCU_Status") if t < failed]
+    assert snap[did["GearActual"]] == gears[-1]
+    assert run["extended_data"] == {"1": "01"}, "first occurrence since the last clear"
+    a = answers(run)
+    assert a["snapshot record 02"] == "7f1931"
+    assert a["snapshot short"] == "7f1913"
+    assert a["extended record 05"] == "7f1931"

@@ -1,0 +1,373 @@
+"""A diagnostic session against the running `tcu` and `plant`, with third-party
+parts only on the tester's side: udsoncan's Client over can-isotp, either can-isotp's
+own ISO-TP (CanStack) on a python-can bus, or the Linux kernel's ISO-TP through
+can-isotp's socket (``--kernel-isotp``, SocketCAN only). tests/test_uds.py runs it on
+python-can's udp_multicast bus inside a private network namespace, and on vcan0 in
+the VM with the kernel's ISO-TP; it asserts on the JSON this writes.
+
+What the tester knows of the TCU comes from uds/diagnostics.toml (read here with
+tomllib: DID codecs, the key algorithm's parameters), the same file the Rust server
+embeds; no project UDS code is used.
+
+    python tests/uds_probe.py --bus udp_multicast:239.74.163.4 --bin-dir target/release --out run.json
+    python tests/uds_probe.py --bus socketcan:vcan0 --kernel-isotp --bin-dir target/release --out run.json
+
+Times are wall-clock seconds: frames carry the kernel's receive stamp (python-can's
+``Message.timestamp`` on both buses), requests ``time.time()`` around them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import can
+import isotp
+import udsoncan
+from udsoncan.client import Client
+from udsoncan.connections import IsoTPSocketConnection, PythonIsoTpConnection
+from udsoncan.exceptions import TimeoutException
+
+from dct_tools import load_db
+from dct_tools.drive import E2ESender, Plan, Stats
+
+REPO = Path(__file__).resolve().parents[1]
+DESCRIPTION = REPO / "uds" / "diagnostics.toml"
+PORT = 43113  # the nodes' default port (their --iface gives only the group)
+#: P, then D at 1.0 s and 30 % throttle from 1.5 s: the car drives off during the
+#: session, so the DIDs read change.
+PLAN = Plan(selector="D", throttle=30.0, selector_delay=1.0, throttle_delay=0.5)
+
+
+def description() -> dict:
+    return tomllib.loads(DESCRIPTION.read_text())
+
+
+class DidCodec(udsoncan.DidCodec):
+    """A DID's physical value from its description entry."""
+
+    def __init__(self, did: dict) -> None:
+        self.did = did
+
+    def __len__(self) -> int:
+        return self.did["bytes"]
+
+    def encode(self, *args, **kwargs) -> bytes:  # writing is not tested here
+        raise NotImplementedError
+
+    def decode(self, payload: bytes):
+        d = self.did
+        if d["kind"] == "ascii":
+            return payload.decode("ascii")
+        raw = int.from_bytes(payload, "big", signed=d["kind"] == "sint")
+        return raw * d.get("scale", 1) + d.get("offset", 0)
+
+
+def key_of(level: dict, seed: bytes) -> bytes:
+    """The documented algorithm: rotate_left(seed XOR key_mask, key_rotate)."""
+    bits = 8 * level["seed_bytes"]
+    mask = (1 << bits) - 1
+    x = (int.from_bytes(seed, "big") ^ level["key_mask"]) & mask
+    r = level["key_rotate"] % bits
+    return (((x << r) | (x >> (bits - r))) & mask).to_bytes(level["seed_bytes"], "big")
+
+
+def open_bus(bus: str) -> can.BusABC:
+    interface, channel = bus.split(":", 1)
+    if interface == "udp_multicast":
+        return can.Bus(interface=interface, channel=channel, port=PORT)
+    return can.Bus(interface=interface, channel=channel)
+
+
+class Recorder(threading.Thread):
+    """Drives DRV_Inputs every 10 ms and records every frame heard, with its kernel
+    receive stamp."""
+
+    def __init__(self, bus: str, db) -> None:
+        super().__init__(daemon=True)
+        self.bus = open_bus(bus)
+        self.db = db
+        self.frames: list[tuple[float, int, str]] = []
+        self.stop = threading.Event()
+        self.t0 = time.monotonic()
+
+    def run(self) -> None:
+        sender = E2ESender(self.bus, self.db, Stats())
+        deadline = time.monotonic()
+        while not self.stop.is_set():
+            now = time.monotonic()
+            if now >= deadline:
+                sender.send(PLAN.signals(now - self.t0))
+                deadline += 0.01
+                continue
+            m = self.bus.recv(deadline - now)
+            if m is not None:
+                self.frames.append((m.timestamp, m.arbitration_id, bytes(m.data).hex()))
+        self.bus.shutdown()
+
+
+class Tester:
+    """Raw requests (for the malformed ones) and udsoncan's Client on one ISO-TP link."""
+
+    def __init__(self, bus: str, kernel: bool, db, request: str, desc: dict) -> None:
+        txid = db.get_message_by_name(request).frame_id
+        rxid = db.get_message_by_name("DIAG_TcuPhysResp").frame_id
+        addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=txid, rxid=rxid)
+        self.bus = None
+        if kernel:
+            # The kernel's ISO-TP (module can-isotp), unpadded frames (its default).
+            self.conn = IsoTPSocketConnection(bus.split(":", 1)[1], addr)
+        else:
+            self.bus = open_bus(bus)
+            stack = isotp.CanStack(self.bus, address=addr, params={"tx_padding": 0x55, "blocking_send": False})
+            self.conn = PythonIsoTpConnection(stack)
+        level_desc = desc["security_level"][0]
+        config = dict(udsoncan.configs.default_client_config)
+        config.update({
+            "exception_on_negative_response": False,
+            "data_identifiers": {d["id"]: DidCodec(d) for d in desc["did"]},
+            "security_algo": lambda level, seed, params: key_of(level_desc, seed),
+            "request_timeout": 2,
+            "p2_timeout": 1,
+        })
+        self.client = Client(self.conn, config=config)
+        self.log: list[dict] = []
+
+    def raw(self, name: str, req: bytes, wait: float = 1.0) -> bytes | None:
+        """Sends `req`, returns the response (None if none came within `wait` s)."""
+        self.conn.empty_rxqueue()
+        t = time.time()
+        self.conn.send(req)
+        # Both testers hear every response on the TCU's one response ID: one to the
+        # other tester's last request may still come in; it answers another SID.
+        resp, others = None, []
+        while (left := t + wait - time.time()) > 0:
+            try:
+                got = self.conn.wait_frame(timeout=left, exception=True)
+            except TimeoutException:
+                break
+            if got and (got[0] == req[0] + 0x40 or got[:2] == bytes([0x7F, req[0]])):
+                resp = got
+                break
+            others.append(got.hex() if got else None)
+        self.log.append({"name": name, "req": req.hex(), "resp": resp.hex() if resp else None,
+                         "others": others, "t_req": t, "t_resp": time.time()})
+        return resp
+
+
+def _die_with_parent() -> None:
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dict) -> None:
+    c = t.client
+    r = c.change_session(3)
+    out["session_extended"] = {"positive": r.positive, "p2": r.service_data.p2_server_max,
+                               "p2_star": r.service_data.p2_star_server_max}
+    t.raw("session programming", bytes([0x10, 0x02]))
+    t.raw("session 05", bytes([0x10, 0x05]))
+    t.raw("session short", bytes([0x10]))
+    t.raw("tester present", bytes([0x3E, 0x00]))
+    t.raw("tester present suppressed", bytes([0x3E, 0x80]), wait=0.5)
+    t.raw("tester present 01", bytes([0x3E, 0x01]))
+    t.raw("tester present long", bytes([0x3E, 0x00, 0x00]))
+    # DIDs by name through udsoncan's codecs, several in one request.
+    names = ["VIN", "EngineSpeed", "VehicleSpeed", "GearActual", "ActiveDiagnosticSession", "KissPointAngle",
+             "OperatingTime"]
+    ids = [next(d["id"] for d in desc["did"] if d["name"] == n) for n in names]
+    reads = []
+    for _ in range(10):
+        t_req = time.time()
+        r = c.read_data_by_identifier(ids)
+        reads.append({"t_req": t_req, "t_resp": time.time(), "positive": r.positive,
+                      "values": {n: r.service_data.values[i] for n, i in zip(names, ids)}})
+        time.sleep(0.3)
+    out["reads"] = reads
+    t.raw("read unknown DID", bytes([0x22, 0x12, 0x34]))
+    t.raw("read odd length", bytes([0x22, 0xF1]))
+    # SecurityAccess: the lockout sequence, then udsoncan's own unlock.
+    t.raw("key without seed", bytes([0x27, 0x02, 0, 0, 0, 0]))
+    for i in (1, 2, 3):
+        t.raw(f"seed {i}", bytes([0x27, 0x01]))
+        t.raw(f"wrong key {i}", bytes([0x27, 0x02, 0, 0, 0, 0]))
+    t.raw("seed in delay", bytes([0x27, 0x01]))
+    delay_start = time.monotonic()
+    while time.monotonic() < delay_start + desc["security_level"][0]["delay_ms"] / 1000 + 0.2:
+        t.raw("keep extended", bytes([0x3E, 0x80]), wait=0.2)
+        time.sleep(1.0)
+    t.raw("seed for empty key", bytes([0x27, 0x01]))
+    t.raw("empty key", bytes([0x27, 0x02]))
+    r = c.unlock_security_access(1)
+    out["unlock"] = {"positive": r.positive}
+    t.raw("seed when unlocked", bytes([0x27, 0x01]))
+    # S3: 4.5 s of silence keeps extended (and unlocked), 5.5 s does not.
+    time.sleep(4.5)
+    t.raw("seed after 4.5 s", bytes([0x27, 0x01]))
+    time.sleep(5.5)
+    t.raw("seed after 5.5 s", bytes([0x27, 0x01]))
+    # Functional addressing (DIAG_FunctionalReq), answered on DIAG_TcuPhysResp. (The
+    # functional tester's stack also hears the TCU's flow control meant for the
+    # physical one, and logs "Received a FlowControl message while transmission was
+    # Idle": two testers on one response ID.)
+    fn.raw("functional tester present", bytes([0x3E, 0x00]))
+    fn.raw("functional unsupported", bytes([0x31, 0x01, 0xFF, 0x00]), wait=0.5)
+    fn.raw("functional 3E 01", bytes([0x3E, 0x01]), wait=0.5)
+    # DTCs: the plant killed, back, and a clear.
+    t.raw("dtc count", bytes([0x19, 0x01, 0xFF]))
+    t.raw("dtc supported", bytes([0x19, 0x0A]))
+    t.raw("dtc short", bytes([0x19, 0x02]))
+    t.raw("dtc 42", bytes([0x19, 0x42, 0xFF]))
+    kill_plant()
+    out["plant_killed_at"] = time.time()
+    time.sleep(1.0)
+    r = c.get_dtc_by_status_mask(0xFF)
+    out["dtcs_plant_lost"] = [(d.id, d.status.get_byte_as_int()) for d in r.service_data.dtcs]
+    # Its snapshot (udsoncan decodes the DIDs with the description's codecs) and its
+    # occurrence counter.
+    r = c.get_dtc_snapshot_by_dtc_number(0xC10000, record_number=desc["snapshot"]["record"])
+    out["snapshot"] = {s.did: s.data for d in r.service_data.dtcs for s in d.snapshots}
+    r = c.get_dtc_extended_data_by_dtc_number(0xC10000, record_number=0xFF,
+                                              data_size=desc["extended_data"][0]["bytes"])
+    out["extended_data"] = {e.record_number: e.raw_data.hex() for d in r.service_data.dtcs
+                            for e in d.extended_data}
+    t.raw("snapshot record 02", bytes([0x19, 0x04, 0xC1, 0x00, 0x00, 0x02]))
+    t.raw("snapshot short", bytes([0x19, 0x04, 0xC1, 0x00, 0x00]))
+    t.raw("extended record 05", bytes([0x19, 0x06, 0xC1, 0x00, 0x00, 0x05]))
+    start_plant()
+    time.sleep(3.0)
+    r = c.get_dtc_by_status_mask(0xFF)
+    out["dtcs_plant_back"] = [(d.id, d.status.get_byte_as_int()) for d in r.service_data.dtcs]
+    # ECUReset: the fault memory survives, the session does not.
+    t.raw("reset 02", bytes([0x11, 0x02]))
+    t.raw("reset long", bytes([0x11, 0x01, 0x00]))
+    c.change_session(3)
+    t.raw("hard reset", bytes([0x11, 0x01]))
+    time.sleep(1.0)
+    r = c.get_dtc_by_status_mask(0xFF)
+    out["dtcs_after_reset"] = [(d.id, d.status.get_byte_as_int()) for d in r.service_data.dtcs]
+    t.raw("session after reset", bytes([0x22, 0xF1, 0x86]))
+    t.raw("soft reset", bytes([0x11, 0x03]))
+    time.sleep(0.5)
+    t.raw("clear unknown group", bytes([0x14, 0xC1, 0x23, 0x00]))
+    t.raw("clear short", bytes([0x14, 0xFF, 0xFF]))
+    r = c.clear_dtc(0xFFFFFF)
+    out["clear"] = {"positive": r.positive}
+    r = c.get_number_of_dtc_by_status_mask(0xFF)
+    out["dtc_count_after_clear"] = r.service_data.dtc_count
+    t.raw("unsupported service", bytes([0x31, 0x01, 0xFF, 0x00]))
+    # CommunicationControl: the TCU's cyclic frames stop; the plant's supervision reacts.
+    t.raw("comm control in default", bytes([0x28, 0x01, 0x01]))
+    c.change_session(3)
+    t.raw("comm control 02", bytes([0x28, 0x02, 0x01]))
+    t.raw("comm control NM", bytes([0x28, 0x01, 0x02]))
+    t.raw("comm control short", bytes([0x28, 0x00]))
+    t.raw("tx off", bytes([0x28, 0x01, 0x01]))
+    time.sleep(1.0)
+    t.raw("read while tx off", bytes([0x22, 0xF1, 0x86]))
+    t.raw("tx on", bytes([0x28, 0x00, 0x01]))
+    time.sleep(1.0)
+    # ControlDTCSetting off: a plant loss meanwhile changes no DTC.
+    t.raw("dtc setting 03", bytes([0x85, 0x03]))
+    t.raw("dtc setting long", bytes([0x85, 0x01, 0xFF]))
+    t.raw("dtc setting off", bytes([0x85, 0x02]))
+    kill_plant()
+    time.sleep(1.0)
+    t.raw("dtcs with setting off", bytes([0x19, 0x02, 0xFF]))
+    t.raw("dtc setting on", bytes([0x85, 0x01]))
+    start_plant()
+    time.sleep(1.0)
+
+
+def can_utils_read(db, iface: str) -> str:
+    """can-utils' isotpsend/isotprecv (on the kernel's ISO-TP) read the VIN: what
+    isotprecv prints, space-separated hex."""
+    req = f"{db.get_message_by_name('DIAG_TcuPhysReq').frame_id:X}"
+    resp = f"{db.get_message_by_name('DIAG_TcuPhysResp').frame_id:X}"
+    # isotprecv receives on -s's reply ID: source = the tester's request ID.
+    recv = subprocess.Popen(["isotprecv", "-s", req, "-d", resp, iface], stdout=subprocess.PIPE, text=True)
+    time.sleep(0.2)
+    subprocess.run(["isotpsend", "-s", req, "-d", resp, iface], input="22 F1 90\n", text=True, check=True)
+    try:
+        out, _ = recv.communicate(timeout=5)
+    except subprocess.TimeoutExpired:
+        recv.kill()
+        out, _ = recv.communicate()
+    return out.strip()
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--bin-dir", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--bus", default="udp_multicast:239.74.163.4",
+                   help="python-can INTERFACE:CHANNEL: udp_multicast:GROUP or socketcan:IFACE")
+    p.add_argument("--kernel-isotp", action="store_true",
+                   help="the tester on the kernel's ISO-TP (SocketCAN only) instead of can-isotp's")
+    args = p.parse_args()
+    interface, channel = args.bus.split(":", 1)
+    names = [n for _, n in socket.if_nameindex()]
+    if interface == "udp_multicast" and names != ["lo"]:
+        print(f"refusing to send multicast: interfaces {names}, expected only lo", file=sys.stderr)
+        return 3
+    if args.kernel_isotp and interface != "socketcan":
+        p.error("--kernel-isotp needs a socketcan bus")
+    db = load_db()
+    desc = description()
+    iface = channel if interface == "socketcan" else args.bus
+    logs = {n: args.out.with_suffix(f".{n}.log") for n in ("plant", "tcu")}
+    procs: dict[str, subprocess.Popen] = {}
+
+    def start(name: str) -> None:
+        procs[name] = subprocess.Popen([str(args.bin_dir / name), "--iface", iface],
+                                       stderr=logs[name].open("a"), preexec_fn=_die_with_parent)
+
+    def kill_plant() -> None:
+        procs["plant"].kill()
+        procs["plant"].wait()
+
+    start("plant")
+    start("tcu")
+    rec = Recorder(args.bus, db)
+    rec.start()
+    time.sleep(2.0)  # the nodes up, the driver in D
+    # The testers' buses only now: a socket nobody reads fills up and drops what comes.
+    t = Tester(args.bus, args.kernel_isotp, db, "DIAG_TcuPhysReq", desc)
+    fn = Tester(args.bus, args.kernel_isotp, db, "DIAG_FunctionalReq", desc)
+    out: dict = {"udsoncan": udsoncan.__version__ if hasattr(udsoncan, "__version__") else "?"}
+    try:
+        fn.conn.open()
+        if args.kernel_isotp:
+            out["can_utils_vin"] = can_utils_read(db, channel)
+        with t.client:  # opens and closes t.conn
+            session(t, fn, desc, lambda: start("plant"), kill_plant, out)
+    finally:
+        rec.stop.set()
+        rec.join(5)
+        fn.conn.close()
+        for pr in procs.values():
+            if pr.poll() is None:
+                pr.send_signal(signal.SIGTERM)
+        out["rc"] = {n: pr.wait(5) for n, pr in procs.items()}
+        for tester in (t, fn):
+            if tester.bus is not None:
+                tester.bus.shutdown()
+    out["raw"] = t.log + fn.log
+    out["frames"] = rec.frames
+    out["tcu_log_tail"] = logs["tcu"].read_text()[-3000:]
+    args.out.write_text(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

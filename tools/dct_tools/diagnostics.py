@@ -1,0 +1,45 @@
+"""The TCU's diagnostic description (``uds/diagnostics.toml``) for the Python side.
+
+The Rust UDS server embeds the same file; the README's diagnostics tables are
+generated here from it (``readme_tables``) and ``tests/test_uds_readme.py`` fails
+when the README and the file disagree. The third-party test client
+(``tests/uds_udp_probe.py``) reads the file with tomllib on its own and does not
+use this module.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+DESCRIPTION = Path(__file__).resolve().parents[2] / "uds" / "diagnostics.toml"
+
+
+def load(path: Path = DESCRIPTION) -> dict[str, Any]:
+    return tomllib.loads(path.read_text())
+
+
+def _sessions(names: list[str]) -> str:
+    return ", ".join(names)
+
+
+def readme_tables(desc: dict[str, Any]) -> str:
+    """Markdown: the services, the DIDs and the DTCs of the description."""
+    out = ["| SID | service | sessions |", "|---|---|---|"]
+    for s in desc["service"]:
+        out.append(f"| `{s['id']:02X}` | {s['name']} | {_sessions(s['sessions'])} |")
+    out += ["", "| DID | name | bytes | encoding | unit | read in |", "|---|---|---|---|---|---|"]
+    for d in desc["did"]:
+        if d["kind"] == "ascii":
+            enc = "ASCII"
+        else:
+            enc = f"{'signed' if d['kind'] == 'sint' else 'unsigned'} x {d.get('scale', 1):g}"
+            if d.get("offset", 0):
+                enc += f" + {d['offset']:g}"
+        out.append(f"| `{d['id']:04X}` | {d['name']} | {d['bytes']} | {enc} | {d.get('unit', '')} "
+                   f"| {_sessions(d['read'])} |")
+    out += ["", "| DTC | name | set by |", "|---|---|---|"]
+    for d in desc["dtc"]:
+        out.append(f"| `{d['number']:06X}` | {d['name']} | {d['monitor']} |")
+    return "\n".join(out)

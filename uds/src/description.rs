@@ -1,0 +1,363 @@
+//! `diagnostics.toml` as Rust values, checked once when it is read.
+use serde::Deserialize;
+use std::fmt;
+use std::time::Duration;
+
+/// The TCU's description, embedded at build time.
+const TCU_DESCRIPTION: &str = include_str!("../diagnostics.toml");
+
+/// Why a description was refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DescriptionError(pub String);
+
+impl fmt::Display for DescriptionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "diagnostic description: {}", self.0)
+    }
+}
+
+impl std::error::Error for DescriptionError {}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Timing {
+    p2_ms: u16,
+    p2_star_ms: u32,
+    s3_ms: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Session {
+    pub id: u8,
+    pub name: String,
+    /// Why the session is refused (NRC 0x22), if it is.
+    #[serde(default)]
+    pub refused: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Service {
+    pub id: u8,
+    pub name: String,
+    pub sessions: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SecurityLevel {
+    /// requestSeed's sub-function (odd); sendKey is `id + 1`.
+    pub id: u8,
+    pub name: String,
+    pub seed_bytes: u8,
+    pub key_mask: u32,
+    pub key_rotate: u32,
+    pub max_attempts: u8,
+    pub delay_ms: u64,
+}
+
+impl SecurityLevel {
+    /// The key of `seed`: `rotate_left(seed ^ key_mask, key_rotate)` on the seed's width.
+    pub fn key(&self, seed: u32) -> u32 {
+        let bits = 8 * u32::from(self.seed_bytes);
+        let mask = if bits == 32 {
+            u32::MAX
+        } else {
+            (1 << bits) - 1
+        };
+        let x = (seed ^ self.key_mask) & mask;
+        let r = self.key_rotate % bits;
+        if r == 0 {
+            x
+        } else {
+            ((x << r) | (x >> (bits - r))) & mask
+        }
+    }
+
+    pub fn delay(&self) -> Duration {
+        Duration::from_millis(self.delay_ms)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DidKind {
+    Ascii,
+    Uint,
+    Sint,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Did {
+    pub id: u16,
+    pub name: String,
+    pub kind: DidKind,
+    pub bytes: u8,
+    #[serde(default = "one")]
+    pub scale: f64,
+    #[serde(default)]
+    pub offset: f64,
+    #[serde(default)]
+    pub unit: String,
+    pub read: Vec<String>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl Did {
+    /// The DID's bytes for a physical `value` (numeric kinds): nearest raw value,
+    /// saturated to the integer's range; NaN gives 0.
+    pub fn encode_number(&self, value: f64) -> Vec<u8> {
+        let bits = 8 * u32::from(self.bytes);
+        let raw = ((value - self.offset) / self.scale).round();
+        let (lo, hi) = match self.kind {
+            DidKind::Sint => (
+                -(2f64.powi(bits as i32 - 1)),
+                2f64.powi(bits as i32 - 1) - 1.0,
+            ),
+            _ => (0.0, 2f64.powi(bits as i32) - 1.0),
+        };
+        let raw = if raw.is_nan() { 0.0 } else { raw.clamp(lo, hi) } as i64;
+        let be = raw.to_be_bytes();
+        be[8 - usize::from(self.bytes)..].to_vec()
+    }
+
+    /// `text` as the DID's bytes: cut or padded with spaces to its length.
+    pub fn encode_ascii(&self, text: &[u8]) -> Vec<u8> {
+        let mut v: Vec<u8> = text.iter().copied().take(usize::from(self.bytes)).collect();
+        v.resize(usize::from(self.bytes), b' ');
+        v
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Dtc {
+    /// The 3-byte DTC number.
+    pub number: u32,
+    /// The application's name for it.
+    pub name: String,
+    /// What sets it.
+    pub monitor: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SnapshotRecord {
+    pub record: u8,
+    /// Names of DIDs of the description, in the record's order.
+    pub dids: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtendedDataRecord {
+    pub record: u8,
+    pub name: String,
+    pub bytes: u8,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Reset {
+    hard_silence_ms: u64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    timing: Timing,
+    reset: Reset,
+    session: Vec<Session>,
+    service: Vec<Service>,
+    security_level: Vec<SecurityLevel>,
+    did: Vec<Did>,
+    snapshot: SnapshotRecord,
+    extended_data: Vec<ExtendedDataRecord>,
+    dtc: Vec<Dtc>,
+}
+
+/// A checked diagnostic description.
+#[derive(Debug, Clone)]
+pub struct Description {
+    pub p2: Duration,
+    pub p2_star: Duration,
+    pub s3: Duration,
+    /// How long a hard reset keeps the ECU silent.
+    pub hard_reset_silence: Duration,
+    pub sessions: Vec<Session>,
+    pub services: Vec<Service>,
+    pub security_levels: Vec<SecurityLevel>,
+    pub dids: Vec<Did>,
+    pub snapshot: SnapshotRecord,
+    pub extended_data: Vec<ExtendedDataRecord>,
+    pub dtcs: Vec<Dtc>,
+}
+
+impl Description {
+    /// The TCU's description (`uds/diagnostics.toml`). It is checked by a test, so
+    /// this does not fail at run time.
+    pub fn tcu() -> Description {
+        match Description::parse(TCU_DESCRIPTION) {
+            Ok(d) => d,
+            Err(e) => panic!("uds/diagnostics.toml (embedded): {e}"),
+        }
+    }
+
+    /// Parses and checks a description.
+    pub fn parse(text: &str) -> Result<Description, DescriptionError> {
+        let raw: Raw = toml::from_str(text).map_err(|e| DescriptionError(e.to_string()))?;
+        let d = Description {
+            p2: Duration::from_millis(u64::from(raw.timing.p2_ms)),
+            p2_star: Duration::from_millis(u64::from(raw.timing.p2_star_ms)),
+            s3: Duration::from_millis(raw.timing.s3_ms),
+            hard_reset_silence: Duration::from_millis(raw.reset.hard_silence_ms),
+            sessions: raw.session,
+            services: raw.service,
+            security_levels: raw.security_level,
+            dids: raw.did,
+            snapshot: raw.snapshot,
+            extended_data: raw.extended_data,
+            dtcs: raw.dtc,
+        };
+        d.check()?;
+        Ok(d)
+    }
+
+    fn check(&self) -> Result<(), DescriptionError> {
+        let err = |m: String| Err(DescriptionError(m));
+        if self.session(0x01).is_none() {
+            return err("no default session (0x01)".into());
+        }
+        if !self.p2_star.as_millis().is_multiple_of(10) || self.p2_star.as_millis() / 10 > 0xFFFF {
+            return err("p2_star_ms must be a multiple of 10 ms up to 655350".into());
+        }
+        let known = |s: &String| self.sessions.iter().any(|x| &x.name == s);
+        for s in &self.services {
+            if let Some(bad) = s.sessions.iter().find(|s| !known(s)) {
+                return err(format!("service 0x{:02X}: unknown session {bad:?}", s.id));
+            }
+        }
+        for l in &self.security_levels {
+            if l.id % 2 == 0 || l.id > 0x7D || !(1..=4).contains(&l.seed_bytes) {
+                return err(format!(
+                    "security level 0x{:02X}: odd id up to 0x7D and 1..4 seed bytes",
+                    l.id
+                ));
+            }
+            if l.max_attempts == 0 {
+                return err(format!("security level 0x{:02X}: max_attempts 0", l.id));
+            }
+        }
+        for d in &self.dids {
+            if let Some(bad) = d.read.iter().find(|s| !known(s)) {
+                return err(format!("DID 0x{:04X}: unknown session {bad:?}", d.id));
+            }
+            let ok = match d.kind {
+                DidKind::Ascii => d.bytes > 0,
+                _ => (1..=4).contains(&d.bytes) && d.scale > 0.0 && d.scale.is_finite(),
+            };
+            if !ok {
+                return err(format!("DID 0x{:04X}: bad length or scale", d.id));
+            }
+        }
+        let snap = &self.snapshot;
+        if let Some(bad) = snap.dids.iter().find(|n| self.did_named(n).is_none()) {
+            return err(format!("snapshot: no DID named {bad:?}"));
+        }
+        if matches!(snap.record, 0x00 | 0xFF) {
+            return err("snapshot record number 0x00 and 0xFF are reserved".into());
+        }
+        let ext = &self.extended_data;
+        if ext
+            .iter()
+            .any(|e| matches!(e.record, 0x00 | 0xFE | 0xFF) || !(1..=4).contains(&e.bytes))
+        {
+            return err("extended data: records 0x01..0xFD of 1 to 4 bytes".into());
+        }
+        if self.dtcs.iter().any(|d| d.number >= 0xFF_FFFF) {
+            return err("a DTC number is not 3 bytes (or is the group FFFFFF)".into());
+        }
+        let mut ids: Vec<u32> = self.dids.iter().map(|d| u32::from(d.id)).collect();
+        ids.sort_unstable();
+        if ids.windows(2).any(|w| w[0] == w[1]) {
+            return err("two DIDs with one id".into());
+        }
+        let mut sids: Vec<u8> = self.services.iter().map(|s| s.id).collect();
+        sids.sort_unstable();
+        if sids.windows(2).any(|w| w[0] == w[1]) {
+            return err("a service listed twice".into());
+        }
+        Ok(())
+    }
+
+    pub fn session(&self, id: u8) -> Option<&Session> {
+        self.sessions.iter().find(|s| s.id == id)
+    }
+
+    pub fn service(&self, id: u8) -> Option<&Service> {
+        self.services.iter().find(|s| s.id == id)
+    }
+
+    pub fn did(&self, id: u16) -> Option<&Did> {
+        self.dids.iter().find(|d| d.id == id)
+    }
+
+    pub fn did_named(&self, name: &str) -> Option<&Did> {
+        self.dids.iter().find(|d| d.name == name)
+    }
+
+    pub fn security_level(&self, request_seed: u8) -> Option<&SecurityLevel> {
+        self.security_levels.iter().find(|l| l.id == request_seed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tcu_description_parses_and_passes_its_checks() {
+        let d = Description::parse(TCU_DESCRIPTION).expect("diagnostics.toml");
+        assert_eq!(d.s3, Duration::from_secs(5));
+        assert!(d.did(0xF190).is_some());
+        assert_eq!(d.dtcs.len(), 3);
+    }
+
+    #[test]
+    fn a_description_with_an_unknown_session_is_refused() {
+        let bad = TCU_DESCRIPTION.replace("read = [\"default\", \"extended\"]", "read = [\"x\"]");
+        let e = Description::parse(&bad).expect_err("unknown session");
+        assert!(e.0.contains("unknown session \"x\""), "{e}");
+    }
+
+    #[test]
+    fn numbers_encode_to_the_nearest_raw_value_and_saturate() {
+        let d = Description::tcu();
+        let rpm = d.did(0x0110).expect("EngineSpeed");
+        assert_eq!(rpm.encode_number(2000.1), vec![0x1F, 0x40]); // 8000 * 0.25 rpm
+        assert_eq!(rpm.encode_number(1e9), vec![0xFF, 0xFF]);
+        assert_eq!(rpm.encode_number(-5.0), vec![0x00, 0x00]);
+        let torque = d.did(0x0111).expect("EngineTorque");
+        assert_eq!(
+            torque.encode_number(-12.34),
+            (-123i16).to_be_bytes().to_vec()
+        );
+        assert_eq!(torque.encode_number(f64::NAN), vec![0, 0]);
+    }
+
+    #[test]
+    fn the_key_is_the_rotated_xor_of_the_seed() {
+        let d = Description::tcu();
+        let l = d.security_level(0x01).expect("level 1");
+        // seed ^ mask = 0x5AC317E9 ^ 0x12345678 = 0x48F74191; rotated left by 7
+        let x: u32 = 0x1234_5678 ^ 0x5AC3_17E9;
+        assert_eq!(x, 0x48F7_4191);
+        assert_eq!(l.key(0x1234_5678), x.rotate_left(7));
+        assert_eq!(l.key(0x1234_5678), 0x7BA0_C8A4);
+    }
+}
