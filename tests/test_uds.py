@@ -221,9 +221,9 @@ def test_dtc_setting_off_freezes_the_fault_memory(run):
     assert a["dtc setting on"] == "c501"
 
 
-def test_can_utils_isotpsend_and_isotprecv_read_the_vin(run, request):
-    if "can_utils_vin" not in run:
-        pytest.skip("can-utils' ISO-TP tools need the kernel's ISO-TP: the vcan session only")
+# can-utils' ISO-TP tools need the kernel's ISO-TP: the vcan session only.
+@pytest.mark.parametrize("run", [pytest.param("vcan", marks=pytest.mark.vcan)], indirect=True)
+def test_can_utils_isotpsend_and_isotprecv_read_the_vin(run):
     data = bytes.fromhex(run["can_utils_vin"].replace(" ", ""))
     assert data[:3] == bytes([0x62, 0xF1, 0x90]) and len(data) == 3 + 17, run["can_utils_vin"]
 

@@ -3,6 +3,8 @@
 //! `dct_io::shell::serve` needs, with one-line errors.
 #![forbid(unsafe_code)]
 
+pub mod nvm;
+
 use dct_io::lockstep::Participant;
 use dct_io::shell::{Clock, EventSink};
 use dct_vehicle::Vehicle;

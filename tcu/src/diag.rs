@@ -5,7 +5,7 @@
 //! length; functional ones on `DIAG_FunctionalReq` (0x7DF) as single frames only
 //! (ISO 15765-2 allows nothing else there). Every response and flow control goes on
 //! `DIAG_TcuPhysResp` (0x7E9), padded with 0xCC.
-use crate::dtc::DtcMemory;
+use crate::dtc::{DtcMemory, Snapshot};
 use crate::strategy::{ClutchCmd, Inputs, Outputs, Strategy};
 use dct_core::{Frame, Timestamp};
 use dct_dbc::{DiagFunctionalReq, DiagTcuPhysReq, DiagTcuPhysResp, RxStats};
@@ -41,6 +41,8 @@ pub struct Diagnostics {
     phys: isotp::Channel,
     server: Server,
     identity: Identity,
+    /// Counts writes of what is persisted (the identity).
+    generation: u64,
 }
 
 impl Default for Diagnostics {
@@ -53,6 +55,7 @@ impl Default for Diagnostics {
             }),
             server: Server::new(Description::tcu(), SEED),
             identity: Identity::default(),
+            generation: 0,
         }
     }
 }
@@ -77,6 +80,20 @@ impl Diagnostics {
         &self.server
     }
 
+    pub fn identity(&self) -> &Identity {
+        &self.identity
+    }
+
+    /// Writes of the persisted identity so far.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    pub(crate) fn set_vin(&mut self, vin: String) {
+        self.identity.vin = vin;
+        self.generation += 1;
+    }
+
     pub(crate) fn take_reset(&mut self) -> Option<dct_uds::Reset> {
         self.server.take_reset()
     }
@@ -93,6 +110,7 @@ impl Diagnostics {
             phys: isotp::Channel::new(self.phys.config().clone()),
             server: self.server.restarted(),
             identity: self.identity.clone(),
+            generation: self.generation,
         }
     }
 
@@ -152,12 +170,18 @@ impl Diagnostics {
     fn serve(&mut self, now: Timestamp, req: &[u8], addressing: Addressing, live: &mut Live<'_>) {
         let mut app = App {
             live,
-            identity: &self.identity,
+            identity: &mut self.identity,
+            generation: &mut self.generation,
             now,
         };
         if let Some(resp) = self.server.handle_request(now, req, addressing, &mut app) {
-            // A response while the previous one is still going out is dropped: the
-            // tester broke the request-response order (ISO 14229-2 leaves it to us).
+            // A new request while the last response is still going out (its tester
+            // sends no flow control): the tester gave up on that one, so it is
+            // aborted and this response goes now (an ECUReset's must precede the reset).
+            if self.phys.is_sending() {
+                self.phys = isotp::Channel::new(self.phys.config().clone());
+            }
+            // The server keeps responses within ISO-TP's 4095 bytes (else NRC 0x14).
             let _ = self.phys.send(now, &resp);
         }
     }
@@ -165,7 +189,8 @@ impl Diagnostics {
 
 struct App<'a, 'b> {
     live: &'b mut Live<'a>,
-    identity: &'b Identity,
+    identity: &'b mut Identity,
+    generation: &'b mut u64,
     now: Timestamp,
 }
 
@@ -218,10 +243,21 @@ impl Application for App<'_, '_> {
         // since the last clear: one operation cycle is the process's life.
         Some(DtcState {
             test_failed: r.active,
-            failed_this_cycle: true,
+            failed_this_cycle: r.this_cycle,
             failed_since_clear: true,
             confirmed: r.stored,
         })
+    }
+
+    fn write_value(&mut self, _now: Timestamp, did: &str, data: &[u8]) -> Result<(), u8> {
+        match did {
+            "VIN" if crate::nvm::valid_vin(data) => {
+                self.identity.vin = String::from_utf8_lossy(data).into_owned();
+                *self.generation += 1;
+                Ok(())
+            }
+            _ => Err(dct_uds::nrc::REQUEST_OUT_OF_RANGE),
+        }
     }
 
     fn dtc_snapshot(&self, name: &str, did: &str) -> Option<Value> {
@@ -248,6 +284,11 @@ impl Application for App<'_, '_> {
     }
 
     fn clear_dtcs(&mut self, now: Timestamp, name: Option<&str>) {
+        // NvmCorrupt's fault was the file read at start; defaults have been written
+        // since, so a clear ends it (the other monitors would fail again at once).
+        if name.is_none_or(|n| n == "NvmCorrupt") {
+            self.live.dtc.heal(crate::dtc::Dtc::NvmCorrupt, now);
+        }
         match name {
             None => self.live.dtc.clear(now, None),
             Some(n) => {
@@ -256,20 +297,37 @@ impl Application for App<'_, '_> {
                 }
             }
         }
+        // A code still failing has failed again: its snapshot is of now.
+        let out = self.live.strategy.outputs();
+        let snapshot = Snapshot {
+            vehicle_kmh: self.live.inputs.vehicle_kmh,
+            gear_actual: out.gear_actual,
+            phase: out.phase.raw(),
+            at: now,
+        };
+        let active: Vec<u16> = self
+            .live
+            .dtc
+            .records()
+            .iter()
+            .filter(|r| r.active)
+            .map(|r| r.code)
+            .collect();
+        for d in crate::dtc::ALL
+            .into_iter()
+            .filter(|d| active.contains(&u16::from(*d)))
+        {
+            self.live.dtc.freeze(d, snapshot);
+        }
     }
 }
 
 /// The DBC code of a DTC named in the description (its TCU_ActiveDtc value name).
 fn dtc_code(name: &str) -> Option<u16> {
-    use crate::dtc::Dtc;
-    [
-        Dtc::PlantStatusLost,
-        Dtc::DriverInputsLost,
-        Dtc::GearImplausible,
-    ]
-    .into_iter()
-    .find(|d| format!("{d:?}") == name)
-    .map(u16::from)
+    crate::dtc::ALL
+        .into_iter()
+        .find(|d| crate::dtc::name(*d) == name)
+        .map(u16::from)
 }
 
 #[cfg(test)]
@@ -298,10 +356,12 @@ mod tests {
             rx: &RxStats::default(),
             timeouts: 0,
         };
-        let identity = Identity::default();
+        let mut identity = Identity::default();
+        let mut generation = 0;
         let app = App {
             live: &mut live,
-            identity: &identity,
+            identity: &mut identity,
+            generation: &mut generation,
             now: t,
         };
         for did in &d.dids {
@@ -491,5 +551,132 @@ mod over_frames {
             .map(|e| e.kind.name())
             .collect();
         assert!(events.contains(&"EcuReset"), "{events:?}");
+    }
+
+    /// DRV_Inputs (P, no throttle) every 10 ms from `from` to `to`, the TCU stepped
+    /// every millisecond; `counter` is the E2E alive counter, carried on.
+    fn drive(tcu: &mut Tcu, from: Duration, to: Duration, counter: &mut u8) {
+        use dct_dbc::{e2e, DrvInputs};
+        let mut now = from;
+        while now < to {
+            if now.as_millis().is_multiple_of(10) {
+                let mut m = DrvInputs::zeroed();
+                e2e::protect(&mut m, *counter);
+                *counter = (*counter + 1) % 15;
+                tcu.handle_frame(now, &Frame::from_frame(&m));
+            }
+            tcu.handle_timeout(now);
+            while tcu.poll_transmit().is_some() {}
+            now += Duration::from_millis(1);
+        }
+    }
+
+    fn dtc_records(tcu: &mut Tcu, at: Duration) -> Vec<u8> {
+        let (resp, _) = ask(tcu, at, DiagTcuPhysReq::RAW_ID, &[0x19, 0x02, 0xFF]).expect("answer");
+        resp[3..].to_vec()
+    }
+
+    #[test]
+    fn after_a_reset_a_healed_loss_is_no_longer_failed_and_a_clear_removes_it() {
+        let mut tcu = Tcu::default();
+        let ms = Duration::from_millis;
+        let mut c = 0;
+        drive(&mut tcu, ms(0), ms(200), &mut c);
+        cyclic_frames(&mut tcu, ms(200), ms(300)); // the driver is lost
+                                                   // DriverInputsLost (C14000): testFailed, this cycle, pending, confirmed, since clear.
+        assert_eq!(dtc_records(&mut tcu, ms(300)), vec![0xC1, 0x40, 0x00, 0x2F]);
+        ask(&mut tcu, ms(301), DiagTcuPhysReq::RAW_ID, &[0x11, 0x03]);
+        drive(&mut tcu, ms(400), ms(600), &mut c);
+        // A new operation cycle: stored, not failed in this one.
+        assert_eq!(dtc_records(&mut tcu, ms(600)), vec![0xC1, 0x40, 0x00, 0x28]);
+        ask(
+            &mut tcu,
+            ms(601),
+            DiagTcuPhysReq::RAW_ID,
+            &[0x14, 0xFF, 0xFF, 0xFF],
+        );
+        assert_eq!(dtc_records(&mut tcu, ms(602)), Vec::<u8>::new());
+    }
+
+    #[test]
+    fn dtc_setting_back_on_records_the_loss_that_began_while_it_was_off() {
+        let mut tcu = Tcu::default();
+        let ms = Duration::from_millis;
+        let phys = DiagTcuPhysReq::RAW_ID;
+        let mut c = 0;
+        drive(&mut tcu, ms(0), ms(200), &mut c);
+        ask(&mut tcu, ms(200), phys, &[0x10, 0x03]);
+        ask(&mut tcu, ms(201), phys, &[0x85, 0x02]);
+        cyclic_frames(&mut tcu, ms(202), ms(400));
+        assert_eq!(
+            dtc_records(&mut tcu, ms(400)),
+            Vec::<u8>::new(),
+            "frozen while off"
+        );
+        ask(&mut tcu, ms(401), phys, &[0x85, 0x01]);
+        assert_eq!(dtc_records(&mut tcu, ms(402)), vec![0xC1, 0x40, 0x00, 0x2F]);
+        // And a recovery while off is found when it comes back on.
+        ask(&mut tcu, ms(403), phys, &[0x85, 0x02]);
+        drive(&mut tcu, ms(410), ms(600), &mut c);
+        ask(&mut tcu, ms(600), phys, &[0x85, 0x01]);
+        assert_eq!(dtc_records(&mut tcu, ms(601)), vec![0xC1, 0x40, 0x00, 0x2E]);
+    }
+
+    #[test]
+    fn an_ecu_reset_is_answered_even_behind_a_response_the_tester_stopped_reading() {
+        let mut tcu = Tcu::default();
+        let ms = Duration::from_millis;
+        // A multi-frame response whose flow control never comes.
+        let req =
+            Frame::standard(DiagTcuPhysReq::RAW_ID, &[0x03, 0x22, 0xF1, 0x90]).expect("frame");
+        tcu.handle_frame(ms(10), &req);
+        let first: Vec<Frame> = std::iter::from_fn(|| tcu.poll_transmit())
+            .filter(|f| f.standard_id() == Some(DiagTcuPhysResp::RAW_ID))
+            .collect();
+        assert_eq!(
+            embedded_can::Frame::data(&first[0])[0] >> 4,
+            1,
+            "a first frame"
+        );
+        let (resp, at) =
+            ask(&mut tcu, ms(20), DiagTcuPhysReq::RAW_ID, &[0x11, 0x03]).expect("0x51");
+        assert_eq!((resp, at), (vec![0x51, 0x03], ms(20)));
+    }
+
+    #[test]
+    fn a_clear_of_a_fault_still_present_takes_a_new_snapshot() {
+        let mut tcu = Tcu::default();
+        let ms = Duration::from_millis;
+        let phys = DiagTcuPhysReq::RAW_ID;
+        let mut c = 0;
+        drive(&mut tcu, ms(0), ms(200), &mut c);
+        cyclic_frames(&mut tcu, ms(200), ms(1000));
+        ask(&mut tcu, ms(1000), phys, &[0x14, 0xFF, 0xFF, 0xFF]);
+        let (resp, _) = ask(
+            &mut tcu,
+            ms(1001),
+            phys,
+            &[0x19, 0x04, 0xC1, 0x40, 0x00, 0x01],
+        )
+        .expect("answer");
+        // The record's last DID is OperatingTime (ms): the clear's instant.
+        let t = u32::from_be_bytes(resp[resp.len() - 4..].try_into().expect("4 bytes"));
+        assert_eq!(t, 1000);
+    }
+
+    #[test]
+    fn communication_control_takes_the_subnets_of_this_bus() {
+        let mut tcu = Tcu::default();
+        let ms = Duration::from_millis;
+        let phys = DiagTcuPhysReq::RAW_ID;
+        ask(&mut tcu, ms(0), phys, &[0x10, 0x03]);
+        for (ct, want) in [
+            (0xF1, vec![0x68, 0x01]),
+            (0x01, vec![0x68, 0x01]),
+            (0x21, vec![0x7F, 0x28, 0x31]),
+        ] {
+            let resp = ask(&mut tcu, ms(1), phys, &[0x28, 0x01, ct]).map(|r| r.0);
+            assert_eq!(resp, Some(want), "communicationType {ct:#04X}");
+        }
     }
 }

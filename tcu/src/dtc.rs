@@ -6,9 +6,22 @@
 use dct_core::Timestamp;
 pub use dct_dbc::TcuStatusTcuActiveDtc as Dtc;
 
+/// Every code of the DBC's table (a test keeps it complete against the description).
+pub const ALL: [Dtc; 4] = [
+    Dtc::NvmCorrupt,
+    Dtc::PlantStatusLost,
+    Dtc::DriverInputsLost,
+    Dtc::GearImplausible,
+];
+
+/// The code's name in the DBC's table, as the diagnostic description names it.
+pub fn name(code: Dtc) -> String {
+    format!("{code:?}")
+}
+
 /// What the TCU saw when a code first failed (since the last clear): the DTC
 /// snapshot record of ReadDTCInformation 0x04.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Snapshot {
     pub vehicle_kmh: f64,
     pub gear_actual: u8,
@@ -28,6 +41,10 @@ pub struct DtcRecord {
     pub first_seen: Timestamp,
     pub last_seen: Timestamp,
     pub snapshot: Option<Snapshot>,
+    /// It failed in this operation cycle (this process, since its start or a hard
+    /// reset); false for a record restored from the non-volatile memory until it
+    /// fails again.
+    pub this_cycle: bool,
 }
 
 /// The fault memory.
@@ -36,6 +53,9 @@ pub struct DtcMemory {
     records: Vec<DtcRecord>,
     /// Codes in the order they became active (the last is reported on the bus).
     active_order: Vec<u16>,
+    /// Counts every change of what is persisted (records, counts, snapshots), so the
+    /// owner of the non-volatile memory knows when to write it.
+    generation: u64,
 }
 
 impl DtcMemory {
@@ -53,6 +73,7 @@ impl DtcMemory {
                     first_seen: now,
                     last_seen: now,
                     snapshot: None,
+                    this_cycle: false,
                 });
                 self.records.last_mut().expect("just pushed")
             }
@@ -62,9 +83,11 @@ impl DtcMemory {
         }
         rec.active = true;
         rec.stored = true;
+        rec.this_cycle = true;
         rec.occurrences = rec.occurrences.saturating_add(1);
         rec.last_seen = now;
         self.active_order.push(code);
+        self.generation += 1;
         true
     }
 
@@ -72,7 +95,10 @@ impl DtcMemory {
     pub fn freeze(&mut self, code: Dtc, snapshot: Snapshot) {
         let code = u16::from(code);
         if let Some(r) = self.records.iter_mut().find(|r| r.code == code) {
-            r.snapshot.get_or_insert(snapshot);
+            if r.snapshot.is_none() {
+                r.snapshot = Some(snapshot);
+                self.generation += 1;
+            }
         }
     }
 
@@ -106,10 +132,50 @@ impl DtcMemory {
         &self.records
     }
 
+    /// A new operation cycle (an ECU reset restarts the monitors): no code is
+    /// failed now or in this cycle until its monitor fails again, except `keep`,
+    /// whose test does not run again (NvmCorrupt: the file is read only at power-on).
+    pub fn new_operation_cycle(&mut self, keep: Dtc) {
+        let keep = u16::from(keep);
+        for r in &mut self.records {
+            if r.code != keep {
+                r.active = false;
+                r.this_cycle = false;
+            }
+        }
+        self.active_order.retain(|c| *c == keep);
+    }
+
+    /// Changes so far of what is persisted.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The stored codes of a previous operation cycle, none of them active or
+    /// failed in this one.
+    pub fn restore(&mut self, records: impl IntoIterator<Item = (u16, u32, Option<Snapshot>)>) {
+        self.records = records
+            .into_iter()
+            .map(|(code, occurrences, snapshot)| DtcRecord {
+                code,
+                active: false,
+                stored: true,
+                occurrences,
+                first_seen: Timestamp::ZERO,
+                last_seen: Timestamp::ZERO,
+                snapshot,
+                this_cycle: false,
+            })
+            .collect();
+        self.active_order.clear();
+        self.generation += 1;
+    }
+
     /// ClearDiagnosticInformation of every code (`None`) or one: a code whose fault is
     /// gone is forgotten; one still active stays, as if it occurred once at `now` (its
     /// monitor would fail again at once; the monitors report transitions only).
     pub fn clear(&mut self, now: Timestamp, code: Option<u16>) {
+        self.generation += 1;
         self.records.retain_mut(|r| {
             if code.is_some_and(|c| c != r.code) {
                 return true;
@@ -118,6 +184,9 @@ impl DtcMemory {
                 r.occurrences = 1;
                 r.first_seen = now;
                 r.last_seen = now;
+                // Its snapshot is of a failure before the clear: the owner takes a
+                // new one (`freeze`).
+                r.snapshot = None;
             }
             r.active
         });

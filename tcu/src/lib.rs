@@ -10,6 +10,7 @@
 
 pub mod diag;
 pub mod dtc;
+pub mod nvm;
 pub mod plausibility;
 pub mod schedule;
 pub mod strategy;
@@ -82,6 +83,8 @@ pub struct Tcu {
     diag: Diagnostics,
     /// After an ECUReset hardReset: silent (no frames out, none taken) until then.
     rebooting_until: Option<Timestamp>,
+    /// ControlDTCSetting as last seen, to act when it comes back on.
+    dtc_setting_was: bool,
 }
 
 impl Tcu {
@@ -116,6 +119,7 @@ impl Tcu {
             refused: 0,
             diag: Diagnostics::default(),
             rebooting_until: None,
+            dtc_setting_was: true,
         }
     }
 
@@ -135,6 +139,49 @@ impl Tcu {
     /// The fault memory.
     pub fn dtcs(&self) -> &DtcMemory {
         &self.dtc
+    }
+
+    /// Changes so far of what the non-volatile memory keeps ([`Tcu::nvm`]): the
+    /// owner of the file writes it when this moves.
+    pub fn nvm_generation(&self) -> u64 {
+        self.dtc.generation() + self.diag.generation()
+    }
+
+    /// The non-volatile memory image of now.
+    pub fn nvm(&self) -> nvm::Nvm {
+        let dtcs = self.dtc.records().iter().filter(|r| r.stored);
+        nvm::Nvm {
+            format: nvm::FORMAT,
+            vin: self.diag.identity().vin.clone(),
+            dtcs: dtcs
+                .map(|r| nvm::StoredDtc {
+                    code: r.code,
+                    occurrences: r.occurrences,
+                    snapshot: r.snapshot,
+                })
+                .collect(),
+        }
+    }
+
+    /// Starts from a non-volatile memory image read back (at power-on).
+    pub fn restore(&mut self, image: &nvm::Nvm) {
+        self.diag.set_vin(image.vin.clone());
+        self.dtc.restore(
+            image
+                .dtcs
+                .iter()
+                .map(|d| (d.code, d.occurrences, d.snapshot)),
+        );
+    }
+
+    /// The non-volatile memory could not be read at power-on (`why`): the TCU runs
+    /// on defaults, with DTC NvmCorrupt active until a diagnostic clear.
+    pub fn nvm_unreadable(&mut self, now: Timestamp, why: String) {
+        self.raise(
+            Dtc::NvmCorrupt,
+            now,
+            format!("non-volatile memory unreadable: {why}"),
+        );
     }
 
     /// The diagnostic port (UDS over ISO-TP).
@@ -424,6 +471,38 @@ impl Tcu {
         }
     }
 
+    /// ControlDTCSetting back on: the DTCs follow what the monitors say now (the
+    /// monitors report changes only, and those made while off were not recorded).
+    fn after_dtc_setting(&mut self, now: Timestamp) {
+        let on = self.diag.server().dtc_setting_on();
+        if on == self.dtc_setting_was {
+            return;
+        }
+        self.dtc_setting_was = on;
+        if !on {
+            return;
+        }
+        let lost = |m: &RxMonitor| m.link() == dct_core::supervision::Link::Lost;
+        if lost(&self.monitors[DRV]) {
+            self.raise(
+                Dtc::DriverInputsLost,
+                now,
+                "DRV_Inputs lost (found when DTC setting came back on)".into(),
+            );
+        } else {
+            self.heal(Dtc::DriverInputsLost, now);
+        }
+        if self.monitors[1..].iter().any(lost) {
+            self.raise(
+                Dtc::PlantStatusLost,
+                now,
+                "plant status lost (found when DTC setting came back on)".into(),
+            );
+        } else {
+            self.heal(Dtc::PlantStatusLost, now);
+        }
+    }
+
     /// A cyclic frame goes out unless CommunicationControl disabled normal TX (the
     /// strategy and the alive counters run on meanwhile, as lost frames would).
     fn send_cyclic(&mut self, f: Frame) {
@@ -468,6 +547,8 @@ impl Tcu {
         let cal = self.strategy.calibration().clone();
         let mut fresh = Tcu::new(cal);
         fresh.dtc = std::mem::take(&mut self.dtc);
+        // The monitors start over, so do the DTCs' test results.
+        fresh.dtc.new_operation_cycle(Dtc::NvmCorrupt);
         fresh.diag = self.diag.restarted();
         fresh.timers = TimerTable::all_at(now);
         // The response that asked for it, and events not drained yet, still go out.
@@ -622,6 +703,7 @@ impl Node for Tcu {
             let (diag, mut live, tx) = self.live();
             diag.handle_frame(now, id, embedded_can::Frame::data(frame), &mut live, tx);
             self.reset_if_asked(now);
+            self.after_dtc_setting(now);
             return;
         }
         match receive(frame) {
@@ -640,6 +722,10 @@ impl Node for Tcu {
         let (diag, mut live, tx) = self.live();
         diag.handle_timeout(now, &mut live, tx);
         self.reset_if_asked(now);
+        self.after_dtc_setting(now);
+        if self.rebooting_until.is_some() {
+            return;
+        }
         // One control step per TcuClutchCmd cycle; status and gear command at their own.
         for timer in Tx::ALL {
             if !self.timers.is_due(*timer, now) {

@@ -102,6 +102,12 @@ pub struct Did {
     #[serde(default)]
     pub unit: String,
     pub read: Vec<String>,
+    /// Sessions in which 0x2E may write it (none: read-only).
+    #[serde(default)]
+    pub write: Vec<String>,
+    /// The security level (requestSeed sub-function) a write needs unlocked.
+    #[serde(default)]
+    pub write_security: Option<u8>,
 }
 
 fn one() -> f64 {
@@ -254,7 +260,7 @@ impl Description {
             }
         }
         for d in &self.dids {
-            if let Some(bad) = d.read.iter().find(|s| !known(s)) {
+            if let Some(bad) = d.read.iter().chain(&d.write).find(|s| !known(s)) {
                 return err(format!("DID 0x{:04X}: unknown session {bad:?}", d.id));
             }
             let ok = match d.kind {
@@ -263,6 +269,11 @@ impl Description {
             };
             if !ok {
                 return err(format!("DID 0x{:04X}: bad length or scale", d.id));
+            }
+            if d.write_security
+                .is_some_and(|l| self.security_level(l).is_none())
+            {
+                return err(format!("DID 0x{:04X}: no such write_security level", d.id));
             }
         }
         let snap = &self.snapshot;
@@ -287,10 +298,37 @@ impl Description {
         if ids.windows(2).any(|w| w[0] == w[1]) {
             return err("two DIDs with one id".into());
         }
-        let mut sids: Vec<u8> = self.services.iter().map(|s| s.id).collect();
-        sids.sort_unstable();
-        if sids.windows(2).any(|w| w[0] == w[1]) {
+        let twice = |mut v: Vec<String>| {
+            v.sort_unstable();
+            v.windows(2).any(|w| w[0] == w[1])
+        };
+        if twice(self.services.iter().map(|s| s.id.to_string()).collect()) {
             return err("a service listed twice".into());
+        }
+        if twice(self.sessions.iter().map(|s| s.id.to_string()).collect())
+            || twice(self.sessions.iter().map(|s| s.name.clone()).collect())
+            || twice(
+                self.security_levels
+                    .iter()
+                    .map(|l| l.id.to_string())
+                    .collect(),
+            )
+            || twice(self.dids.iter().map(|d| d.name.clone()).collect())
+            || twice(self.dtcs.iter().map(|d| d.number.to_string()).collect())
+            || twice(self.dtcs.iter().map(|d| d.name.clone()).collect())
+            || twice(
+                self.extended_data
+                    .iter()
+                    .map(|e| e.record.to_string())
+                    .collect(),
+            )
+        {
+            return err(
+                "a session, security level, DID name, DTC or extended data record twice".into(),
+            );
+        }
+        if self.snapshot.dids.len() > 255 {
+            return err("more than 255 DIDs in the snapshot record".into());
         }
         Ok(())
     }
@@ -325,7 +363,7 @@ mod tests {
         let d = Description::parse(TCU_DESCRIPTION).expect("diagnostics.toml");
         assert_eq!(d.s3, Duration::from_secs(5));
         assert!(d.did(0xF190).is_some());
-        assert_eq!(d.dtcs.len(), 3);
+        assert_eq!(d.dtcs.len(), 4);
     }
 
     #[test]

@@ -72,6 +72,10 @@ pub trait Application {
     fn dtc_state(&self, name: &str) -> Option<DtcState>;
     /// ClearDiagnosticInformation: every DTC (`None`) or the one named.
     fn clear_dtcs(&mut self, now: Timestamp, name: Option<&str>);
+    /// WriteDataByIdentifier of the DID named `did` (the server checked session,
+    /// security and length): `Err(nrc)` when the value is refused (0x31 out of
+    /// range, 0x22 conditions, 0x72 the write failed).
+    fn write_value(&mut self, now: Timestamp, did: &str, data: &[u8]) -> Result<(), u8>;
     /// The DTC's first-failure snapshot: the value DID `did` had then, `None` when
     /// the DTC has no snapshot (it has not failed since the last clear).
     fn dtc_snapshot(&self, name: &str, did: &str) -> Option<Value>;
@@ -201,6 +205,14 @@ impl Server {
         let outcome = self.dispatch(now, req, app);
         // S3 restarts with every request, whatever its outcome.
         self.last_request = now;
+        // Nothing longer than ISO-TP carries (4095 bytes) leaves unanswered.
+        let outcome = outcome.and_then(|r| {
+            if r.len() > 4095 {
+                Err(RESPONSE_TOO_LONG)
+            } else {
+                Ok(r)
+            }
+        });
         match outcome {
             Ok(resp) => {
                 let suppress =
@@ -237,6 +249,7 @@ impl Server {
             0x19 => self.read_dtc_information(req, app),
             0x14 => self.clear_diagnostic_information(now, req, app),
             0x11 => self.ecu_reset(req),
+            0x2E => self.write_data(now, req, app),
             0x28 => self.communication_control(req),
             0x85 => self.control_dtc_setting(req),
             // Listed in the description but not built: a test keeps this unreachable.
@@ -273,6 +286,30 @@ impl Server {
         Ok(vec![0x50, sf, a, b, c, d])
     }
 
+    fn write_data(&self, now: Timestamp, req: &[u8], app: &mut impl Application) -> Outcome {
+        if req.len() < 4 {
+            return Err(INCORRECT_MESSAGE_LENGTH);
+        }
+        let id = u16::from_be_bytes([req[1], req[2]]);
+        let active = self.session_name();
+        let did = self
+            .desc
+            .did(id)
+            .filter(|d| d.write.iter().any(|s| s == active))
+            .ok_or(REQUEST_OUT_OF_RANGE)?;
+        if did
+            .write_security
+            .is_some_and(|l| self.security.unlocked != Some(l))
+        {
+            return Err(SECURITY_ACCESS_DENIED);
+        }
+        if req.len() - 3 != usize::from(did.bytes) {
+            return Err(INCORRECT_MESSAGE_LENGTH);
+        }
+        app.write_value(now, &did.name, &req[3..])?;
+        Ok(vec![0x6E, req[1], req[2]])
+    }
+
     fn ecu_reset(&mut self, req: &[u8]) -> Outcome {
         let sf = *req.get(1).ok_or(INCORRECT_MESSAGE_LENGTH)? & 0x7F;
         let kind = match sf {
@@ -298,9 +335,10 @@ impl Server {
         if req.len() != 3 {
             return Err(INCORRECT_MESSAGE_LENGTH);
         }
-        // communicationType: bits 0-1 normal (01), NM (02), both (03); the upper
-        // nibble (subnet) must be 0 (this network) here.
-        if !matches!(req[2], 0x01 | 0x03) {
+        // communicationType: bits 0-1 normal (01), NM (02), both (03); bits 4-7 the
+        // subnet: 0 all networks, F the one the request came on (ISO 14229-1 B.1),
+        // both this TCU's one bus; 1..E name networks it does not have.
+        if !matches!(req[2] & 0x0F, 0x01 | 0x03) || !matches!(req[2] >> 4, 0x0 | 0xF) {
             return Err(REQUEST_OUT_OF_RANGE);
         }
         self.normal_tx = tx;

@@ -10,6 +10,7 @@ const FUNC: Addressing = Addressing::Functional;
 struct Ecu {
     dtcs: BTreeMap<String, DtcState>,
     cleared: Vec<Option<String>>,
+    written: Vec<(String, Vec<u8>)>,
 }
 
 impl Application for Ecu {
@@ -24,6 +25,13 @@ impl Application for Ecu {
     }
     fn dtc_state(&self, name: &str) -> Option<DtcState> {
         self.dtcs.get(name).copied()
+    }
+    fn write_value(&mut self, _now: Timestamp, did: &str, data: &[u8]) -> Result<(), u8> {
+        if data.contains(&b'O') {
+            return Err(0x31);
+        }
+        self.written.push((did.to_owned(), data.to_vec()));
+        Ok(())
     }
     fn dtc_snapshot(&self, name: &str, did: &str) -> Option<Value> {
         self.dtcs.get(name)?;
@@ -275,8 +283,8 @@ fn dtc_information_and_clearing() {
     assert_eq!(
         r.ask(ms(0), &[0x19, 0x0A]),
         Some(vec![
-            0x59, 0x0A, 0x2F, 0xC1, 0x00, 0x00, 0x2F, 0xC1, 0x40, 0x00, 0x00, 0xC4, 0x02, 0x00,
-            0x2E
+            0x59, 0x0A, 0x2F, 0x06, 0x03, 0x00, 0x00, 0xC1, 0x00, 0x00, 0x2F, 0xC1, 0x40, 0x00,
+            0x00, 0xC4, 0x02, 0x00, 0x2E
         ])
     );
     assert_eq!(r.nrc(ms(0), &[0x19, 0x02]), 0x13);
@@ -334,7 +342,7 @@ fn random_requests_get_well_formed_answers() {
         x ^= x << 17;
         x
     };
-    let sids = [0x10, 0x3E, 0x22, 0x27, 0x19, 0x14, 0x11, 0x28, 0x85];
+    let sids = [0x10, 0x3E, 0x22, 0x27, 0x19, 0x14, 0x11, 0x28, 0x85, 0x2E];
     for i in 0..100_000u64 {
         let len = match next() % 4 {
             0 => (next() % 4096) as usize,
@@ -474,5 +482,31 @@ fn snapshot_and_extended_data_records() {
     assert_eq!(
         r.nrc(ms(0), &[0x19, 0x06, 0xC1, 0x00, 0x00, 0x01, 0x00]),
         0x13
+    );
+}
+
+#[test]
+fn write_data_needs_extended_session_security_and_the_exact_length() {
+    let mut r = Rig::new();
+    let mut req = vec![0x2E, 0xF1, 0x90];
+    req.extend_from_slice(b"WDB2030461A123456");
+    assert_eq!(r.nrc(ms(0), &req), 0x7F, "not in default");
+    r.ask(ms(0), &[0x10, 0x03]);
+    assert_eq!(r.nrc(ms(1), &req), 0x33, "locked");
+    assert_eq!(r.nrc(ms(1), &[0x2E, 0xF1, 0x90]), 0x13);
+    assert_eq!(
+        r.nrc(ms(1), &[0x2E, 0x01, 0x10, 0x00, 0x00]),
+        0x31,
+        "read-only DID"
+    );
+    r.unlock(ms(2));
+    assert_eq!(r.nrc(ms(3), &req[..19]), 0x13);
+    let mut bad = req.clone();
+    bad[19] = b'O';
+    assert_eq!(r.nrc(ms(3), &bad), 0x31, "refused by the application");
+    assert_eq!(r.ask(ms(3), &req), Some(vec![0x6E, 0xF1, 0x90]));
+    assert_eq!(
+        r.ecu.written,
+        vec![("VIN".to_owned(), b"WDB2030461A123456".to_vec())]
     );
 }

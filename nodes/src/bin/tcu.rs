@@ -31,6 +31,13 @@ struct Args {
     /// the compiled-in copy of that file.
     #[arg(long)]
     schedule: Option<PathBuf>,
+    /// Non-volatile memory file: the VIN (UDS 0x2E) and the fault memory (stored DTCs,
+    /// their occurrence counters and snapshots) are read from it at start and written
+    /// to it (atomically) whenever they change, so they survive a restart or a kill -9.
+    /// Created if missing; an unreadable one gives defaults, a warning and DTC
+    /// NvmCorrupt (0x0603). Default: none, nothing is kept.
+    #[arg(long, value_name = "FILE")]
+    nvm: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -74,5 +81,16 @@ fn main() -> ExitCode {
     };
     let clock = args.node.clock(Participant::Tcu);
     let tcu = dct_tcu::Tcu::new(cal);
-    dct_io::shell::serve("tcu", &args.node.iface, tcu, clock, events)
+    let Some(path) = args.nvm else {
+        return dct_io::shell::serve("tcu", &args.node.iface, tcu, clock, events);
+    };
+    // Before the file is read, so that its warnings are logged.
+    dct_io::shell::init_logging();
+    match dct_nodes::nvm::PersistedTcu::open(tcu, path) {
+        Ok(tcu) => dct_io::shell::serve("tcu", &args.node.iface, tcu, clock, events),
+        Err(e) => {
+            eprintln!("tcu: {e}");
+            ExitCode::from(2)
+        }
+    }
 }

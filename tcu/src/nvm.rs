@@ -1,0 +1,104 @@
+//! What the TCU keeps across power cycles: its non-volatile memory (NVM) image.
+//!
+//! The core only turns its state into an image and back ([`Nvm`]); the `tcu`
+//! binary owns the file (`--nvm FILE`), writes it atomically whenever
+//! [`crate::Tcu::nvm_generation`] moves, and reads it at start. Kept: the VIN (written
+//! by UDS 0x2E) and the fault memory (each stored DTC's occurrence counter and
+//! first-failure snapshot). Not kept: everything volatile (strategy, supervision,
+//! sessions, security, which faults are present now: monitors find them again).
+use crate::dtc::Snapshot;
+use serde::{Deserialize, Serialize};
+
+/// Version of the image's layout; an image of another is refused.
+pub const FORMAT: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoredDtc {
+    /// The DBC's TCU_ActiveDtc code.
+    pub code: u16,
+    pub occurrences: u32,
+    pub snapshot: Option<Snapshot>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Nvm {
+    pub format: u32,
+    pub vin: String,
+    pub dtcs: Vec<StoredDtc>,
+}
+
+/// A VIN as ISO 3779 writes it: 17 characters, digits and capitals without I, O, Q.
+pub fn valid_vin(vin: &[u8]) -> bool {
+    vin.len() == 17
+        && vin
+            .iter()
+            .all(|c| (c.is_ascii_uppercase() || c.is_ascii_digit()) && !b"IOQ".contains(c))
+}
+
+impl Nvm {
+    /// The image as a file holds it (JSON, so a user can read it).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut v = serde_json::to_vec_pretty(self).unwrap_or_default();
+        v.push(b'\n');
+        v
+    }
+
+    /// An image read back; refused (with why) if it is not one this TCU wrote.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Nvm, String> {
+        let n: Nvm = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+        if n.format != FORMAT {
+            return Err(format!("format {} (this TCU writes {FORMAT})", n.format));
+        }
+        if !valid_vin(n.vin.as_bytes()) {
+            return Err(format!("VIN {:?} is not 17 characters of a VIN", n.vin));
+        }
+        let known = crate::dtc::ALL.map(u16::from);
+        if let Some(d) = n.dtcs.iter().find(|d| !known.contains(&d.code)) {
+            return Err(format!("unknown DTC code {:#06X}", d.code));
+        }
+        Ok(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_image_round_trips_and_a_damaged_one_is_refused_with_why() {
+        let n = Nvm {
+            format: FORMAT,
+            vin: "DCT0EMU0000000001".into(),
+            dtcs: vec![StoredDtc {
+                code: 0xC100,
+                occurrences: 2,
+                snapshot: Some(Snapshot::default()),
+            }],
+        };
+        assert_eq!(Nvm::from_bytes(&n.to_bytes()), Ok(n.clone()));
+        let text = String::from_utf8(n.to_bytes()).expect("utf-8");
+        for (bad, why) in [
+            (text[..text.len() / 2].to_owned(), "EOF"),
+            (text.replace("\"format\": 1", "\"format\": 9"), "format 9"),
+            (
+                text.replace("DCT0EMU0000000001", "DCT0EMU000000000O"),
+                "VIN",
+            ),
+            (text.replace("49408", "4660"), "unknown DTC code 0x1234"),
+            ("\u{0}\u{1}garbage".to_owned(), "expected value"),
+        ] {
+            let e = Nvm::from_bytes(bad.as_bytes()).expect_err(why);
+            assert!(e.contains(why), "{e}");
+        }
+    }
+
+    #[test]
+    fn vins_are_checked_as_iso_3779_writes_them() {
+        assert!(valid_vin(b"WDB2030461A123456"));
+        assert!(!valid_vin(b"WDB2030461A12345"));
+        assert!(!valid_vin(b"WDB2030461A12345I"));
+        assert!(!valid_vin(b"wdb2030461a123456"));
+    }
+}

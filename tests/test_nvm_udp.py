@@ -1,0 +1,118 @@
+"""The TCU's non-volatile memory (`tcu --nvm FILE`) as a user meets it, with dct-diag
+(udsoncan + can-isotp) over python-can's udp_multicast bus in a private network
+namespace with loopback only: a VIN written by UDS 0x2E and a stored DTC survive a
+kill -9; a corrupt file gives defaults, a warning and DTC NvmCorrupt, and a clear
+ends it.
+
+Needs root (``unshare --net``) and target/release/{tcu,plant}; skips without them,
+except under CI=true, where it fails.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import netns
+
+REPO = Path(__file__).resolve().parents[1]
+BIN_DIR = Path(os.environ.get("DCT_UDP_BIN_DIR", REPO / "target" / "release"))
+GROUP = "239.74.163.6"
+NEW_VIN = "WDB2030461A123456"
+#: Steps: ("diag", name, dct-diag args), ("tcu", "start" | "kill9"), ("plant", "start" | "kill9"),
+#: ("corrupt",): garbage into the file.
+STEPS = [
+    ["tcu", "start"], ["plant", "start"],
+    ["diag", "vin before", ["read", "VIN"]],
+    ["diag", "write locked", ["raw", "2EF190" + NEW_VIN.encode().hex()]],
+    ["diag", "write", ["--unlock", "raw", "2EF190" + NEW_VIN.encode().hex()]],
+    ["diag", "write bad vin", ["--unlock", "raw", "2EF190" + b"WDB2030461A12345O".hex()]],
+    ["plant", "kill9"],
+    ["diag", "dtc before kill", ["dtc"]],
+    ["tcu", "kill9"], ["tcu", "start"],
+    ["diag", "vin after kill", ["read", "VIN"]],
+    ["diag", "dtc after kill", ["dtc"]],
+    ["tcu", "kill9"], ["corrupt"], ["tcu", "start"],
+    ["diag", "dtc corrupt", ["dtc"]],
+    ["diag", "vin corrupt", ["read", "VIN"]],
+    ["diag", "clear", ["clear"]],
+    ["diag", "dtc cleared", ["dtc"]],
+    ["tcu", "kill9"],
+]
+
+RUNNER = r'''
+import json, os, subprocess, sys, time
+bin_dir, group, steps, nvm, out = sys.argv[1], sys.argv[2], json.loads(sys.argv[3]), sys.argv[4], sys.argv[5]
+iface = "udp_multicast:" + group
+procs, results, logs = {}, {}, {}
+for step in steps:
+    if step[0] in ("tcu", "plant"):
+        who, what = step
+        if what == "start":
+            cmd = [bin_dir + "/" + who, "--iface", iface] + (["--nvm", nvm] if who == "tcu" else [])
+            procs[who] = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+            time.sleep(1.0)
+        else:
+            procs[who].kill()
+            logs.setdefault(who, []).append(procs[who].communicate()[1])
+            time.sleep(0.5)
+    elif step[0] == "corrupt":
+        open(nvm, "wb").write(b"\x00 not json")
+    else:
+        _, name, argv = step
+        p = subprocess.run([sys.executable, "-m", "dct_tools.diag", "--interface", "udp_multicast",
+                            "--channel", group, *argv], capture_output=True, text=True, timeout=30)
+        results[name] = {"rc": p.returncode, "out": p.stdout, "err": p.stderr}
+        if name == "write":
+            results[name]["file"] = open(nvm).read()
+for p in procs.values():
+    if p.poll() is None:
+        p.kill()
+open(out, "w").write(json.dumps({"results": results, "logs": logs}))
+'''
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> dict:
+    netns.require("NVM test", BIN_DIR)
+    d = tmp_path_factory.mktemp("nvm")
+    cmd = netns.in_private_netns(sys.executable, "-c", RUNNER, str(BIN_DIR), GROUP, json.dumps(STEPS),
+                                 str(d / "nvm.json"), str(d / "out.json"))
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    r = json.loads((d / "out.json").read_text())
+    for name, v in r["results"].items():
+        print(f"--- {name}: rc {v['rc']}\n{v['out']}{v['err']}")
+    return r
+
+
+def test_a_vin_written_by_0x2e_is_in_the_file_when_the_answer_comes_and_survives_kill_9(run):
+    r = run["results"]
+    assert r["vin before"]["out"].strip() == "VIN = DCT0EMU0000000001"
+    assert (r["write locked"]["rc"], r["write locked"]["out"].strip()) == (1, "7f2e7f"), "extended session only"
+    assert (r["write"]["rc"], r["write"]["out"].strip()) == (0, "6ef190")
+    assert json.loads(r["write"]["file"])["vin"] == NEW_VIN
+    assert (r["write bad vin"]["rc"], r["write bad vin"]["out"].strip()) == (1, "7f2e31"), "not a VIN: O"
+    assert r["vin after kill"]["out"].strip() == f"VIN = {NEW_VIN}"
+
+
+def test_a_stored_dtc_survives_kill_9_confirmed_but_not_failed_this_cycle(run):
+    r = run["results"]
+    assert "C10000 PlantStatusLost    status 0x2F" in r["dtc before kill"]["out"]
+    # Restored: confirmed and failed since the last clear; not failed in this cycle.
+    assert "C10000 PlantStatusLost    status 0x28 confirmedDTC testFailedSinceLastClear" in r["dtc after kill"]["out"]
+
+
+def test_a_corrupt_file_gives_defaults_a_warning_and_a_dtc_until_a_clear(run):
+    r = run["results"]
+    assert "060300 NvmCorrupt" in r["dtc corrupt"]["out"] and "testFailed " in r["dtc corrupt"]["out"]
+    assert "C10000" not in r["dtc corrupt"]["out"], "defaults: the old memory is gone"
+    assert r["vin corrupt"]["out"].strip() == "VIN = DCT0EMU0000000001"
+    assert any("unreadable" in log and "starting from defaults" in log for log in run["logs"]["tcu"])
+    assert r["clear"]["rc"] == 0
+    assert r["dtc cleared"]["out"].strip() == "no DTC"
