@@ -420,17 +420,24 @@ impl Tcu {
                 i.engine_torque_nm = f64::from(m.eng_torque());
             }
             Messages::DctStatus(m) => {
+                let reported = [
+                    m.dct_odd_gear_engaged_raw_val(),
+                    m.dct_even_gear_engaged_raw_val(),
+                ];
+                // A frame whose gears no command of the TCU explains is a corrupted or
+                // forged one that passed the 8-bit CRC and the counter window by chance
+                // (a cangen flood did: its speeds then drove the schedule to 6th at 90
+                // km/h). None of it is acted on, as for an impossible lever position.
+                if !self.engaged(now, reported) {
+                    return;
+                }
+                let i = &mut self.inputs;
                 i.input_rpm = [
                     f64::from(m.dct_input_speed1()),
                     f64::from(m.dct_input_speed2()),
                 ];
                 i.vehicle_kmh = f64::from(m.dct_vehicle_speed());
                 i.output_rpm = f64::from(m.dct_output_speed());
-                let reported = [
-                    m.dct_odd_gear_engaged_raw_val(),
-                    m.dct_even_gear_engaged_raw_val(),
-                ];
-                self.engaged(now, reported);
             }
             Messages::Act1Status(m) => {
                 i.motor_angle_rad[0] = f64::from(m.act1_motor_angle());
@@ -451,7 +458,9 @@ impl Tcu {
     /// Takes the reported engaged gears that the TCU's own commands explain; for the
     /// others the TCU keeps its gear and raises `GearImplausible` (healed once both
     /// shafts report plausibly again).
-    fn engaged(&mut self, now: Timestamp, reported: [u8; 2]) {
+    /// Checks the reported engaged gears against the TCU's commands; false (and DTC
+    /// GearImplausible) when a shaft reports a gear they do not explain.
+    fn engaged(&mut self, now: Timestamp, reported: [u8; 2]) -> bool {
         let verdicts = self.gears.check(now, reported);
         self.inputs.engaged = verdicts.map(Verdict::gear);
         let wrong: Vec<String> = verdicts
@@ -466,8 +475,10 @@ impl Tcu {
             .collect();
         if wrong.is_empty() {
             self.heal(Dtc::GearImplausible, now);
+            true
         } else {
             self.raise(Dtc::GearImplausible, now, wrong.join("; "));
+            false
         }
     }
 
@@ -865,6 +876,8 @@ mod tests {
         plant: [e2e::AliveCounter; 4],
         /// The engaged gears the plant reports (odd, even).
         engaged: [u8; 2],
+        /// The vehicle speed it reports [km/h].
+        speed_kmh: f64,
     }
 
     impl Rig {
@@ -877,6 +890,7 @@ mod tests {
                 selector: 3,
                 plant: Default::default(),
                 engaged: [1, 2],
+                speed_kmh: 0.0,
             }
         }
 
@@ -930,6 +944,7 @@ mod tests {
             let mut d = DctStatus::zeroed();
             d.set_dct_odd_gear_engaged_raw_val(self.engaged[0]);
             d.set_dct_even_gear_engaged_raw_val(self.engaged[1]);
+            d.set_dct_vehicle_speed_nearest(self.speed_kmh).unwrap();
             e2e::protect(&mut d, c[1].next_value());
             let mut e = EngStatus::zeroed();
             e.set_eng_speed_nearest(1500.0).unwrap();
@@ -1269,9 +1284,16 @@ mod tests {
         assert_eq!(gears(&r.tcu), (1, 1), "launched in 1st");
         assert_eq!(r.tcu.inputs().engaged, [1, 2]);
         events(&mut r.tcu);
-        // The plant claims 5th and reverse, which the TCU never preselected.
+        // The plant claims 5th and reverse, which the TCU never preselected, and a
+        // speed: none of such a frame is taken (its speeds would drive the schedule).
         r.engaged = [5, 7];
+        r.speed_kmh = 200.0;
         r.run(1200 * MS, true, true);
+        assert_eq!(
+            r.tcu.inputs().vehicle_kmh,
+            0.0,
+            "the frame's speed is not taken"
+        );
         assert!(r.tcu.dtcs().is_active(Dtc::GearImplausible));
         assert_eq!(r.tcu.dtcs().active_code(), 0xC402);
         assert_eq!(r.tcu.inputs().engaged, [1, 2], "the TCU keeps its gears");
@@ -1291,9 +1313,11 @@ mod tests {
             "{}",
             raised[0].2
         );
-        // Back to what was commanded: healed, still in 1st.
+        // Back to what was commanded: healed, still in 1st, the speed taken again.
         r.engaged = [1, 2];
+        r.speed_kmh = 10.0;
         r.run(1300 * MS, true, true);
+        assert_eq!(r.tcu.inputs().vehicle_kmh, 10.0);
         assert!(!r.tcu.dtcs().is_active(Dtc::GearImplausible));
         assert_eq!(gears(&r.tcu), (1, 1));
     }
