@@ -26,7 +26,13 @@ COMMANDS = [
     ("read", ["read", "VIN", "EngineSpeed", "ActiveDiagnosticSession"]),
     ("read unknown", ["read", "Nope"]),
     ("read locked", ["read", "KissPointAngle"]),
+    # (An --unlock leaves the TCU in the extended session until its S3 timeout.)
+    ("routine unknown", ["routine", "Nope"]),
+    ("routine in default", ["routine", "LearnKissPoints"]),
     ("read unlocked", ["--unlock", "read", "KissPointAngle", "ActiveDiagnosticSession"]),
+    ("routine results first", ["--unlock", "routine", "LearnKissPoints", "results"]),
+    ("routine", ["--unlock", "routine", "LearnKissPoints"]),
+    ("read kiss", ["read", "Clutch1KissPoint", "Clutch2KissPoint"]),
     ("raw", ["raw", "3E00"]),
     ("raw nrc", ["raw", "3E01"]),
     ("raw not hex", ["raw", "zz"]),
@@ -45,6 +51,9 @@ bin_dir, group, commands, out, rt = sys.argv[1], sys.argv[2], json.loads(sys.arg
 iface = "udp_multicast:" + group
 plant = subprocess.Popen([*rt, bin_dir + "/plant", "--iface", iface], stderr=subprocess.DEVNULL)
 tcu = subprocess.Popen([*rt, bin_dir + "/tcu", "--iface", iface], stderr=subprocess.DEVNULL)
+# A driver standing in P (LearnKissPoints needs the driver's frames).
+driver = subprocess.Popen([sys.executable, "-m", "dct_tools.drive", "--interface", "udp_multicast", "--channel", group,
+                           "--selector", "P", "--throttle", "0", "--duration", "600"], stderr=subprocess.DEVNULL)
 time.sleep(1.0)
 results = {}
 for name, argv in commands:
@@ -54,7 +63,7 @@ for name, argv in commands:
     p = subprocess.run([sys.executable, "-m", "dct_tools.diag", "--interface", "udp_multicast",
                         "--channel", group, *argv], capture_output=True, text=True, timeout=30)
     results[name] = {"rc": p.returncode, "out": p.stdout, "err": p.stderr}
-for p in (plant, tcu):
+for p in (plant, tcu, driver):
     if p.poll() is None:
         p.terminate(); p.wait(5)
 open(out, "w").write(json.dumps(results))
@@ -114,3 +123,24 @@ def test_dtc_lists_the_plant_loss_with_its_status_and_clear_removes_it(results):
     # The plant is still gone: the code stays active (its monitor would fail again at once).
     assert "C10000 PlantStatusLost" in results["dtc after clear"]["out"]
     assert results["reset"]["rc"] == 0
+
+
+def test_routine_learns_the_kiss_points_and_names_its_results(results):
+    assert results["routine unknown"]["rc"] == 2 and "routine LearnKissPoints" in results["routine unknown"]["err"]
+    # 0x31 is served in the extended session only; no results before a start.
+    assert results["routine in default"]["rc"] == 1 and "NRC 0x7F" in results["routine in default"]["err"]
+    first = results["routine results first"]
+    assert first["rc"] == 1 and "NRC 0x24" in first["err"], first
+    r = results["routine"]
+    assert r["rc"] == 0, r["err"]
+    lines = r["out"].splitlines()
+    assert lines[0] == "LearnKissPoints: completed"
+    # The plant's new clutches touch at 8.294 rad (sim/tests/kiss_learn.rs's table).
+    learned = []
+    for k, line in zip((1, 2), lines[1:]):
+        name, value, unit = line.replace(" = ", " ").split()
+        assert (name, unit) == (f"Clutch{k}KissPoint", "rad"), line
+        assert abs(float(value) - 8.294) < 0.1, line
+        learned.append(line)
+    # What is in use afterwards, read as DIDs.
+    assert results["read kiss"]["out"].splitlines() == learned

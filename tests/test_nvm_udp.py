@@ -1,7 +1,7 @@
 """The TCU's non-volatile memory (`tcu --nvm FILE`) as a user meets it, with dct-diag
 (udsoncan + can-isotp) over python-can's udp_multicast bus in a private network
-namespace with loopback only: a VIN and a kiss point written by UDS 0x2E and a stored
-DTC survive a kill -9 (a new operation cycle: no longer failed, still pending and confirmed); a
+namespace with loopback only: a VIN and a kiss point written by UDS 0x2E, the kiss
+points learned by 0x31 LearnKissPoints, and a stored DTC survive a kill -9 (a new operation cycle: no longer failed, still pending and confirmed); a
 corrupt file gives defaults, a warning and a confirmed DTC NvmCorrupt (failed until the
 defaults are written, at once), and a clear ends it.
 
@@ -25,8 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(os.environ.get("DCT_UDP_BIN_DIR", REPO / "target" / "release"))
 GROUP = "239.74.163.6"
 NEW_VIN = "WDB2030461A123456"
-#: Steps: ("diag", name, dct-diag args), ("tcu", "start" | "kill9"), ("plant", "start" | "kill9"),
-#: ("corrupt",): garbage into the file.
+#: Steps: ("diag", name, dct-diag args), ("tcu" | "plant" | "driver", "start" | "kill9"),
+#: ("corrupt",): garbage into the file. The driver stands in P.
 STEPS = [
     ["tcu", "start"], ["plant", "start"],
     ["diag", "vin before", ["read", "VIN"]],
@@ -36,11 +36,16 @@ STEPS = [
     # The kiss point, a calibration value: 7.50 rad (raw 750 at 0.01 rad), and 11.01.
     ["diag", "write kiss", ["--unlock", "raw", "2E013002EE"]],
     ["diag", "write kiss out of range", ["--unlock", "raw", "2E0130044D"]],
+    # Learned (the plant's linings worn 0.04 mm: its plates touch at 9.306 rad).
+    ["driver", "start"],
+    ["diag", "learn", ["--unlock", "routine", "LearnKissPoints"]],
+    ["driver", "kill9"],
     ["plant", "kill9"],
     ["diag", "dtc before kill", ["dtc"]],
     ["tcu", "kill9"], ["tcu", "start"],
     ["diag", "vin after kill", ["read", "VIN"]],
     ["diag", "kiss after kill", ["--unlock", "read", "KissPointAngle"]],
+    ["diag", "learned after kill", ["read", "Clutch1KissPoint", "Clutch2KissPoint"]],
     ["diag", "dtc after kill", ["dtc"]],
     ["tcu", "kill9"], ["corrupt"], ["tcu", "start"],
     ["diag", "dtc corrupt", ["dtc"]],
@@ -57,10 +62,14 @@ rt = json.loads(sys.argv[6])
 iface = "udp_multicast:" + group
 procs, results, logs = {}, {}, {}
 for step in steps:
-    if step[0] in ("tcu", "plant"):
+    if step[0] in ("tcu", "plant", "driver"):
         who, what = step
         if what == "start":
-            cmd = [*rt, bin_dir + "/" + who, "--iface", iface] + (["--nvm", nvm] if who == "tcu" else [])
+            cmd = [*rt, bin_dir + "/" + who, "--iface", iface] + {
+                "tcu": ["--nvm", nvm], "plant": ["--clutch-wear", "0.04"], "driver": []}[who]
+            if who == "driver":
+                cmd = [sys.executable, "-m", "dct_tools.drive", "--interface", "udp_multicast", "--channel", group,
+                       "--selector", "P", "--throttle", "0", "--duration", "600"]
             procs[who] = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
             time.sleep(1.0)
         else:
@@ -112,6 +121,20 @@ def test_a_kiss_point_written_by_0x2e_survives_kill_9(run):
     assert (r["write kiss"]["rc"], r["write kiss"]["out"].strip()) == (0, "6e0130")
     assert (r["write kiss out of range"]["rc"], r["write kiss out of range"]["out"].strip()) == (1, "7f2e31")
     assert r["kiss after kill"]["out"].strip() == "KissPointAngle = 7.5 rad"
+
+
+def test_learned_kiss_points_survive_kill_9(run):
+    r = run["results"]
+    learn = r["learn"]
+    assert learn["rc"] == 0, learn["err"]
+    lines = learn["out"].splitlines()
+    assert lines[0] == "LearnKissPoints: completed"
+    # Both within 0.1 rad of where the worn plates touch (9.306 rad, the plant's
+    # start-up line and sim/tests/kiss_learn.rs's table), though the written 7.50 rad
+    # was in use when the run began.
+    for line in lines[1:]:
+        assert abs(float(line.split()[2]) - 9.306) < 0.1, line
+    assert r["learned after kill"]["out"].splitlines() == lines[1:]
 
 
 def test_a_stored_dtc_survives_kill_9_confirmed_but_not_failed_this_cycle(run):

@@ -19,6 +19,7 @@ skips without them, except under CI=true, where it fails.
 from __future__ import annotations
 
 import json
+import re
 import os
 import subprocess
 import sys
@@ -91,7 +92,7 @@ def test_functional_requests_are_answered_and_unsupported_ones_stay_silent(run):
     assert a["functional tester present"] == "7e00"
     assert a["functional unsupported"] is None
     assert a["functional 3E 01"] is None
-    assert a["unsupported service"] == "7f3111"
+    assert a["unsupported service"] == "7f2311"
 
 
 def test_read_data_by_identifier_through_udsoncan_codecs(run):
@@ -401,3 +402,58 @@ def test_io_control_is_refused_while_driving_and_checks_its_arguments(run):
     assert a["io out of range"] == "7f2f31"
     assert a["io freeze"] == "7f2f31"
     assert a["io in default"] == "7f2f7f"
+
+
+def _plates_touch(run) -> list[float]:
+    """Where the plant's physics puts each clutch's kiss point (its start-up line)."""
+    m = re.search(r"the plates touch at ([0-9.]+) rad, ([0-9.]+) rad", run["plant_log_head"])
+    assert m, run["plant_log_head"]
+    return [float(m.group(1)), float(m.group(2))]
+
+
+def test_io_control_standing_in_p_through_udsoncan(run):
+    # Standing in P: udsoncan's io_control moves clutch 1 to 10 rad (the plant's odd
+    # clutch is worn: its plates touch at about 9.3 rad), the plates press, and
+    # returnControlToECU is positive.
+    assert run["unlock_standing"] == {"positive": True}
+    assert run["io_control_standing"] == {"positive": True, "code": 0}
+    assert abs(run["io_held"]["angle"] - 10.0) < 0.1, run["io_held"]
+    assert run["io_held"]["force"] > 100, run["io_held"]
+    assert run["io_return"] == {"positive": True, "code": 0}
+
+
+def test_learn_kiss_points_through_udsoncan_finds_where_the_plates_touch(run):
+    routine = next(r for r in DESC["routine"] if r["name"] == "LearnKissPoints")
+    start = run["routine_start"]
+    assert start["positive"], start
+    record = bytes.fromhex(start["record"])
+    # Status 00 (completed), then both kiss points, sint x 0.01 rad.
+    assert record[0] == 0x00 and len(record) == 5, start
+    learned = [int.from_bytes(record[i:i + 2], "big", signed=True) * 0.01 for i in (1, 3)]
+    truth = _plates_touch(run)
+    for k in (0, 1):
+        assert abs(learned[k] - truth[k]) < 0.1, (learned, truth)
+    # Response pending (0x78) at once and every half P2* while it ran (udsoncan's
+    # nrc78_callback), then the answer; the routine takes a few seconds.
+    half_p2_star = DESC["timing"]["p2_star_ms"] / 2000
+    pending = start["pending"]
+    assert pending and pending[0] < 0.5, start
+    assert len(pending) == 1 + int((start["took"] - 0.1) // half_p2_star), start
+    for a, b in zip(pending, pending[1:]):
+        assert abs(b - a - half_p2_star) < 0.2, start
+    assert run["routine_results"] == {"positive": True, "record": start["record"]}
+    # The DIDs of the kiss points in use read what was learned.
+    assert [round(x, 2) for x in run["kiss_dids"]] == [round(x, 2) for x in learned]
+    a = answers(run)
+    rid = f"{routine['id']:04x}"
+    assert a["routine locked"] == "7f3133"
+    assert a["routine results before start"] == "7f3124"
+    assert a["routine stop not running"] == "7f3124"
+    assert a["routine unknown"] == "7f3131"
+    assert a["routine 04"] == "7f3112"
+    assert a["routine with options"] == "7f3113"
+    assert a["routine while io control"] == "7f3122"
+    assert a["routine stop after"] == "7f3124"
+    assert rid == "0201"
+    # While the car drives: conditions.
+    assert run["routine_in_d"] == {"positive": False, "code": 0x22}

@@ -43,9 +43,13 @@ from dct_tools.drive import E2ESender, Plan, Stats
 REPO = Path(__file__).resolve().parents[1]
 DESCRIPTION = REPO / "uds" / "diagnostics.toml"
 PORT = 43113  # the nodes' default port (their --iface gives only the group)
-#: P, then D at 1.0 s and 30 % throttle from 1.5 s: the car drives off during the
+#: P while the standing part runs (0x2F, LearnKissPoints), then D and 30 % throttle
+#: 0.5 s later (`Recorder.drive_off`): the car drives off during the rest of the
 #: session, so the DIDs read change.
-PLAN = Plan(selector="D", throttle=30.0, selector_delay=1.0, throttle_delay=0.5)
+STANDING = Plan(selector="P", throttle=0.0)
+#: The plant's clutch lining wear [mm], odd and even: LearnKissPoints finds each
+#: clutch's kiss point where the plant's log says the plates touch.
+CLUTCH_WEAR = "0.04,0"
 
 
 def description() -> dict:
@@ -102,6 +106,11 @@ class Recorder(threading.Thread):
         self.frames: list[tuple[float, int, str]] = []
         self.stop = threading.Event()
         self.t0 = time.monotonic()
+        self.plan = STANDING
+
+    def drive_off(self) -> None:
+        """D from now, 30 % throttle 0.5 s later."""
+        self.plan = Plan(selector="D", throttle=30.0, selector_delay=time.monotonic() - self.t0, throttle_delay=0.5)
 
     def run(self) -> None:
         sender = E2ESender(self.bus, self.db, Stats())
@@ -109,7 +118,7 @@ class Recorder(threading.Thread):
         while not self.stop.is_set():
             now = time.monotonic()
             if now >= deadline:
-                sender.send(PLAN.signals(now - self.t0))
+                sender.send(self.plan.signals(now - self.t0))
                 deadline += 0.01
                 continue
             m = self.bus.recv(deadline - now)
@@ -175,6 +184,52 @@ def _die_with_parent() -> None:
     import ctypes
 
     ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def standing(t: Tester, desc: dict, out: dict) -> None:
+    """What a tester may do only with the car standing in P: 0x2F through udsoncan's
+    io_control, and LearnKissPoints through its start_routine (NRC 0x78 while it
+    runs) and routine_results."""
+    c = t.client
+    c.change_session(3)
+    routine = next(r for r in desc["routine"] if r["name"] == "LearnKissPoints")
+    rid = routine["id"].to_bytes(2, "big")
+    t.raw("routine locked", bytes([0x31, 0x01, *rid]))
+    out["unlock_standing"] = {"positive": c.unlock_security_access(1).positive}
+    t.raw("routine results before start", bytes([0x31, 0x03, *rid]))
+    t.raw("routine stop not running", bytes([0x31, 0x02, *rid]))
+    t.raw("routine unknown", bytes([0x31, 0x01, 0x12, 0x34]))
+    t.raw("routine 04", bytes([0x31, 0x04, *rid]))
+    t.raw("routine with options", bytes([0x31, 0x01, *rid, 0x00]))
+    motor1 = next(d for d in desc["did"] if d["name"] == "Motor1Angle")
+    force1 = next(d for d in desc["did"] if d["name"] == "Clutch1Force")
+    r = c.io_control(motor1["id"], control_param=3, values=[10.0])
+    out["io_control_standing"] = {"positive": r.positive, "code": r.code}
+    time.sleep(1.5)
+    r = c.read_data_by_identifier([motor1["id"], force1["id"]])
+    out["io_held"] = {"angle": r.service_data.values[motor1["id"]], "force": r.service_data.values[force1["id"]]}
+    t.raw("routine while io control", bytes([0x31, 0x01, *rid]))
+    r = c.io_control(motor1["id"], control_param=0)
+    out["io_return"] = {"positive": r.positive, "code": r.code}
+    time.sleep(0.5)
+    pending: list[float] = []
+    c.config["nrc78_callback"] = lambda: pending.append(time.time())
+    # The routine takes seconds: the overall timeout is P2* per 0x78, not 2 s.
+    c.config["request_timeout"] = 30
+    t_start = time.time()
+    r = c.start_routine(routine["id"])
+    t_end = time.time()
+    c.config["request_timeout"] = 2
+    c.config["nrc78_callback"] = None
+    out["routine_start"] = {"positive": r.positive, "record": r.service_data.routine_status_record.hex(),
+                            "pending": [p - t_start for p in pending], "took": t_end - t_start}
+    r = c.get_routine_result(routine["id"])
+    out["routine_results"] = {"positive": r.positive, "record": r.service_data.routine_status_record.hex()}
+    names = routine["results"]
+    ids = [next(d["id"] for d in desc["did"] if d["name"] == n) for n in names]
+    r = c.read_data_by_identifier(ids)
+    out["kiss_dids"] = [r.service_data.values[i] for i in ids]
+    t.raw("routine stop after", bytes([0x31, 0x02, *rid]))
 
 
 def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dict) -> None:
@@ -248,7 +303,7 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     # physical one, and logs "Received a FlowControl message while transmission was
     # Idle": two testers on one response ID.)
     fn.raw("functional tester present", bytes([0x3E, 0x00]))
-    fn.raw("functional unsupported", bytes([0x31, 0x01, 0xFF, 0x00]), wait=0.5)
+    fn.raw("functional unsupported", bytes([0x23, 0x14, 0xFF, 0x00]), wait=0.5)
     fn.raw("functional 3E 01", bytes([0x3E, 0x01]), wait=0.5)
     # DTCs: the plant killed, back, and a clear.
     t.raw("dtc count", bytes([0x19, 0x01, 0xFF]))
@@ -304,7 +359,13 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     # Failed since the clear, none; FF would add those whose tests have not completed.
     r = c.get_number_of_dtc_by_status_mask(0x2F)
     out["dtc_count_after_clear"] = r.service_data.dtc_count
-    t.raw("unsupported service", bytes([0x31, 0x01, 0xFF, 0x00]))
+    t.raw("unsupported service", bytes([0x23, 0x14, 0xFF, 0x00]))
+    # LearnKissPoints while the car drives: conditions.
+    c.change_session(3)
+    c.unlock_security_access(1)
+    r = c.start_routine(next(x["id"] for x in desc["routine"] if x["name"] == "LearnKissPoints"))
+    out["routine_in_d"] = {"positive": r.positive, "code": r.code}
+    c.change_session(1)
     # CommunicationControl: the TCU's cyclic frames stop; the plant's supervision reacts.
     t.raw("comm control in default", bytes([0x28, 0x01, 0x01]))
     c.change_session(3)
@@ -374,7 +435,8 @@ def main() -> int:
         rt = []
 
     def start(name: str) -> None:
-        procs[name] = subprocess.Popen([*rt, str(args.bin_dir / name), "--iface", iface],
+        extra = ["--clutch-wear", CLUTCH_WEAR] if name == "plant" else []
+        procs[name] = subprocess.Popen([*rt, str(args.bin_dir / name), "--iface", iface, *extra],
                                        stderr=logs[name].open("a"), preexec_fn=_die_with_parent)
 
     def kill_plant() -> None:
@@ -385,7 +447,7 @@ def main() -> int:
     start("tcu")
     rec = Recorder(args.bus, db)
     rec.start()
-    time.sleep(2.0)  # the nodes up, the driver in D
+    time.sleep(2.0)  # the nodes up, the driver in P
     # The testers' buses only now: a socket nobody reads fills up and drops what comes.
     t = Tester(args.bus, args.kernel_isotp, db, "DIAG_TcuPhysReq", desc)
     fn = Tester(args.bus, args.kernel_isotp, db, "DIAG_FunctionalReq", desc)
@@ -395,6 +457,9 @@ def main() -> int:
         if args.kernel_isotp:
             out["can_utils_vin"] = can_utils_read(db, channel)
         with t.client:  # opens and closes t.conn
+            standing(t, desc, out)
+            rec.drive_off()
+            time.sleep(2.0)
             session(t, fn, desc, lambda: start("plant"), kill_plant, out)
     finally:
         rec.stop.set()
@@ -410,6 +475,7 @@ def main() -> int:
     out["raw"] = t.log + fn.log
     out["frames"] = rec.frames
     out["tcu_log_tail"] = logs["tcu"].read_text()[-3000:]
+    out["plant_log_head"] = logs["plant"].read_text()[:3000]
     args.out.write_text(json.dumps(out))
     return 0
 

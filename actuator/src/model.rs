@@ -62,6 +62,13 @@ pub struct DiaphragmModel {
     pub piston: Table,
     /// Clutch normal force vs piston travel, N(m).
     pub normal: Table,
+    /// Lining wear, as the extra piston travel before the plates touch [m]: 0 for a
+    /// new clutch (the paper's tables). Worn linings are thinner, so the clearance
+    /// grows and both characteristics start that much later; in the added gap
+    /// nothing is pressed. The controller's force lookup follows it (the actuator
+    /// closes force commands on its clutch's own characteristic); what wear leaves
+    /// wrong is the TCU's kiss point, which its position commands aim at.
+    pub wear_m: f64,
 }
 
 impl DiaphragmModel {
@@ -75,12 +82,14 @@ impl DiaphragmModel {
         Self {
             piston: Table::new(xs.clone(), t.piston_force_n.clone()),
             normal: Table::new(xs, t.normal_force_n.clone()),
+            wear_m: 0.0,
         }
     }
 
     /// Piston force at travel s (m); no force in the open direction past 0.
     #[inline]
     pub fn piston_force(&self, s: f64) -> f64 {
+        let s = s - self.wear_m;
         if s <= 0.0 {
             0.0
         } else {
@@ -91,11 +100,22 @@ impl DiaphragmModel {
     /// Clutch normal force at travel s (m).
     #[inline]
     pub fn normal_force(&self, s: f64) -> f64 {
+        let s = s - self.wear_m;
         if s <= 0.0 {
             0.0
         } else {
             self.normal.eval(s).max(0.0)
         }
+    }
+
+    /// Work of the piston force from travel 0 to `s` (m), J.
+    pub fn piston_work(&self, s: f64) -> f64 {
+        crate::energy::table_integral(&self.piston, s - self.wear_m)
+    }
+
+    /// Piston travel at which the plates press with `normal_force_n` (> 0), m.
+    pub fn travel_for_force(&self, normal_force_n: f64) -> f64 {
+        self.normal.inverse(normal_force_n) + self.wear_m
     }
 }
 
@@ -504,7 +524,7 @@ impl Actuator {
             e.spring_stiffness_n_per_m,
             phi * ob,
         );
-        crate::energy::table_integral(&self.dia.piston, phi * oc) - released
+        self.dia.piston_work(phi * oc) - released
     }
 
     /// Axial load on the roller of the existing actuator, N (positive opposes forward motion).
@@ -529,8 +549,23 @@ impl Actuator {
     /// Motor angle at which the force-aided/no-spring actuator gives `normal_force_n` (the
     /// controller's lookup table, from the diaphragm characteristic), rad.
     pub fn fa_angle_for_force(&self, normal_force_n: f64) -> f64 {
-        let s = self.dia.normal.inverse(normal_force_n.max(0.0));
+        let s = self.dia.travel_for_force(normal_force_n.max(0.0));
+        self.fa_angle_for_travel(s)
+    }
+
+    fn fa_angle_for_travel(&self, s: f64) -> f64 {
         s / self.p.lever.arm_piston_m * self.p.lever.arm_slider_m / self.drive.k_lead
+    }
+
+    /// Motor angle at which the plates of this (possibly worn) clutch press with 1 N,
+    /// where they touch: the kiss point of the force-aided/no-spring actuator, rad.
+    pub fn fa_kiss_angle_rad(&self) -> f64 {
+        self.fa_angle_for_travel(self.dia.travel_for_force(1.0))
+    }
+
+    /// Wears the linings by `wear_m` of piston travel (see [`DiaphragmModel::wear_m`]).
+    pub fn set_lining_wear_m(&mut self, wear_m: f64) {
+        self.dia.wear_m = wear_m;
     }
 
     /// Put the actuator at rest at motor angle `theta` (and, for the existing actuator, lever
@@ -780,7 +815,7 @@ impl Actuator {
                 _ => 0.0,
             },
             main_spring_j,
-            diaphragm_j: crate::energy::table_integral(&self.dia.piston, self.piston_travel_m()),
+            diaphragm_j: self.dia.piston_work(self.piston_travel_m()),
         }
     }
 

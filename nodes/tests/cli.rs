@@ -99,3 +99,40 @@ fn a_bad_vehicle_profile_is_a_one_line_error_naming_the_file_and_field() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn clutch_wear_is_checked_and_a_worn_plant_says_where_its_plates_touch() {
+    let plant = env!("CARGO_BIN_EXE_plant");
+    for (args, want) in [
+        (vec!["--clutch-wear", "0.3"], "0.3 mm is outside 0..0.15 mm"),
+        (vec!["--clutch-wear", "x"], "\"x\" is not a number of mm"),
+        (vec!["--clutch-wear", "NaN"], "outside"),
+        (
+            vec!["--clutch-wear", "1,2,3"],
+            "one value for both clutches, or ODD,EVEN",
+        ),
+        (
+            vec!["--model", "simple", "--clutch-wear", "0.01"],
+            "--clutch-wear needs --model paper",
+        ),
+    ] {
+        let out = Command::new(plant)
+            .args(&args)
+            .args(["--iface", "vcan9"])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    // Worn 0.04 mm (odd) and new (even): 9.306 and 8.294 rad (the README's table).
+    let out = Command::new(plant)
+        .args(["--clutch-wear", "0.04,0", "--iface", "vcan9"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("the plates touch at 9.306 rad, 8.294 rad of motor angle"),
+        "{err}"
+    );
+}

@@ -88,6 +88,20 @@ impl ForceAidedActuator {
     pub fn kiss_angle_rad(&self) -> f64 {
         self.inner.angle_for_force(1.0)
     }
+
+    /// Where this clutch's plates touch [rad], its wear included, from the physics
+    /// (the force-aided actuator's lever geometry and diaphragm table): what
+    /// kiss-point learning should find.
+    pub fn true_kiss_angle_rad(&self) -> f64 {
+        self.inner.actuator().fa_kiss_angle_rad()
+    }
+
+    /// Wears the clutch's linings by `wear_mm` of piston travel [mm] (see
+    /// `dct_actuator::model::DiaphragmModel::wear_m`): about 25 rad of motor angle
+    /// per mm later kiss point.
+    pub fn set_lining_wear_mm(&mut self, wear_mm: f64) {
+        self.inner.actuator_mut().set_lining_wear_m(wear_mm * 1e-3);
+    }
 }
 
 impl ClutchActuator for ForceAidedActuator {
@@ -135,9 +149,23 @@ pub fn paper_plant(variant: Variant) -> PaperPlant {
 
 /// [`paper_plant`] in `vehicle` (its gearbox and clutches).
 pub fn paper_plant_for(vehicle: &dct_vehicle::Vehicle, variant: Variant) -> PaperPlant {
-    let a = ForceAidedActuator::new(ActuatorParams::default(), variant, Diaphragm::Upward);
+    paper_plant_worn(vehicle, variant, [0.0; 2])
+}
+
+/// [`paper_plant_for`] with each clutch's linings worn by `wear_mm` [mm of piston
+/// travel] (see [`ForceAidedActuator::set_lining_wear_mm`]).
+pub fn paper_plant_worn(
+    vehicle: &dct_vehicle::Vehicle,
+    variant: Variant,
+    wear_mm: [f64; 2],
+) -> PaperPlant {
+    let actuators = wear_mm.map(|w| {
+        let mut a = ForceAidedActuator::new(ActuatorParams::default(), variant, Diaphragm::Upward);
+        a.set_lining_wear_mm(w);
+        a
+    });
     let driveline = FourDofDriveline::new(crate::driveline::DrivelineParams::for_vehicle(vehicle));
-    Plant::new([a.clone(), a], driveline, PHYSICS_STEP)
+    Plant::new(actuators, driveline, PHYSICS_STEP)
 }
 
 #[cfg(test)]
@@ -176,6 +204,33 @@ mod tests {
         let s = a.state();
         assert!((s.normal_force_n - 3000.0).abs() < 30.0, "{s:?}");
         sum / n
+    }
+
+    #[test]
+    fn wear_moves_the_kiss_point_later_and_the_force_lookup_with_it() {
+        let mut a = ForceAidedActuator::new(
+            ActuatorParams::default(),
+            Variant::ForceAided,
+            Diaphragm::Upward,
+        );
+        let new = a.true_kiss_angle_rad();
+        assert!((new - a.kiss_angle_rad()).abs() < 1e-9, "{new}");
+        a.set_lining_wear_mm(0.04);
+        let worn = a.true_kiss_angle_rad();
+        // 0.04 mm of piston travel: 0.04e-3 m / (2 mm / 2 pi * 2.8674 / 23.1) = 1.01 rad.
+        assert!((worn - new - 1.012).abs() < 0.005, "{new} -> {worn}");
+        // The force lookup follows the worn clutch.
+        assert!((a.kiss_angle_rad() - worn).abs() < 1e-9);
+        // Pressed just short of the worn kiss point, the plates are apart.
+        let dt = PHYSICS_STEP.as_secs_f64();
+        for _ in 0..500 {
+            a.step(dt, ActuatorCommand::Position(worn - 0.05));
+        }
+        assert!(a.state().normal_force_n < 1e-9, "{:?}", a.state());
+        for _ in 0..500 {
+            a.step(dt, ActuatorCommand::Position(worn + 0.2));
+        }
+        assert!(a.state().normal_force_n > 50.0, "{:?}", a.state());
     }
 
     #[test]

@@ -6,10 +6,11 @@
 //! (ISO 15765-2 allows nothing else there). Every response and flow control goes on
 //! `DIAG_TcuPhysResp` (0x7E9), padded with 0xCC.
 use crate::dtc::{DtcMemory, DtcRecord};
+use crate::kiss_learn::{KissLearn, LearnParams};
 use crate::strategy::{ClutchCmd, Inputs, Outputs, Selector, Strategy};
 use dct_core::{Frame, Timestamp};
 use dct_dbc::{DiagFunctionalReq, DiagTcuPhysReq, DiagTcuPhysResp, RxStats};
-use dct_uds::{Addressing, Application, Description, Server, Value};
+use dct_uds::{Addressing, Application, Description, RoutineState, Server, Value};
 use isotp::pdu::Pdu;
 
 /// What the TCU says about itself (F190, F18C, F195).
@@ -48,6 +49,10 @@ pub struct Diagnostics {
     io: [Option<f64>; 2],
     /// The kiss point [rad] a tester wrote (0x2E), persisted with the identity.
     kiss_angle_rad: Option<f64>,
+    /// The last kiss-point learning since power-on (0x31 LearnKissPoints).
+    learn: Option<KissLearn>,
+    /// Each clutch's kiss point [rad] as last learned, persisted with the identity.
+    learned_kiss_rad: [Option<f64>; 2],
 }
 
 impl Default for Diagnostics {
@@ -63,6 +68,8 @@ impl Default for Diagnostics {
             generation: 0,
             io: [None; 2],
             kiss_angle_rad: None,
+            learn: None,
+            learned_kiss_rad: [None; 2],
         }
     }
 }
@@ -125,6 +132,9 @@ impl Diagnostics {
             // A reset ends every adjustment.
             io: [None; 2],
             kiss_angle_rad: self.kiss_angle_rad,
+            // And every routine; what one learned stays.
+            learn: None,
+            learned_kiss_rad: self.learned_kiss_rad,
         }
     }
 
@@ -138,16 +148,57 @@ impl Diagnostics {
         self.generation += 1;
     }
 
+    /// Each clutch's learned kiss point, if any (0x31 LearnKissPoints).
+    pub fn learned_kiss(&self) -> [Option<f64>; 2] {
+        self.learned_kiss_rad
+    }
+
+    pub(crate) fn set_learned_kiss(&mut self, rad: [Option<f64>; 2]) {
+        self.learned_kiss_rad = rad;
+        self.generation += 1;
+    }
+
+    /// The last kiss-point learning since power-on, if any.
+    pub fn kiss_learning(&self) -> Option<&KissLearn> {
+        self.learn.as_ref()
+    }
+
     /// The motor angles [rad] a tester controls (0x2F), after ending the control the
     /// conditions no longer allow (`io_conditions`, and `trusted`: see
     /// [`Live::io_trusted`]), and the control of a DID whose session or security level
-    /// is no longer the server's (a session change, or 10 03 again, which locks).
+    /// is no longer the server's (a session change, or 10 03 again, which locks);
+    /// while the kiss points are being learned, the angles that procedure asks for
+    /// at `now` (see [`KissLearn::step`]).
     pub(crate) fn io_control(
         &mut self,
+        now: Timestamp,
         i: &Inputs,
         stopped_kmh: f64,
         trusted: bool,
     ) -> [Option<f64>; 2] {
+        if let Some(learn) = self.learn.as_mut() {
+            let may = self
+                .server
+                .description()
+                .routines
+                .iter()
+                .find(|r| r.name == LEARN_KISS)
+                .is_some_and(|r| self.server.may_run(r));
+            if !(may && trusted && move_conditions(i, stopped_kmh) && learn.engine_running(i)) {
+                learn.end(RoutineState::Aborted);
+            }
+            let was_running = learn.state() == RoutineState::Running;
+            let cmd = learn.step(now, i);
+            if was_running {
+                if let Some(k) = learn.learned() {
+                    self.learned_kiss_rad = k.map(Some);
+                    self.generation += 1;
+                }
+                if learn.state() == RoutineState::Running {
+                    return cmd;
+                }
+            }
+        }
         for (k, name) in IO_DIDS.iter().enumerate() {
             let desc = self.server.description();
             let still = desc
@@ -197,11 +248,23 @@ impl Diagnostics {
             .min()
     }
 
-    /// Serves every message the channel received, then hands out its frames.
-    fn pump(&mut self, now: Timestamp, live: &mut Live<'_>, tx: &mut impl Extend<Frame>) {
+    /// Serves every message the channel received and a pending response due, then
+    /// hands out its frames.
+    pub(crate) fn pump(
+        &mut self,
+        now: Timestamp,
+        live: &mut Live<'_>,
+        tx: &mut impl Extend<Frame>,
+    ) {
         while let Some(ev) = self.phys.poll_event() {
             if let isotp::Event::Received(req) = ev {
                 self.serve(now, &req, Addressing::Physical, live);
+            }
+        }
+        if self.server.response_pending() {
+            let (server, app) = self.split(now, live);
+            if let Some(resp) = server.poll_response(now, &app) {
+                self.respond(now, &resp);
             }
         }
         self.drain(now, tx);
@@ -213,16 +276,34 @@ impl Diagnostics {
         }
     }
 
-    fn serve(&mut self, now: Timestamp, req: &[u8], addressing: Addressing, live: &mut Live<'_>) {
-        let mut app = App {
+    /// The server and what it may read and change, borrowed apart.
+    fn split<'s, 'a>(
+        &'s mut self,
+        now: Timestamp,
+        live: &'s mut Live<'a>,
+    ) -> (&'s mut Server, App<'a, 's>) {
+        let app = App {
             live,
             identity: &mut self.identity,
             generation: &mut self.generation,
             io: &mut self.io,
             kiss: &mut self.kiss_angle_rad,
+            learn: &mut self.learn,
+            learned: &mut self.learned_kiss_rad,
             now,
         };
-        if let Some(resp) = self.server.handle_request(now, req, addressing, &mut app) {
+        (&mut self.server, app)
+    }
+
+    fn serve(&mut self, now: Timestamp, req: &[u8], addressing: Addressing, live: &mut Live<'_>) {
+        let (server, mut app) = self.split(now, live);
+        if let Some(resp) = server.handle_request(now, req, addressing, &mut app) {
+            self.respond(now, &resp);
+        }
+    }
+
+    fn respond(&mut self, now: Timestamp, resp: &[u8]) {
+        {
             // A new request while the last response is still going out (its tester
             // sends no flow control): the tester gave up on that one, so it is
             // aborted and this response goes now (an ECUReset's must precede the reset).
@@ -230,7 +311,7 @@ impl Diagnostics {
                 self.phys = isotp::Channel::new(self.phys.config().clone());
             }
             // The server keeps responses within ISO-TP's 4095 bytes (else NRC 0x14).
-            let _ = self.phys.send(now, &resp);
+            let _ = self.phys.send(now, resp);
         }
     }
 }
@@ -241,8 +322,13 @@ struct App<'a, 'b> {
     generation: &'b mut u64,
     io: &'b mut [Option<f64>; 2],
     kiss: &'b mut Option<f64>,
+    learn: &'b mut Option<KissLearn>,
+    learned: &'b mut [Option<f64>; 2],
     now: Timestamp,
 }
+
+/// The description's name of the kiss-point learning routine.
+const LEARN_KISS: &str = "LearnKissPoints";
 
 /// When a tester may change what the clutches do (0x2F, the kiss point by 0x2E):
 /// selector P or N, standing, plant frames arriving.
@@ -298,9 +384,9 @@ impl Application for App<'_, '_> {
             "Motor1Speed" => n(i.motor_speed_rad_s[0]),
             "Motor2Speed" => n(i.motor_speed_rad_s[1]),
             // What was written, at once (the strategy takes it after the request).
-            "KissPointAngle" => n(self
-                .kiss
-                .unwrap_or(self.live.strategy.calibration().kiss_angle_rad)),
+            "KissPointAngle" => n(self.kiss_written()),
+            "Clutch1KissPoint" => n(self.learned[0].unwrap_or(self.kiss_written())),
+            "Clutch2KissPoint" => n(self.learned[1].unwrap_or(self.kiss_written())),
             "E2eDroppedFrames" => n(self.live.rx.e2e_dropped as f64),
             "RxTimeouts" => n(self.live.timeouts as f64),
             "OperatingTime" => n(self.now.as_secs_f64()),
@@ -332,7 +418,13 @@ impl Application for App<'_, '_> {
         if !(self.live.io_trusted && io_conditions(self.live.inputs, stopped)) {
             return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
         }
+        // Not while a learning run aims around the old one.
+        if self.learning() {
+            return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
+        }
         *self.kiss = Some(value);
+        // A kiss point set by hand replaces what was learned.
+        *self.learned = [None; 2];
         *self.generation += 1;
         Ok(())
     }
@@ -342,12 +434,50 @@ impl Application for App<'_, '_> {
             return Err(dct_uds::nrc::REQUEST_OUT_OF_RANGE);
         };
         let stopped = self.live.strategy.calibration().stopped_kmh;
-        if adjust.is_some() && !(self.live.io_trusted && move_conditions(self.live.inputs, stopped))
-        {
+        let may = self.live.io_trusted && move_conditions(self.live.inputs, stopped);
+        if adjust.is_some() && (!may || self.learning()) {
             return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
         }
         self.io[k] = adjust;
         Ok(())
+    }
+
+    fn routine_start(&mut self, now: Timestamp, routine: &str) -> Result<(), u8> {
+        if routine != LEARN_KISS {
+            return Err(dct_uds::nrc::REQUEST_OUT_OF_RANGE);
+        }
+        let cal = self.live.strategy.calibration();
+        let params = LearnParams::default();
+        let learn = KissLearn::start(now, params, [cal.kiss(0), cal.kiss(1)]);
+        // As for a 0x2F adjustment, with the engine running and no clutch already
+        // in a tester's hands.
+        let i = self.live.inputs;
+        let ok = self.live.io_trusted
+            && move_conditions(i, cal.stopped_kmh)
+            && learn.engine_running(i)
+            && self.io.iter().all(Option::is_none);
+        if !ok {
+            return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
+        }
+        *self.learn = Some(learn);
+        Ok(())
+    }
+
+    fn routine_stop(&mut self, _now: Timestamp, routine: &str) -> Result<(), u8> {
+        match self.learn.as_mut() {
+            Some(l) if routine == LEARN_KISS => {
+                l.end(RoutineState::Stopped);
+                Ok(())
+            }
+            _ => Err(dct_uds::nrc::REQUEST_SEQUENCE_ERROR),
+        }
+    }
+
+    fn routine_state(&self, routine: &str) -> RoutineState {
+        match self.learn.as_ref() {
+            Some(l) if routine == LEARN_KISS => l.state(),
+            _ => RoutineState::NotRun,
+        }
     }
 
     fn dtc_snapshot(&self, name: &str, did: &str) -> Option<Value> {
@@ -387,6 +517,19 @@ impl Application for App<'_, '_> {
 }
 
 impl App<'_, '_> {
+    /// The kiss point written by 0x2E (at once: the strategy takes it after the
+    /// request), else the calibration's.
+    fn kiss_written(&self) -> f64 {
+        self.kiss
+            .unwrap_or(self.live.strategy.calibration().kiss_angle_rad)
+    }
+
+    fn learning(&self) -> bool {
+        self.learn
+            .as_ref()
+            .is_some_and(|l| l.state() == RoutineState::Running)
+    }
+
     /// The overall ratio of forward gear `gear` (the DBC's Gear1..Gear6), 0 for none
     /// and for reverse.
     fn gear_ratio(&self, gear: u8) -> f64 {
@@ -433,12 +576,15 @@ mod tests {
         let mut generation = 0;
         let mut io = [None; 2];
         let mut kiss = None;
+        let (mut learn, mut learned) = (None, [None; 2]);
         let app = App {
             live: &mut live,
             identity: &mut identity,
             generation: &mut generation,
             io: &mut io,
             kiss: &mut kiss,
+            learn: &mut learn,
+            learned: &mut learned,
             now: t,
         };
         for did in &d.dids {
@@ -559,7 +705,7 @@ mod over_frames {
                 &mut tcu,
                 t,
                 DiagFunctionalReq::RAW_ID,
-                &[0x31, 0x01, 0xFF, 0x00]
+                &[0x23, 0x14, 0xFF, 0x00]
             ),
             None
         );
@@ -567,10 +713,10 @@ mod over_frames {
             &mut tcu,
             t,
             DiagTcuPhysReq::RAW_ID,
-            &[0x31, 0x01, 0xFF, 0x00],
+            &[0x23, 0x14, 0xFF, 0x00],
         )
         .expect("NRC");
-        assert_eq!(resp, vec![0x7F, 0x31, 0x11]);
+        assert_eq!(resp, vec![0x7F, 0x23, 0x11]);
     }
 
     #[test]

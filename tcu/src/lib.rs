@@ -10,6 +10,7 @@
 
 pub mod diag;
 pub mod dtc;
+pub mod kiss_learn;
 pub mod nvm;
 pub mod plausibility;
 pub mod schedule;
@@ -164,6 +165,9 @@ impl Tcu {
             format: nvm::FORMAT,
             vin: self.diag.identity().vin.clone(),
             kiss_angle_rad: self.diag.kiss_angle(),
+            learned_kiss_rad: self.diag.learned_kiss()[0]
+                .zip(self.diag.learned_kiss()[1])
+                .map(|(a, b)| [a, b]),
             dtcs: (self.dtc.records().iter())
                 .map(|r| nvm::StoredDtc {
                     code: r.code,
@@ -182,8 +186,11 @@ impl Tcu {
         self.diag.set_vin(image.vin.clone());
         if let Some(k) = image.kiss_angle_rad {
             self.diag.set_kiss_angle(k);
-            self.take_calibration();
         }
+        if let Some(k) = image.learned_kiss_rad {
+            self.diag.set_learned_kiss(k.map(Some));
+        }
+        self.take_calibration();
         self.dtc.restore(image.dtcs.iter().map(|d| dtc::DtcRecord {
             code: d.code,
             status: d.status,
@@ -242,10 +249,10 @@ impl Tcu {
     }
 
     /// The clutches a tester controls (0x2F) now, and those being handed back.
-    fn io_control(&mut self) -> ([Option<f64>; 2], [bool; 2]) {
+    fn io_control(&mut self, now: Timestamp) -> ([Option<f64>; 2], [bool; 2]) {
         let trusted = self.io_trusted();
         let stopped = self.strategy.calibration().stopped_kmh;
-        let io = self.diag.io_control(&self.inputs, stopped, trusted);
+        let io = self.diag.io_control(now, &self.inputs, stopped, trusted);
         let open = self.strategy.calibration().interlock_force_n;
         for (k, angle) in io.iter().enumerate() {
             if self.io_last[k] && angle.is_none() {
@@ -623,11 +630,13 @@ impl Tcu {
         *self = fresh;
     }
 
-    /// A calibration value a tester wrote (0x2E) goes to the strategy.
+    /// A calibration value a tester wrote (0x2E) or a routine learned (0x31) goes to
+    /// the strategy.
     fn take_calibration(&mut self) {
         if let Some(k) = self.diag.kiss_angle() {
             self.strategy.set_kiss_angle(k);
         }
+        self.strategy.set_learned_kiss(self.diag.learned_kiss());
     }
 
     fn send_control(&mut self, now: Timestamp) {
@@ -638,7 +647,9 @@ impl Tcu {
         // A tester's adjustment (0x2F) takes its clutch once the plant reports that
         // clutch's shaft free of any gear (send_gear_cmd asks for neutral): the car
         // cannot move whatever the clutch does. Handed back, it opens first.
-        let (io, hand_back) = self.io_control();
+        let (io, hand_back) = self.io_control(now);
+        // What a learning run found goes to the fills at once.
+        self.take_calibration();
         for k in 0..2 {
             if let Some(angle) = io[k] {
                 clutch[k] = if self.inputs.engaged[k] == NEUTRAL {
@@ -759,7 +770,7 @@ impl Tcu {
         let mut preselect = self.strategy.outputs().preselect;
         // A shaft whose clutch a tester controls (0x2F), or which is being handed
         // back, stays in neutral.
-        let (io, hand_back) = self.io_control();
+        let (io, hand_back) = self.io_control(now);
         for k in 0..2 {
             if io[k].is_some() || hand_back[k] {
                 preselect[k] = NEUTRAL;
@@ -853,6 +864,11 @@ impl Node for Tcu {
                 }
             };
             self.timers.advance_past(*timer, now, cycle);
+        }
+        // A routine that ended in this control step answers its pending start now.
+        if self.diag.server().response_pending() {
+            let (diag, mut live, tx) = self.live();
+            diag.pump(now, &mut live, tx);
         }
     }
 

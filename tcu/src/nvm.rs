@@ -43,6 +43,10 @@ pub struct Nvm {
     /// Left out of the file when none, so that a TCU from before still reads it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kiss_angle_rad: Option<f64>,
+    /// Each clutch's kiss point as learned (UDS 0x31 LearnKissPoints) [rad], odd
+    /// then even; left out when none was learned, as `kiss_angle_rad`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learned_kiss_rad: Option<[f64; 2]>,
     pub dtcs: Vec<StoredDtc>,
 }
 
@@ -79,6 +83,20 @@ impl Nvm {
                 return Err(format!("kiss point {k} rad outside what 0x2E writes"));
             }
         }
+        // Where a motor can be: the range 0x2F may move it to.
+        if let Some(k) = n.learned_kiss_rad {
+            let range = dct_uds::Description::tcu()
+                .did_named("Motor1Angle")
+                .and_then(|d| d.io_range);
+            if !k
+                .iter()
+                .all(|k| range.is_some_and(|[lo, hi]| (lo..=hi).contains(k)))
+            {
+                return Err(format!(
+                    "learned kiss points {k:?} rad outside the motor's travel"
+                ));
+            }
+        }
         let known = crate::dtc::ALL.map(u16::from);
         if let Some(d) = n.dtcs.iter().find(|d| !known.contains(&d.code)) {
             return Err(format!("unknown DTC code {:#06X}", d.code));
@@ -97,6 +115,7 @@ mod tests {
             format: FORMAT,
             vin: "DCT0EMU0000000001".into(),
             kiss_angle_rad: Some(7.5),
+            learned_kiss_rad: Some([8.61, 9.03]),
             dtcs: vec![StoredDtc {
                 code: 0xC100,
                 status: 0x2E,
@@ -116,6 +135,7 @@ mod tests {
             ),
             (text.replace("49408", "4660"), "unknown DTC code 0x1234"),
             (text.replace("7.5", "12.5"), "kiss point 12.5 rad outside"),
+            (text.replace("9.03", "-1.0"), "outside the motor's travel"),
             ("\u{0}\u{1}garbage".to_owned(), "expected value"),
         ] {
             let e = Nvm::from_bytes(bad.as_bytes()).expect_err(why);
@@ -139,10 +159,15 @@ mod tests {
         let mut tcu2 = crate::Tcu::default();
         let written = Nvm {
             kiss_angle_rad: Some(7.5),
+            learned_kiss_rad: Some([8.61, 9.03]),
             ..n.clone()
         };
         tcu2.restore(std::time::Duration::ZERO, &written);
-        assert_eq!(tcu2.strategy().calibration().kiss_angle_rad, 7.5);
+        let cal = tcu2.strategy().calibration();
+        assert_eq!(cal.kiss_angle_rad, 7.5);
+        // Learned kiss points go to their clutches' fills, and back into the image.
+        assert_eq!((cal.kiss(0), cal.kiss(1)), (8.61, 9.03));
+        assert_eq!(tcu2.nvm().learned_kiss_rad, Some([8.61, 9.03]));
         // An image without one has no such key, as before it existed.
         assert!(!String::from_utf8_lossy(&n.to_bytes()).contains("kiss"));
         assert_eq!(

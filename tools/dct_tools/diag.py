@@ -11,6 +11,9 @@ embeds.
     dct-diag reset hard                         ECUReset
     dct-diag raw 22F190                         any request, hex in, hex out
     dct-diag --unlock read KissPointAngle       extended session and SecurityAccess first
+    dct-diag --unlock routine LearnKissPoints   RoutineControl: start (waits while the
+                                                TCU answers "response pending"), stop,
+                                                results; prints the status and results
 
 Every command runs in one connection: a session or an unlock lasts until the command
 ends (then the TCU's S3 timer returns it to the default session after 5 s).
@@ -47,8 +50,16 @@ def decode_did(did: dict[str, Any], payload: bytes) -> Any:
     if did["kind"] == "ascii":
         return payload.decode("ascii", errors="replace").rstrip()
     raw = int.from_bytes(payload, "big", signed=did["kind"] == "sint")
-    return raw * did.get("scale", 1) + did.get("offset", 0)
+    # Rounded to well below the scale's step: 831 x 0.01 prints as 8.31.
+    return round(raw * did.get("scale", 1) + did.get("offset", 0), 9)
 
+
+#: The first byte of a routine's status record (uds/diagnostics.toml, service 0x31).
+ROUTINE_STATUS = {0x00: "completed", 0x01: "running", 0x02: "stopped", 0x03: "failed (not found)",
+                  0x04: "aborted (conditions)"}
+#: How long a routine may run: each "response pending" (NRC 0x78) gives P2* more,
+#: up to this in all [s].
+ROUTINE_TIMEOUT = 60.0
 
 #: testFailed, ...ThisOperationCycle, pendingDTC, confirmedDTC, ...SinceLastClear.
 FAILED_MASK = 0x2F
@@ -87,7 +98,8 @@ def _status_mask(text: str) -> int:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dct-diag", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog="Commands: list, read NAME..., dtc, clear [GROUP], reset hard|soft, raw HEX. "
+                                epilog="Commands: list, read NAME..., dtc, clear [GROUP], reset hard|soft, "
+                                       "routine NAME [start|stop|results], raw HEX. "
                                        "Exit status: 0 positive, 1 negative response, 2 usage or bus error, "
                                        "3 no response.")
     p.add_argument("--interface", default="socketcan", help="python-can interface (default socketcan)")
@@ -99,7 +111,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mask", type=_status_mask, default=FAILED_MASK, metavar="HEX",
                    help="dtc: the status mask of 0x19 02 (default 2F: DTCs that failed since the last "
                         "clear; FF adds those whose tests are only not completed)")
-    p.add_argument("command", choices=["list", "read", "dtc", "clear", "reset", "raw"])
+    p.add_argument("command", choices=["list", "read", "dtc", "clear", "reset", "routine", "raw"])
     p.add_argument("args", nargs="*")
     return p
 
@@ -109,6 +121,39 @@ def _list(desc: dict[str, Any]) -> int:
         print(f"{d['id']:04X}  {d['name']:26} {d.get('unit', '')}".rstrip())
     for d in desc["dtc"]:
         print(f"{d['number']:06X}  {d['name']:26} {d['monitor']}")
+    for r in desc.get("routine", []):
+        print(f"{r['id']:04X}  {r['name']:26} routine: {', '.join(r.get('results', []))}")
+    return 0
+
+
+def _routine(args, desc: dict[str, Any], client) -> int:
+    """RoutineControl of a described routine by name; prints its status record."""
+    routines = {r["name"]: r for r in desc.get("routine", [])}
+    name, *action = args.args or [""]
+    action = action or ["start"]
+    if name not in routines or action[0] not in ("start", "stop", "results") or len(action) > 1:
+        print(f"dct-diag: routine {' | '.join(routines)} [start|stop|results]", file=sys.stderr)
+        return 2
+    rid = routines[name]["id"]
+    if action[0] == "start":
+        # udsoncan waits P2* after each NRC 0x78, within the overall request timeout.
+        client.config["request_timeout"] = ROUTINE_TIMEOUT
+        r = client.start_routine(rid)
+    elif action[0] == "stop":
+        r = client.stop_routine(rid)
+    else:
+        r = client.get_routine_result(rid)
+    if not r.positive:
+        return _negative(r, name)
+    record = r.service_data.routine_status_record or b""
+    status = record[0] if record else None
+    print(f"{name}: {ROUTINE_STATUS.get(status, f'status {status}')}")
+    by_name = {d["name"]: d for d in desc["did"]}
+    at = 1
+    for res in routines[name].get("results", []):
+        d = by_name[res]
+        print(f"{res} = {decode_did(d, record[at:at + d['bytes']])} {d.get('unit', '')}".rstrip())
+        at += d["bytes"]
     return 0
 
 
@@ -163,6 +208,8 @@ def _run(args, desc: dict[str, Any], client) -> int:
         if not r.service_data.dtcs:
             print("no DTC")
         return 0
+    if args.command == "routine":
+        return _routine(args, desc, client)
     if args.command == "clear":
         group = int(args.args[0], 16) if args.args else 0xFFFFFF
         r = client.clear_dtc(group)

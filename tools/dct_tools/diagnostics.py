@@ -25,7 +25,7 @@ def _sessions(names: list[str]) -> str:
 
 
 def readme_tables(desc: dict[str, Any]) -> str:
-    """Markdown: the services, the DIDs and the DTCs of the description."""
+    """Markdown: the services, the DIDs, the routines and the DTCs of the description."""
     out = ["| SID | service | sessions |", "|---|---|---|"]
     for s in desc["service"]:
         out.append(f"| `{s['id']:02X}` | {s['name']} | {_sessions(s['sessions'])} |")
@@ -39,6 +39,14 @@ def readme_tables(desc: dict[str, Any]) -> str:
                 enc += f" + {d['offset']:g}"
         out.append(f"| `{d['id']:04X}` | {d['name']} | {d['bytes']} | {enc} | {d.get('unit', '')} "
                    f"| {_sessions(d['read'])} |")
+    routines = desc.get("routine", [])
+    if routines:
+        out += ["", "| RID | routine | sessions | security level | status record after the status byte |",
+                "|---|---|---|---|---|"]
+        for r in routines:
+            level = f"`{r['security']:02X}`" if "security" in r else "none"
+            out.append(f"| `{r['id']:04X}` | {r['name']} | {_sessions(r['sessions'])} | {level} "
+                       f"| {', '.join(r.get('results', []))} |")
     out += ["", "| DTC | name | set by |", "|---|---|---|"]
     for d in desc["dtc"]:
         out.append(f"| `{d['number']:06X}` | {d['name']} | {d['monitor']} |")

@@ -231,6 +231,23 @@ pub struct ObdPid {
     pub ratio_did: Option<String>,
 }
 
+/// A routine of 0x31 RoutineControl.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Routine {
+    /// The 2-byte routineIdentifier.
+    pub id: u16,
+    pub name: String,
+    /// Sessions in which it may be started, stopped and asked for results.
+    pub sessions: Vec<String>,
+    /// The security level (requestSeed sub-function) it needs unlocked.
+    #[serde(default)]
+    pub security: Option<u8>,
+    /// The DIDs whose values follow the status byte in its routineStatusRecord.
+    #[serde(default)]
+    pub results: Vec<String>,
+}
+
 fn one_byte() -> u8 {
     1
 }
@@ -274,6 +291,8 @@ struct Raw {
     dtc: Vec<Dtc>,
     #[serde(default)]
     obd: Obd,
+    #[serde(default)]
+    routine: Vec<Routine>,
 }
 
 /// A checked diagnostic description.
@@ -296,6 +315,7 @@ pub struct Description {
     /// The OBD-II services answered (some of [`OBD_SERVICES`]), and service 01's PIDs.
     pub obd_services: Vec<u8>,
     pub obd_pids: Vec<ObdPid>,
+    pub routines: Vec<Routine>,
 }
 
 impl Description {
@@ -326,6 +346,7 @@ impl Description {
             dtcs: raw.dtc,
             obd_services: raw.obd.services,
             obd_pids: raw.obd.pid,
+            routines: raw.routine,
         };
         d.check()?;
         Ok(d)
@@ -412,6 +433,7 @@ impl Description {
             );
         }
         self.check_obd()?;
+        self.check_routines()?;
         if self.snapshot.dids.len() > 255 {
             return err("more than 255 DIDs in the snapshot record".into());
         }
@@ -503,6 +525,32 @@ impl Description {
             }
         }
         Ok(())
+    }
+
+    fn check_routines(&self) -> Result<(), DescriptionError> {
+        let known = |s: &String| self.sessions.iter().any(|x| &x.name == s);
+        for r in &self.routines {
+            let e = |m: String| Err(DescriptionError(format!("routine 0x{:04X}: {m}", r.id)));
+            if let Some(bad) = r.sessions.iter().find(|s| !known(s)) {
+                return e(format!("unknown session {bad:?}"));
+            }
+            if r.security.is_some_and(|l| self.security_level(l).is_none()) {
+                return e("no such security level".into());
+            }
+            let numeric = |n: &String| self.did_named(n).is_some_and(|d| d.kind != DidKind::Ascii);
+            if let Some(bad) = r.results.iter().find(|n| !numeric(n)) {
+                return e(format!("result {bad:?} is not a numeric DID"));
+            }
+            if self.routines.iter().filter(|q| q.id == r.id).count() > 1 {
+                return e("listed twice".into());
+            }
+        }
+        Ok(())
+    }
+
+    /// The routine `id`, if described.
+    pub fn routine(&self, id: u16) -> Option<&Routine> {
+        self.routines.iter().find(|r| r.id == id)
     }
 
     /// The service 01 PID `id`, if served.

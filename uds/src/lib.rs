@@ -34,10 +34,10 @@ mod obd;
 mod server;
 
 pub use description::{
-    Description, DescriptionError, Did, DidKind, Dtc, ExtendedDataRecord, ObdKind, ObdPid,
+    Description, DescriptionError, Did, DidKind, Dtc, ExtendedDataRecord, ObdKind, ObdPid, Routine,
     SecurityLevel, Session, SnapshotRecord, OBD_SERVICES,
 };
-pub use server::{status, Addressing, Application, Reset, Server, Value};
+pub use server::{status, Addressing, Application, Reset, RoutineState, Server, Value};
 
 /// Time since the start of a run, as the workspace's cores take it.
 pub type Timestamp = std::time::Duration;
@@ -52,6 +52,8 @@ pub mod nrc {
     pub const CONDITIONS_NOT_CORRECT: u8 = 0x22;
     pub const REQUEST_SEQUENCE_ERROR: u8 = 0x24;
     pub const REQUEST_OUT_OF_RANGE: u8 = 0x31;
+    /// requestCorrectlyReceived-ResponsePending: the final response follows.
+    pub const RESPONSE_PENDING: u8 = 0x78;
     pub const SECURITY_ACCESS_DENIED: u8 = 0x33;
     pub const INVALID_KEY: u8 = 0x35;
     pub const EXCEEDED_NUMBER_OF_ATTEMPTS: u8 = 0x36;

@@ -54,7 +54,7 @@ const SUPPRESSED_WHEN_FUNCTIONAL: [u8; 5] = [
 ];
 /// Services whose second byte is a sub-function with the
 /// suppressPosRspMsgIndicationBit.
-const WITH_SPRMIB: [u8; 6] = [0x10, 0x3E, 0x27, 0x11, 0x28, 0x85];
+const WITH_SPRMIB: [u8; 7] = [0x10, 0x3E, 0x27, 0x11, 0x28, 0x85, 0x31];
 
 /// An ECUReset the server asked for; the application performs it after the
 /// positive response has gone out.
@@ -64,6 +64,37 @@ pub enum Reset {
     Hard,
     /// 03: a restart at once.
     Soft,
+}
+
+/// Where a routine (0x31) is; its code is the first byte of the routineStatusRecord.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RoutineState {
+    /// Not started since power-on (results: NRC 0x24).
+    NotRun,
+    Running,
+    /// Ran to its end; the results are its own.
+    Completed,
+    /// Ended by a stopRoutine.
+    Stopped,
+    /// Ran to its end without a result (what it looked for was not found).
+    Failed,
+    /// Ended because a condition of its start no longer held (its pending start
+    /// gets NRC 0x22).
+    Aborted,
+}
+
+impl RoutineState {
+    /// The status byte that opens the routineStatusRecord.
+    pub fn code(self) -> u8 {
+        match self {
+            RoutineState::Completed => 0x00,
+            RoutineState::Running => 0x01,
+            RoutineState::Stopped => 0x02,
+            RoutineState::Failed => 0x03,
+            RoutineState::Aborted => 0x04,
+            RoutineState::NotRun => 0xFF,
+        }
+    }
 }
 
 /// What the server needs of the ECU it serves.
@@ -96,6 +127,28 @@ pub trait Application {
     fn io_control(&mut self, _now: Timestamp, _did: &str, _adjust: Option<f64>) -> Result<(), u8> {
         Err(REQUEST_OUT_OF_RANGE)
     }
+    /// RoutineControl startRoutine of the routine named `routine` (the server checked
+    /// session, security, length and that it is not running): `Err(nrc)` when
+    /// refused (0x22 conditions). It then runs until [`Application::routine_state`]
+    /// says otherwise.
+    fn routine_start(&mut self, _now: Timestamp, _routine: &str) -> Result<(), u8> {
+        Err(REQUEST_OUT_OF_RANGE)
+    }
+    /// stopRoutine of a running routine.
+    fn routine_stop(&mut self, _now: Timestamp, _routine: &str) -> Result<(), u8> {
+        Err(REQUEST_OUT_OF_RANGE)
+    }
+    fn routine_state(&self, _routine: &str) -> RoutineState {
+        RoutineState::NotRun
+    }
+}
+
+/// A startRoutine answered with NRC 0x78: its final response follows when the
+/// routine ends, and another 0x78 every half P2* until then.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    routine: u16,
+    next_pending: Timestamp,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -120,6 +173,7 @@ pub struct Server {
     normal_tx: bool,
     dtc_setting: bool,
     reset: Option<Reset>,
+    pending: Option<Pending>,
 }
 
 type Outcome = Result<Vec<u8>, u8>;
@@ -137,6 +191,7 @@ impl Server {
             normal_tx: true,
             dtc_setting: true,
             reset: None,
+            pending: None,
         }
     }
 
@@ -172,6 +227,8 @@ impl Server {
             normal_tx: true,
             dtc_setting: true,
             reset: None,
+            // A reset ends every routine, and its start is not answered.
+            pending: None,
         }
     }
 
@@ -192,12 +249,53 @@ impl Server {
     /// When [`handle_timeout`](Server::handle_timeout) is next needed: the S3
     /// fallback or the end of a SecurityAccess delay.
     pub fn poll_timeout(&self) -> Option<Timestamp> {
-        let s3 = (self.session != 0x01).then(|| self.last_request + self.desc.s3);
-        [s3, self.security.delay_until].into_iter().flatten().min()
+        let s3 = self.s3_running().then(|| self.last_request + self.desc.s3);
+        let pending = self.pending.map(|p| p.next_pending);
+        [s3, self.security.delay_until, pending]
+            .into_iter()
+            .flatten()
+            .min()
+    }
+
+    /// S3 runs in a non-default session, and not while a response is pending
+    /// (ISO 14229-2: it restarts when the final response has gone).
+    fn s3_running(&self) -> bool {
+        self.session != 0x01 && self.pending.is_none()
+    }
+
+    /// A routine's start is waiting for its final response.
+    pub fn response_pending(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    /// The next response of a pending startRoutine, if one is due at `now`: the
+    /// final one once the routine is no longer running (positive with its status
+    /// record; NRC 0x22 when it was aborted), else another NRC 0x78 every half P2*.
+    pub fn poll_response(&mut self, now: Timestamp, app: &impl Application) -> Option<Vec<u8>> {
+        let p = self.pending?;
+        let routine = self.desc.routine(p.routine)?.clone();
+        let state = app.routine_state(&routine.name);
+        if state == RoutineState::Running {
+            if now < p.next_pending {
+                return None;
+            }
+            self.pending = Some(Pending {
+                next_pending: now + self.desc.p2_star / 2,
+                ..p
+            });
+            return Some(vec![0x7F, 0x31, RESPONSE_PENDING]);
+        }
+        self.pending = None;
+        self.last_request = now;
+        Some(match state {
+            RoutineState::Aborted => vec![0x7F, 0x31, CONDITIONS_NOT_CORRECT],
+            RoutineState::NotRun => vec![0x7F, 0x31, GENERAL_REJECT],
+            _ => self.routine_record(0x01, &routine, state, app),
+        })
     }
 
     pub fn handle_timeout(&mut self, now: Timestamp) {
-        if self.session != 0x01 && now >= self.last_request + self.desc.s3 {
+        if self.s3_running() && now >= self.last_request + self.desc.s3 {
             self.enter_session(0x01);
         }
         if self.security.delay_until.is_some_and(|t| now >= t) {
@@ -270,6 +368,7 @@ impl Server {
             0x28 => self.communication_control(req),
             0x85 => self.control_dtc_setting(req),
             0x2F => self.io_control(now, req, app),
+            0x31 => self.routine_control(now, req, app),
             // Listed in the description but not built: a test keeps this unreachable.
             _ => Err(SERVICE_NOT_SUPPORTED),
         }
@@ -343,6 +442,11 @@ impl Server {
     /// (the checks of a request, for a control that lasts beyond it).
     pub fn may_control(&self, did: &Did) -> bool {
         self.in_session(&did.io_control) && self.unlocked_for(did.io_security)
+    }
+
+    /// A running routine may go on: its session and security level are the server's.
+    pub fn may_run(&self, routine: &crate::Routine) -> bool {
+        self.in_session(&routine.sessions) && self.unlocked_for(routine.security)
     }
 
     fn write_data(&self, now: Timestamp, req: &[u8], app: &mut impl Application) -> Outcome {
@@ -445,6 +549,89 @@ impl Server {
             _ => return Err(CONDITIONS_NOT_CORRECT),
         }
         Ok(resp)
+    }
+
+    /// 0x31: startRoutine (01) answers NRC 0x78 and its final response when the
+    /// routine ends (see [`Server::poll_response`]); stopRoutine (02) and
+    /// requestRoutineResults (03) answer at once with the status record.
+    fn routine_control(
+        &mut self,
+        now: Timestamp,
+        req: &[u8],
+        app: &mut impl Application,
+    ) -> Outcome {
+        let sf = *req.get(1).ok_or(INCORRECT_MESSAGE_LENGTH)? & 0x7F;
+        if !matches!(sf, 0x01..=0x03) {
+            return Err(SUB_FUNCTION_NOT_SUPPORTED);
+        }
+        if req.len() < 4 {
+            return Err(INCORRECT_MESSAGE_LENGTH);
+        }
+        let id = u16::from_be_bytes([req[2], req[3]]);
+        let routine = self
+            .desc
+            .routine(id)
+            .filter(|r| self.in_session(&r.sessions))
+            .cloned()
+            .ok_or(REQUEST_OUT_OF_RANGE)?;
+        if !self.unlocked_for(routine.security) {
+            return Err(SECURITY_ACCESS_DENIED);
+        }
+        // These routines take no routineControlOptionRecord.
+        if req.len() != 4 {
+            return Err(INCORRECT_MESSAGE_LENGTH);
+        }
+        let state = app.routine_state(&routine.name);
+        match sf {
+            0x01 => {
+                if state == RoutineState::Running {
+                    return Err(REQUEST_SEQUENCE_ERROR);
+                }
+                app.routine_start(now, &routine.name)?;
+                self.pending = Some(Pending {
+                    routine: id,
+                    next_pending: now + self.desc.p2_star / 2,
+                });
+                Err(RESPONSE_PENDING)
+            }
+            0x02 => {
+                if state != RoutineState::Running {
+                    return Err(REQUEST_SEQUENCE_ERROR);
+                }
+                app.routine_stop(now, &routine.name)?;
+                let state = app.routine_state(&routine.name);
+                Ok(self.routine_record(sf, &routine, state, app))
+            }
+            _ => {
+                if state == RoutineState::NotRun {
+                    return Err(REQUEST_SEQUENCE_ERROR);
+                }
+                Ok(self.routine_record(sf, &routine, state, app))
+            }
+        }
+    }
+
+    /// 71 sf RID, the state's code, then each result DID's value now.
+    fn routine_record(
+        &self,
+        sf: u8,
+        routine: &crate::Routine,
+        state: RoutineState,
+        app: &impl Application,
+    ) -> Vec<u8> {
+        let mut resp = vec![0x71, sf];
+        resp.extend_from_slice(&routine.id.to_be_bytes());
+        resp.push(state.code());
+        for name in &routine.results {
+            if let Some(did) = self.desc.did_named(name) {
+                let x = match app.value(name) {
+                    Some(Value::Number(x)) => x,
+                    _ => f64::NAN,
+                };
+                resp.extend(did.encode_number(x));
+            }
+        }
+        resp
     }
 
     fn read_data(&self, req: &[u8], app: &impl Application) -> Outcome {

@@ -1,5 +1,7 @@
 //! The server's answers, byte for byte, against a stand-in application.
-use dct_uds::{status, Addressing, Application, Description, Server, Timestamp, Value};
+use dct_uds::{
+    status, Addressing, Application, Description, RoutineState, Server, Timestamp, Value,
+};
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -15,6 +17,9 @@ struct Ecu {
     /// Motor 1's angle while a tester controls it; `io_refused` makes 0x2F fail 0x22.
     io: Option<f64>,
     io_refused: bool,
+    /// The kiss-point learning's state; `routine_refused` makes a start fail 0x22.
+    routine: Option<RoutineState>,
+    routine_refused: bool,
 }
 
 impl Application for Ecu {
@@ -27,6 +32,8 @@ impl Application for Ecu {
             "VehicleSpeed" => Some(Value::Number(49.6)),
             "KissPointAngle" => Some(Value::Number(-1.5)),
             "Motor1Angle" => Some(Value::Number(self.io.unwrap_or(0.25))),
+            "Clutch1KissPoint" => Some(Value::Number(8.61)),
+            "Clutch2KissPoint" => Some(Value::Number(9.03)),
             _ => None,
         }
     }
@@ -65,6 +72,21 @@ impl Application for Ecu {
         }
         self.io = adjust;
         Ok(())
+    }
+    fn routine_start(&mut self, _now: Timestamp, routine: &str) -> Result<(), u8> {
+        assert_eq!(routine, "LearnKissPoints");
+        if self.routine_refused {
+            return Err(0x22);
+        }
+        self.routine = Some(RoutineState::Running);
+        Ok(())
+    }
+    fn routine_stop(&mut self, _now: Timestamp, _routine: &str) -> Result<(), u8> {
+        self.routine = Some(RoutineState::Stopped);
+        Ok(())
+    }
+    fn routine_state(&self, _routine: &str) -> RoutineState {
+        self.routine.unwrap_or(RoutineState::NotRun)
     }
     fn clear_dtcs(&mut self, _now: Timestamp, name: Option<&str>) {
         self.cleared.push(name.map(str::to_owned));
@@ -145,14 +167,14 @@ fn tester_present_and_the_functional_suppression_of_nrcs() {
     assert_eq!(r.ask_func(ms(0), &[0x3E, 0x00]), Some(vec![0x7E, 0x00]));
     assert_eq!(r.nrc(ms(0), &[0x3E, 0x01]), 0x12);
     assert_eq!(r.nrc(ms(0), &[0x3E, 0x00, 0x00]), 0x13);
-    assert_eq!(r.nrc(ms(0), &[0x31, 0x01, 0xFF, 0x00]), 0x11);
+    assert_eq!(r.nrc(ms(0), &[0x23, 0x14, 0xFF, 0x00]), 0x11);
     assert_eq!(
         r.nrc(ms(0), &[0x27, 0x01]),
         0x7F,
         "SecurityAccess only in extended"
     );
     // Functionally: no 0x11, 0x12, 0x7F; 0x13 still answers.
-    assert_eq!(r.ask_func(ms(0), &[0x31, 0x01, 0xFF, 0x00]), None);
+    assert_eq!(r.ask_func(ms(0), &[0x23, 0x14, 0xFF, 0x00]), None);
     assert_eq!(r.ask_func(ms(0), &[0x3E, 0x01]), None);
     assert_eq!(r.ask_func(ms(0), &[0x27, 0x01]), None);
     assert_eq!(
@@ -689,4 +711,98 @@ fn io_control_adjusts_and_returns_and_checks_in_order() {
         Some(vec![0x6F, 0x01, 0x24, 0x00, 0x00, 0x19])
     );
     assert_eq!(r.ecu.io, None);
+}
+
+/// 0x31 on LearnKissPoints (RID 0201): the checks in order, the pending start (NRC
+/// 0x78 at once and every half P2*, S3 held meanwhile), and the final response with
+/// the status record (status byte, then both kiss points x 0.01 rad).
+#[test]
+fn routine_control_starts_pends_and_answers_when_the_routine_ends() {
+    let mut r = Rig::new();
+    let start = [0x31, 0x01, 0x02, 0x01];
+    let results = [0x31, 0x03, 0x02, 0x01];
+    assert_eq!(r.nrc(ms(0), &start), 0x7F, "default session");
+    r.ask(ms(1), &[0x10, 0x03]);
+    assert_eq!(r.nrc(ms(2), &start), 0x33, "locked");
+    r.unlock(ms(3));
+    assert_eq!(r.nrc(ms(4), &[0x31, 0x04, 0x02, 0x01]), 0x12);
+    assert_eq!(r.nrc(ms(4), &[0x31, 0x01, 0x02]), 0x13);
+    assert_eq!(r.nrc(ms(4), &[0x31, 0x01, 0x12, 0x34]), 0x31, "no such RID");
+    assert_eq!(
+        r.nrc(ms(4), &[0x31, 0x01, 0x02, 0x01, 0x00]),
+        0x13,
+        "options"
+    );
+    assert_eq!(r.nrc(ms(4), &results), 0x24, "results before a start");
+    assert_eq!(
+        r.nrc(ms(4), &[0x31, 0x02, 0x02, 0x01]),
+        0x24,
+        "stop, not running"
+    );
+    r.ecu.routine_refused = true;
+    assert_eq!(r.nrc(ms(5), &start), 0x22);
+    r.ecu.routine_refused = false;
+    assert!(!r.server.response_pending());
+
+    // The suppressPosRspMsgIndicationBit does not suppress a pending start's answers.
+    assert_eq!(
+        r.ask(ms(10), &[0x31, 0x81, 0x02, 0x01]),
+        Some(vec![0x7F, 0x31, 0x78])
+    );
+    assert!(r.server.response_pending());
+    assert_eq!(r.server.poll_timeout(), Some(ms(2510)));
+    assert_eq!(r.server.poll_response(ms(2509), &r.ecu), None);
+    assert_eq!(
+        r.server.poll_response(ms(2510), &r.ecu),
+        Some(vec![0x7F, 0x31, 0x78])
+    );
+    assert_eq!(
+        r.server.poll_response(ms(5010), &r.ecu),
+        Some(vec![0x7F, 0x31, 0x78])
+    );
+    // No S3 fallback while the answer is pending.
+    r.server.handle_timeout(ms(7000));
+    assert_eq!(r.server.session(), 0x03);
+    assert_eq!(r.nrc(ms(7000), &start), 0x24, "started twice");
+    assert_eq!(
+        r.ask(ms(7001), &results),
+        Some(vec![0x71, 0x03, 0x02, 0x01, 0x01, 0x03, 0x5D, 0x03, 0x87])
+    );
+    r.ecu.routine = Some(RoutineState::Completed);
+    assert_eq!(
+        r.server.poll_response(ms(9000), &r.ecu),
+        Some(vec![0x71, 0x01, 0x02, 0x01, 0x00, 0x03, 0x5D, 0x03, 0x87])
+    );
+    assert!(!r.server.response_pending());
+    // S3 runs again from the final response.
+    r.server.handle_timeout(ms(13999));
+    assert_eq!(r.server.session(), 0x03);
+    assert_eq!(
+        r.ask(ms(13999), &results),
+        Some(vec![0x71, 0x03, 0x02, 0x01, 0x00, 0x03, 0x5D, 0x03, 0x87])
+    );
+
+    // A run whose conditions end: its start is answered 0x22, its results say so.
+    assert_eq!(r.ask(ms(14000), &start), Some(vec![0x7F, 0x31, 0x78]));
+    r.ecu.routine = Some(RoutineState::Aborted);
+    assert_eq!(
+        r.server.poll_response(ms(14010), &r.ecu),
+        Some(vec![0x7F, 0x31, 0x22])
+    );
+    assert_eq!(r.ask(ms(14020), &results).map(|v| v[4]), Some(0x04));
+    // A stopped one: both the stop and the start are answered with status 02.
+    assert_eq!(r.ask(ms(14030), &start), Some(vec![0x7F, 0x31, 0x78]));
+    assert_eq!(
+        r.ask(ms(14040), &[0x31, 0x02, 0x02, 0x01]),
+        Some(vec![0x71, 0x02, 0x02, 0x01, 0x02, 0x03, 0x5D, 0x03, 0x87])
+    );
+    assert_eq!(
+        r.server
+            .poll_response(ms(14050), &r.ecu)
+            .map(|v| v[..5].to_vec()),
+        Some(vec![0x71, 0x01, 0x02, 0x01, 0x02])
+    );
+    // A reset drops a pending answer.
+    assert_eq!(r.ask(ms(14060), &start), Some(vec![0x7F, 0x31, 0x78]));
+    assert!(!r.server.restarted().response_pending());
 }

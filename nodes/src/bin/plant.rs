@@ -22,6 +22,35 @@ struct Args {
     /// simple first-order models (run `tcu --actuator` to match).
     #[arg(long, value_enum, default_value_t = Model::Paper)]
     model: Model,
+    /// Lining wear of the paper model's clutches [mm of piston travel]: one value for
+    /// both, or ODD,EVEN. Worn linings leave more clearance, so each kiss point moves
+    /// later by about 25 rad of motor angle per mm (0.04 mm: 1.0 rad); the TCU finds
+    /// it again with UDS 0x31 LearnKissPoints. 0 to 0.15 mm, the range that routine
+    /// searches. With wear, the plant prints where the plates touch at start-up.
+    #[arg(long, value_name = "MM[,MM]", value_parser = parse_wear, default_value = "0")]
+    clutch_wear: [f64; 2],
+}
+
+/// The largest wear [mm]: 0.15 mm is 3.8 rad, within the 4 rad LearnKissPoints searches
+/// past the new clutch's kiss point.
+const MAX_WEAR_MM: f64 = 0.15;
+
+fn parse_wear(s: &str) -> Result<[f64; 2], String> {
+    let one = |v: &str| -> Result<f64, String> {
+        let w: f64 = v
+            .trim()
+            .parse()
+            .map_err(|_| format!("{v:?} is not a number of mm"))?;
+        if !(0.0..=MAX_WEAR_MM).contains(&w) {
+            return Err(format!("{w} mm is outside 0..{MAX_WEAR_MM} mm"));
+        }
+        Ok(w)
+    };
+    match s.split(',').collect::<Vec<_>>().as_slice() {
+        [both] => one(both).map(|w| [w; 2]),
+        [odd, even] => Ok([one(odd)?, one(even)?]),
+        _ => Err("one value for both clutches, or ODD,EVEN".into()),
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -43,8 +72,27 @@ fn main() -> ExitCode {
     match args.model {
         Model::Paper => {
             let variant = dct_actuator::Variant::ForceAided;
-            let plant = dct_plant::force_aided::paper_plant_for(&vehicle, variant);
+            let plant =
+                dct_plant::force_aided::paper_plant_worn(&vehicle, variant, args.clutch_wear);
+            // Where kiss-point learning should find them (0x31 LearnKissPoints).
+            let kiss = [0, 1].map(|k| {
+                plant
+                    .actuator_model(k)
+                    .map_or(f64::NAN, |a| a.true_kiss_angle_rad())
+            });
+            if args.clutch_wear != [0.0; 2] {
+                eprintln!(
+                "plant: clutch lining wear {} mm, {} mm: the plates touch at {:.3} rad, {:.3} rad of motor angle",
+                args.clutch_wear[0], args.clutch_wear[1], kiss[0], kiss[1]
+            );
+            }
             dct_io::shell::serve("plant", iface, plant, clock, events)
+        }
+        Model::Simple if args.clutch_wear != [0.0; 2] => {
+            eprintln!(
+                "plant: --clutch-wear needs --model paper (the simple actuator has no linings)"
+            );
+            ExitCode::from(2)
         }
         Model::Simple => {
             let plant = dct_plant::SimplePlant::simple_for(&vehicle);

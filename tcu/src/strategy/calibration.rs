@@ -12,6 +12,9 @@ pub struct Calibration {
     /// Motor angle at which the plates touch [rad]: the vehicle profile's kiss point of
     /// the car's actuator kind.
     pub kiss_angle_rad: f64,
+    /// Each clutch's kiss point as learned on the car [rad] (UDS 0x31 LearnKissPoints);
+    /// `None`: `kiss_angle_rad`. See [`Calibration::kiss`].
+    pub learned_kiss_rad: [Option<f64>; 2],
     /// Normal force that holds a closed clutch [N]: the paper's full-engagement force.
     pub hold_force_n: f64,
     /// Engine plus primary flywheel inertia [kg m^2] (Simscape DCT example), used to
@@ -309,6 +312,7 @@ impl Calibration {
         Calibration {
             torque_per_newton: vehicle.clutch_torque_per_newton(),
             kiss_angle_rad: vehicle.actuator(ActuatorKind::Simple).kiss_angle_rad,
+            learned_kiss_rad: [None; 2],
             hold_force_n: 3000.0,
             engine_inertia: 0.2,
             fill_time: Duration::from_millis(100),
@@ -387,6 +391,16 @@ impl Calibration {
 }
 
 impl Calibration {
+    /// The kiss point clutch `k` (0 odd, 1 even) aims at [rad]: what was learned on
+    /// it, else the calibration's.
+    pub fn kiss(&self, k: usize) -> f64 {
+        self.learned_kiss_rad
+            .get(k)
+            .copied()
+            .flatten()
+            .unwrap_or(self.kiss_angle_rad)
+    }
+
     /// Normal force [N] that lets a clutch carry `torque_nm`, within what the
     /// actuator can hold.
     pub fn force_for(&self, torque_nm: f64) -> f64 {

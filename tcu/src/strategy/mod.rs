@@ -117,6 +117,12 @@ impl Strategy {
         self.cal.kiss_angle_rad = rad;
     }
 
+    /// Each clutch's kiss point [rad] as learned (UDS 0x31 LearnKissPoints) or
+    /// read back from the non-volatile memory; `None` aims at `kiss_angle_rad`.
+    pub fn set_learned_kiss(&mut self, learned: [Option<f64>; 2]) {
+        self.cal.learned_kiss_rad = learned;
+    }
+
     pub fn outputs(&self) -> &Outputs {
         &self.out
     }
@@ -171,7 +177,7 @@ impl Strategy {
             let closing = match self.out.clutch[k] {
                 ClutchCmd::Open => false,
                 ClutchCmd::Force(f) => f > 0.0,
-                ClutchCmd::Position(a) => a > self.cal.kiss_angle_rad,
+                ClutchCmd::Position(a) => a > self.cal.kiss(k),
             };
             let over = i.input_rpm[k] > self.cal.over_rev_guard_rpm;
             let under = i.engine_rpm < self.cal.under_rev_guard_rpm;

@@ -28,9 +28,9 @@ impl KissApproach {
         // A power-on downshift's fill ends just short of touching, so it drags on no
         // second gear.
         let kiss = if power {
-            power_wait_angle(cal)
+            power_wait_angle(cal, on)
         } else {
-            cal.kiss_angle_rad
+            cal.kiss(on)
         };
         // Extrapolated to now, so the braking point does not depend on where the
         // plant's status falls within the TCU's cycle.
@@ -58,6 +58,8 @@ impl KissApproach {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Release {
     pub(super) start: Duration,
+    /// The off-going clutch.
+    pub(super) off: usize,
     /// Off-going motor angle at the start [rad].
     pub(super) angle0: f64,
 }
@@ -65,7 +67,7 @@ pub(crate) struct Release {
 impl Release {
     pub(super) fn cmd(&self, now: Duration, cal: &Calibration) -> ClutchCmd {
         let r = ramp(now.saturating_sub(self.start), cal.off_release_time);
-        let kiss = cal.kiss_angle_rad - cal.off_release_undershoot_rad;
+        let kiss = cal.kiss(self.off) - cal.off_release_undershoot_rad;
         ClutchCmd::Position(self.angle0.max(kiss) + (kiss - self.angle0.max(kiss)) * r)
     }
 
@@ -247,6 +249,7 @@ mod tests {
     fn the_position_release_moves_steadily_to_the_kiss_point() {
         let cal = Calibration::default();
         let r = Release {
+            off: 0,
             start: ms(0),
             angle0: 20.0,
         };
@@ -255,12 +258,14 @@ mod tests {
         assert_eq!(position(r.cmd(ms(900), &cal)), cal.kiss_angle_rad);
         // Already short of the kiss point: it stays at the kiss point.
         let r = Release {
+            off: 0,
             start: ms(0),
             angle0: 5.0,
         };
         assert_eq!(position(r.cmd(ms(100), &cal)), cal.kiss_angle_rad);
         // Force-aided: 1 rad short of its kiss point, over 240 ms.
         let r = Release {
+            off: 0,
             start: ms(100),
             angle0: 20.0,
         };
@@ -276,6 +281,7 @@ mod tests {
             off_force0: 3000.0,
             approach: KissApproach::default(),
             release: Release {
+                off: 0,
                 start: ms(0),
                 angle0: 20.0,
             },

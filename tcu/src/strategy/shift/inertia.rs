@@ -71,7 +71,7 @@ impl PowerInertia {
         let te = i.engine_torque_nm;
         let slip = self.route.slip(i);
         // The on-coming clutch waits just short of the kiss point.
-        out.clutch[on] = ClutchCmd::Position(power_wait_angle(cal));
+        out.clutch[on] = ClutchCmd::Position(power_wait_angle(cal, on));
         let (slip_ref, accel) = self.plan.at(t, cal.engine_inertia);
         let t_off = te - accel + cal.slip_gain * (slip - slip_ref);
         let f = cal.force_for(t_off.max(0.0));

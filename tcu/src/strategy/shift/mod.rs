@@ -53,8 +53,8 @@ fn carry_force(up: bool, i: &Inputs, cal: &Calibration) -> f64 {
 /// Where a power-on downshift's on-coming motor waits [rad], short of the kiss point
 /// (touching, it would drag on a second gear): the fill aims there, the inertia phase
 /// holds it there.
-fn power_wait_angle(cal: &Calibration) -> f64 {
-    cal.kiss_angle_rad - cal.power_down_wait_tols * cal.fill_kiss_tol_rad
+fn power_wait_angle(cal: &Calibration, on: usize) -> f64 {
+    cal.kiss(on) - cal.power_down_wait_tols * cal.fill_kiss_tol_rad
 }
 
 /// The inertia plan of a downshift from the slip at its start, power-on or coast: the
@@ -104,6 +104,7 @@ impl Shift {
                 off_force0,
                 approach,
                 release: Release {
+                    off: route.off,
                     start: now,
                     angle0: i.motor_angle_rad[route.off],
                 },

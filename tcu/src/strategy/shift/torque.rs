@@ -112,6 +112,7 @@ mod tests {
             since: ms(0),
             off_force0: 2000.0,
             release: Release {
+                off: 0,
                 start: ms(0),
                 angle0: 20.0,
             },

@@ -1,0 +1,258 @@
+//! UDS 0x31 LearnKissPoints against the paper plant in closed loop: a tester on the
+//! lockstep bus starts the routine with the car standing in P, the TCU runs the
+//! procedure over the bus, and what it learns is judged against where the plant's
+//! physics puts each clutch's kiss point, new and with worn linings
+//! (`plant --clutch-wear`). The README's table comes from `kiss_table`.
+#[allow(dead_code)] // each test file uses part of it
+mod tester;
+
+use dct_actuator::Variant;
+use dct_core::{Frame, Node, Timestamp};
+use dct_io::run::Lockstep;
+use dct_plant::force_aided::{paper_plant_worn, PaperPlant};
+use dct_sim::paper::paper_calibration;
+use dct_sim::{DriverScript, ScriptedDriver};
+use std::time::Duration;
+use tester::{Req, Tester};
+
+/// Selector raw values (DBC `DRV_Selector`).
+const P: u8 = 0;
+const D: u8 = 3;
+
+fn ms(n: u64) -> Duration {
+    Duration::from_millis(n)
+}
+
+/// Samples of the plant: (t, engaged gears, normal forces [N], vehicle speed [m/s],
+/// engine rpm).
+type Sample = (f64, [u8; 2], [f64; 2], f64, f64);
+
+struct Run {
+    tester: Tester,
+    samples: Vec<Sample>,
+    true_kiss: [f64; 2],
+    tcu: dct_tcu::Tcu,
+}
+
+/// The driver's `steps` (from, selector, throttle %); at 1 s the tester unlocks and
+/// starts LearnKissPoints; `extra` requests after.
+fn run(
+    wear_mm: [f64; 2],
+    steps: Vec<(Duration, u8, f64)>,
+    extra: Vec<(Duration, Req)>,
+    end: Duration,
+) -> Run {
+    let mut plan = vec![
+        (ms(1000), Req::Raw(vec![0x10, 0x03])),
+        (ms(1010), Req::Raw(vec![0x27, 0x01])),
+        (ms(1020), Req::KeyForLastSeed),
+        (ms(1030), Req::Raw(vec![0x31, 0x01, 0x02, 0x01])),
+    ];
+    plan.extend(extra);
+    plan.sort_by_key(|(t, _)| *t);
+    let script = DriverScript {
+        steps: steps
+            .into_iter()
+            .map(|(t, s, th)| (t, s, th, 0.0))
+            .collect(),
+        paddles: vec![],
+    };
+    let vehicle = dct_vehicle::Vehicle::builtin();
+    let mut plant: PaperPlant = paper_plant_worn(&vehicle, Variant::ForceAided, wear_mm);
+    let true_kiss = [0, 1].map(|k| {
+        plant
+            .actuator_model(k)
+            .expect("paper actuator")
+            .true_kiss_angle_rad()
+    });
+    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
+    let mut driver = ScriptedDriver::new(script);
+    let mut tester = Tester::new(plan);
+    let mut ls = Lockstep::new(4);
+    let mut samples = Vec::new();
+    let mut now = Duration::ZERO;
+    while now < end {
+        now += ms(10);
+        ls.run_until(
+            &mut [&mut driver, &mut tcu, &mut plant, &mut tester],
+            now,
+            |_: Timestamp, _: &Frame| {},
+        )
+        .expect("in-process bus");
+        plant.handle_timeout(now);
+        let d = plant.driveline();
+        let force = [0, 1].map(|k| {
+            plant
+                .actuator_model(k)
+                .expect("paper actuator")
+                .inner
+                .normal_force_n()
+        });
+        samples.push((
+            now.as_secs_f64(),
+            d.engaged,
+            force,
+            plant.driveline_model().vehicle_speed_mps(),
+            d.engine_rpm,
+        ));
+    }
+    Run {
+        tester,
+        samples,
+        true_kiss,
+        tcu,
+    }
+}
+
+/// Every answer to 0x31 from `from` on.
+fn routine_answers(t: &Tester, from: Duration) -> Vec<(Duration, Vec<u8>)> {
+    t.got
+        .iter()
+        .filter(|(at, r)| *at >= from && (r[0] == 0x71 || r[..2] == [0x7F, 0x31]))
+        .cloned()
+        .collect()
+}
+
+/// The two kiss points [rad] of a 71 01/03 0201 record (sint x 0.01 rad).
+fn kiss_of(record: &[u8]) -> [f64; 2] {
+    [5, 7].map(|i| f64::from(i16::from_be_bytes([record[i], record[i + 1]])) * 0.01)
+}
+
+/// Judged from the plant: the car never moved, the engine kept running, and no clutch
+/// was pressed on a shaft with a gear in.
+fn assert_safe(s: &[Sample]) {
+    for x in s {
+        assert!(x.3.abs() < 0.01, "the car moved: {x:?}");
+        assert!(x.4 > 600.0, "the engine fell: {x:?}");
+        for k in 0..2 {
+            if x.1[k] != 0 {
+                assert!(x.2[k] < 1.0, "clutch {} pressed in gear: {x:?}", k + 1);
+            }
+        }
+    }
+}
+
+/// Learns with the linings worn by `wear_mm`: (true, learned) kiss points, and when
+/// the final answer came.
+fn learn(wear_mm: [f64; 2]) -> ([f64; 2], [f64; 2], Duration) {
+    let r = run(wear_mm, vec![(Duration::ZERO, P, 0.0)], vec![], ms(16_000));
+    assert_safe(&r.samples);
+    let answers = routine_answers(&r.tester, ms(1030));
+    let (last_t, last) = answers.last().expect("an answer").clone();
+    assert_eq!(last[..5], [0x71, 0x01, 0x02, 0x01, 0x00], "{answers:02X?}");
+    // 0x78 at once, then every 2.5 s (half P2*) until the final answer.
+    assert_eq!(answers[0], (ms(1030), vec![0x7F, 0x31, 0x78]));
+    for (i, (t, a)) in answers[..answers.len() - 1].iter().enumerate() {
+        assert_eq!(a, &[0x7F, 0x31, 0x78]);
+        assert_eq!(*t, ms(1030 + 2500 * i as u64), "{answers:02X?}");
+    }
+    let learned = kiss_of(&last);
+    // The strategy's fills aim there from now on.
+    let cal = r.tcu.strategy().calibration();
+    for (k, l) in learned.iter().enumerate() {
+        assert!((cal.kiss(k) - l).abs() < 0.006, "{k}: {}", cal.kiss(k));
+    }
+    (r.true_kiss, learned, last_t)
+}
+
+#[test]
+fn learns_each_kiss_point_within_0_1_rad_new_and_worn() {
+    for wear in [[0.0, 0.0], [0.04, 0.10]] {
+        let (truth, learned, done) = learn(wear);
+        eprintln!("wear {wear:?} mm: true {truth:.3?}, learned {learned:.2?} at {done:?}");
+        for k in 0..2 {
+            // The bound is 0.5 rad; the procedure does better (see kiss_table).
+            assert!(
+                (learned[k] - truth[k]).abs() < 0.1,
+                "clutch {}: learned {:.3} rad, plates touch at {:.3} rad",
+                k + 1,
+                learned[k],
+                truth[k]
+            );
+        }
+        assert!(done < ms(16_000));
+    }
+}
+
+#[test]
+fn moving_the_selector_aborts_the_run_and_keeps_the_kiss_points() {
+    // D at 3 s, while clutch 1 is being closed: the start is answered 0x22, the
+    // results say aborted (04), nothing learned, the car drives off as usual.
+    let steps = vec![
+        (Duration::ZERO, P, 0.0),
+        (ms(3000), D, 0.0),
+        (ms(3500), D, 20.0),
+    ];
+    let results = (ms(4000), Req::Raw(vec![0x31, 0x03, 0x02, 0x01]));
+    let r = run([0.0; 2], steps, vec![results], ms(6000));
+    let answers = routine_answers(&r.tester, ms(1030));
+    assert_eq!(answers[1].1, [0x7F, 0x31, 0x22], "{answers:02X?}");
+    // The control step after the driver's frame: within two cycles.
+    assert!(answers[1].0 <= ms(3020), "{answers:02X?}");
+    let (_, res) = &answers[2];
+    assert_eq!(res[..5], [0x71, 0x03, 0x02, 0x01, 0x04]);
+    let profile = paper_calibration(Variant::ForceAided).kiss_angle_rad;
+    assert!(
+        kiss_of(res).iter().all(|k| (k - profile).abs() < 0.006),
+        "{res:02X?}"
+    );
+    assert_eq!(r.tcu.strategy().calibration().learned_kiss_rad, [None; 2]);
+    let end = r.samples.last().expect("sampled");
+    assert!(end.3 > 1.0, "the car drives off after the abort: {end:?}");
+}
+
+#[test]
+fn a_start_outside_its_conditions_is_refused_at_once() {
+    // In D: 0x22 with no 0x78; results before any run: 0x24.
+    let steps = vec![(Duration::ZERO, D, 0.0)];
+    let results = (ms(1100), Req::Raw(vec![0x31, 0x03, 0x02, 0x01]));
+    let r = run([0.0; 2], steps, vec![results], ms(1200));
+    let answers = routine_answers(&r.tester, ms(1030));
+    assert_eq!(
+        answers,
+        vec![
+            (ms(1030), vec![0x7F, 0x31, 0x22]),
+            (ms(1100), vec![0x7F, 0x31, 0x24])
+        ]
+    );
+}
+
+const TABLE_BEGIN: &str =
+    "<!-- kiss-point table: generated by sim/tests/kiss_learn.rs (readme_kiss_table_is_a_fresh_run) -->\n";
+const TABLE_END: &str = "<!-- end of kiss-point table -->";
+
+/// The README's table of LearnKissPoints against the plant's physics, both clutches
+/// worn alike: every learned point within 0.1 rad of where the plates touch (the
+/// tolerance the table states), and the README's copy what this run gives.
+/// `DCT_UPDATE_README=1` writes the fresh table into the README.
+#[test]
+fn readme_kiss_table_is_a_fresh_run() {
+    let mut table = String::from(
+        "| lining wear [mm] | clutch | plates touch [rad] | learned [rad] | error [rad] | answered after [s] |\n|---|---|---|---|---|---|\n",
+    );
+    for wear in [0.0, 0.02, 0.04, 0.08, 0.15] {
+        let (truth, learned, done) = learn([wear, wear]);
+        for k in 0..2 {
+            let error = learned[k] - truth[k];
+            assert!(
+                error.abs() < 0.1,
+                "wear {wear} mm, clutch {}: {error:+.3} rad",
+                k + 1
+            );
+            table.push_str(&format!(
+                "| {wear:.2} | {} | {:.3} | {:.2} | {error:+.3} | {:.2} |\n",
+                k + 1,
+                truth[k],
+                learned[k],
+                (done - ms(1030)).as_secs_f64()
+            ));
+        }
+    }
+    dct_sim::readme::check_generated_block(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"),
+        TABLE_BEGIN,
+        TABLE_END,
+        &table,
+        "DCT_UPDATE_README=1 cargo test --release -p dct-sim --test kiss_learn readme",
+    );
+}
