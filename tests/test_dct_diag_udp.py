@@ -33,6 +33,9 @@ COMMANDS = [
     ("routine results first", ["--unlock", "routine", "LearnKissPoints", "results"]),
     ("routine", ["--unlock", "routine", "LearnKissPoints"]),
     ("read kiss", ["read", "Clutch1KissPoint", "Clutch2KissPoint"]),
+    ("self-test", ["--unlock", "routine", "ActuatorSelfTest"]),
+    ("self-test stop", ["--unlock", "routine", "ActuatorSelfTest", "stop"]),
+    ("routine bad action", ["routine", "ActuatorSelfTest", "again"]),
     ("raw", ["raw", "3E00"]),
     ("raw nrc", ["raw", "3E01"]),
     ("raw not hex", ["raw", "zz"]),
@@ -135,12 +138,30 @@ def test_routine_learns_the_kiss_points_and_names_its_results(results):
     assert r["rc"] == 0, r["err"]
     lines = r["out"].splitlines()
     assert lines[0] == "LearnKissPoints: completed"
-    # The plant's new clutches touch at 8.294 rad (sim/tests/kiss_learn.rs's table).
+    # The plant's new clutches touch at 8.292 rad (sim/tests/kiss_learn.rs's table).
     learned = []
     for k, line in zip((1, 2), lines[1:]):
         name, value, unit = line.replace(" = ", " ").split()
         assert (name, unit) == (f"Clutch{k}KissPoint", "rad"), line
-        assert abs(float(value) - 8.294) < 0.1, line
+        assert abs(float(value) - 8.292) < 0.1, line
         learned.append(line)
     # What is in use afterwards, read as DIDs.
     assert results["read kiss"]["out"].splitlines() == learned
+
+
+def test_the_self_test_prints_each_actuator_s_figures(results):
+    r = results["self-test"]
+    assert r["rc"] == 0, r["err"]
+    lines = r["out"].splitlines()
+    assert lines[0] == "ActuatorSelfTest: completed"
+    values = {line.split(" = ")[0]: line.split(" = ")[1] for line in lines[1:]}
+    assert list(values) == [f"Actuator{k}{what}" for k in (1, 2) for what in ("SelfTest", "TravelTime", "PeakCurrent")]
+    for k in (1, 2):
+        assert values[f"Actuator{k}SelfTest"] == "0"
+        assert values[f"Actuator{k}TravelTime"].endswith(" ms")
+        assert 80 <= float(values[f"Actuator{k}TravelTime"].split()[0]) <= 300
+        assert values[f"Actuator{k}PeakCurrent"].endswith(" A")
+    # Nothing runs any more: a stop is out of sequence; a bad action is a usage error.
+    stop = results["self-test stop"]
+    assert stop["rc"] == 1 and "NRC 0x24" in stop["err"], stop
+    assert results["routine bad action"]["rc"] == 2

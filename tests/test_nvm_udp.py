@@ -36,7 +36,7 @@ STEPS = [
     # The kiss point, a calibration value: 7.50 rad (raw 750 at 0.01 rad), and 11.01.
     ["diag", "write kiss", ["--unlock", "raw", "2E013002EE"]],
     ["diag", "write kiss out of range", ["--unlock", "raw", "2E0130044D"]],
-    # Learned (the plant's linings worn 0.04 mm: its plates touch at 9.306 rad).
+    # Learned (the plant's linings worn 0.04 mm: its plates touch at 9.305 rad).
     ["driver", "start"],
     ["diag", "learn", ["--unlock", "routine", "LearnKissPoints"]],
     ["driver", "kill9"],
@@ -129,11 +129,11 @@ def test_learned_kiss_points_survive_kill_9(run):
     assert learn["rc"] == 0, learn["err"]
     lines = learn["out"].splitlines()
     assert lines[0] == "LearnKissPoints: completed"
-    # Both within 0.1 rad of where the worn plates touch (9.306 rad, the plant's
+    # Both within 0.1 rad of where the worn plates touch (9.305 rad, the plant's
     # start-up line and sim/tests/kiss_learn.rs's table), though the written 7.50 rad
     # was in use when the run began.
     for line in lines[1:]:
-        assert abs(float(line.split()[2]) - 9.306) < 0.1, line
+        assert abs(float(line.split()[2]) - 9.305) < 0.1, line
     assert r["learned after kill"]["out"].splitlines() == lines[1:]
 
 

@@ -457,3 +457,18 @@ def test_learn_kiss_points_through_udsoncan_finds_where_the_plates_touch(run):
     assert rid == "0201"
     # While the car drives: conditions.
     assert run["routine_in_d"] == {"positive": False, "code": 0x22}
+
+
+def test_actuator_self_test_through_udsoncan_passes_healthy_actuators(run):
+    st = run["self_test"]
+    assert st["positive"], st
+    record = bytes.fromhex(st["record"])
+    # Status 00, then per actuator: verdict, travel time [ms], peak current x 0.01 A.
+    assert record[0] == 0x00 and len(record) == 11, st
+    for k in (0, 1):
+        verdict, travel, peak = record[1 + 5 * k], record[2 + 5 * k:4 + 5 * k], record[4 + 5 * k:6 + 5 * k]
+        travel_ms, peak_a = int.from_bytes(travel, "big"), int.from_bytes(peak, "big") * 0.01
+        assert verdict == 0, st
+        assert 80 <= travel_ms <= 300, st
+        assert 4.0 < peak_a <= 8.5, st
+    assert st["took"] < 5.0, st

@@ -230,6 +230,14 @@ def standing(t: Tester, desc: dict, out: dict) -> None:
     r = c.read_data_by_identifier(ids)
     out["kiss_dids"] = [r.service_data.values[i] for i in ids]
     t.raw("routine stop after", bytes([0x31, 0x02, *rid]))
+    # The actuator self-test (healthy actuators): pending, then its figures.
+    self_test = next(r for r in desc["routine"] if r["name"] == "ActuatorSelfTest")
+    c.config["request_timeout"] = 30
+    t_start = time.time()
+    r = c.start_routine(self_test["id"])
+    c.config["request_timeout"] = 2
+    out["self_test"] = {"positive": r.positive, "record": r.service_data.routine_status_record.hex(),
+                        "took": time.time() - t_start}
 
 
 def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dict) -> None:

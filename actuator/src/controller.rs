@@ -128,6 +128,15 @@ impl ActuatorWithController {
         }
     }
 
+    /// Wears the clutch's linings by `wear_m` of piston travel (see
+    /// [`crate::model::DiaphragmModel::wear_m`]); the force lookup follows.
+    pub fn set_lining_wear_m(&mut self, wear_m: f64) {
+        self.act.set_lining_wear_m(wear_m);
+        if self.ex_lookup.is_some() {
+            self.ex_lookup = Some(existing_lookup(&self.act));
+        }
+    }
+
     /// The mechanics.
     pub fn actuator(&self) -> &Actuator {
         &self.act
@@ -241,7 +250,9 @@ impl ActuatorWithController {
 /// Normal force vs motor angle of the existing actuator on its design equilibrium (upward
 /// diaphragm), as the controller's lookup table.
 fn existing_lookup(act: &Actuator) -> Table {
-    let up = crate::model::DiaphragmModel::from_params(act.params(), Diaphragm::Upward);
+    let mut up = crate::model::DiaphragmModel::from_params(act.params(), Diaphragm::Upward);
+    // The lookup follows the clutch's wear, as the force-aided one does.
+    up.wear_m = act.diaphragm_model().wear_m;
     let mut xs = Vec::new();
     let mut ys: Vec<f64> = Vec::new();
     for k in 0..=100 {

@@ -557,12 +557,6 @@ impl Actuator {
         s / self.p.lever.arm_piston_m * self.p.lever.arm_slider_m / self.drive.k_lead
     }
 
-    /// Motor angle at which the plates of this (possibly worn) clutch press with 1 N,
-    /// where they touch: the kiss point of the force-aided/no-spring actuator, rad.
-    pub fn fa_kiss_angle_rad(&self) -> f64 {
-        self.fa_angle_for_travel(self.dia.travel_for_force(1.0))
-    }
-
     /// Wears the linings by `wear_m` of piston travel (see [`DiaphragmModel::wear_m`]).
     pub fn set_lining_wear_m(&mut self, wear_m: f64) {
         self.dia.wear_m = wear_m;

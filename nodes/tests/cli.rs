@@ -111,9 +111,14 @@ fn clutch_wear_is_checked_and_a_worn_plant_says_where_its_plates_touch() {
             vec!["--clutch-wear", "1,2,3"],
             "one value for both clutches, or ODD,EVEN",
         ),
+        (vec!["--seized-actuator", "3"], "3 is not in 1..=2"),
+        (
+            vec!["--model", "simple", "--seized-actuator", "1"],
+            "need --model paper",
+        ),
         (
             vec!["--model", "simple", "--clutch-wear", "0.01"],
-            "--clutch-wear needs --model paper",
+            "--clutch-wear and --seized-actuator need --model paper",
         ),
     ] {
         let out = Command::new(plant)
@@ -125,14 +130,14 @@ fn clutch_wear_is_checked_and_a_worn_plant_says_where_its_plates_touch() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(want), "{args:?}: {err}");
     }
-    // Worn 0.04 mm (odd) and new (even): 9.306 and 8.294 rad (the README's table).
+    // Worn 0.04 mm (odd) and new (even): 9.305 and 8.292 rad (the README's table).
     let out = Command::new(plant)
         .args(["--clutch-wear", "0.04,0", "--iface", "vcan9"])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("the plates touch at 9.306 rad, 8.294 rad of motor angle"),
+        err.contains("the plates touch at 9.305 rad, 8.292 rad of motor angle"),
         "{err}"
     );
 }

@@ -89,18 +89,34 @@ impl ForceAidedActuator {
         self.inner.angle_for_force(1.0)
     }
 
-    /// Where this clutch's plates touch [rad], its wear included, from the physics
-    /// (the force-aided actuator's lever geometry and diaphragm table): what
-    /// kiss-point learning should find.
+    /// Where this clutch's plates touch [rad], its wear included: the motor angle at
+    /// which the normal force leaves zero, found by bisection on the mechanics (lever
+    /// geometry and the worn diaphragm table), not from the force lookup; what
+    /// kiss-point learning should find. The force-aided and no-spring variants.
     pub fn true_kiss_angle_rad(&self) -> f64 {
-        self.inner.actuator().fa_kiss_angle_rad()
+        let act = self.inner.actuator();
+        let pressed = |theta: f64| {
+            act.diaphragm_model()
+                .normal_force(act.fa_piston_travel(theta))
+                > 0.0
+        };
+        let (mut lo, mut hi) = (0.0, 36.0);
+        while hi - lo > 1e-6 {
+            let mid = 0.5 * (lo + hi);
+            if pressed(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        hi
     }
 
     /// Wears the clutch's linings by `wear_mm` of piston travel [mm] (see
     /// `dct_actuator::model::DiaphragmModel::wear_m`): about 25 rad of motor angle
     /// per mm later kiss point.
     pub fn set_lining_wear_mm(&mut self, wear_mm: f64) {
-        self.inner.actuator_mut().set_lining_wear_m(wear_mm * 1e-3);
+        self.inner.set_lining_wear_m(wear_mm * 1e-3);
     }
 }
 
@@ -159,9 +175,42 @@ pub fn paper_plant_worn(
     variant: Variant,
     wear_mm: [f64; 2],
 ) -> PaperPlant {
-    let actuators = wear_mm.map(|w| {
-        let mut a = ForceAidedActuator::new(ActuatorParams::default(), variant, Diaphragm::Upward);
-        a.set_lining_wear_mm(w);
+    let condition = wear_mm.map(|wear_mm| Condition {
+        wear_mm,
+        ..Condition::default()
+    });
+    paper_plant_in(vehicle, variant, condition)
+}
+
+/// A clutch and its actuator as the car has them: `plant --clutch-wear` and
+/// `plant --seized-actuator`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Condition {
+    /// Lining wear [mm of piston travel] (see [`ForceAidedActuator::set_lining_wear_mm`]).
+    pub wear_mm: f64,
+    /// The ball screw is seized: the slider's friction is [`SEIZED_SLIDER_N`].
+    pub seized: bool,
+}
+
+/// Friction of a seized ball screw's slider [N], kinetic and breakaway: 20 kN, about
+/// 30 times what the motor's 8 A push through the 2 mm lead (0.223 N m / 0.318 mm/rad
+/// = 0.70 kN), so the motor stalls at its current limit. Chosen: a fault, not a wear.
+pub const SEIZED_SLIDER_N: f64 = 20_000.0;
+
+/// [`paper_plant_for`] with each clutch and actuator in `condition`.
+pub fn paper_plant_in(
+    vehicle: &dct_vehicle::Vehicle,
+    variant: Variant,
+    condition: [Condition; 2],
+) -> PaperPlant {
+    let actuators = condition.map(|c| {
+        let mut params = ActuatorParams::default();
+        if c.seized {
+            params.slider.coulomb_n = SEIZED_SLIDER_N;
+            params.slider.static_n = SEIZED_SLIDER_N;
+        }
+        let mut a = ForceAidedActuator::new(params, variant, Diaphragm::Upward);
+        a.set_lining_wear_mm(c.wear_mm);
         a
     });
     let driveline = FourDofDriveline::new(crate::driveline::DrivelineParams::for_vehicle(vehicle));
@@ -213,14 +262,20 @@ mod tests {
             Variant::ForceAided,
             Diaphragm::Upward,
         );
+        // The diaphragm table's clearance ends at 0.32764 mm of piston travel: with the
+        // lever taken as straight, 0.32764e-3 m / (2 mm / 2 pi * 2.8674 / 23.1) =
+        // 8.2937 rad, the force lookup's; the lever's geometry puts it at 8.2922.
         let new = a.true_kiss_angle_rad();
-        assert!((new - a.kiss_angle_rad()).abs() < 1e-9, "{new}");
+        assert!((new - 8.2922).abs() < 0.0005, "{new}");
+        assert!((a.kiss_angle_rad() - 8.2937).abs() < 0.0005);
+        let lookup_1000 = a.inner.angle_for_force(1000.0);
         a.set_lining_wear_mm(0.04);
         let worn = a.true_kiss_angle_rad();
-        // 0.04 mm of piston travel: 0.04e-3 m / (2 mm / 2 pi * 2.8674 / 23.1) = 1.01 rad.
-        assert!((worn - new - 1.012).abs() < 0.005, "{new} -> {worn}");
-        // The force lookup follows the worn clutch.
-        assert!((a.kiss_angle_rad() - worn).abs() < 1e-9);
+        // 0.04 mm of piston travel: 0.04e-3 m / (2 mm / 2 pi * 2.8674 / 23.1) = 1.012 rad.
+        assert!((worn - new - 1.012).abs() < 0.002, "{new} -> {worn}");
+        // The force lookup follows the worn clutch: 1000 N that much later.
+        let shift = a.inner.angle_for_force(1000.0) - lookup_1000;
+        assert!((shift - 1.012).abs() < 0.002, "{shift}");
         // Pressed just short of the worn kiss point, the plates are apart.
         let dt = PHYSICS_STEP.as_secs_f64();
         for _ in 0..500 {

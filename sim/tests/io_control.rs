@@ -5,6 +5,7 @@
 //! The tester is one more node on the lockstep bus, speaking ISO-TP (crate isotp) to
 //! the TCU's diagnostic IDs; the driver sits in N at idle, then moves to D.
 use dct_actuator::Variant;
+#[allow(dead_code)] // each test file uses part of it
 mod tester;
 
 use dct_core::{Frame, Node, Timestamp};

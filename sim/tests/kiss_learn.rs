@@ -7,13 +7,10 @@
 mod tester;
 
 use dct_actuator::Variant;
-use dct_core::{Frame, Node, Timestamp};
-use dct_io::run::Lockstep;
-use dct_plant::force_aided::{paper_plant_worn, PaperPlant};
+use dct_plant::force_aided::paper_plant_worn;
 use dct_sim::paper::paper_calibration;
-use dct_sim::{DriverScript, ScriptedDriver};
 use std::time::Duration;
-use tester::{Req, Tester};
+use tester::{Req, Sample, Tester};
 
 /// Selector raw values (DBC `DRV_Selector`).
 const P: u8 = 0;
@@ -22,10 +19,6 @@ const D: u8 = 3;
 fn ms(n: u64) -> Duration {
     Duration::from_millis(n)
 }
-
-/// Samples of the plant: (t, engaged gears, normal forces [N], vehicle speed [m/s],
-/// engine rpm).
-type Sample = (f64, [u8; 2], [f64; 2], f64, f64);
 
 struct Run {
     tester: Tester,
@@ -42,60 +35,18 @@ fn run(
     extra: Vec<(Duration, Req)>,
     end: Duration,
 ) -> Run {
-    let mut plan = vec![
-        (ms(1000), Req::Raw(vec![0x10, 0x03])),
-        (ms(1010), Req::Raw(vec![0x27, 0x01])),
-        (ms(1020), Req::KeyForLastSeed),
-        (ms(1030), Req::Raw(vec![0x31, 0x01, 0x02, 0x01])),
-    ];
+    let mut plan = tester::unlock_at_1s();
+    plan.push((ms(1030), Req::Raw(vec![0x31, 0x01, 0x02, 0x01])));
     plan.extend(extra);
-    plan.sort_by_key(|(t, _)| *t);
-    let script = DriverScript {
-        steps: steps
-            .into_iter()
-            .map(|(t, s, th)| (t, s, th, 0.0))
-            .collect(),
-        paddles: vec![],
-    };
     let vehicle = dct_vehicle::Vehicle::builtin();
-    let mut plant: PaperPlant = paper_plant_worn(&vehicle, Variant::ForceAided, wear_mm);
+    let mut plant = paper_plant_worn(&vehicle, Variant::ForceAided, wear_mm);
     let true_kiss = [0, 1].map(|k| {
         plant
             .actuator_model(k)
             .expect("paper actuator")
             .true_kiss_angle_rad()
     });
-    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
-    let mut driver = ScriptedDriver::new(script);
-    let mut tester = Tester::new(plan);
-    let mut ls = Lockstep::new(4);
-    let mut samples = Vec::new();
-    let mut now = Duration::ZERO;
-    while now < end {
-        now += ms(10);
-        ls.run_until(
-            &mut [&mut driver, &mut tcu, &mut plant, &mut tester],
-            now,
-            |_: Timestamp, _: &Frame| {},
-        )
-        .expect("in-process bus");
-        plant.handle_timeout(now);
-        let d = plant.driveline();
-        let force = [0, 1].map(|k| {
-            plant
-                .actuator_model(k)
-                .expect("paper actuator")
-                .inner
-                .normal_force_n()
-        });
-        samples.push((
-            now.as_secs_f64(),
-            d.engaged,
-            force,
-            plant.driveline_model().vehicle_speed_mps(),
-            d.engine_rpm,
-        ));
-    }
+    let (tcu, tester, samples) = tester::run_paper(&mut plant, steps, plan, end);
     Run {
         tester,
         samples,
@@ -106,11 +57,7 @@ fn run(
 
 /// Every answer to 0x31 from `from` on.
 fn routine_answers(t: &Tester, from: Duration) -> Vec<(Duration, Vec<u8>)> {
-    t.got
-        .iter()
-        .filter(|(at, r)| *at >= from && (r[0] == 0x71 || r[..2] == [0x7F, 0x31]))
-        .cloned()
-        .collect()
+    tester::answers_to(t, 0x31, from)
 }
 
 /// The two kiss points [rad] of a 71 01/03 0201 record (sint x 0.01 rad).
@@ -121,14 +68,9 @@ fn kiss_of(record: &[u8]) -> [f64; 2] {
 /// Judged from the plant: the car never moved, the engine kept running, and no clutch
 /// was pressed on a shaft with a gear in.
 fn assert_safe(s: &[Sample]) {
+    tester::assert_car_held(s);
     for x in s {
-        assert!(x.3.abs() < 0.01, "the car moved: {x:?}");
-        assert!(x.4 > 600.0, "the engine fell: {x:?}");
-        for k in 0..2 {
-            if x.1[k] != 0 {
-                assert!(x.2[k] < 1.0, "clutch {} pressed in gear: {x:?}", k + 1);
-            }
-        }
+        assert!(x.engine_rpm > 600.0, "the engine fell: {x:?}");
     }
 }
 
@@ -198,7 +140,10 @@ fn moving_the_selector_aborts_the_run_and_keeps_the_kiss_points() {
     );
     assert_eq!(r.tcu.strategy().calibration().learned_kiss_rad, [None; 2]);
     let end = r.samples.last().expect("sampled");
-    assert!(end.3 > 1.0, "the car drives off after the abort: {end:?}");
+    assert!(
+        end.vehicle_mps > 1.0,
+        "the car drives off after the abort: {end:?}"
+    );
 }
 
 #[test]
@@ -255,4 +200,33 @@ fn readme_kiss_table_is_a_fresh_run() {
         &table,
         "DCT_UPDATE_README=1 cargo test --release -p dct-sim --test kiss_learn readme",
     );
+}
+
+#[test]
+fn a_stop_is_answered_and_then_the_pending_start() {
+    // Stopped at 2 s (clutch 1 closing): the stop's own answer, then the start's,
+    // both with status 02; nothing learned.
+    let stop = (ms(2000), Req::Raw(vec![0x31, 0x02, 0x02, 0x01]));
+    let r = run(
+        [0.0; 2],
+        vec![(Duration::ZERO, P, 0.0)],
+        vec![stop],
+        ms(3000),
+    );
+    let answers = routine_answers(&r.tester, ms(1030));
+    let heads: Vec<Vec<u8>> = answers
+        .iter()
+        .map(|(_, a)| a[..5.min(a.len())].to_vec())
+        .collect();
+    assert_eq!(
+        heads,
+        vec![
+            vec![0x7F, 0x31, 0x78],
+            vec![0x71, 0x02, 0x02, 0x01, 0x02],
+            vec![0x71, 0x01, 0x02, 0x01, 0x02]
+        ],
+        "{answers:02X?}"
+    );
+    assert_eq!(r.tcu.strategy().calibration().learned_kiss_rad, [None; 2]);
+    tester::assert_car_held(&r.samples);
 }

@@ -6,7 +6,8 @@
 //! (ISO 15765-2 allows nothing else there). Every response and flow control goes on
 //! `DIAG_TcuPhysResp` (0x7E9), padded with 0xCC.
 use crate::dtc::{DtcMemory, DtcRecord};
-use crate::kiss_learn::{KissLearn, LearnParams};
+use crate::kiss_learn::KissLearn;
+use crate::routines::{Conditions, Routines, LEARN_KISS};
 use crate::strategy::{ClutchCmd, Inputs, Outputs, Selector, Strategy};
 use dct_core::{Frame, Timestamp};
 use dct_dbc::{DiagFunctionalReq, DiagTcuPhysReq, DiagTcuPhysResp, RxStats};
@@ -49,10 +50,8 @@ pub struct Diagnostics {
     io: [Option<f64>; 2],
     /// The kiss point [rad] a tester wrote (0x2E), persisted with the identity.
     kiss_angle_rad: Option<f64>,
-    /// The last kiss-point learning since power-on (0x31 LearnKissPoints).
-    learn: Option<KissLearn>,
-    /// Each clutch's kiss point [rad] as last learned, persisted with the identity.
-    learned_kiss_rad: [Option<f64>; 2],
+    /// The routines (0x31): their last runs, what they learned.
+    routines: Routines,
 }
 
 impl Default for Diagnostics {
@@ -68,8 +67,7 @@ impl Default for Diagnostics {
             generation: 0,
             io: [None; 2],
             kiss_angle_rad: None,
-            learn: None,
-            learned_kiss_rad: [None; 2],
+            routines: Routines::default(),
         }
     }
 }
@@ -133,8 +131,7 @@ impl Diagnostics {
             io: [None; 2],
             kiss_angle_rad: self.kiss_angle_rad,
             // And every routine; what one learned stays.
-            learn: None,
-            learned_kiss_rad: self.learned_kiss_rad,
+            routines: self.routines.restarted(),
         }
     }
 
@@ -150,25 +147,31 @@ impl Diagnostics {
 
     /// Each clutch's learned kiss point, if any (0x31 LearnKissPoints).
     pub fn learned_kiss(&self) -> [Option<f64>; 2] {
-        self.learned_kiss_rad
+        self.routines.learned_kiss_rad
     }
 
     pub(crate) fn set_learned_kiss(&mut self, rad: [Option<f64>; 2]) {
-        self.learned_kiss_rad = rad;
+        self.routines.learned_kiss_rad = rad;
         self.generation += 1;
     }
 
     /// The last kiss-point learning since power-on, if any.
     pub fn kiss_learning(&self) -> Option<&KissLearn> {
-        self.learn.as_ref()
+        self.routines.learn.as_ref()
+    }
+
+    /// The verdict of a self-test (0x31 ActuatorSelfTest) that completed since the
+    /// last call: both actuators passed.
+    pub(crate) fn take_self_test_verdict(&mut self) -> Option<bool> {
+        self.routines.verdict.take()
     }
 
     /// The motor angles [rad] a tester controls (0x2F), after ending the control the
     /// conditions no longer allow (`io_conditions`, and `trusted`: see
     /// [`Live::io_trusted`]), and the control of a DID whose session or security level
     /// is no longer the server's (a session change, or 10 03 again, which locks);
-    /// while the kiss points are being learned, the angles that procedure asks for
-    /// at `now` (see [`KissLearn::step`]).
+    /// while a routine runs (0x31), the angles it asks for at `now` (see
+    /// [`KissLearn::step`], [`crate::self_test::SelfTest::step`]).
     pub(crate) fn io_control(
         &mut self,
         now: Timestamp,
@@ -176,27 +179,19 @@ impl Diagnostics {
         stopped_kmh: f64,
         trusted: bool,
     ) -> [Option<f64>; 2] {
-        if let Some(learn) = self.learn.as_mut() {
-            let may = self
-                .server
-                .description()
-                .routines
-                .iter()
-                .find(|r| r.name == LEARN_KISS)
-                .is_some_and(|r| self.server.may_run(r));
-            if !(may && trusted && move_conditions(i, stopped_kmh) && learn.engine_running(i)) {
-                learn.end(RoutineState::Aborted);
+        let server = &self.server;
+        let ok = |name: &str| Conditions {
+            standing: trusted && move_conditions(i, stopped_kmh),
+            session: (server.description().routines.iter())
+                .find(|r| r.name == name)
+                .is_some_and(|r| server.may_run(r)),
+        };
+        if let Some((cmd, learned)) = self.routines.step(now, i, ok) {
+            if learned {
+                self.generation += 1;
             }
-            let was_running = learn.state() == RoutineState::Running;
-            let cmd = learn.step(now, i);
-            if was_running {
-                if let Some(k) = learn.learned() {
-                    self.learned_kiss_rad = k.map(Some);
-                    self.generation += 1;
-                }
-                if learn.state() == RoutineState::Running {
-                    return cmd;
-                }
+            if self.routines.running() {
+                return cmd;
             }
         }
         for (k, name) in IO_DIDS.iter().enumerate() {
@@ -263,8 +258,9 @@ impl Diagnostics {
         }
         if self.server.response_pending() {
             let (server, app) = self.split(now, live);
+            // Queued behind what is still going out (a stopRoutine's own answer first).
             if let Some(resp) = server.poll_response(now, &app) {
-                self.respond(now, &resp);
+                let _ = self.phys.send(now, &resp);
             }
         }
         self.drain(now, tx);
@@ -288,8 +284,7 @@ impl Diagnostics {
             generation: &mut self.generation,
             io: &mut self.io,
             kiss: &mut self.kiss_angle_rad,
-            learn: &mut self.learn,
-            learned: &mut self.learned_kiss_rad,
+            routines: &mut self.routines,
             now,
         };
         (&mut self.server, app)
@@ -298,12 +293,6 @@ impl Diagnostics {
     fn serve(&mut self, now: Timestamp, req: &[u8], addressing: Addressing, live: &mut Live<'_>) {
         let (server, mut app) = self.split(now, live);
         if let Some(resp) = server.handle_request(now, req, addressing, &mut app) {
-            self.respond(now, &resp);
-        }
-    }
-
-    fn respond(&mut self, now: Timestamp, resp: &[u8]) {
-        {
             // A new request while the last response is still going out (its tester
             // sends no flow control): the tester gave up on that one, so it is
             // aborted and this response goes now (an ECUReset's must precede the reset).
@@ -311,7 +300,7 @@ impl Diagnostics {
                 self.phys = isotp::Channel::new(self.phys.config().clone());
             }
             // The server keeps responses within ISO-TP's 4095 bytes (else NRC 0x14).
-            let _ = self.phys.send(now, resp);
+            let _ = self.phys.send(now, &resp);
         }
     }
 }
@@ -322,13 +311,9 @@ struct App<'a, 'b> {
     generation: &'b mut u64,
     io: &'b mut [Option<f64>; 2],
     kiss: &'b mut Option<f64>,
-    learn: &'b mut Option<KissLearn>,
-    learned: &'b mut [Option<f64>; 2],
+    routines: &'b mut Routines,
     now: Timestamp,
 }
-
-/// The description's name of the kiss-point learning routine.
-const LEARN_KISS: &str = "LearnKissPoints";
 
 /// When a tester may change what the clutches do (0x2F, the kiss point by 0x2E):
 /// selector P or N, standing, plant frames arriving.
@@ -385,12 +370,12 @@ impl Application for App<'_, '_> {
             "Motor2Speed" => n(i.motor_speed_rad_s[1]),
             // What was written, at once (the strategy takes it after the request).
             "KissPointAngle" => n(self.kiss_written()),
-            "Clutch1KissPoint" => n(self.learned[0].unwrap_or(self.kiss_written())),
-            "Clutch2KissPoint" => n(self.learned[1].unwrap_or(self.kiss_written())),
+            "Clutch1KissPoint" => n(self.learned()[0].unwrap_or(self.kiss_written())),
+            "Clutch2KissPoint" => n(self.learned()[1].unwrap_or(self.kiss_written())),
             "E2eDroppedFrames" => n(self.live.rx.e2e_dropped as f64),
             "RxTimeouts" => n(self.live.timeouts as f64),
             "OperatingTime" => n(self.now.as_secs_f64()),
-            _ => None,
+            _ => self.routines.self_test_value(did).map(Value::Number),
         }
     }
 
@@ -419,12 +404,12 @@ impl Application for App<'_, '_> {
             return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
         }
         // Not while a learning run aims around the old one.
-        if self.learning() {
+        if self.routines.state(LEARN_KISS) == RoutineState::Running {
             return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
         }
         *self.kiss = Some(value);
         // A kiss point set by hand replaces what was learned.
-        *self.learned = [None; 2];
+        self.routines.learned_kiss_rad = [None; 2];
         *self.generation += 1;
         Ok(())
     }
@@ -435,7 +420,7 @@ impl Application for App<'_, '_> {
         };
         let stopped = self.live.strategy.calibration().stopped_kmh;
         let may = self.live.io_trusted && move_conditions(self.live.inputs, stopped);
-        if adjust.is_some() && (!may || self.learning()) {
+        if adjust.is_some() && (!may || self.routines.running()) {
             return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
         }
         self.io[k] = adjust;
@@ -443,41 +428,30 @@ impl Application for App<'_, '_> {
     }
 
     fn routine_start(&mut self, now: Timestamp, routine: &str) -> Result<(), u8> {
-        if routine != LEARN_KISS {
-            return Err(dct_uds::nrc::REQUEST_OUT_OF_RANGE);
-        }
         let cal = self.live.strategy.calibration();
-        let params = LearnParams::default();
-        let learn = KissLearn::start(now, params, [cal.kiss(0), cal.kiss(1)]);
-        // As for a 0x2F adjustment, with the engine running and no clutch already
-        // in a tester's hands.
         let i = self.live.inputs;
-        let ok = self.live.io_trusted
-            && move_conditions(i, cal.stopped_kmh)
-            && learn.engine_running(i)
-            && self.io.iter().all(Option::is_none);
-        if !ok {
-            return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
-        }
-        *self.learn = Some(learn);
-        Ok(())
+        // As for a 0x2F adjustment, with no clutch already in a tester's hands (the
+        // server checked the session and security level).
+        let ok = Conditions {
+            standing: self.live.io_trusted
+                && move_conditions(i, cal.stopped_kmh)
+                && self.io.iter().all(Option::is_none),
+            session: true,
+        };
+        self.routines
+            .start(now, routine, i, ok, [cal.kiss(0), cal.kiss(1)])
     }
 
     fn routine_stop(&mut self, _now: Timestamp, routine: &str) -> Result<(), u8> {
-        match self.learn.as_mut() {
-            Some(l) if routine == LEARN_KISS => {
-                l.end(RoutineState::Stopped);
-                Ok(())
-            }
-            _ => Err(dct_uds::nrc::REQUEST_SEQUENCE_ERROR),
-        }
+        self.routines.stop(routine)
     }
 
     fn routine_state(&self, routine: &str) -> RoutineState {
-        match self.learn.as_ref() {
-            Some(l) if routine == LEARN_KISS => l.state(),
-            _ => RoutineState::NotRun,
-        }
+        self.routines.state(routine)
+    }
+
+    fn routine_result(&self, routine: &str, did: &str) -> Option<Value> {
+        self.routines.result(routine, did).map(Value::Number)
     }
 
     fn dtc_snapshot(&self, name: &str, did: &str) -> Option<Value> {
@@ -524,10 +498,8 @@ impl App<'_, '_> {
             .unwrap_or(self.live.strategy.calibration().kiss_angle_rad)
     }
 
-    fn learning(&self) -> bool {
-        self.learn
-            .as_ref()
-            .is_some_and(|l| l.state() == RoutineState::Running)
+    fn learned(&self) -> [Option<f64>; 2] {
+        self.routines.learned_kiss_rad
     }
 
     /// The overall ratio of forward gear `gear` (the DBC's Gear1..Gear6), 0 for none
@@ -576,15 +548,14 @@ mod tests {
         let mut generation = 0;
         let mut io = [None; 2];
         let mut kiss = None;
-        let (mut learn, mut learned) = (None, [None; 2]);
+        let mut routines = Routines::default();
         let app = App {
             live: &mut live,
             identity: &mut identity,
             generation: &mut generation,
             io: &mut io,
             kiss: &mut kiss,
-            learn: &mut learn,
-            learned: &mut learned,
+            routines: &mut routines,
             now: t,
         };
         for did in &d.dids {

@@ -9,8 +9,9 @@ pub use dct_dbc::TcuStatusTcuActiveDtc as Dtc;
 pub use dct_uds::status;
 
 /// Every code of the DBC's table (a test keeps it complete against the description).
-pub const ALL: [Dtc; 4] = [
+pub const ALL: [Dtc; 5] = [
     Dtc::NvmCorrupt,
+    Dtc::ActuatorSelfTestFailed,
     Dtc::PlantStatusLost,
     Dtc::DriverInputsLost,
     Dtc::GearImplausible,

@@ -18,10 +18,13 @@ use std::time::Duration;
 /// The procedure's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LearnParams {
-    /// The search starts this far short of the kiss point in use [rad]: 2 rad. The
-    /// plates must be apart at the start; the profile's kiss point is good to 0.01 rad
-    /// on a new clutch, and wear only moves it the other way (later).
+    /// The search starts this far short of the kiss point in use [rad]: 2 rad, and
+    /// at most at `lowest_start_rad`. The plates must be apart at the start.
     pub start_below_rad: f64,
+    /// The search starts at or below this [rad]: 6, the lowest kiss point 0x2E
+    /// accepts (KissPointAngle's write_range). After a clutch change the kiss point in
+    /// use may be a worn clutch's (12 rad, say), where a new one (8.3 rad) presses.
+    pub lowest_start_rad: f64,
     /// Closing rate of the search [rad/s]: 1.0. The shaft is seen turning two status
     /// cycles (20 ms) after the plates touch, 0.02 rad of travel at this rate; a new
     /// clutch takes about 2 s, one worn by 0.15 mm (3.8 rad later) about 6 s.
@@ -31,9 +34,10 @@ pub struct LearnParams {
     pub detect_rpm: f64,
     /// The shaft at rest before the search: at most 4 rpm [rpm] (two steps).
     pub rest_rpm: f64,
-    /// How far past the start the search goes before it gives up [rad]: 6, the kiss
-    /// point in use plus 4 rad (a worn clutch's point moves later; past it the
-    /// actuator would press a clutch that does not slip).
+    /// How far past the start the search goes before it gives up [rad]: 6.5, to
+    /// 12.5 rad from the usual start, past the 12.09 rad of the most worn clutch
+    /// `plant --clutch-wear` makes (0.15 mm); further, the actuator would press a
+    /// clutch that does not slip.
     pub search_rad: f64,
     /// The longest wait for the shaft to be in neutral, at rest and the motor at the
     /// start [s]: 8. A free odd shaft coasts down from 800 rpm in about 5 s (its drag
@@ -49,10 +53,11 @@ impl Default for LearnParams {
     fn default() -> Self {
         LearnParams {
             start_below_rad: 2.0,
+            lowest_start_rad: 6.0,
             rate_rad_s: 1.0,
             detect_rpm: 20.0,
             rest_rpm: 4.0,
-            search_rad: 6.0,
+            search_rad: 6.5,
             approach_timeout: Duration::from_secs(8),
             engine_min_rpm: 500.0,
             at_start_tol_rad: 0.05,
@@ -87,7 +92,11 @@ impl KissLearn {
             params,
             clutch: 0,
             step: Step::Approach { since: now },
-            start_rad: kiss_in_use.map(|k| (k - params.start_below_rad).max(0.0)),
+            start_rad: kiss_in_use.map(|k| {
+                (k - params.start_below_rad)
+                    .min(params.lowest_start_rad)
+                    .max(0.0)
+            }),
             found: [None; 2],
             state: RoutineState::Running,
         }
@@ -95,6 +104,11 @@ impl KissLearn {
 
     pub fn state(&self) -> RoutineState {
         self.state
+    }
+
+    /// What the run found for each clutch so far [rad].
+    pub fn found(&self) -> [Option<f64>; 2] {
+        self.found
     }
 
     /// Each clutch's learned kiss point, once the run has completed.
@@ -173,10 +187,14 @@ mod tests {
         Timestamp::from_millis(n)
     }
 
+    /// The kiss points in use when a run starts [rad] (made up: any above 8 rad
+    /// starts the search at 6).
+    const IN_USE: [f64; 2] = [8.4; 2];
+
     /// A clutch whose shaft turns once the motor is past `kiss` [rad], the motor
     /// at its command at once.
     fn bench(kiss: [f64; 2]) -> (KissLearn, Vec<[Option<f64>; 2]>) {
-        let mut run = KissLearn::start(ms(0), LearnParams::default(), [8.29; 2]);
+        let mut run = KissLearn::start(ms(0), LearnParams::default(), IN_USE);
         let mut i = Inputs {
             engine_rpm: 800.0,
             ..Inputs::default()
@@ -214,15 +232,18 @@ mod tests {
         );
         // Never both clutches at once, and each search starts 2 rad short.
         assert!(cmds.iter().all(|c| c[0].is_none() || c[1].is_none()));
-        assert_eq!(cmds[0], [Some(8.29 - 2.0), None]);
+        assert_eq!(cmds[0], [Some(6.0), None]);
+        // Below 6 rad only for a kiss point in use under 8 rad.
+        let low = KissLearn::start(ms(0), LearnParams::default(), [7.5, 12.1]);
+        assert_eq!(low.start_rad, [5.5, 6.0]);
     }
 
     #[test]
     fn a_kiss_point_beyond_the_search_fails_and_a_stop_ends_it() {
-        let (run, _) = bench([20.0, 9.0]);
+        let (run, _) = bench([12.6, 9.0]);
         assert_eq!(run.state(), RoutineState::Failed);
         assert_eq!(run.learned(), None);
-        let mut run = KissLearn::start(ms(0), LearnParams::default(), [8.29; 2]);
+        let mut run = KissLearn::start(ms(0), LearnParams::default(), IN_USE);
         run.end(RoutineState::Stopped);
         assert_eq!(run.step(ms(10), &Inputs::default()), [None; 2]);
         // An ended run keeps how it ended.
@@ -232,18 +253,15 @@ mod tests {
 
     #[test]
     fn a_shaft_that_does_not_come_to_rest_fails_after_the_approach_timeout() {
-        let mut run = KissLearn::start(ms(0), LearnParams::default(), [8.29; 2]);
+        let mut run = KissLearn::start(ms(0), LearnParams::default(), IN_USE);
         let i = Inputs {
             engine_rpm: 800.0,
             input_rpm: [300.0, 0.0],
-            motor_angle_rad: [6.29, 0.0],
+            motor_angle_rad: [6.0, 0.0],
             ..Inputs::default()
         };
         let c = run.step(ms(8000), &i);
-        assert!(
-            c[1].is_none() && c[0].is_some_and(|a| (a - 6.29).abs() < 1e-9),
-            "{c:?}"
-        );
+        assert_eq!(c, [Some(6.0), None]);
         assert_eq!(run.step(ms(8010), &i), [None; 2]);
         assert_eq!(run.state(), RoutineState::Failed);
     }

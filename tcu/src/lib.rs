@@ -13,7 +13,9 @@ pub mod dtc;
 pub mod kiss_learn;
 pub mod nvm;
 pub mod plausibility;
+mod routines;
 pub mod schedule;
+pub mod self_test;
 pub mod strategy;
 
 use dct_core::supervision::{RxMonitor, Transition};
@@ -530,12 +532,14 @@ impl Tcu {
                 i.motor_speed_rad_s[0] = f64::from(m.act1_motor_speed());
                 self.act_rx[0] = now;
                 i.normal_force_n[0] = f64::from(m.act1_normal_force());
+                i.motor_current_a[0] = f64::from(m.act1_motor_current());
             }
             Messages::Act2Status(m) => {
                 i.motor_angle_rad[1] = f64::from(m.act2_motor_angle());
                 i.motor_speed_rad_s[1] = f64::from(m.act2_motor_speed());
                 self.act_rx[1] = now;
                 i.normal_force_n[1] = f64::from(m.act2_normal_force());
+                i.motor_current_a[1] = f64::from(m.act2_motor_current());
             }
             _ => {}
         }
@@ -648,8 +652,15 @@ impl Tcu {
         // clutch's shaft free of any gear (send_gear_cmd asks for neutral): the car
         // cannot move whatever the clutch does. Handed back, it opens first.
         let (io, hand_back) = self.io_control(now);
-        // What a learning run found goes to the fills at once.
+        // What a learning run found goes to the fills at once; a self-test's verdict
+        // is its DTC's test result.
         self.take_calibration();
+        if let Some(passed) = self.diag.take_self_test_verdict() {
+            self.report(Dtc::ActuatorSelfTestFailed, now, !passed, || {
+                "actuator self-test (UDS 0x31): an actuator missed its travel or current check"
+                    .into()
+            });
+        }
         for k in 0..2 {
             if let Some(angle) = io[k] {
                 clutch[k] = if self.inputs.engaged[k] == NEUTRAL {

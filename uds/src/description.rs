@@ -588,7 +588,7 @@ mod tests {
         let d = Description::parse(TCU_DESCRIPTION).expect("diagnostics.toml");
         assert_eq!(d.s3, Duration::from_secs(5));
         assert!(d.did(0xF190).is_some());
-        assert_eq!(d.dtcs.len(), 4);
+        assert_eq!(d.dtcs.len(), 5);
     }
 
     #[test]

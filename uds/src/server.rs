@@ -141,6 +141,11 @@ pub trait Application {
     fn routine_state(&self, _routine: &str) -> RoutineState {
         RoutineState::NotRun
     }
+    /// A result DID `did` of the routine's last run, when the run has its own
+    /// value of it (else the status record carries the DID's value now).
+    fn routine_result(&self, _routine: &str, _did: &str) -> Option<Value> {
+        None
+    }
 }
 
 /// A startRoutine answered with NRC 0x78: its final response follows when the
@@ -611,7 +616,8 @@ impl Server {
         }
     }
 
-    /// 71 sf RID, the state's code, then each result DID's value now.
+    /// 71 sf RID, the state's code, then each result DID's value: the run's own, or
+    /// the DID's now.
     fn routine_record(
         &self,
         sf: u8,
@@ -624,7 +630,10 @@ impl Server {
         resp.push(state.code());
         for name in &routine.results {
             if let Some(did) = self.desc.did_named(name) {
-                let x = match app.value(name) {
+                let value = app
+                    .routine_result(&routine.name, name)
+                    .or_else(|| app.value(name));
+                let x = match value {
                     Some(Value::Number(x)) => x,
                     _ => f64::NAN,
                 };

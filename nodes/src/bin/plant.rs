@@ -29,6 +29,11 @@ struct Args {
     /// searches. With wear, the plant prints where the plates touch at start-up.
     #[arg(long, value_name = "MM[,MM]", value_parser = parse_wear, default_value = "0")]
     clutch_wear: [f64; 2],
+    /// A fault of the paper model: actuator 1 or 2's ball screw is seized (its slider's
+    /// friction is 20 kN), so its motor stalls at the current limit and its clutch
+    /// does not move; UDS 0x31 ActuatorSelfTest finds it. Repeat for both.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=2))]
+    seized_actuator: Vec<u8>,
 }
 
 /// The largest wear [mm]: 0.15 mm is 3.8 rad, within the 4 rad LearnKissPoints searches
@@ -72,8 +77,11 @@ fn main() -> ExitCode {
     match args.model {
         Model::Paper => {
             let variant = dct_actuator::Variant::ForceAided;
-            let plant =
-                dct_plant::force_aided::paper_plant_worn(&vehicle, variant, args.clutch_wear);
+            let condition = [0, 1].map(|k| dct_plant::force_aided::Condition {
+                wear_mm: args.clutch_wear[k],
+                seized: args.seized_actuator.contains(&(k as u8 + 1)),
+            });
+            let plant = dct_plant::force_aided::paper_plant_in(&vehicle, variant, condition);
             // Where kiss-point learning should find them (0x31 LearnKissPoints).
             let kiss = [0, 1].map(|k| {
                 plant
@@ -88,9 +96,9 @@ fn main() -> ExitCode {
             }
             dct_io::shell::serve("plant", iface, plant, clock, events)
         }
-        Model::Simple if args.clutch_wear != [0.0; 2] => {
+        Model::Simple if args.clutch_wear != [0.0; 2] || !args.seized_actuator.is_empty() => {
             eprintln!(
-                "plant: --clutch-wear needs --model paper (the simple actuator has no linings)"
+                "plant: --clutch-wear and --seized-actuator need --model paper (the simple actuator has no linings or screw)"
             );
             ExitCode::from(2)
         }

@@ -106,3 +106,101 @@ impl Node for Tester {
         next.into_iter().chain(self.chan.poll_timeout()).min()
     }
 }
+
+/// What the closed-loop diagnostic tests sample of the plant every 10 ms.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample {
+    pub t: f64,
+    /// Gears engaged on the odd and the even shaft (0 none).
+    pub engaged: [u8; 2],
+    /// Each clutch's normal force [N].
+    pub force_n: [f64; 2],
+    /// Each actuator's motor angle [rad].
+    pub angle_rad: [f64; 2],
+    pub vehicle_mps: f64,
+    pub engine_rpm: f64,
+}
+
+/// The driver's `steps` (from, selector raw, throttle %), the TCU with the paper's
+/// force-aided calibration, `plant` and a tester sending `plan`, in lockstep until
+/// `end`.
+pub fn run_paper(
+    plant: &mut dct_plant::force_aided::PaperPlant,
+    steps: Vec<(Duration, u8, f64)>,
+    plan: Vec<(Duration, Req)>,
+    end: Duration,
+) -> (dct_tcu::Tcu, Tester, Vec<Sample>) {
+    let mut plan = plan;
+    plan.sort_by_key(|(t, _)| *t);
+    let script = dct_sim::DriverScript {
+        steps: steps
+            .into_iter()
+            .map(|(t, s, th)| (t, s, th, 0.0))
+            .collect(),
+        paddles: vec![],
+    };
+    let cal = dct_sim::paper::paper_calibration(dct_actuator::Variant::ForceAided);
+    let mut tcu = dct_tcu::Tcu::new(cal);
+    let mut driver = dct_sim::ScriptedDriver::new(script);
+    let mut tester = Tester::new(plan);
+    let mut ls = dct_io::run::Lockstep::new(4);
+    let mut samples = Vec::new();
+    let mut now = Duration::ZERO;
+    while now < end {
+        now += Duration::from_millis(10);
+        ls.run_until(
+            &mut [&mut driver, &mut tcu, &mut *plant, &mut tester],
+            now,
+            |_: Timestamp, _: &Frame| {},
+        )
+        .expect("in-process bus");
+        plant.handle_timeout(now);
+        let d = plant.driveline();
+        let act = |k: usize| &plant.actuator_model(k).expect("paper actuator").inner;
+        samples.push(Sample {
+            t: now.as_secs_f64(),
+            engaged: d.engaged,
+            force_n: [0, 1].map(|k| act(k).normal_force_n()),
+            angle_rad: [0, 1].map(|k| act(k).motor_angle_rad()),
+            vehicle_mps: plant.driveline_model().vehicle_speed_mps(),
+            engine_rpm: d.engine_rpm,
+        });
+    }
+    (tcu, tester, samples)
+}
+
+/// Judged from the plant: the car never moved, and no clutch was pressed on a shaft
+/// with a gear in.
+pub fn assert_car_held(samples: &[Sample]) {
+    for x in samples {
+        assert!(x.vehicle_mps.abs() < 0.01, "the car moved: {x:?}");
+        for k in 0..2 {
+            if x.engaged[k] != 0 {
+                assert!(
+                    x.force_n[k] < 1.0,
+                    "clutch {} pressed in gear: {x:?}",
+                    k + 1
+                );
+            }
+        }
+    }
+}
+
+/// The requests that enter the extended session and unlock at 1.00-1.02 s.
+pub fn unlock_at_1s() -> Vec<(Duration, Req)> {
+    let ms = Duration::from_millis;
+    vec![
+        (ms(1000), Req::Raw(vec![0x10, 0x03])),
+        (ms(1010), Req::Raw(vec![0x27, 0x01])),
+        (ms(1020), Req::KeyForLastSeed),
+    ]
+}
+
+/// Every answer to `sid` (positive or NRC) from `from` on.
+pub fn answers_to(t: &Tester, sid: u8, from: Duration) -> Vec<(Duration, Vec<u8>)> {
+    t.got
+        .iter()
+        .filter(|(at, r)| *at >= from && (r[0] == sid + 0x40 || r[..2] == [0x7F, sid]))
+        .cloned()
+        .collect()
+}

@@ -70,6 +70,8 @@ pub struct Inputs {
     pub motor_speed_rad_s: [f64; 2],
     pub motor_age: [Duration; 2],
     pub normal_force_n: [f64; 2],
+    /// Motor currents [A] (`ACTn_MotorCurrent`): only the actuator self-test reads them.
+    pub motor_current_a: [f64; 2],
     /// Every plant status message is being received (none timed out).
     pub plant_ok: bool,
     /// `DRV_Inputs` is being received; while it is not, throttle is zero and no new

@@ -274,6 +274,34 @@ mod tests {
         assert!((p - (fa.kiss_angle_rad - 1.0)).abs() < 1e-12, "{p}");
     }
 
+    #[test]
+    fn each_clutch_aims_at_its_own_learned_kiss_point() {
+        let mut cal = Calibration::force_aided();
+        cal.learned_kiss_rad = [Some(9.0), Some(10.0)];
+        // The on-coming clutch 2's fill boosts past its own 10 rad; a power-on
+        // downshift's waits 0.6 rad short of it.
+        let mut i = steady(30.0);
+        i.motor_angle_rad[1] = 0.0;
+        let mut out = Outputs::default();
+        KissApproach::default().step(false, &i, 1, &cal, &mut out);
+        assert_eq!(position(out.clutch[1]), 10.0 + 3.0);
+        KissApproach::default().step(true, &i, 1, &cal, &mut out);
+        assert!((position(out.clutch[1]) - 9.4).abs() < 1e-12);
+        // The off-going clutch 1 is released to 1 rad short of its own 9 rad, clutch 2
+        // of its 10.
+        for (off, end) in [(0, 8.0), (1, 9.0)] {
+            let r = Release {
+                off,
+                start: ms(0),
+                angle0: 20.0,
+            };
+            assert!(
+                (position(r.cmd(ms(240), &cal)) - end).abs() < 1e-12,
+                "{off}"
+            );
+        }
+    }
+
     fn up_fill() -> UpFill {
         UpFill {
             route: UP,
