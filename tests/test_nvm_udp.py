@@ -36,6 +36,8 @@ STEPS = [
     # The kiss point, a calibration value: 7.50 rad (raw 750 at 0.01 rad), and 11.01.
     ["diag", "write kiss", ["--unlock", "raw", "2E013002EE"]],
     ["diag", "write kiss out of range", ["--unlock", "raw", "2E0130044D"]],
+    # The upshifts' torque phase time: 300 ms (raw 012C).
+    ["diag", "write torque phase", ["--unlock", "raw", "2E0133012C"]],
     # Learned (the plant's linings worn 0.04 mm: its plates touch at 9.305 rad).
     ["driver", "start"],
     ["diag", "learn", ["--unlock", "routine", "LearnKissPoints"]],
@@ -46,6 +48,7 @@ STEPS = [
     ["diag", "vin after kill", ["read", "VIN"]],
     ["diag", "kiss after kill", ["--unlock", "read", "KissPointAngle"]],
     ["diag", "learned after kill", ["read", "Clutch1KissPoint", "Clutch2KissPoint"]],
+    ["diag", "phases after kill", ["--unlock", "read", "TorquePhaseTime", "InertiaPhaseTime"]],
     ["diag", "dtc after kill", ["dtc"]],
     ["tcu", "kill9"], ["corrupt"], ["tcu", "start"],
     ["diag", "dtc corrupt", ["dtc"]],
@@ -121,6 +124,9 @@ def test_a_kiss_point_written_by_0x2e_survives_kill_9(run):
     assert (r["write kiss"]["rc"], r["write kiss"]["out"].strip()) == (0, "6e0130")
     assert (r["write kiss out of range"]["rc"], r["write kiss out of range"]["out"].strip()) == (1, "7f2e31")
     assert r["kiss after kill"]["out"].strip() == "KissPointAngle = 7.5 rad"
+    # Another calibration value, and one never written (the calibration's 700 ms).
+    assert (r["write torque phase"]["rc"], r["write torque phase"]["out"].strip()) == (0, "6e0133")
+    assert r["phases after kill"]["out"].splitlines() == ["TorquePhaseTime = 300 ms", "InertiaPhaseTime = 700 ms"]
 
 
 def test_learned_kiss_points_survive_kill_9(run):

@@ -159,6 +159,8 @@ def test_the_plant_loss_dtc_lifecycle_and_clear(run):
     assert a["clear unknown group"] == "7f1431"
     assert a["clear short"] == "7f1413"
     assert run["clear"]["positive"]
+    # With a MemorySelection byte (udsoncan, ISO 14229-1:2020): another memory is 0x31.
+    assert run["clear_other_memory"] == {"positive": False, "code": 0x31}
     assert run["dtc_count_after_clear"] == 0
     assert a["dtc short"] == "7f1913"
     assert a["dtc 42"] == "7f1912"

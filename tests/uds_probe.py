@@ -362,7 +362,11 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     out["confirmed_after_aging"] = [d.id for d in r.service_data.dtcs]
     t.raw("clear unknown group", bytes([0x14, 0xC1, 0x23, 0x00]))
     t.raw("clear short", bytes([0x14, 0xFF, 0xFF]))
-    r = c.clear_dtc(0xFFFFFF)
+    # MemorySelection (ISO 14229-1:2020, udsoncan's default standard): another memory
+    # is out of range, the TCU's own (the description's) clears.
+    r = c.clear_dtc(0xFFFFFF, memory_selection=desc["fault_memory"]["memory_selection"] + 1)
+    out["clear_other_memory"] = {"positive": r.positive, "code": r.code}
+    r = c.clear_dtc(0xFFFFFF, memory_selection=desc["fault_memory"]["memory_selection"])
     out["clear"] = {"positive": r.positive}
     # Failed since the clear, none; FF would add those whose tests have not completed.
     r = c.get_number_of_dtc_by_status_mask(0x2F)

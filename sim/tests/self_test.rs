@@ -54,9 +54,9 @@ fn figures(t: &Tester) -> ([Figures; 2], Duration) {
     ([of(&last[5..10]), of(&last[10..15])], at)
 }
 
-/// The status byte of DTC 090000 in the 0x19 0A answer.
-fn self_test_dtc_status(t: &Tester) -> u8 {
-    let (_, r) = tester::answers_to(t, 0x19, ms(6000))
+/// The status byte of DTC 090000 in the answer to the 0x19 0A sent at `at`.
+fn self_test_dtc_status(t: &Tester, at: Duration) -> u8 {
+    let (_, r) = tester::answers_to(t, 0x19, at)
         .first()
         .cloned()
         .expect("an answer to 19 0A");
@@ -89,7 +89,7 @@ fn healthy_actuators_pass_with_their_travel_times_and_currents() {
         .is_some_and(|x| x.angle_rad.iter().all(|a| *a < 0.5)));
     assert!(at < ms(2500), "{at:?}");
     // Tested and passed: no status bit left.
-    assert_eq!(self_test_dtc_status(&t), 0x00);
+    assert_eq!(self_test_dtc_status(&t, ms(6000)), 0x00);
 }
 
 #[test]
@@ -104,5 +104,23 @@ fn a_seized_actuator_fails_and_sets_its_dtc() {
     let moved = s.iter().map(|x| x.angle_rad[1].abs()).fold(0.0, f64::max);
     assert!(moved < 0.01, "the seized actuator moved {moved} rad");
     // testFailed, this cycle, pending, confirmed, since the last clear, the lamp.
-    assert_eq!(self_test_dtc_status(&t), 0xAF);
+    assert_eq!(self_test_dtc_status(&t, ms(6000)), 0xAF);
+}
+
+#[test]
+fn moving_the_selector_aborts_the_self_test_without_a_verdict() {
+    // D at 1.1 s, actuator 1 on its way out: NRC 0x22 to the start, the DTC untested.
+    let mut plan = tester::unlock_at_1s();
+    plan.push((ms(1030), Req::Raw(vec![0x31, 0x01, 0x02, 0x02])));
+    plan.push((ms(2000), Req::Raw(vec![0x19, 0x0A])));
+    let vehicle = dct_vehicle::Vehicle::builtin();
+    let mut plant = paper_plant_in(&vehicle, Variant::ForceAided, [Condition::default(); 2]);
+    let steps = vec![(Duration::ZERO, P, 0.0), (ms(1100), 3, 0.0)];
+    let (_, t, _) = tester::run_paper(&mut plant, steps, plan, ms(2100));
+    let answers = tester::answers_to(&t, 0x31, ms(1030));
+    assert_eq!(answers.len(), 2, "{answers:02X?}");
+    assert_eq!(answers[1].1, [0x7F, 0x31, 0x22]);
+    assert!(answers[1].0 <= ms(1120), "{answers:02X?}");
+    // testNotCompletedSinceLastClear and ...ThisOperationCycle only.
+    assert_eq!(self_test_dtc_status(&t, ms(2000)), 0x50);
 }

@@ -33,6 +33,30 @@ impl Default for Identity {
     }
 }
 
+/// Calibration values a tester wrote (0x2E), persisted with the identity: `None`
+/// for what the calibration keeps.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Written {
+    /// KissPointAngle [rad].
+    pub kiss_angle_rad: Option<f64>,
+    /// TorquePhaseTime [ms].
+    pub torque_phase_ms: Option<f64>,
+    /// InertiaPhaseTime [ms].
+    pub inertia_phase_ms: Option<f64>,
+}
+
+impl Written {
+    /// The field of the numeric DID `did`, if it is a written calibration value.
+    fn field(&mut self, did: &str) -> Option<&mut Option<f64>> {
+        match did {
+            "KissPointAngle" => Some(&mut self.kiss_angle_rad),
+            "TorquePhaseTime" => Some(&mut self.torque_phase_ms),
+            "InertiaPhaseTime" => Some(&mut self.inertia_phase_ms),
+            _ => None,
+        }
+    }
+}
+
 /// SecurityAccess seeds come from this and each request's instant: the same
 /// requests at the same instants give the same seeds (lockstep), while a tester in
 /// real time cannot predict them to the microsecond. Not cryptographic.
@@ -49,7 +73,7 @@ pub struct Diagnostics {
     /// control.
     io: [Option<f64>; 2],
     /// The kiss point [rad] a tester wrote (0x2E), persisted with the identity.
-    kiss_angle_rad: Option<f64>,
+    written: Written,
     /// The routines (0x31): their last runs, what they learned.
     routines: Routines,
 }
@@ -66,7 +90,7 @@ impl Default for Diagnostics {
             identity: Identity::default(),
             generation: 0,
             io: [None; 2],
-            kiss_angle_rad: None,
+            written: Written::default(),
             routines: Routines::default(),
         }
     }
@@ -129,7 +153,7 @@ impl Diagnostics {
             generation: self.generation,
             // A reset ends every adjustment.
             io: [None; 2],
-            kiss_angle_rad: self.kiss_angle_rad,
+            written: self.written,
             // And every routine; what one learned stays.
             routines: self.routines.restarted(),
         }
@@ -137,11 +161,17 @@ impl Diagnostics {
 
     /// The kiss point a tester wrote, if any.
     pub fn kiss_angle(&self) -> Option<f64> {
-        self.kiss_angle_rad
+        self.written.kiss_angle_rad
     }
 
-    pub(crate) fn set_kiss_angle(&mut self, rad: f64) {
-        self.kiss_angle_rad = Some(rad);
+    /// Every calibration value a tester wrote.
+    pub fn written(&self) -> Written {
+        self.written
+    }
+
+    /// Calibration values read back from the non-volatile memory.
+    pub(crate) fn set_written(&mut self, written: Written) {
+        self.written = written;
         self.generation += 1;
     }
 
@@ -283,7 +313,7 @@ impl Diagnostics {
             identity: &mut self.identity,
             generation: &mut self.generation,
             io: &mut self.io,
-            kiss: &mut self.kiss_angle_rad,
+            written: &mut self.written,
             routines: &mut self.routines,
             now,
         };
@@ -310,7 +340,7 @@ struct App<'a, 'b> {
     identity: &'b mut Identity,
     generation: &'b mut u64,
     io: &'b mut [Option<f64>; 2],
-    kiss: &'b mut Option<f64>,
+    written: &'b mut Written,
     routines: &'b mut Routines,
     now: Timestamp,
 }
@@ -370,6 +400,15 @@ impl Application for App<'_, '_> {
             "Motor2Speed" => n(i.motor_speed_rad_s[1]),
             // What was written, at once (the strategy takes it after the request).
             "KissPointAngle" => n(self.kiss_written()),
+            // What was written, at once, else the calibration's.
+            "TorquePhaseTime" => n(self
+                .written
+                .torque_phase_ms
+                .unwrap_or(self.live.strategy.calibration().torque_time.as_secs_f64() * 1e3)),
+            "InertiaPhaseTime" => n(self
+                .written
+                .inertia_phase_ms
+                .unwrap_or(self.live.strategy.calibration().inertia_time.as_secs_f64() * 1e3)),
             "Clutch1KissPoint" => n(self.learned()[0].unwrap_or(self.kiss_written())),
             "Clutch2KissPoint" => n(self.learned()[1].unwrap_or(self.kiss_written())),
             "E2eDroppedFrames" => n(self.live.rx.e2e_dropped as f64),
@@ -395,10 +434,10 @@ impl Application for App<'_, '_> {
     }
 
     fn write_number(&mut self, _now: Timestamp, did: &str, value: f64) -> Result<(), u8> {
-        if did != "KissPointAngle" {
+        if self.written.field(did).is_none() {
             return Err(dct_uds::nrc::REQUEST_OUT_OF_RANGE);
         }
-        // Not while a fill or a shift aims at it: standing in P or N.
+        // Not while a fill or a shift uses it: standing in P or N.
         let stopped = self.live.strategy.calibration().stopped_kmh;
         if !(self.live.io_trusted && io_conditions(self.live.inputs, stopped)) {
             return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
@@ -407,9 +446,13 @@ impl Application for App<'_, '_> {
         if self.routines.state(LEARN_KISS) == RoutineState::Running {
             return Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
         }
-        *self.kiss = Some(value);
-        // A kiss point set by hand replaces what was learned.
-        self.routines.learned_kiss_rad = [None; 2];
+        if let Some(field) = self.written.field(did) {
+            *field = Some(value);
+        }
+        if did == "KissPointAngle" {
+            // A kiss point set by hand replaces what was learned.
+            self.routines.learned_kiss_rad = [None; 2];
+        }
         *self.generation += 1;
         Ok(())
     }
@@ -494,7 +537,8 @@ impl App<'_, '_> {
     /// The kiss point written by 0x2E (at once: the strategy takes it after the
     /// request), else the calibration's.
     fn kiss_written(&self) -> f64 {
-        self.kiss
+        self.written
+            .kiss_angle_rad
             .unwrap_or(self.live.strategy.calibration().kiss_angle_rad)
     }
 
@@ -547,14 +591,14 @@ mod tests {
         let mut identity = Identity::default();
         let mut generation = 0;
         let mut io = [None; 2];
-        let mut kiss = None;
+        let mut written = Written::default();
         let mut routines = Routines::default();
         let app = App {
             live: &mut live,
             identity: &mut identity,
             generation: &mut generation,
             io: &mut io,
-            kiss: &mut kiss,
+            written: &mut written,
             routines: &mut routines,
             now: t,
         };

@@ -34,11 +34,13 @@ pub struct LearnParams {
     pub detect_rpm: f64,
     /// The shaft at rest before the search: at most 4 rpm [rpm] (two steps).
     pub rest_rpm: f64,
-    /// How far past the start the search goes before it gives up [rad]: 6.5, to
-    /// 12.5 rad from the usual start, past the 12.09 rad of the most worn clutch
-    /// `plant --clutch-wear` makes (0.15 mm); further, the actuator would press a
-    /// clutch that does not slip.
+    /// How far past the start the search goes before it gives up [rad]: 6.5, and at
+    /// least to `search_to_rad`; further, the actuator would press a clutch that does
+    /// not slip.
     pub search_rad: f64,
+    /// The search goes at least to this angle [rad]: 12.5, past the 12.09 rad of the
+    /// most worn clutch `plant --clutch-wear` makes (0.15 mm), from any start.
+    pub search_to_rad: f64,
     /// The longest wait for the shaft to be in neutral, at rest and the motor at the
     /// start [s]: 8. A free odd shaft coasts down from 800 rpm in about 5 s (its drag
     /// time constant is 1.15 s); a shaft still turning then is turned by something.
@@ -58,6 +60,7 @@ impl Default for LearnParams {
             detect_rpm: 20.0,
             rest_rpm: 4.0,
             search_rad: 6.5,
+            search_to_rad: 12.5,
             approach_timeout: Duration::from_secs(8),
             engine_min_rpm: 500.0,
             at_start_tol_rad: 0.05,
@@ -168,7 +171,7 @@ impl KissLearn {
                     return cmd;
                 }
                 let travel = p.rate_rad_s * now.saturating_sub(since).as_secs_f64();
-                if travel > p.search_rad {
+                if travel > p.search_rad.max(p.search_to_rad - start) {
                     self.state = RoutineState::Failed;
                     return cmd;
                 }

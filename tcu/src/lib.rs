@@ -167,6 +167,8 @@ impl Tcu {
             format: nvm::FORMAT,
             vin: self.diag.identity().vin.clone(),
             kiss_angle_rad: self.diag.kiss_angle(),
+            torque_phase_ms: self.diag.written().torque_phase_ms,
+            inertia_phase_ms: self.diag.written().inertia_phase_ms,
             learned_kiss_rad: self.diag.learned_kiss()[0]
                 .zip(self.diag.learned_kiss()[1])
                 .map(|(a, b)| [a, b]),
@@ -186,9 +188,11 @@ impl Tcu {
     /// memory as the last operation cycle left it, and a new cycle begun.
     pub fn restore(&mut self, now: Timestamp, image: &nvm::Nvm) {
         self.diag.set_vin(image.vin.clone());
-        if let Some(k) = image.kiss_angle_rad {
-            self.diag.set_kiss_angle(k);
-        }
+        self.diag.set_written(diag::Written {
+            kiss_angle_rad: image.kiss_angle_rad,
+            torque_phase_ms: image.torque_phase_ms,
+            inertia_phase_ms: image.inertia_phase_ms,
+        });
         if let Some(k) = image.learned_kiss_rad {
             self.diag.set_learned_kiss(k.map(Some));
         }
@@ -637,9 +641,13 @@ impl Tcu {
     /// A calibration value a tester wrote (0x2E) or a routine learned (0x31) goes to
     /// the strategy.
     fn take_calibration(&mut self) {
-        if let Some(k) = self.diag.kiss_angle() {
+        let w = self.diag.written();
+        if let Some(k) = w.kiss_angle_rad {
             self.strategy.set_kiss_angle(k);
         }
+        let ms = |v: Option<f64>| v.map(|ms| std::time::Duration::from_secs_f64(ms * 1e-3));
+        self.strategy
+            .set_phase_times(ms(w.torque_phase_ms), ms(w.inertia_phase_ms));
         self.strategy.set_learned_kiss(self.diag.learned_kiss());
     }
 

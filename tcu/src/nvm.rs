@@ -47,6 +47,12 @@ pub struct Nvm {
     /// then even; left out when none was learned, as `kiss_angle_rad`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub learned_kiss_rad: Option<[f64; 2]>,
+    /// The upshifts' torque and inertia phase times a tester wrote (UDS 0x2E) [ms];
+    /// left out when none was written.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_phase_ms: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertia_phase_ms: Option<f64>,
     pub dtcs: Vec<StoredDtc>,
 }
 
@@ -75,12 +81,17 @@ impl Nvm {
         if !valid_vin(n.vin.as_bytes()) {
             return Err(format!("VIN {:?} is not 17 characters of a VIN", n.vin));
         }
-        if let Some(k) = n.kiss_angle_rad {
-            let range = dct_uds::Description::tcu()
-                .did_named("KissPointAngle")
-                .and_then(|d| d.write_range);
-            if !range.is_some_and(|[lo, hi]| (lo..=hi).contains(&k)) {
-                return Err(format!("kiss point {k} rad outside what 0x2E writes"));
+        let desc = dct_uds::Description::tcu();
+        for (did, value, what) in [
+            ("KissPointAngle", n.kiss_angle_rad, "kiss point"),
+            ("TorquePhaseTime", n.torque_phase_ms, "torque phase time"),
+            ("InertiaPhaseTime", n.inertia_phase_ms, "inertia phase time"),
+        ] {
+            let Some(v) = value else { continue };
+            let range = desc.did_named(did).and_then(|d| d.write_range);
+            if !range.is_some_and(|[lo, hi]| (lo..=hi).contains(&v)) {
+                let unit = desc.did_named(did).map_or("", |d| d.unit.as_str());
+                return Err(format!("{what} {v} {unit} outside what 0x2E writes"));
             }
         }
         // Where a motor can be: the range 0x2F may move it to.
@@ -116,6 +127,8 @@ mod tests {
             vin: "DCT0EMU0000000001".into(),
             kiss_angle_rad: Some(7.5),
             learned_kiss_rad: Some([8.61, 9.03]),
+            torque_phase_ms: Some(250.0),
+            inertia_phase_ms: None,
             dtcs: vec![StoredDtc {
                 code: 0xC100,
                 status: 0x2E,
@@ -136,6 +149,10 @@ mod tests {
             (text.replace("49408", "4660"), "unknown DTC code 0x1234"),
             (text.replace("7.5", "12.5"), "kiss point 12.5 rad outside"),
             (text.replace("9.03", "-1.0"), "outside the motor's travel"),
+            (
+                text.replace("250.0", "50.0"),
+                "torque phase time 50 ms outside what 0x2E writes",
+            ),
             ("\u{0}\u{1}garbage".to_owned(), "expected value"),
         ] {
             let e = Nvm::from_bytes(bad.as_bytes()).expect_err(why);

@@ -34,12 +34,11 @@ pub(crate) struct Routines {
 }
 
 impl Routines {
-    /// After an ECU reset: no routine runs, what was learned stays; a verdict not yet
-    /// taken is still reported.
+    /// After an ECU reset: no routine runs, what was learned stays (a verdict not
+    /// yet taken belongs to the cycle the reset ended, and is dropped).
     pub fn restarted(&self) -> Routines {
         Routines {
             learned_kiss_rad: self.learned_kiss_rad,
-            verdict: self.verdict,
             ..Routines::default()
         }
     }
@@ -81,7 +80,9 @@ impl Routines {
                 }
                 self.learn = Some(learn);
             }
-            SELF_TEST => self.self_test = Some(SelfTest::start(now, SelfTestParams::default())),
+            SELF_TEST => {
+                self.self_test = Some(SelfTest::start(now, SelfTestParams::default(), kiss));
+            }
             _ => return Err(dct_uds::nrc::REQUEST_OUT_OF_RANGE),
         }
         Ok(())

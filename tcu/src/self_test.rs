@@ -1,8 +1,8 @@
 //! Actuator self-test (UDS 0x31 ActuatorSelfTest): a travel and current check of
 //! each clutch actuator in turn, as an end-of-line or workshop tester runs it. With
 //! its shaft in neutral, the actuator is sent from open to a test angle past the kiss
-//! point and back; it passes when it gets there and back in time and its motor
-//! current stays within the supply's limit.
+//! point and back; it passes when it gets there and back in time, the plates press
+//! there, and its motor current stays within the supply's limit.
 //!
 //! Like the kiss-point learning, it only says which motor angle each actuator should
 //! go to (through the TCU's 0x2F path: shaft in neutral first, handed back open), and
@@ -16,10 +16,13 @@ use std::time::Duration;
 /// The check's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SelfTestParams {
-    /// Where the actuator is sent [rad]: 12, 3.7 rad past a new clutch's kiss point
-    /// (vehicle/dct250.toml), where the plates press with about 1400 N: the assist
-    /// spring and the diaphragm both load the motor on the way.
-    pub test_angle_rad: f64,
+    /// Where the actuator is sent: this far past the kiss point in use [rad], 3.7,
+    /// where a new clutch's plates press with about 1400 N (12 rad for the profile's
+    /// kiss point): the assist spring and the diaphragm both load the motor on the way.
+    pub past_kiss_rad: f64,
+    /// The plates press there: at least 500 N [N] (a third of the new clutch's 1400 N;
+    /// a motor turning free of its screw or lever, or no clutch, gives none).
+    pub min_force_n: f64,
     /// Arrived: within 0.1 rad of the test angle (50 steps of ACT_MotorAngle).
     pub arrive_tol_rad: f64,
     /// The longest a healthy actuator may take to the test angle [s]: 0.30, about
@@ -42,7 +45,8 @@ pub struct SelfTestParams {
 impl Default for SelfTestParams {
     fn default() -> Self {
         SelfTestParams {
-            test_angle_rad: 12.0,
+            past_kiss_rad: 3.7,
+            min_force_n: 500.0,
             arrive_tol_rad: 0.1,
             travel_limit: Duration::from_millis(300),
             open_tol_rad: 0.5,
@@ -77,8 +81,10 @@ pub enum Verdict {
     ReturnTooSlow,
     /// Drew more than the current limit.
     Overcurrent,
-    /// The shaft never reported neutral or the actuator never reported open.
-    NotReady,
+    /// Never reported open before its check.
+    NotOpen,
+    /// Reached the test angle with the plates not pressing.
+    NoForce,
 }
 
 impl Verdict {
@@ -88,7 +94,8 @@ impl Verdict {
             Verdict::TravelTooSlow => 1,
             Verdict::ReturnTooSlow => 2,
             Verdict::Overcurrent => 3,
-            Verdict::NotReady => 4,
+            Verdict::NotOpen => 4,
+            Verdict::NoForce => 5,
         }
     }
 }
@@ -99,11 +106,12 @@ enum Step {
     Prepare { since: Timestamp },
     /// Out to the test angle; since when.
     Out { since: Timestamp },
-    /// Back to open; since when, and how long the way out took.
+    /// Back to open; since when, how long the way out took, and the force there
+    /// (`None`: never got there).
     Back {
         since: Timestamp,
         travel: Duration,
-        reached: bool,
+        force_n: Option<f64>,
     },
 }
 
@@ -113,17 +121,21 @@ pub struct SelfTest {
     params: SelfTestParams,
     actuator: usize,
     step: Step,
+    /// Each actuator's test angle [rad].
+    test_rad: [f64; 2],
     peak_a: f64,
     results: [Option<ActuatorResult>; 2],
     state: RoutineState,
 }
 
 impl SelfTest {
-    pub fn start(now: Timestamp, params: SelfTestParams) -> Self {
+    /// A run starting at `now`; `kiss_in_use` the kiss points the fills aim at.
+    pub fn start(now: Timestamp, params: SelfTestParams, kiss_in_use: [f64; 2]) -> Self {
         SelfTest {
             params,
             actuator: 0,
             step: Step::Prepare { since: now },
+            test_rad: kiss_in_use.map(|k| k + params.past_kiss_rad),
             peak_a: 0.0,
             results: [None; 2],
             state: RoutineState::Running,
@@ -166,51 +178,54 @@ impl SelfTest {
         let k = self.actuator;
         let p = self.params;
         let angle = i.motor_angle_rad[k];
+        let test = self.test_rad[k];
         match self.step {
             Step::Prepare { since } => {
                 // Each change of step is followed by the new step at the same instant,
                 // so stepping again at `now` changes nothing.
-                if i.engaged[k] == NEUTRAL && angle.abs() <= p.open_tol_rad {
+                let neutral = i.engaged[k] == NEUTRAL;
+                if neutral && angle.abs() <= p.open_tol_rad {
                     self.step = Step::Out { since: now };
-                    self.peak_a = 0.0;
                     return self.step(now, i);
                 }
                 if now.saturating_sub(since) > p.prepare_timeout {
-                    return self.judge(
-                        now,
-                        i,
-                        Verdict::NotReady,
-                        p.prepare_timeout,
-                        Duration::ZERO,
-                    );
+                    if !neutral {
+                        // A condition of the check, not a fault of the actuator.
+                        self.state = RoutineState::Aborted;
+                        return cmd;
+                    }
+                    let timeout = p.prepare_timeout;
+                    return self.judge(now, i, Verdict::NotOpen, timeout, Duration::ZERO);
                 }
                 cmd[k] = Some(0.0);
             }
             Step::Out { since } => {
                 self.peak_a = self.peak_a.max(i.motor_current_a[k].abs());
                 let took = now.saturating_sub(since);
-                let reached = (angle - p.test_angle_rad).abs() <= p.arrive_tol_rad;
+                let reached = (angle - test).abs() <= p.arrive_tol_rad;
                 if reached || took > p.give_up {
                     self.step = Step::Back {
                         since: now,
                         travel: took,
-                        reached,
+                        force_n: reached.then_some(i.normal_force_n[k]),
                     };
                     return self.step(now, i);
                 }
-                cmd[k] = Some(p.test_angle_rad);
+                cmd[k] = Some(test);
             }
             Step::Back {
                 since,
                 travel,
-                reached,
+                force_n,
             } => {
                 self.peak_a = self.peak_a.max(i.motor_current_a[k].abs());
                 let took = now.saturating_sub(since);
                 let open = angle.abs() <= p.open_tol_rad;
                 if open || took > p.give_up {
-                    let verdict = if !reached || travel > p.travel_limit {
+                    let verdict = if force_n.is_none() || travel > p.travel_limit {
                         Verdict::TravelTooSlow
+                    } else if force_n.is_some_and(|f| f < p.min_force_n) {
+                        Verdict::NoForce
                     } else if !open || took > p.return_limit {
                         Verdict::ReturnTooSlow
                     } else if self.peak_a > p.max_current_a {
@@ -241,6 +256,7 @@ impl SelfTest {
             back,
             peak_current_a: self.peak_a,
         });
+        self.peak_a = 0.0;
         if self.actuator == 0 {
             self.actuator = 1;
             self.step = Step::Prepare { since: now };
@@ -262,7 +278,13 @@ mod tests {
     /// Actuators that move at `rate` [rad/s] towards their command (0 for a seized
     /// one), drawing `amps` while they move.
     fn bench(rate: [f64; 2], amps: f64) -> SelfTest {
-        let mut run = SelfTest::start(ms(0), SelfTestParams::default());
+        bench_with(rate, amps, 800.0)
+    }
+
+    /// As [`bench`], the plates pressing with `force` [N] past 10 rad.
+    fn bench_with(rate: [f64; 2], amps: f64, force: f64) -> SelfTest {
+        // The test angle: 8.3 + 3.7 = 12 rad.
+        let mut run = SelfTest::start(ms(0), SelfTestParams::default(), [8.3; 2]);
         let mut i = Inputs::default();
         for t in 0..1000 {
             let c = run.step(ms(10 * t), &i);
@@ -273,6 +295,11 @@ mod tests {
                 let stepped = d.clamp(-rate[k] * 0.01, rate[k] * 0.01);
                 i.motor_angle_rad[k] += stepped;
                 i.motor_current_a[k] = if stepped != 0.0 { amps } else { 0.0 };
+                i.normal_force_n[k] = if i.motor_angle_rad[k] > 10.0 {
+                    force
+                } else {
+                    0.0
+                };
             }
             if run.state() != RoutineState::Running {
                 break;
@@ -302,5 +329,33 @@ mod tests {
         assert_eq!(slow.verdict, Verdict::TravelTooSlow);
         let hot = bench([100.0, 100.0], 9.0).results()[0].expect("result");
         assert_eq!(hot.verdict, Verdict::Overcurrent);
+        // A motor turning free of its clutch: there, but nothing pressed.
+        let free = bench_with([100.0, 100.0], 8.0, 0.0).results()[0].expect("result");
+        assert_eq!(free.verdict, Verdict::NoForce);
+    }
+
+    #[test]
+    fn a_shaft_that_stays_in_gear_aborts_without_a_verdict() {
+        let mut run = SelfTest::start(ms(0), SelfTestParams::default(), [8.3; 2]);
+        let i = Inputs {
+            engaged: [1, 0],
+            ..Inputs::default()
+        };
+        assert_eq!(run.step(ms(2000), &i), [Some(0.0), None]);
+        assert_eq!(run.step(ms(2010), &i), [None; 2]);
+        assert_eq!(run.state(), RoutineState::Aborted);
+        assert_eq!((run.passed(), run.results()), (None, [None; 2]));
+        // An actuator that never reports open fails its check (verdict 4), and the
+        // next one's peak current is its own.
+        let mut run = SelfTest::start(ms(0), SelfTestParams::default(), [8.3; 2]);
+        let stuck = Inputs {
+            motor_angle_rad: [3.0, 0.0],
+            motor_current_a: [8.0, 0.0],
+            ..Inputs::default()
+        };
+        run.step(ms(2010), &stuck);
+        let r = run.results()[0].expect("judged");
+        assert_eq!(r.verdict, Verdict::NotOpen);
+        assert_eq!(run.peak_a, 0.0);
     }
 }

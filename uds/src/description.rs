@@ -274,6 +274,7 @@ struct Reset {
 #[serde(deny_unknown_fields)]
 struct FaultMemory {
     aging_cycles: u8,
+    memory_selection: u8,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -305,6 +306,8 @@ pub struct Description {
     pub hard_reset_silence: Duration,
     /// Operation cycles tested without a failure after which a confirmed DTC ages out.
     pub aging_cycles: u8,
+    /// The DTC memory's number for 0x14's MemorySelection.
+    pub memory_selection: u8,
     pub sessions: Vec<Session>,
     pub services: Vec<Service>,
     pub security_levels: Vec<SecurityLevel>,
@@ -337,6 +340,7 @@ impl Description {
             s3: Duration::from_millis(raw.timing.s3_ms),
             hard_reset_silence: Duration::from_millis(raw.reset.hard_silence_ms),
             aging_cycles: raw.fault_memory.aging_cycles,
+            memory_selection: raw.fault_memory.memory_selection,
             sessions: raw.session,
             services: raw.service,
             security_levels: raw.security_level,

@@ -893,8 +893,12 @@ impl Server {
         req: &[u8],
         app: &mut impl Application,
     ) -> Outcome {
-        if req.len() != 4 {
-            return Err(INCORRECT_MESSAGE_LENGTH);
+        // groupOfDTC, and the MemorySelection of ISO 14229-1:2020 if given.
+        match req.len() {
+            4 => {}
+            5 if req[4] == self.desc.memory_selection => {}
+            5 => return Err(REQUEST_OUT_OF_RANGE),
+            _ => return Err(INCORRECT_MESSAGE_LENGTH),
         }
         let group = u32::from_be_bytes([0, req[1], req[2], req[3]]);
         if group == 0xFF_FFFF {

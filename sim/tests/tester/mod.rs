@@ -119,6 +119,11 @@ pub struct Sample {
     pub angle_rad: [f64; 2],
     pub vehicle_mps: f64,
     pub engine_rpm: f64,
+    /// Each clutch's torque [Nm], engine into gearbox positive, and whether it is
+    /// locked.
+    pub clutch_torque_nm: [f64; 2],
+    pub locked: [bool; 2],
+    pub engine_torque_nm: f64,
 }
 
 /// The driver's `steps` (from, selector raw, throttle %), the TCU with the paper's
@@ -164,6 +169,9 @@ pub fn run_paper(
             angle_rad: [0, 1].map(|k| act(k).motor_angle_rad()),
             vehicle_mps: plant.driveline_model().vehicle_speed_mps(),
             engine_rpm: d.engine_rpm,
+            clutch_torque_nm: d.clutch_torque_nm,
+            locked: d.locked,
+            engine_torque_nm: d.engine_torque_nm,
         });
     }
     (tcu, tester, samples)

@@ -117,6 +117,18 @@ impl Strategy {
         self.cal.kiss_angle_rad = rad;
     }
 
+    /// The upshifts' torque and inertia phase times written by a tester (UDS 0x2E,
+    /// standing in P or N) or read back from the non-volatile memory; `None` keeps
+    /// the calibration's.
+    pub fn set_phase_times(&mut self, torque: Option<Duration>, inertia: Option<Duration>) {
+        if let Some(t) = torque {
+            self.cal.torque_time = t;
+        }
+        if let Some(t) = inertia {
+            self.cal.inertia_time = t;
+        }
+    }
+
     /// Each clutch's kiss point [rad] as learned (UDS 0x31 LearnKissPoints) or
     /// read back from the non-volatile memory; `None` aims at `kiss_angle_rad`.
     pub fn set_learned_kiss(&mut self, learned: [Option<f64>; 2]) {
