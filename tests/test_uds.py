@@ -119,7 +119,10 @@ def test_dids_match_the_cyclic_frames_within_one_cycle(run):
     frame heard within one 10 ms cycle of the request-response window."""
     pairs = [("EngineSpeed", "ENG_Status", "ENG_Speed", 0.25),
              ("VehicleSpeed", "DCT_Status", "DCT_VehicleSpeed", 0.25),
-             ("GearActual", "TCU_Status", "TCU_GearActual", 0)]
+             ("GearActual", "TCU_Status", "TCU_GearActual", 0),
+             # What TCU_ClutchCmd says, 0 in Open and Position mode (DID 1 N steps).
+             ("Clutch1ForceTarget", "TCU_ClutchCmd", "TCU_C1_ForceTarget", 1.0),
+             ("Clutch2ForceTarget", "TCU_ClutchCmd", "TCU_C2_ForceTarget", 1.0)]
     for did, msg, sig, res in pairs:
         frames = _decoded(run, msg)
         for r in run["reads"]:

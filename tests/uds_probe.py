@@ -254,7 +254,7 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     t.raw("tester present long", bytes([0x3E, 0x00, 0x00]))
     # DIDs by name through udsoncan's codecs, several in one request.
     names = ["VIN", "EngineSpeed", "VehicleSpeed", "GearActual", "ActiveDiagnosticSession", "KissPointAngle",
-             "OperatingTime"]
+             "OperatingTime", "Clutch1ForceTarget", "Clutch2ForceTarget"]
     ids = [next(d["id"] for d in desc["did"] if d["name"] == n) for n in names]
     reads = []
     for _ in range(10):

@@ -230,3 +230,46 @@ fn a_stop_is_answered_and_then_the_pending_start() {
     assert_eq!(r.tcu.strategy().calibration().learned_kiss_rad, [None; 2]);
     tester::assert_car_held(&r.samples);
 }
+
+#[test]
+fn a_new_clutch_is_found_after_a_worn_one_and_the_record_keeps_what_the_run_found() {
+    // The TCU remembers worn clutches (12.10 rad learned), the plant's are new: the
+    // search starts at 6 rad, not 2 rad short of 12.1 where new plates press.
+    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
+    let mut image = tcu.nvm();
+    image.learned_kiss_rad = Some([12.1, 12.1]);
+    tcu.restore(Duration::ZERO, &image);
+    let mut plan = tester::unlock_at_1s();
+    plan.push((ms(1030), Req::Raw(vec![0x31, 0x01, 0x02, 0x01])));
+    // After the run: the kiss point written by hand (7.50 rad), then the results and
+    // the DIDs in use.
+    plan.push((ms(8000), Req::Raw(vec![0x2E, 0x01, 0x30, 0x02, 0xEE])));
+    plan.push((ms(8010), Req::Raw(vec![0x31, 0x03, 0x02, 0x01])));
+    plan.push((ms(8020), Req::Raw(vec![0x22, 0x01, 0x31])));
+    let vehicle = dct_vehicle::Vehicle::builtin();
+    let mut plant = paper_plant_worn(&vehicle, Variant::ForceAided, [0.0; 2]);
+    let truth = plant
+        .actuator_model(0)
+        .expect("paper actuator")
+        .true_kiss_angle_rad();
+    let steps = vec![(Duration::ZERO, P, 0.0)];
+    let (_, t, s) = tester::run_paper_with(tcu, &mut plant, steps, plan, ms(8100));
+    assert_safe(&s);
+    let answers = routine_answers(&t, ms(1030));
+    let done = answers
+        .iter()
+        .find(|(_, a)| a[..2] == [0x71, 0x01])
+        .expect("completed");
+    assert_eq!(done.1[4], 0x00, "{answers:02X?}");
+    let learned = kiss_of(&done.1);
+    assert!(
+        learned.iter().all(|k| (k - truth).abs() < 0.1),
+        "{learned:?} vs {truth}"
+    );
+    // The record still says what the run found; the DID what is in use now.
+    let (_, results) = answers.last().expect("results");
+    assert_eq!(results[..5], [0x71, 0x03, 0x02, 0x01, 0x00]);
+    assert_eq!(kiss_of(results), learned);
+    let did = tester::answers_to(&t, 0x22, ms(8020));
+    assert_eq!(did[0].1, [0x62, 0x01, 0x31, 0x02, 0xEE]);
+}

@@ -107,6 +107,9 @@ pub(crate) struct Live<'a> {
     /// gears the TCU's commands explain (GearImplausible not failing), and the lever
     /// reports a position (not SNA, which reads as N).
     pub io_trusted: bool,
+    /// The clutch commands of the last TCU_ClutchCmd (a tester's adjustment or a
+    /// routine included), which the ClutchNForceTarget DIDs read.
+    pub clutch_sent: [ClutchCmd; 2],
 }
 
 impl Diagnostics {
@@ -390,8 +393,8 @@ impl Application for App<'_, '_> {
             "InputShaft2Speed" => n(i.input_rpm[1]),
             "OutputShaftSpeed" => n(i.output_rpm),
             "VehicleSpeed" => n(i.vehicle_kmh),
-            "Clutch1ForceTarget" => n(force_target(o.clutch[0])),
-            "Clutch2ForceTarget" => n(force_target(o.clutch[1])),
+            "Clutch1ForceTarget" => n(force_target(self.live.clutch_sent[0])),
+            "Clutch2ForceTarget" => n(force_target(self.live.clutch_sent[1])),
             "Clutch1Force" => n(i.normal_force_n[0]),
             "Clutch2Force" => n(i.normal_force_n[1]),
             "Motor1Angle" => n(i.motor_angle_rad[0]),
@@ -587,6 +590,7 @@ mod tests {
             rx: &RxStats::default(),
             timeouts: 0,
             io_trusted: true,
+            clutch_sent: [ClutchCmd::Open; 2],
         };
         let mut identity = Identity::default();
         let mut generation = 0;

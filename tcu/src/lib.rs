@@ -95,6 +95,8 @@ pub struct Tcu {
     /// the plant reports it open, so no gear goes in under a pressed clutch.
     io_last: [bool; 2],
     io_hand_back: [bool; 2],
+    /// The clutch commands of the last TCU_ClutchCmd.
+    clutch_sent: [ClutchCmd; 2],
 }
 
 impl Tcu {
@@ -134,6 +136,7 @@ impl Tcu {
             lever_sna: false,
             io_last: [false; 2],
             io_hand_back: [false; 2],
+            clutch_sent: [ClutchCmd::Open; 2],
         }
     }
 
@@ -244,6 +247,7 @@ impl Tcu {
             rx: &self.rx,
             timeouts,
             io_trusted,
+            clutch_sent: self.clutch_sent,
         };
         (&mut self.diag, live, &mut self.tx)
     }
@@ -680,6 +684,7 @@ impl Tcu {
                 clutch[k] = ClutchCmd::Open;
             }
         }
+        self.clutch_sent = clutch;
         let mut cmd = TcuClutchCmd::zeroed();
         for (k, c) in clutch.iter().enumerate() {
             let (mode, force, pos) = match *c {

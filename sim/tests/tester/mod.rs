@@ -135,6 +135,18 @@ pub fn run_paper(
     plan: Vec<(Duration, Req)>,
     end: Duration,
 ) -> (dct_tcu::Tcu, Tester, Vec<Sample>) {
+    let cal = dct_sim::paper::paper_calibration(dct_actuator::Variant::ForceAided);
+    run_paper_with(dct_tcu::Tcu::new(cal), plant, steps, plan, end)
+}
+
+/// [`run_paper`] with `tcu` as it is (a restored non-volatile memory, say).
+pub fn run_paper_with(
+    mut tcu: dct_tcu::Tcu,
+    plant: &mut dct_plant::force_aided::PaperPlant,
+    steps: Vec<(Duration, u8, f64)>,
+    plan: Vec<(Duration, Req)>,
+    end: Duration,
+) -> (dct_tcu::Tcu, Tester, Vec<Sample>) {
     let mut plan = plan;
     plan.sort_by_key(|(t, _)| *t);
     let script = dct_sim::DriverScript {
@@ -144,8 +156,6 @@ pub fn run_paper(
             .collect(),
         paddles: vec![],
     };
-    let cal = dct_sim::paper::paper_calibration(dct_actuator::Variant::ForceAided);
-    let mut tcu = dct_tcu::Tcu::new(cal);
     let mut driver = dct_sim::ScriptedDriver::new(script);
     let mut tester = Tester::new(plan);
     let mut ls = dct_io::run::Lockstep::new(4);
