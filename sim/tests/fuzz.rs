@@ -117,6 +117,9 @@ proptest! {
         let mut tcu = dct_tcu::Tcu::default();
         let mut plant = dct_plant::SimplePlant::simple();
         let mut now = Duration::ZERO;
+        // A random diagnostic frame can be an ECUReset (02 11 01 / 02 11 03), which
+        // restarts the TCU's volatile counters with it.
+        let mut reset = false;
         for e in &events {
             now += Duration::from_micros(u64::from(e.dt_us));
             let f = frame_of(e);
@@ -140,12 +143,19 @@ proptest! {
             while let Some(out) = plant.poll_transmit() {
                 check_output(&out)?;
             }
+            while let Some(ev) = tcu.poll_event() {
+                reset |= matches!(ev.kind, dct_core::EventKind::EcuReset { .. });
+            }
             for k in 0..2 {
                 let a = plant.actuator(k).unwrap();
                 prop_assert!(a.normal_force_n.is_finite() && a.normal_force_n >= 0.0);
             }
         }
         let rx = tcu.rx_stats();
-        prop_assert_eq!(rx.frames, events.len() as u64);
+        if reset {
+            prop_assert!(rx.frames < events.len() as u64);
+        } else {
+            prop_assert_eq!(rx.frames, events.len() as u64);
+        }
     }
 }

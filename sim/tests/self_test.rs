@@ -22,8 +22,14 @@ type Figures = (u8, u16, f64);
 /// Runs the self-test at 1.03 s with actuators seized as `seized`; then reads the
 /// supported DTCs with their status (0x19 0A) at 6 s.
 fn run(seized: [bool; 2]) -> (Tester, Vec<Sample>) {
+    run_with(seized, vec![])
+}
+
+/// [`run`] with `extra` requests.
+fn run_with(seized: [bool; 2], extra: Vec<(Duration, Req)>) -> (Tester, Vec<Sample>) {
     let mut plan = tester::unlock_at_1s();
     plan.push((ms(1030), Req::Raw(vec![0x31, 0x01, 0x02, 0x02])));
+    plan.extend(extra);
     plan.push((ms(6000), Req::Raw(vec![0x19, 0x0A])));
     let vehicle = dct_vehicle::Vehicle::builtin();
     let condition = seized.map(|seized| Condition {
@@ -123,4 +129,18 @@ fn moving_the_selector_aborts_the_self_test_without_a_verdict() {
     assert!(answers[1].0 <= ms(1120), "{answers:02X?}");
     // testNotCompletedSinceLastClear and ...ThisOperationCycle only.
     assert_eq!(self_test_dtc_status(&t, ms(2000)), 0x50);
+}
+
+#[test]
+fn with_dtc_setting_off_a_failed_self_test_changes_no_dtc() {
+    // ControlDTCSetting off before the start, on again after the run: the record and
+    // the DIDs say actuator 2 failed, the DTC stays untested (0x50), as ISO 14229-1
+    // says for what a monitor finds while the setting is off.
+    let off = (ms(1025), Req::Raw(vec![0x85, 0x02]));
+    let on = (ms(5000), Req::Raw(vec![0x85, 0x01]));
+    let (t, _) = run_with([false, true], vec![off, on]);
+    assert_eq!(tester::answers_to(&t, 0x85, ms(1025))[0].1, [0xC5, 0x02]);
+    let (f, _) = figures(&t);
+    assert_eq!(f[1].0, 1, "{f:?}");
+    assert_eq!(self_test_dtc_status(&t, ms(6000)), 0x50);
 }
