@@ -6,8 +6,7 @@
 //! (ISO 15765-2 allows nothing else there). Every response and flow control goes on
 //! `DIAG_TcuPhysResp` (0x7E9), padded with 0xCC.
 use crate::dtc::{DtcMemory, DtcRecord};
-use crate::kiss_learn::KissLearn;
-use crate::routines::{Conditions, Routines, LEARN_KISS};
+use crate::routines::{Routines, LEARN_KISS};
 use crate::strategy::{ClutchCmd, Inputs, Outputs, Selector, Strategy};
 use dct_core::{Frame, Timestamp};
 use dct_dbc::{DiagFunctionalReq, DiagTcuPhysReq, DiagTcuPhysResp, RxStats};
@@ -188,11 +187,6 @@ impl Diagnostics {
         self.generation += 1;
     }
 
-    /// The last kiss-point learning since power-on, if any.
-    pub fn kiss_learning(&self) -> Option<&KissLearn> {
-        self.routines.learn.as_ref()
-    }
-
     /// The verdict of a self-test (0x31 ActuatorSelfTest) that completed since the
     /// last call: both actuators passed.
     pub(crate) fn take_self_test_verdict(&mut self) -> Option<bool> {
@@ -204,7 +198,7 @@ impl Diagnostics {
     /// [`Live::io_trusted`]), and the control of a DID whose session or security level
     /// is no longer the server's (a session change, or 10 03 again, which locks);
     /// while a routine runs (0x31), the angles it asks for at `now` (see
-    /// [`KissLearn::step`], [`crate::self_test::SelfTest::step`]).
+    /// [`crate::kiss_learn::KissLearn::step`], [`crate::self_test::SelfTest::step`]).
     pub(crate) fn io_control(
         &mut self,
         now: Timestamp,
@@ -213,13 +207,14 @@ impl Diagnostics {
         trusted: bool,
     ) -> [Option<f64>; 2] {
         let server = &self.server;
-        let ok = |name: &str| Conditions {
-            standing: trusted && move_conditions(i, stopped_kmh),
-            session: (server.description().routines.iter())
-                .find(|r| r.name == name)
-                .is_some_and(|r| server.may_run(r)),
+        let holds = |name: &str| {
+            trusted
+                && move_conditions(i, stopped_kmh)
+                && (server.description().routines.iter())
+                    .find(|r| r.name == name)
+                    .is_some_and(|r| server.may_run(r))
         };
-        if let Some((cmd, learned)) = self.routines.step(now, i, ok) {
+        if let Some((cmd, learned)) = self.routines.step(now, i, holds) {
             if learned {
                 self.generation += 1;
             }
@@ -478,14 +473,11 @@ impl Application for App<'_, '_> {
         let i = self.live.inputs;
         // As for a 0x2F adjustment, with no clutch already in a tester's hands (the
         // server checked the session and security level).
-        let ok = Conditions {
-            standing: self.live.io_trusted
-                && move_conditions(i, cal.stopped_kmh)
-                && self.io.iter().all(Option::is_none),
-            session: true,
-        };
+        let standing = self.live.io_trusted
+            && move_conditions(i, cal.stopped_kmh)
+            && self.io.iter().all(Option::is_none);
         self.routines
-            .start(now, routine, i, ok, [cal.kiss(0), cal.kiss(1)])
+            .start(now, routine, i, standing, [cal.kiss(0), cal.kiss(1)])
     }
 
     fn routine_stop(&mut self, _now: Timestamp, routine: &str) -> Result<(), u8> {

@@ -97,6 +97,9 @@ pub struct Tcu {
     io_hand_back: [bool; 2],
     /// The clutch commands of the last TCU_ClutchCmd.
     clutch_sent: [ClutchCmd; 2],
+    /// The diagnostic port's generation (what it persists) the strategy last took
+    /// its written and learned values from.
+    calibration_taken: u64,
 }
 
 impl Tcu {
@@ -137,6 +140,7 @@ impl Tcu {
             io_last: [false; 2],
             io_hand_back: [false; 2],
             clutch_sent: [ClutchCmd::Open; 2],
+            calibration_taken: 0,
         }
     }
 
@@ -166,15 +170,14 @@ impl Tcu {
 
     /// The non-volatile memory image of now.
     pub fn nvm(&self) -> nvm::Nvm {
+        let (written, learned) = (self.diag.written(), self.diag.learned_kiss());
         nvm::Nvm {
             format: nvm::FORMAT,
             vin: self.diag.identity().vin.clone(),
-            kiss_angle_rad: self.diag.kiss_angle(),
-            torque_phase_ms: self.diag.written().torque_phase_ms,
-            inertia_phase_ms: self.diag.written().inertia_phase_ms,
-            learned_kiss_rad: self.diag.learned_kiss()[0]
-                .zip(self.diag.learned_kiss()[1])
-                .map(|(a, b)| [a, b]),
+            kiss_angle_rad: written.kiss_angle_rad,
+            torque_phase_ms: written.torque_phase_ms,
+            inertia_phase_ms: written.inertia_phase_ms,
+            learned_kiss_rad: learned[0].zip(learned[1]).map(|(a, b)| [a, b]),
             dtcs: (self.dtc.records().iter())
                 .map(|r| nvm::StoredDtc {
                     code: r.code,
@@ -645,6 +648,12 @@ impl Tcu {
     /// A calibration value a tester wrote (0x2E) or a routine learned (0x31) goes to
     /// the strategy.
     fn take_calibration(&mut self) {
+        // Only what changed since: every write and every learning run counts a
+        // generation (this runs after each diagnostic frame and timer).
+        if self.diag.generation() == self.calibration_taken {
+            return;
+        }
+        self.calibration_taken = self.diag.generation();
         let w = self.diag.written();
         if let Some(k) = w.kiss_angle_rad {
             self.strategy.set_kiss_angle(k);

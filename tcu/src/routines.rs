@@ -12,16 +12,6 @@ use dct_uds::RoutineState;
 pub const LEARN_KISS: &str = "LearnKissPoints";
 pub const SELF_TEST: &str = "ActuatorSelfTest";
 
-/// What a routine needs at its start and throughout (checked by the caller for the
-/// conditions it shares with 0x2F).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Conditions {
-    /// Standing in P or N, plant and driver frames arriving, the reports trusted.
-    pub standing: bool,
-    /// The routine's session and security level are still the server's.
-    pub session: bool,
-}
-
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Routines {
     pub learn: Option<KissLearn>,
@@ -59,17 +49,18 @@ impl Routines {
             .any(|r| self.state(r) == RoutineState::Running)
     }
 
-    /// startRoutine of `routine` at `now`; `kiss` the kiss points in use.
+    /// startRoutine of `routine` at `now`; `standing` the conditions it shares with
+    /// 0x2F (the caller checks them), `kiss` the kiss points in use.
     pub fn start(
         &mut self,
         now: Timestamp,
         routine: &str,
         i: &Inputs,
-        ok: Conditions,
+        standing: bool,
         kiss: [f64; 2],
     ) -> Result<(), u8> {
         let refused = Err(dct_uds::nrc::CONDITIONS_NOT_CORRECT);
-        if !ok.standing || self.running() {
+        if !standing || self.running() {
             return refused;
         }
         match routine {
@@ -101,21 +92,21 @@ impl Routines {
     }
 
     /// The motor angles the running routine asks for at `now`, after ending it when
-    /// `ok(routine)` says its conditions no longer hold; `None` when none runs. Takes
+    /// `holds(routine)` says its conditions (those it shares with 0x2F, its session and
+    /// security level) no longer hold; `None` when none runs. Takes
     /// in what a run that ends now found. `learned` is set when new kiss points were.
     pub fn step(
         &mut self,
         now: Timestamp,
         i: &Inputs,
-        ok: impl Fn(&str) -> Conditions,
+        holds: impl Fn(&str) -> bool,
     ) -> Option<([Option<f64>; 2], bool)> {
-        let held = |c: Conditions| c.standing && c.session;
         if let Some(learn) = self
             .learn
             .as_mut()
             .filter(|r| r.state() == RoutineState::Running)
         {
-            if !(held(ok(LEARN_KISS)) && learn.engine_running(i)) {
+            if !(holds(LEARN_KISS) && learn.engine_running(i)) {
                 learn.end(RoutineState::Aborted);
             }
             let cmd = learn.step(now, i);
@@ -130,7 +121,7 @@ impl Routines {
             .as_mut()
             .filter(|r| r.state() == RoutineState::Running)
         {
-            if !held(ok(SELF_TEST)) {
+            if !holds(SELF_TEST) {
                 test.end(RoutineState::Aborted);
             }
             let cmd = test.step(now, i);

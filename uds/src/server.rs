@@ -278,8 +278,7 @@ impl Server {
     /// record; NRC 0x22 when it was aborted), else another NRC 0x78 every half P2*.
     pub fn poll_response(&mut self, now: Timestamp, app: &impl Application) -> Option<Vec<u8>> {
         let p = self.pending?;
-        let routine = self.desc.routine(p.routine)?.clone();
-        let state = app.routine_state(&routine.name);
+        let state = app.routine_state(&self.desc.routine(p.routine)?.name);
         if state == RoutineState::Running {
             if now < p.next_pending {
                 return None;
@@ -295,7 +294,7 @@ impl Server {
         Some(match state {
             RoutineState::Aborted => vec![0x7F, 0x31, CONDITIONS_NOT_CORRECT],
             RoutineState::NotRun => vec![0x7F, 0x31, GENERAL_REJECT],
-            _ => self.routine_record(0x01, &routine, state, app),
+            _ => self.routine_record(0x01, self.desc.routine(p.routine)?, state, app),
         })
     }
 
