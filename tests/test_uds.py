@@ -44,6 +44,8 @@ def _session(out: Path, bus: str) -> list[str]:
     # The nodes at the priority of the other real-time tests (netns.NODE_RT_PRIORITY).
     probe = [sys.executable, str(PROBE), "--bin-dir", str(BIN_DIR), "--out", str(out),
              "--rt-priority", str(netns.NODE_RT_PRIORITY)]
+    if bus == "lockstep":
+        return [*probe, "--bus", "dct-sim"]
     if bus == "udp":
         netns.require("UDS test", BIN_DIR)
         return netns.in_private_netns(*probe, "--bus", "udp_multicast:239.74.163.4")
@@ -52,16 +54,74 @@ def _session(out: Path, bus: str) -> list[str]:
             *probe, "--bus", "socketcan:vcan0", "--kernel-isotp"]
 
 
-@pytest.fixture(scope="module", params=["udp", pytest.param("vcan", marks=pytest.mark.vcan)])
+_RUNS: dict[str, dict] = {}
+
+
+def _run(bus: str, tmp_path_factory) -> dict:
+    """The session on `bus`, once per module (the lockstep one is also compared)."""
+    if bus not in _RUNS:
+        out = tmp_path_factory.mktemp(f"uds_{bus}") / "run.json"
+        p = subprocess.run(_session(out, bus), cwd=REPO, capture_output=True, text=True, timeout=480)
+        assert p.returncode == 0, f"probe failed ({p.returncode}): {p.stderr[-3000:]}"
+        r = json.loads(out.read_text())
+        r["_out"] = str(out)
+        print(f"{bus}: udsoncan {r['udsoncan']}")
+        for step in r["raw"]:
+            print(f"{step['name']:28} {step['req']:>14} -> {step['resp']}")
+        _RUNS[bus] = r
+    return _RUNS[bus]
+
+
+@pytest.fixture(scope="module", params=["lockstep", "udp", pytest.param("vcan", marks=pytest.mark.vcan)])
 def run(request, tmp_path_factory) -> dict:
-    out = tmp_path_factory.mktemp(f"uds_{request.param}") / "run.json"
-    p = subprocess.run(_session(out, request.param), cwd=REPO, capture_output=True, text=True, timeout=480)
-    assert p.returncode == 0, f"probe failed ({p.returncode}): {p.stderr[-3000:]}"
-    r = json.loads(out.read_text())
-    print(f"{request.param}: udsoncan {r['udsoncan']}")
-    for step in r["raw"]:
-        print(f"{step['name']:28} {step['req']:>14} -> {step['resp']}")
+    r = _run(request.param, tmp_path_factory)
+    r["_bus"] = request.param
     return r
+
+
+def _answer_kind(resp: str | None) -> str | None:
+    """What an answer says, without its live data: an NRC whole, a positive answer by
+    its SID and first byte (a sub-function or a DID's high byte), silence as None."""
+    if resp is None or resp.startswith("7f"):
+        return resp
+    return resp[:4]
+
+
+def _outcomes(run) -> dict:
+    """udsoncan's verdicts in a session (the values read are live)."""
+    keys = ["session_extended", "unlock_standing", "io_control_standing", "io_return", "unlock",
+            "io_control_in_d", "clear_other_memory", "clear", "dtc_count_after_clear", "routine_in_d"]
+    got = {k: run[k] for k in keys}
+    got["session_extended"] = {k: v for k, v in run["session_extended"].items()}
+    got["routine_start"] = (run["routine_start"]["positive"], run["routine_start"]["record"][:2])
+    got["self_test"] = (run["self_test"]["positive"], run["self_test"]["record"][:2])
+    got["plant_lost"] = [dict(run[k]).get(PLANT_LOST) for k in ("dtcs_plant_lost", "dtcs_plant_back", "dtcs_after_reset")]
+    return got
+
+
+def test_the_lockstep_session_is_reproducible_and_gives_the_answers_of_the_bus(run, tmp_path_factory):
+    """udsoncan's session against `dct-sim serve` in lockstep virtual time: two runs
+    give the same candump log byte for byte and the same answers, seeds included; on
+    a bus (udp_multicast, vcan0) the same session gets the same answers: every raw
+    request the same NRC, positive answer or silence, every udsoncan call the same
+    verdict."""
+    if run["_bus"] == "lockstep":
+        again = subprocess.run(_session(Path(run["_out"]).with_name("again.json"), "lockstep"), cwd=REPO,
+                               capture_output=True, text=True, timeout=480)
+        assert again.returncode == 0, again.stderr[-3000:]
+        first, second = Path(run["_out"]), Path(run["_out"]).with_name("again.json")
+        assert first.with_suffix(".candump.log").read_bytes() == second.with_suffix(".candump.log").read_bytes()
+        other = json.loads(second.read_text())
+        assert [s["resp"] for s in run["raw"]] == [s["resp"] for s in other["raw"]]
+        assert run["rc"] == {"dct-sim": 0}
+        return
+    ls = _run("lockstep", tmp_path_factory)
+    bus_answers = {s["name"]: _answer_kind(s["resp"]) for s in run["raw"]}
+    ls_answers = {s["name"]: _answer_kind(s["resp"]) for s in ls["raw"]}
+    assert sorted(bus_answers) == sorted(ls_answers)
+    differ = {n: (bus_answers[n], ls_answers[n]) for n in bus_answers if bus_answers[n] != ls_answers[n]}
+    assert not differ, f"{run['_bus']} vs lockstep: {differ}"
+    assert _outcomes(run) == _outcomes(ls)
 
 
 def answers(run) -> dict[str, str | None]:

@@ -11,6 +11,11 @@ embeds; no project UDS code is used.
 
     python tests/uds_probe.py --bus udp_multicast:239.74.163.4 --bin-dir target/release --out run.json
     python tests/uds_probe.py --bus socketcan:vcan0 --kernel-isotp --bin-dir target/release --out run.json
+    python tests/uds_probe.py --bus dct-sim --bin-dir target/release --out run.json
+
+``--bus dct-sim`` runs the same session against `dct-sim serve` (dct_tools.simlink): the
+same cores in lockstep virtual time, udsoncan's Client over can-isotp's ISO-TP logic
+stepped with it, the times virtual seconds.
 
 Times are wall-clock seconds: frames carry the kernel's receive stamp (python-can's
 ``Message.timestamp`` on both buses), requests ``time.time()`` around them.
@@ -39,6 +44,7 @@ from udsoncan.exceptions import TimeoutException
 
 from dct_tools import load_db
 from dct_tools.drive import E2ESender, Plan, Stats
+from dct_tools.simlink import LinkBus, SimIsoTpConnection, SimLink
 
 REPO = Path(__file__).resolve().parents[1]
 DESCRIPTION = REPO / "uds" / "diagnostics.toml"
@@ -127,15 +133,38 @@ class Recorder(threading.Thread):
         self.bus.shutdown()
 
 
+class SimRecorder:
+    """The Recorder in lockstep time (``--bus dct-sim``): DRV_Inputs before every step,
+    every frame the TCU and the plant send, stamped in virtual seconds."""
+
+    def __init__(self, link: SimLink, db) -> None:
+        self.link = link
+        self.frames: list[tuple[float, int, str]] = []
+        self.plan = STANDING
+        self.t0 = link.now
+        sender = E2ESender(LinkBus(link), db, Stats())
+        link.before_step(lambda now: sender.send(self.plan.signals(now - self.t0)))
+        link.listen(lambda m: self.frames.append((m.timestamp, m.arbitration_id, bytes(m.data).hex())))
+
+    def drive_off(self) -> None:
+        """As Recorder.drive_off."""
+        self.plan = Plan(selector="D", throttle=30.0, selector_delay=self.link.now - self.t0, throttle_delay=0.5)
+
+
 class Tester:
     """Raw requests (for the malformed ones) and udsoncan's Client on one ISO-TP link."""
 
-    def __init__(self, bus: str, kernel: bool, db, request: str, desc: dict) -> None:
+    def __init__(self, bus: str, kernel: bool, db, request: str, desc: dict, link: SimLink | None = None) -> None:
         txid = db.get_message_by_name(request).frame_id
         rxid = db.get_message_by_name("DIAG_TcuPhysResp").frame_id
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=txid, rxid=rxid)
         self.bus = None
-        if kernel:
+        #: Wall-clock time on a bus, virtual time in lockstep.
+        self.clock = time if link is None else link
+        if link is not None:
+            # can-isotp's ISO-TP without its thread, stepped with virtual time.
+            self.conn = SimIsoTpConnection(link, addr, params={"tx_padding": 0x55})
+        elif kernel:
             # The kernel's ISO-TP (module can-isotp), unpadded frames (its default).
             self.conn = IsoTPSocketConnection(bus.split(":", 1)[1], addr)
         else:
@@ -158,12 +187,12 @@ class Tester:
     def raw(self, name: str, req: bytes, wait: float = 1.0) -> bytes | None:
         """Sends `req`, returns the response (None if none came within `wait` s)."""
         self.conn.empty_rxqueue()
-        t = time.time()
+        t = self.clock.time()
         self.conn.send(req)
         # Both testers hear every response on the TCU's one response ID: one to the
         # other tester's last request may still come in; it answers another SID.
         resp, others = None, []
-        while (left := t + wait - time.time()) > 0:
+        while (left := t + wait - self.clock.time()) > 0:
             try:
                 got = self.conn.wait_frame(timeout=left, exception=True)
             except TimeoutException:
@@ -176,7 +205,7 @@ class Tester:
                 break
             others.append(got.hex() if got else None)
         self.log.append({"name": name, "req": req.hex(), "resp": resp.hex() if resp else None,
-                         "others": others, "t_req": t, "t_resp": time.time()})
+                         "others": others, "t_req": t, "t_resp": self.clock.time()})
         return resp
 
 
@@ -191,6 +220,7 @@ def standing(t: Tester, desc: dict, out: dict) -> None:
     io_control, and LearnKissPoints through its start_routine (NRC 0x78 while it
     runs) and routine_results."""
     c = t.client
+    clock = t.clock
     c.change_session(3)
     routine = next(r for r in desc["routine"] if r["name"] == "LearnKissPoints")
     rid = routine["id"].to_bytes(2, "big")
@@ -205,20 +235,20 @@ def standing(t: Tester, desc: dict, out: dict) -> None:
     force1 = next(d for d in desc["did"] if d["name"] == "Clutch1Force")
     r = c.io_control(motor1["id"], control_param=3, values=[10.0])
     out["io_control_standing"] = {"positive": r.positive, "code": r.code}
-    time.sleep(1.5)
+    clock.sleep(1.5)
     r = c.read_data_by_identifier([motor1["id"], force1["id"]])
     out["io_held"] = {"angle": r.service_data.values[motor1["id"]], "force": r.service_data.values[force1["id"]]}
     t.raw("routine while io control", bytes([0x31, 0x01, *rid]))
     r = c.io_control(motor1["id"], control_param=0)
     out["io_return"] = {"positive": r.positive, "code": r.code}
-    time.sleep(0.5)
+    clock.sleep(0.5)
     pending: list[float] = []
-    c.config["nrc78_callback"] = lambda: pending.append(time.time())
+    c.config["nrc78_callback"] = lambda: pending.append(clock.time())
     # The routine takes seconds: the overall timeout is P2* per 0x78, not 2 s.
     c.config["request_timeout"] = 30
-    t_start = time.time()
+    t_start = clock.time()
     r = c.start_routine(routine["id"])
-    t_end = time.time()
+    t_end = clock.time()
     c.config["request_timeout"] = 2
     c.config["nrc78_callback"] = None
     out["routine_start"] = {"positive": r.positive, "record": r.service_data.routine_status_record.hex(),
@@ -233,15 +263,16 @@ def standing(t: Tester, desc: dict, out: dict) -> None:
     # The actuator self-test (healthy actuators): pending, then its figures.
     self_test = next(r for r in desc["routine"] if r["name"] == "ActuatorSelfTest")
     c.config["request_timeout"] = 30
-    t_start = time.time()
+    t_start = clock.time()
     r = c.start_routine(self_test["id"])
     c.config["request_timeout"] = 2
     out["self_test"] = {"positive": r.positive, "record": r.service_data.routine_status_record.hex(),
-                        "took": time.time() - t_start}
+                        "took": clock.time() - t_start}
 
 
 def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dict) -> None:
     c = t.client
+    clock = t.clock
     r = c.change_session(3)
     out["session_extended"] = {"positive": r.positive, "p2": r.service_data.p2_server_max,
                                "p2_star": r.service_data.p2_star_server_max}
@@ -258,11 +289,11 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     ids = [next(d["id"] for d in desc["did"] if d["name"] == n) for n in names]
     reads = []
     for _ in range(10):
-        t_req = time.time()
+        t_req = clock.time()
         r = c.read_data_by_identifier(ids)
-        reads.append({"t_req": t_req, "t_resp": time.time(), "positive": r.positive,
+        reads.append({"t_req": t_req, "t_resp": clock.time(), "positive": r.positive,
                       "values": {n: r.service_data.values[i] for n, i in zip(names, ids)}})
-        time.sleep(0.3)
+        clock.sleep(0.3)
     out["reads"] = reads
     # OBD-II as a scan tool asks (functionally), while the car drives: speed and rpm,
     # the gear (PID A4), the "PIDs supported" chain (physically: a multi-frame answer,
@@ -270,7 +301,7 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     for i in range(5):
         fn.raw(f"obd speed rpm {i}", bytes([0x01, 0x0D, 0x0C]))
         fn.raw(f"obd gear {i}", bytes([0x01, 0xA4]))
-        time.sleep(0.2)
+        clock.sleep(0.2)
     t.raw("obd supported", bytes([0x01, 0x00, 0x20, 0x40]))
     t.raw("obd supported 60", bytes([0x01, 0x60, 0x80, 0xA0]))
     fn.raw("obd unserved pid", bytes([0x01, 0x05]), wait=0.5)
@@ -284,10 +315,10 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
         t.raw(f"seed {i}", bytes([0x27, 0x01]))
         t.raw(f"wrong key {i}", bytes([0x27, 0x02, 0, 0, 0, 0]))
     t.raw("seed in delay", bytes([0x27, 0x01]))
-    delay_start = time.monotonic()
-    while time.monotonic() < delay_start + desc["security_level"][0]["delay_ms"] / 1000 + 0.2:
+    delay_start = clock.monotonic()
+    while clock.monotonic() < delay_start + desc["security_level"][0]["delay_ms"] / 1000 + 0.2:
         t.raw("keep extended", bytes([0x3E, 0x80]), wait=0.2)
-        time.sleep(1.0)
+        clock.sleep(1.0)
     t.raw("seed for empty key", bytes([0x27, 0x01]))
     t.raw("empty key", bytes([0x27, 0x02]))
     r = c.unlock_security_access(1)
@@ -301,9 +332,9 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     t.raw("io freeze", bytes([0x2F, *motor1["id"].to_bytes(2, "big"), 0x02]))
     t.raw("seed when unlocked", bytes([0x27, 0x01]))
     # S3: 4.5 s of silence keeps extended (and unlocked), 5.5 s does not.
-    time.sleep(4.5)
+    clock.sleep(4.5)
     t.raw("seed after 4.5 s", bytes([0x27, 0x01]))
-    time.sleep(5.5)
+    clock.sleep(5.5)
     t.raw("seed after 5.5 s", bytes([0x27, 0x01]))
     t.raw("io in default", bytes([0x2F, *motor1["id"].to_bytes(2, "big"), 0x03, 0x03, 0xE8]))
     # Functional addressing (DIAG_FunctionalReq), answered on DIAG_TcuPhysResp. (The
@@ -319,8 +350,8 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     t.raw("dtc short", bytes([0x19, 0x02]))
     t.raw("dtc 42", bytes([0x19, 0x42, 0xFF]))
     kill_plant()
-    out["plant_killed_at"] = time.time()
-    time.sleep(1.0)
+    out["plant_killed_at"] = clock.time()
+    clock.sleep(1.0)
     r = c.get_dtc_by_status_mask(0xFF)
     out["dtcs_plant_lost"] = [(d.id, d.status.get_byte_as_int()) for d in r.service_data.dtcs]
     # Its snapshot (udsoncan decodes the DIDs with the description's codecs) and its
@@ -337,7 +368,7 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     for sid in (0x03, 0x07, 0x0A):
         fn.raw(f"obd {sid:02x} plant lost", bytes([sid]))
     start_plant()
-    time.sleep(3.0)
+    clock.sleep(3.0)
     r = c.get_dtc_by_status_mask(0xFF)
     out["dtcs_plant_back"] = [(d.id, d.status.get_byte_as_int()) for d in r.service_data.dtcs]
     # ECUReset: the fault memory survives, the session does not.
@@ -345,18 +376,18 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     t.raw("reset long", bytes([0x11, 0x01, 0x00]))
     c.change_session(3)
     t.raw("hard reset", bytes([0x11, 0x01]))
-    time.sleep(1.0)
+    clock.sleep(1.0)
     r = c.get_dtc_by_status_mask(0xFF)
     out["dtcs_after_reset"] = [(d.id, d.status.get_byte_as_int()) for d in r.service_data.dtcs]
     t.raw("session after reset", bytes([0x22, 0xF1, 0x86]))
     t.raw("soft reset", bytes([0x11, 0x03]))
-    time.sleep(0.5)
+    clock.sleep(0.5)
     # Aging: the loss's cycle ended at the hard reset, a clean one at the soft reset;
     # each further clean cycle ages the confirmed DTC by one, out at aging_cycles.
     for n in range(1, desc["fault_memory"]["aging_cycles"]):
         t.raw(f"aging counter {n}", bytes([0x19, 0x06, 0xC1, 0x00, 0x00, 0x02]))
         t.raw(f"soft reset {n}", bytes([0x11, 0x03]))
-        time.sleep(0.5)
+        clock.sleep(0.5)
     t.raw("aged out", bytes([0x19, 0x04, 0xC1, 0x00, 0x00, 0x01]))
     r = c.get_dtc_by_status_mask(0x08)
     out["confirmed_after_aging"] = [d.id for d in r.service_data.dtcs]
@@ -385,20 +416,20 @@ def session(t: Tester, fn: Tester, desc: dict, start_plant, kill_plant, out: dic
     t.raw("comm control NM", bytes([0x28, 0x01, 0x02]))
     t.raw("comm control short", bytes([0x28, 0x00]))
     t.raw("tx off", bytes([0x28, 0x01, 0x01]))
-    time.sleep(1.0)
+    clock.sleep(1.0)
     t.raw("read while tx off", bytes([0x22, 0xF1, 0x86]))
     t.raw("tx on", bytes([0x28, 0x00, 0x01]))
-    time.sleep(1.0)
+    clock.sleep(1.0)
     # ControlDTCSetting off: a plant loss meanwhile changes no DTC.
     t.raw("dtc setting 03", bytes([0x85, 0x03]))
     t.raw("dtc setting long", bytes([0x85, 0x01, 0xFF]))
     t.raw("dtc setting off", bytes([0x85, 0x02]))
     kill_plant()
-    time.sleep(1.0)
+    clock.sleep(1.0)
     t.raw("dtcs with setting off", bytes([0x19, 0x02, 0x2F]))
     t.raw("dtc setting on", bytes([0x85, 0x01]))
     start_plant()
-    time.sleep(1.0)
+    clock.sleep(1.0)
 
 
 def can_utils_read(db, iface: str) -> str:
@@ -418,18 +449,59 @@ def can_utils_read(db, iface: str) -> str:
     return out.strip()
 
 
+def run_all(t: Tester, fn: Tester, rec, desc: dict, start_plant, kill_plant, out: dict) -> None:
+    """The whole session: standing in P, then driving off in D."""
+    with t.client:  # opens and closes t.conn
+        standing(t, desc, out)
+        rec.drive_off()
+        t.clock.sleep(2.0)
+        session(t, fn, desc, start_plant, kill_plant, out)
+
+
+def lockstep(args, db, desc: dict) -> dict:
+    """The session against `dct-sim serve` in lockstep virtual time: the same TCU and
+    plant cores, no bus; the candump log of every frame next to the output."""
+    err_log = args.out.with_suffix(".dct-sim.log")
+    out: dict = {"udsoncan": getattr(udsoncan, "__version__", "?")}
+    with err_log.open("w") as err:
+        link = SimLink(args.bin_dir / "dct-sim",
+                       ["--clutch-wear", CLUTCH_WEAR, "--out", str(args.out.with_suffix(".candump.log"))], stderr=err)
+        try:
+            rec = SimRecorder(link, db)
+            link.sleep(2.0)  # as on a bus: the nodes up, the driver in P
+            t = Tester(args.bus, False, db, "DIAG_TcuPhysReq", desc, link)
+            fn = Tester(args.bus, False, db, "DIAG_FunctionalReq", desc, link)
+            fn.conn.open()
+            run_all(t, fn, rec, desc, lambda: link.plant(True), lambda: link.plant(False), out)
+            fn.conn.close()
+        finally:
+            out["rc"] = {"dct-sim": link.close()}
+    out["raw"] = t.log + fn.log
+    out["frames"] = rec.frames
+    text = err_log.read_text()
+    out["tcu_log_tail"] = text[-3000:]
+    out["plant_log_head"] = text[:3000]
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--bin-dir", type=Path, required=True)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--bus", default="udp_multicast:239.74.163.4",
-                   help="python-can INTERFACE:CHANNEL: udp_multicast:GROUP or socketcan:IFACE")
+                   help="python-can INTERFACE:CHANNEL: udp_multicast:GROUP or socketcan:IFACE; or dct-sim: "
+                        "BIN_DIR/dct-sim serve in lockstep virtual time, no bus")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run tcu and plant SCHED_FIFO N (chrt -f) where allowed; 0: normal priority")
     p.add_argument("--kernel-isotp", action="store_true",
                    help="the tester on the kernel's ISO-TP (SocketCAN only) instead of can-isotp's")
     args = p.parse_args()
-    interface, channel = args.bus.split(":", 1)
+    interface, _, channel = args.bus.partition(":")
+    if interface == "dct-sim":
+        if args.kernel_isotp:
+            p.error("--kernel-isotp needs a socketcan bus")
+        args.out.write_text(json.dumps(lockstep(args, load_db(), description())))
+        return 0
     names = [n for _, n in socket.if_nameindex()]
     if interface == "udp_multicast" and names != ["lo"]:
         print(f"refusing to send multicast: interfaces {names}, expected only lo", file=sys.stderr)
@@ -468,11 +540,7 @@ def main() -> int:
         fn.conn.open()
         if args.kernel_isotp:
             out["can_utils_vin"] = can_utils_read(db, channel)
-        with t.client:  # opens and closes t.conn
-            standing(t, desc, out)
-            rec.drive_off()
-            time.sleep(2.0)
-            session(t, fn, desc, lambda: start("plant"), kill_plant, out)
+        run_all(t, fn, rec, desc, lambda: start("plant"), kill_plant, out)
     finally:
         rec.stop.set()
         rec.join(5)

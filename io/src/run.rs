@@ -470,6 +470,17 @@ impl Lockstep {
         until: Timestamp,
         mut sink: impl FnMut(Timestamp, &Frame),
     ) -> Result<(), BusError> {
+        self.run_until_by_sender(nodes, until, |_, t, f| sink(t, f))
+    }
+
+    /// [`Lockstep::run_until`], the sink also told which node (its index in `nodes`)
+    /// sent each frame.
+    pub fn run_until_by_sender(
+        &mut self,
+        nodes: &mut [&mut dyn Node],
+        until: Timestamp,
+        mut sink: impl FnMut(usize, Timestamp, &Frame),
+    ) -> Result<(), BusError> {
         if nodes.len() != self.ports.len() {
             return Err(BusError::Interface(format!(
                 "lockstep bus built for {} nodes, given {}",
@@ -494,13 +505,17 @@ impl Lockstep {
     }
 
     /// Moves frames until no node has anything left to send.
-    fn exchange(&mut self, nodes: &mut [&mut dyn Node], sink: &mut impl FnMut(Timestamp, &Frame)) {
+    fn exchange(
+        &mut self,
+        nodes: &mut [&mut dyn Node],
+        sink: &mut impl FnMut(usize, Timestamp, &Frame),
+    ) {
         loop {
             let mut moved = false;
-            for (n, p) in nodes.iter_mut().zip(&self.ports) {
+            for (i, (n, p)) in nodes.iter_mut().zip(&self.ports).enumerate() {
                 while let Some(f) = n.poll_transmit() {
                     p.send_now(&f);
-                    sink(self.now, &f);
+                    sink(i, self.now, &f);
                     moved = true;
                 }
             }

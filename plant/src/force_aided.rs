@@ -182,6 +182,29 @@ pub fn paper_plant_worn(
     paper_plant_in(vehicle, variant, condition)
 }
 
+/// The largest lining wear `plant --clutch-wear` takes [mm]: 0.15 mm is 3.8 rad, within the 4 rad LearnKissPoints searches
+/// past the new clutch's kiss point.
+pub const MAX_WEAR_MM: f64 = 0.15;
+
+/// `--clutch-wear MM[,MM]`: one wear for both clutches, or odd and even.
+pub fn parse_wear(s: &str) -> Result<[f64; 2], String> {
+    let one = |v: &str| -> Result<f64, String> {
+        let w: f64 = v
+            .trim()
+            .parse()
+            .map_err(|_| format!("{v:?} is not a number of mm"))?;
+        if !(0.0..=MAX_WEAR_MM).contains(&w) {
+            return Err(format!("{w} mm is outside 0..{MAX_WEAR_MM} mm"));
+        }
+        Ok(w)
+    };
+    match s.split(',').collect::<Vec<_>>().as_slice() {
+        [both] => one(both).map(|w| [w; 2]),
+        [odd, even] => Ok([one(odd)?, one(even)?]),
+        _ => Err("one value for both clutches, or ODD,EVEN".into()),
+    }
+}
+
 /// A clutch and its actuator as the car has them: `plant --clutch-wear` and
 /// `plant --seized-actuator`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -12,6 +12,7 @@ pub mod analysis;
 pub mod paper;
 pub mod readme;
 pub mod scenario;
+pub mod serve;
 
 use dct_core::{Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, AliveCounter};

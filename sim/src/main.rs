@@ -66,6 +66,26 @@ enum Cmd {
         #[arg(long, default_value = "vcan0")]
         iface: String,
     },
+    /// Runs the TCU and the paper plant in lockstep virtual time with the rest of the
+    /// bus (a driver, diagnostic testers) in the process that feeds standard input: it
+    /// sends candump lines and `run MS`, and reads back every frame the TCU and the
+    /// plant sent, then `at SECONDS`; `plant off` / `plant on` kill and restart the
+    /// plant. The protocol is in sim/src/serve.rs; tools/dct_tools/simlink.py speaks it
+    /// (udsoncan's client over can-isotp in virtual time). A summary goes to standard
+    /// error at the end; exit status 1 if the input could not be read.
+    //
+    // The `tcu` binary's calibration (`Calibration::force_aided`), as `scenario`.
+    Serve {
+        /// Also write every frame (the other side's too) to this candump log.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Interface name written into the candump lines.
+        #[arg(long, default_value = "vcan0")]
+        iface: String,
+        /// Lining wear of the plant's clutches [mm], as `plant --clutch-wear`.
+        #[arg(long, value_name = "MM[,MM]", value_parser = dct_plant::force_aided::parse_wear, default_value = "0")]
+        clutch_wear: [f64; 2],
+    },
     /// Shift phases, peak comfort-filtered jerk and message periods of a candump log, as
     /// the JSON object of `python -m dct_tools.analysis LOG --json` (same fields and
     /// definitions; tools/dct_tools/analysis.py documents them). Bad lines are warned
@@ -127,6 +147,14 @@ fn main() -> anyhow::Result<()> {
         };
         std::process::exit(analyse(log, channel.as_deref(), &opts));
     }
+    if let Some(Cmd::Serve {
+        out,
+        iface,
+        clutch_wear,
+    }) = &args.cmd
+    {
+        return serve(args.model, out.as_deref(), iface, *clutch_wear);
+    }
     if let Some(Cmd::Scenario { file, out, iface }) = &args.cmd {
         let sc = match dct_sim::scenario::Scenario::load(file) {
             Ok(sc) => sc,
@@ -186,6 +214,65 @@ fn main() -> anyhow::Result<()> {
             dct_plant::SimplePlant::simple(),
         ),
     }
+}
+
+/// `dct-sim serve`: the protocol on standard input and output until its end.
+fn serve(
+    model: Model,
+    out: Option<&Path>,
+    iface: &str,
+    clutch_wear: [f64; 2],
+) -> anyhow::Result<()> {
+    if matches!(model, Model::Simple) {
+        anyhow::bail!("serve runs the paper models only (--model paper)");
+    }
+    let variant = dct_actuator::Variant::ForceAided;
+    let condition = clutch_wear.map(|wear_mm| dct_plant::force_aided::Condition {
+        wear_mm,
+        ..Default::default()
+    });
+    let vehicle = dct_vehicle::Vehicle::builtin();
+    if clutch_wear != [0.0; 2] {
+        // As `plant` says it: where kiss-point learning should find them.
+        let p = dct_plant::force_aided::paper_plant_in(&vehicle, variant, condition);
+        let kiss = [0, 1].map(|k| {
+            p.actuator_model(k)
+                .map_or(f64::NAN, |a| a.true_kiss_angle_rad())
+        });
+        eprintln!(
+            "dct-sim serve: clutch lining wear {} mm, {} mm: the plates touch at {:.3} rad, {:.3} rad of motor angle",
+            clutch_wear[0], clutch_wear[1], kiss[0], kiss[1]
+        );
+    }
+    let mut tcu = dct_tcu::Tcu::new(dct_tcu::strategy::Calibration::force_aided());
+    let mut plant = dct_sim::serve::Restartable::started(
+        || dct_plant::force_aided::paper_plant_in(&vehicle, variant, condition),
+        Duration::ZERO,
+    );
+    let mut log = match out {
+        Some(p) => Some(LogWriter::new(BufWriter::new(create(p)?), iface)),
+        None => None,
+    };
+    let served = dct_sim::serve::serve(
+        std::io::stdin().lock(),
+        std::io::stdout().lock(),
+        iface,
+        &mut tcu,
+        &mut plant,
+        |t, f| log.as_mut().map_or(Ok(()), |l| l.write(t, f)),
+    )
+    .context("serving the lockstep protocol")?;
+    if let Some(l) = &mut log {
+        l.flush().context("writing the log")?;
+    }
+    eprintln!(
+        "dct-sim serve: {:.2} s of virtual time, {} frames in, {} out, {} bad lines",
+        served.end.as_secs_f64(),
+        served.frames_in,
+        served.frames_out,
+        served.errors
+    );
+    Ok(())
 }
 
 /// `dct-sim analyse`: prints the figures; the exit status.

@@ -27,35 +27,13 @@ struct Args {
     /// later by about 25 rad of motor angle per mm (0.04 mm: 1.0 rad); the TCU finds
     /// it again with UDS 0x31 LearnKissPoints. 0 to 0.15 mm, the range that routine
     /// searches. With wear, the plant prints where the plates touch at start-up.
-    #[arg(long, value_name = "MM[,MM]", value_parser = parse_wear, default_value = "0")]
+    #[arg(long, value_name = "MM[,MM]", value_parser = dct_plant::force_aided::parse_wear, default_value = "0")]
     clutch_wear: [f64; 2],
     /// A fault of the paper model: actuator 1 or 2's ball screw is seized (its slider's
     /// friction is 20 kN), so its motor stalls at the current limit and its clutch
     /// does not move; UDS 0x31 ActuatorSelfTest finds it. Repeat for both.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=2))]
     seized_actuator: Vec<u8>,
-}
-
-/// The largest wear [mm]: 0.15 mm is 3.8 rad, within the 4 rad LearnKissPoints searches
-/// past the new clutch's kiss point.
-const MAX_WEAR_MM: f64 = 0.15;
-
-fn parse_wear(s: &str) -> Result<[f64; 2], String> {
-    let one = |v: &str| -> Result<f64, String> {
-        let w: f64 = v
-            .trim()
-            .parse()
-            .map_err(|_| format!("{v:?} is not a number of mm"))?;
-        if !(0.0..=MAX_WEAR_MM).contains(&w) {
-            return Err(format!("{w} mm is outside 0..{MAX_WEAR_MM} mm"));
-        }
-        Ok(w)
-    };
-    match s.split(',').collect::<Vec<_>>().as_slice() {
-        [both] => one(both).map(|w| [w; 2]),
-        [odd, even] => Ok([one(odd)?, one(even)?]),
-        _ => Err("one value for both clutches, or ODD,EVEN".into()),
-    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
