@@ -6,7 +6,11 @@ meanwhile. One session (tests/uds_probe.py) per bus:
   loopback only, the tester on can-isotp's own ISO-TP (CanStack);
 - ``vcan`` (marker vcan, in tools/test-all's VM step): vcan0 in the project's VM
   (tools/with-vcan0), the tester on the Linux kernel's ISO-TP (module can-isotp)
-  through can-isotp's socket; the TCU runs its own sans-IO ISO-TP on raw frames.
+  through can-isotp's socket, and the TCU on the kernel's ISO-TP too (`tcu --isotp
+  auto`, its default there); on udp_multicast and in lockstep it runs its own
+  sans-IO ISO-TP on raw frames;
+- ``lockstep``: no bus, `dct-sim serve` in lockstep virtual time, the tester on
+  can-isotp's ISO-TP logic stepped with it (dct_tools.simlink).
 
 Each test asserts one service's answers on each bus: a positive response and at least
 two NRCs, byte for byte where the standard fixes the bytes. The expected values come
@@ -81,9 +85,13 @@ def run(request, tmp_path_factory) -> dict:
 
 def _answer_kind(resp: str | None) -> str | None:
     """What an answer says, without its live data: an NRC whole, a positive answer by
-    its SID and first byte (a sub-function or a DID's high byte), silence as None."""
+    its SID and first byte (a sub-function or a DID's high byte), silence as None. The
+    OBD DTC lists (43, 47, 4A) by their SID: their first byte counts the DTCs, and on a
+    bus a stalled driver script can add a driver-input loss to the plant's (the VM)."""
     if resp is None or resp.startswith("7f"):
         return resp
+    if resp[:2] in ("43", "47", "4a"):
+        return resp[:2]
     return resp[:4]
 
 
@@ -126,6 +134,21 @@ def test_the_lockstep_session_is_reproducible_and_gives_the_answers_of_the_bus(r
 
 def answers(run) -> dict[str, str | None]:
     return {s["name"]: s["resp"] for s in run["raw"]}
+
+
+def test_the_tcu_serves_on_the_kernel_isotp_on_socketcan_and_its_own_elsewhere(run):
+    db = load_db()
+    req, resp = (db.get_message_by_name(n).frame_id for n in ("DIAG_TcuPhysReq", "DIAG_TcuPhysResp"))
+    kernel = f"diagnostics on the kernel's ISO-TP (can-isotp) on vcan0: 0x{req:03X} -> 0x{resp:03X}"
+    if run["_bus"] == "vcan":
+        assert kernel in run["tcu_log_head"], run["tcu_log_head"]
+        # The kernel pads as the TCU's own ISO-TP does: 8 bytes, 0xCC.
+        frames = [bytes.fromhex(d) for _, i, d in run["frames"] if i == resp]
+        assert frames and all(len(f) == 8 for f in frames), {len(f) for f in frames}
+        singles = [f for f in frames if f[0] >> 4 == 0]
+        assert all(set(f[1 + f[0]:]) <= {0xCC} for f in singles), [f.hex() for f in singles[:5]]
+    else:
+        assert "kernel's ISO-TP" not in run["tcu_log_head"], run["tcu_log_head"]
 
 
 def test_session_control_states_the_description_timing_and_refuses_bad_sessions(run):

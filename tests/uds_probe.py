@@ -480,6 +480,7 @@ def lockstep(args, db, desc: dict) -> dict:
     out["frames"] = rec.frames
     text = err_log.read_text()
     out["tcu_log_tail"] = text[-3000:]
+    out["tcu_log_head"] = text[:3000]
     out["plant_log_head"] = text[:3000]
     return out
 
@@ -555,6 +556,7 @@ def main() -> int:
     out["raw"] = t.log + fn.log
     out["frames"] = rec.frames
     out["tcu_log_tail"] = logs["tcu"].read_text()[-3000:]
+    out["tcu_log_head"] = logs["tcu"].read_text()[:3000]
     out["plant_log_head"] = logs["plant"].read_text()[:3000]
     args.out.write_text(json.dumps(out))
     return 0

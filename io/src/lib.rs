@@ -20,6 +20,8 @@
 
 pub mod candump;
 pub mod inproc;
+#[cfg(feature = "socketcan")]
+pub mod kernel_isotp;
 pub mod lockstep;
 pub mod run;
 pub mod shell;

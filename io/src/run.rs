@@ -32,6 +32,42 @@ pub async fn realtime<N: Node, T: Transport>(
     shutdown: impl Future<Output = ()>,
     on_event: &mut impl FnMut(Event),
 ) -> RunStats {
+    realtime_with(node, transport, &mut NoSide, shutdown, on_event).await
+}
+
+/// A second path between a node and the outside, besides its frames: whole messages
+/// on a socket of their own, such as the Linux kernel's ISO-TP carrying the TCU's
+/// diagnostics. The real-time loop waits on it with the bus and the timers.
+#[allow(async_fn_in_trait)]
+pub trait Side<N> {
+    /// The next message from outside.
+    async fn recv(&mut self) -> Result<Vec<u8>, BusError>;
+    /// Hands `msg` to the node at `now`.
+    fn deliver(&mut self, node: &mut N, now: Timestamp, msg: &[u8]);
+    /// Sends what the node has for outside, without waiting: what cannot go yet
+    /// stays queued for the next call (the loop calls it at least every cycle).
+    fn flush(&mut self, node: &mut N);
+}
+
+/// No side path: frames only.
+pub struct NoSide;
+
+impl<N> Side<N> for NoSide {
+    async fn recv(&mut self) -> Result<Vec<u8>, BusError> {
+        std::future::pending().await
+    }
+    fn deliver(&mut self, _node: &mut N, _now: Timestamp, _msg: &[u8]) {}
+    fn flush(&mut self, _node: &mut N) {}
+}
+
+/// [`realtime`] with a [`Side`] path as well.
+pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
+    node: &mut N,
+    transport: &mut T,
+    side: &mut S,
+    shutdown: impl Future<Output = ()>,
+    on_event: &mut impl FnMut(Event),
+) -> RunStats {
     let start = tokio::time::Instant::now();
     let mut stats = RunStats::default();
     let mut last_error_log: Option<tokio::time::Instant> = None;
@@ -85,10 +121,21 @@ pub async fn realtime<N: Node, T: Transport>(
                     node.handle_timeout(start.elapsed());
                 }
             },
+            m = side.recv() => match m {
+                Ok(msg) => side.deliver(node, start.elapsed(), &msg),
+                Err(e) => {
+                    stats.receive_errors += 1;
+                    log_rate_limited(&mut last_error_log, &e);
+                    // Do not spin on a socket that keeps failing; a deadline passed
+                    // meanwhile fires at once in the next turn.
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+            },
         }
         while let Some(f) = node.poll_transmit() {
             send_counted(transport, &f, &mut stats, &mut last_error_log).await;
         }
+        side.flush(node);
         while let Some(e) = node.poll_event() {
             on_event(e);
         }

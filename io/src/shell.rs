@@ -1,6 +1,6 @@
 //! The shell of a node binary: logging, signals, events, and serving a node on an
 //! interface.
-use crate::run::{lockstep, realtime, LockstepProtocol};
+use crate::run::{lockstep, realtime, realtime_with, LockstepProtocol, NoSide, Side};
 use crate::Node;
 use dct_core::{Event, EventKind};
 use std::io::Write;
@@ -239,9 +239,28 @@ fn pin_to_one_cpu() -> Result<usize, String> {
 pub fn serve<N: Node>(
     name: &str,
     iface: &str,
+    node: N,
+    clock: Clock,
+    events: EventSink,
+) -> std::process::ExitCode {
+    serve_with(name, iface, node, clock, events, |_: &mut N| {
+        Ok(None::<NoSide>)
+    })
+}
+
+/// [`serve`], and on a SocketCAN interface in real time a [`Side`] path that
+/// `open_side` opens (inside the runtime, which its sockets need) or declines
+/// (`Ok(None)`); an `Err` is said and ends the process with status 2. Elsewhere (a
+/// udp_multicast bus, lockstep time) `open_side` is not called: the node's frames
+/// carry everything.
+#[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
+pub fn serve_with<N: Node, S: Side<N>>(
+    name: &str,
+    iface: &str,
     mut node: N,
     clock: Clock,
     mut events: EventSink,
+    open_side: impl FnOnce(&mut N) -> Result<Option<S>, String>,
 ) -> std::process::ExitCode {
     init_logging();
     let rt = match tokio::runtime::Builder::new_current_thread()
@@ -260,22 +279,46 @@ pub fn serve<N: Node>(
             let opened = endpoint.and_then(|e| {
                 crate::udp_multicast::UdpMulticastTransport::open(&e).map_err(|e| e.to_string())
             });
-            return serve_on(name, &mut node, opened, &clock, &mut events, |t| {
-                let udp = t.stats();
-                format!(
-                    "own_dropped={} malformed={} error_frames={} fd_frames={}",
-                    udp.own, udp.malformed, udp.error_frames, udp.fd_frames
-                )
-            })
+            return serve_on(
+                name,
+                &mut node,
+                opened,
+                None::<&mut NoSide>,
+                &clock,
+                &mut events,
+                |t| {
+                    let udp = t.stats();
+                    format!(
+                        "own_dropped={} malformed={} error_frames={} fd_frames={}",
+                        udp.own, udp.malformed, udp.error_frames, udp.fd_frames
+                    )
+                },
+            )
             .await;
         }
         #[cfg(feature = "socketcan")]
         {
             let opened =
                 crate::socketcan::SocketCanTransport::open(iface).map_err(|e| e.to_string());
-            serve_on(name, &mut node, opened, &clock, &mut events, |t| {
-                format!("error_frames={}", t.error_frames())
-            })
+            let mut side = None;
+            if opened.is_ok() && matches!(clock, Clock::Realtime) {
+                match open_side(&mut node) {
+                    Ok(s) => side = s,
+                    Err(e) => {
+                        eprintln!("{name}: {e}");
+                        return std::process::ExitCode::from(2);
+                    }
+                }
+            }
+            serve_on(
+                name,
+                &mut node,
+                opened,
+                side.as_mut(),
+                &clock,
+                &mut events,
+                |t| format!("error_frames={}", t.error_frames()),
+            )
             .await
         }
         #[cfg(not(feature = "socketcan"))]
@@ -290,10 +333,11 @@ pub fn serve<N: Node>(
 /// status 2) with the chosen clock, and logs the run's counts at the end: the loop's,
 /// then the transport's own (`counts`, as `key=value` pairs).
 #[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
-async fn serve_on<N: Node, T: crate::Transport>(
+async fn serve_on<N: Node, T: crate::Transport, S: Side<N>>(
     name: &str,
     node: &mut N,
     opened: Result<T, String>,
+    side: Option<&mut S>,
     clock: &Clock,
     events: &mut EventSink,
     counts: impl Fn(&T) -> String,
@@ -305,7 +349,7 @@ async fn serve_on<N: Node, T: crate::Transport>(
             return std::process::ExitCode::from(2);
         }
     };
-    let stats = run_on(name, node, &mut transport, clock, events).await;
+    let stats = run_on(name, node, &mut transport, side, clock, events).await;
     tracing::info!(
         received = stats.received,
         sent = stats.sent,
@@ -320,20 +364,28 @@ async fn serve_on<N: Node, T: crate::Transport>(
 
 /// Runs `node` on an open transport with the chosen clock.
 #[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
-async fn run_on<N: Node, T: crate::Transport>(
+async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
     name: &str,
     node: &mut N,
     transport: &mut T,
+    side: Option<&mut S>,
     clock: &Clock,
     events: &mut EventSink,
 ) -> crate::run::RunStats {
     let on = transport.name().to_string();
-    match clock {
-        Clock::Realtime => {
+    match (clock, side) {
+        (Clock::Realtime, Some(side)) => {
+            tracing::info!("{name} running on {on}");
+            realtime_with(node, transport, side, shutdown_signal(), &mut |e| {
+                events.emit(e)
+            })
+            .await
+        }
+        (Clock::Realtime, None) => {
             tracing::info!("{name} running on {on}");
             realtime(node, transport, shutdown_signal(), &mut |e| events.emit(e)).await
         }
-        Clock::Lockstep(p) => {
+        (Clock::Lockstep(p), _) => {
             match pin_to_one_cpu() {
                 Ok(cpu) => tracing::info!("lockstep: pinned to CPU {cpu}, so that this node's frames keep their order on {on}"),
                 Err(e) => tracing::warn!("lockstep: cannot pin to one CPU ({e}): on vcan this node's frames may reach the others out of order, which the step's frame count catches but a log's order within a step may show"),

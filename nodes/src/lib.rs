@@ -3,6 +3,7 @@
 //! `dct_io::shell::serve` needs, with one-line errors.
 #![forbid(unsafe_code)]
 
+pub mod kernel_diag;
 pub mod nvm;
 
 use dct_io::lockstep::Participant;

@@ -69,7 +69,13 @@ impl PersistedTcu {
 
     /// Writes the image if it changed, and tells the TCU how that went (the test of
     /// DTC NvmCorrupt; a result that changes the DTC changes the image once more).
-    fn save(&mut self, now: dct_core::Timestamp) {
+    /// The TCU inside, for what the `Node` calls do not carry (diagnostic messages).
+    pub(crate) fn tcu_mut(&mut self) -> &mut Tcu {
+        &mut self.tcu
+    }
+
+    /// Writes the image if it changed since the last write.
+    pub(crate) fn save(&mut self, now: dct_core::Timestamp) {
         for _ in 0..2 {
             let g = self.tcu.nvm_generation();
             if self.written == Some(g) {

@@ -141,3 +141,22 @@ fn clutch_wear_is_checked_and_a_worn_plant_says_where_its_plates_touch() {
         "{err}"
     );
 }
+
+#[test]
+fn the_kernel_isotp_is_refused_where_there_is_no_socketcan_in_real_time() {
+    for args in [
+        vec!["--iface", "udp_multicast:239.74.163.9", "--isotp", "kernel"],
+        vec!["--iface", "vcan9", "--clock", "lockstep", "--isotp", "kernel"],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_tcu"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("--isotp kernel needs a SocketCAN interface in real time"),
+            "{args:?}: {err}"
+        );
+    }
+}

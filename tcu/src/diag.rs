@@ -12,6 +12,7 @@ use dct_core::{Frame, Timestamp};
 use dct_dbc::{DiagFunctionalReq, DiagTcuPhysReq, DiagTcuPhysResp, RxStats};
 use dct_uds::{Addressing, Application, Description, RoutineState, Server, Value};
 use isotp::pdu::Pdu;
+use std::collections::VecDeque;
 
 /// What the TCU says about itself (F190, F18C, F195).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -75,6 +76,10 @@ pub struct Diagnostics {
     written: Written,
     /// The routines (0x31): their last runs, what they learned.
     routines: Routines,
+    /// `Some`: physical requests and their responses are whole messages, carried by
+    /// an ISO-TP outside the core (the Linux kernel's on SocketCAN); these are the
+    /// responses not yet handed out. `None`: the core's own ISO-TP on raw frames.
+    messages: Option<VecDeque<Vec<u8>>>,
 }
 
 impl Default for Diagnostics {
@@ -91,6 +96,7 @@ impl Default for Diagnostics {
             io: [None; 2],
             written: Written::default(),
             routines: Routines::default(),
+            messages: None,
         }
     }
 }
@@ -158,7 +164,30 @@ impl Diagnostics {
             written: self.written,
             // And every routine; what one learned stays.
             routines: self.routines.restarted(),
+            // Responses not handed out yet (the reset's own) still go.
+            messages: self.messages.clone(),
         }
+    }
+
+    /// From now on physical requests and responses are whole messages
+    /// ([`Diagnostics::handle_message`], [`Diagnostics::poll_message`]); raw frames on
+    /// the physical IDs belong to the outside ISO-TP and are not taken.
+    pub(crate) fn use_outside_isotp(&mut self) {
+        self.messages.get_or_insert_with(VecDeque::new);
+    }
+
+    pub fn outside_isotp(&self) -> bool {
+        self.messages.is_some()
+    }
+
+    /// A physically addressed request, whole, from the outside ISO-TP.
+    pub(crate) fn handle_message(&mut self, now: Timestamp, req: &[u8], live: &mut Live<'_>) {
+        self.serve(now, req, Addressing::Physical, live);
+    }
+
+    /// The next response for the outside ISO-TP to send.
+    pub(crate) fn poll_message(&mut self) -> Option<Vec<u8>> {
+        self.messages.as_mut().and_then(VecDeque::pop_front)
     }
 
     /// The kiss point a tester wrote, if any.
@@ -243,6 +272,9 @@ impl Diagnostics {
         tx: &mut impl Extend<Frame>,
     ) {
         if id == DiagTcuPhysReq::RAW_ID {
+            if self.messages.is_some() {
+                return; // the outside ISO-TP's frames
+            }
             self.phys.handle_frame(now, data);
         } else if let Ok(Pdu::Single(req)) = Pdu::decode(data) {
             let req = req.to_vec();
@@ -288,7 +320,7 @@ impl Diagnostics {
             let (server, app) = self.split(now, live);
             // Queued behind what is still going out (a stopRoutine's own answer first).
             if let Some(resp) = server.poll_response(now, &app) {
-                let _ = self.phys.send(now, &resp);
+                self.send(now, resp);
             }
         }
         self.drain(now, tx);
@@ -327,8 +359,18 @@ impl Diagnostics {
             if self.phys.is_sending() {
                 self.phys = isotp::Channel::new(self.phys.config().clone());
             }
+            self.send(now, resp);
+        }
+    }
+
+    /// A response onto the ISO-TP in use.
+    fn send(&mut self, now: Timestamp, resp: Vec<u8>) {
+        match &mut self.messages {
+            Some(out) => out.push_back(resp),
             // The server keeps responses within ISO-TP's 4095 bytes (else NRC 0x14).
-            let _ = self.phys.send(now, &resp);
+            None => {
+                let _ = self.phys.send(now, &resp);
+            }
         }
     }
 }

@@ -833,10 +833,44 @@ impl Default for Tcu {
     }
 }
 
+/// Diagnostics over an ISO-TP outside the core, such as the Linux kernel's on
+/// SocketCAN: the binary carries whole physically addressed messages both ways, and
+/// the core's own ISO-TP stays out of the way. Functional requests (single frames by
+/// ISO 15765-2) still come as raw frames; every response goes out here.
+impl Tcu {
+    /// Switches to an outside ISO-TP, for good (also across ECU resets).
+    pub fn use_outside_isotp(&mut self) {
+        self.diag.use_outside_isotp();
+    }
+
+    /// A physically addressed request as the outside ISO-TP received it.
+    pub fn handle_diag_message(&mut self, now: Timestamp, req: &[u8]) {
+        if self.rebooting_until.is_some() || !self.diag.outside_isotp() {
+            return;
+        }
+        let (diag, mut live, _) = self.live();
+        diag.handle_message(now, req, &mut live);
+        self.take_calibration();
+        self.reset_if_asked(now);
+        self.report_ended(now);
+        self.test_links(now);
+    }
+
+    /// The next response for the outside ISO-TP to send, oldest first.
+    pub fn poll_diag_message(&mut self) -> Option<Vec<u8>> {
+        self.diag.poll_message()
+    }
+}
+
 impl Node for Tcu {
     fn handle_frame(&mut self, now: Timestamp, frame: &Frame) {
         self.rx.frames += 1;
         if self.rebooting_until.is_some() {
+            self.rx.ignored += 1;
+            return;
+        }
+        // The outside ISO-TP's own response frames, heard back on the raw socket.
+        if self.diag.outside_isotp() && frame.standard_id() == Some(DiagTcuPhysResp::RAW_ID) {
             self.rx.ignored += 1;
             return;
         }

@@ -1,7 +1,9 @@
 //! `tcu`: the TCU core on a SocketCAN interface or a udp_multicast bus, in real time
 //! or lockstep time.
 use clap::{Parser, ValueEnum};
+use dct_dbc::{DiagTcuPhysReq, DiagTcuPhysResp};
 use dct_io::lockstep::Participant;
+use dct_nodes::kernel_diag::{Diagnosable, KernelDiag};
 use dct_nodes::NodeArgs;
 use dct_tcu::schedule::Schedule;
 use dct_tcu::strategy::Calibration;
@@ -38,6 +40,21 @@ struct Args {
     /// NvmCorrupt (0x0603). Default: none, nothing is kept.
     #[arg(long, value_name = "FILE")]
     nvm: Option<PathBuf>,
+    /// Which ISO-TP carries the physically addressed diagnostics. kernel: the Linux
+    /// kernel's (module can-isotp; `sudo modprobe can-isotp`), a SocketCAN interface
+    /// in real time only. own: the TCU's own sans-IO ISO-TP on raw frames, as on a
+    /// udp_multicast bus and in lockstep time (reproducible there). auto: kernel on a
+    /// SocketCAN interface in real time when the module is there, else own (said at
+    /// start). Functional requests are single frames, always taken raw.
+    #[arg(long, value_enum, default_value_t = IsoTp::Auto)]
+    isotp: IsoTp,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
+enum IsoTp {
+    Auto,
+    Kernel,
+    Own,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -80,17 +97,56 @@ fn main() -> ExitCode {
         Err(code) => return code,
     };
     let clock = args.node.clock(Participant::Tcu);
+    let iface = args.node.iface.clone();
+    let socketcan_realtime = dct_io::udp_multicast::Endpoint::from_iface(&iface).is_none()
+        && matches!(args.node.clock, dct_nodes::ClockArg::Realtime);
+    if args.isotp == IsoTp::Kernel && !socketcan_realtime {
+        eprintln!("tcu: --isotp kernel needs a SocketCAN interface in real time (on '{iface}' it is the TCU's own ISO-TP: --isotp own or auto)");
+        return ExitCode::from(2);
+    }
     let tcu = dct_tcu::Tcu::new(cal);
     let Some(path) = args.nvm else {
-        return dct_io::shell::serve("tcu", &args.node.iface, tcu, clock, events);
+        return serve(tcu, &iface, clock, events, args.isotp);
     };
     // Before the file is read, so that its warnings are logged.
     dct_io::shell::init_logging();
     match dct_nodes::nvm::PersistedTcu::open(tcu, path) {
-        Ok(tcu) => dct_io::shell::serve("tcu", &args.node.iface, tcu, clock, events),
+        Ok(tcu) => serve(tcu, &iface, clock, events, args.isotp),
         Err(e) => {
             eprintln!("tcu: {e}");
             ExitCode::from(2)
         }
     }
+}
+
+/// Serves `tcu`, its diagnostics on the ISO-TP `isotp` asks for.
+fn serve<N: dct_core::Node + Diagnosable>(
+    tcu: N,
+    iface: &str,
+    clock: dct_io::shell::Clock,
+    events: dct_io::shell::EventSink,
+    isotp: IsoTp,
+) -> ExitCode {
+    let (req, resp) = (DiagTcuPhysReq::RAW_ID, DiagTcuPhysResp::RAW_ID);
+    let own = move || {
+        tracing::info!("diagnostics on the TCU's own ISO-TP: 0x{req:03X} -> 0x{resp:03X}");
+    };
+    dct_io::shell::serve_with("tcu", iface, tcu, clock, events, |tcu: &mut N| {
+        if isotp == IsoTp::Own {
+            own();
+            return Ok(None);
+        }
+        match KernelDiag::open(tcu, iface, req, resp) {
+            Ok(side) => {
+                tracing::info!("diagnostics on the kernel's ISO-TP (can-isotp) on {iface}: 0x{req:03X} -> 0x{resp:03X}");
+                Ok(Some(side))
+            }
+            Err(e) if isotp == IsoTp::Auto => {
+                tracing::warn!("{e}: the TCU's own ISO-TP instead");
+                own();
+                Ok(None)
+            }
+            Err(e) => Err(e.to_string()),
+        }
+    })
 }
