@@ -146,7 +146,9 @@ fn clutch_wear_is_checked_and_a_worn_plant_says_where_its_plates_touch() {
 fn the_kernel_isotp_is_refused_where_there_is_no_socketcan_in_real_time() {
     for args in [
         vec!["--iface", "udp_multicast:239.74.163.9", "--isotp", "kernel"],
-        vec!["--iface", "vcan9", "--clock", "lockstep", "--isotp", "kernel"],
+        vec![
+            "--iface", "vcan9", "--clock", "lockstep", "--isotp", "kernel",
+        ],
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_tcu"))
             .args(&args)
