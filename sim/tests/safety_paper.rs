@@ -290,3 +290,47 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
         assert!(v.is_empty(), "{segments:?}: {v:?}");
     }
 }
+
+/// P with the foot lifted right after a full-throttle launch, the launch clutch still
+/// slipping (the engine at 5500 rpm over 700 at its shaft), then D: the release must
+/// take the clutch's torque off before the engine, pulled down by it, meets the shaft.
+/// It did not (found by `PROPTEST_RNG_SEED=5`, 30.1 m/s^3): the plates locked at 16
+/// km/h on 80 Nm, the clutch torque swung from +105 to -90 Nm in 0.15 s, 34 to 56 m/s^3
+/// over this grid whether D came or not. Judged from P on, pedal changes included.
+#[test]
+fn p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock() {
+    let mut worst = (0.0f64, 0, 0);
+    for launch in (850u64..=1000).step_by(50) {
+        for p_ms in [450u64, 570, 650, 2500] {
+            let segs: &[Segment] = &[
+                (launch, D, 100.0, 0.0),
+                (p_ms, P, 0.0, 0.0),
+                (200, D, 0.0, 0.0),
+            ];
+            let (s, end) = script(segs, &[]);
+            let cal = paper_calibration(Variant::ForceAided);
+            let tr = run_script(
+                Variant::ForceAided,
+                cal,
+                s.clone(),
+                end,
+                Duration::from_millis(1),
+            )
+            .expect("in-process bus");
+            let (v, _) = violations(&tr, &s);
+            assert!(v.is_empty(), "{segs:?}: {v:?}");
+            let jerk = tr.jerk();
+            let from_p = (500 + launch) as f64 / 1000.0;
+            let peak = jerk[tr.window(from_p, end.as_secs_f64())]
+                .iter()
+                .fold(0.0f64, |m, x| m.max(x.abs()));
+            println!(
+                "launch {launch} ms, P {p_ms} ms, then D: peak jerk from P on {peak:.1} m/s^3"
+            );
+            if peak > worst.0 {
+                worst = (peak, launch, p_ms);
+            }
+        }
+    }
+    assert!(worst.0 < JERK_BOUND, "{worst:?}");
+}

@@ -84,6 +84,10 @@ pub(crate) struct NeutralRelease {
     pub(crate) cap_at: Duration,
 }
 
+/// Below this pedal [%] a released clutch is taken to slip under an engine whose
+/// torque is going: a lifted foot (the pedal reads in 0.1 % steps).
+const FOOT_OFF_PCT: f64 = 5.0;
+
 impl Strategy {
     /// Starts releasing the clutches that the last step had closed. A release in
     /// progress takes on a clutch that has closed since (R, then D while reverse's
@@ -144,6 +148,20 @@ impl Strategy {
                 let load = (r.carry0[k] / (hold * self.cal.full_release_share))
                     .clamp(self.cal.min_release_share, 1.0);
                 r.release_time[k] = self.cal.neutral_release_time.mul_f64(load);
+                if slipping && i.throttle_pct < FOOT_OFF_PCT {
+                    // With the foot off the engine's torque goes, and the clutch's own
+                    // pulls the engine down onto the shaft. Falling linearly over t
+                    // from T, the clutch takes a further T t / (2 J) off the slip: it
+                    // must be gone within half of it, or the plates lock on an engine
+                    // still falling fast (P right after a full-throttle launch, 5500
+                    // rpm over 700 at the shaft: locked at 16 km/h on 80 Nm, 50 m/s^3).
+                    let slip = (i.engine_rpm - i.input_rpm[k]) * super::slip_plan::RAD_S_PER_RPM;
+                    let t = r.carry0[k] * self.cal.torque_per_newton;
+                    if t > 0.0 {
+                        let most = 2.0 * self.cal.engine_inertia * 0.5 * slip / t;
+                        r.release_time[k] = r.release_time[k].min(Duration::from_secs_f64(most));
+                    }
+                }
                 r.gear[k] = self.out.preselect[k];
                 r.active[k] = true;
                 r.torque0 = r.torque0.max(torque);
