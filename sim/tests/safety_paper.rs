@@ -231,10 +231,14 @@ fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
 ///   and the end phase clamped on 300 rpm of slip (30.6);
 /// - P at full throttle right after a launch, then D at 4.5 km/h with the clutch still
 ///   being let go (`PROPTEST_RNG_SEED=8`): the launch took up the command of the
-///   launch before P and stepped from 47 to 87 Nm (32.9).
+///   launch before P and stepped from 47 to 87 Nm (32.9);
+/// - the engine revved to its cut-off in P, M with the foot off, then D
+///   (`PROPTEST_RNG_SEED=21 PROPTEST_CASES=1024`): the revved launch held 114 Nm as the
+///   input shaft, rising with the car, met the engine still falling 6500 rpm/s, and the
+///   plates locked (75.1).
 #[test]
 fn timelines_found_by_other_seeds_stay_within_the_invariants() {
-    let found: [&[Segment]; 10] = [
+    let found: [&[Segment]; 11] = [
         &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[
@@ -283,6 +287,11 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
             (681, D, 100.0, 0.0),
             (517, P, 100.0, 0.0),
             (200, D, 100.0, 0.0),
+        ],
+        &[
+            (1000, P, 100.0, 0.0),
+            (500, M, 0.0, 0.0),
+            (200, D, 0.0, 0.0),
         ],
     ];
     for segments in found {

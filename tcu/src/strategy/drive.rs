@@ -3,6 +3,10 @@ use super::slip_plan::{bounded_torque, RAD_S_PER_RPM};
 use super::{clutch_of, ClutchCmd, Inputs, Strategy, NEUTRAL, REVERSE};
 use std::time::Duration;
 
+/// A launching clutch keeps no more torque than can fall to its locked value within
+/// this share of the slip left (the rest in hand for the status's lag).
+const LAUNCH_SLIP_SHARE: f64 = 0.5;
+
 impl Strategy {
     /// No shift in progress: launch, creep, hold, and decide on the next shift.
     pub(super) fn step_drive(&mut self, now: Duration, i: &Inputs, frac: f64) {
@@ -216,7 +220,16 @@ impl Strategy {
             let sync = i.engine_torque_nm - j * self.input_rate[k] * RAD_S_PER_RPM
                 + j * (slip / self.cal.sync_approach.as_secs_f64() + self.cal.sync_min_rate_rpm_s)
                     * RAD_S_PER_RPM;
-            torque.min(sync.max(0.0))
+            // And no more than can fall to that locked value, at the rate the
+            // command may fall, before the slip is gone: falling at rate r from T
+            // above it, the clutch takes (T - T_lock)^2 / (2 J r) more off the slip.
+            // The engine revved in P, M with the foot off: the revved launch held 114
+            // Nm as the input shaft, rising with the car, met the engine still falling
+            // 6500 rpm/s (75 m/s^3).
+            let locked = i.engine_torque_nm - j * self.input_rate[k] * RAD_S_PER_RPM;
+            let r = self.cal.revved_launch_rate_nm_s;
+            let fall = (2.0 * j * r * LAUNCH_SLIP_SHARE * slip * RAD_S_PER_RPM).sqrt();
+            torque.min(sync.max(0.0)).min((locked + fall).max(0.0))
         } else {
             torque
         };
