@@ -124,11 +124,12 @@ pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
             m = side.recv() => match m {
                 Ok(msg) => side.deliver(node, start.elapsed(), &msg),
                 Err(e) => {
+                    // Logged and counted, no pause: a socket error is reported once
+                    // (the kernel's ISO-TP keeps a link-down error until its next read,
+                    // which a frame wakes up seconds later; a 20 ms pause there held
+                    // TCU_Status back to a 30.7 ms gap in a CI run of the flood).
                     stats.receive_errors += 1;
                     log_rate_limited(&mut last_error_log, &e);
-                    // Do not spin on a socket that keeps failing; a deadline passed
-                    // meanwhile fires at once in the next turn.
-                    tokio::time::sleep(Duration::from_millis(20)).await;
                 }
             },
         }
@@ -935,5 +936,39 @@ mod tests {
         }
         assert_eq!(n, 100);
         assert_eq!(stats.sent, 100);
+    }
+
+    /// A side path that fails once, 5 ms in (a socket reporting a stored error).
+    struct FailsOnce(bool);
+    impl<N> Side<N> for FailsOnce {
+        async fn recv(&mut self) -> Result<Vec<u8>, BusError> {
+            if self.0 {
+                return std::future::pending().await;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            self.0 = true;
+            Err(BusError::Closed)
+        }
+        fn deliver(&mut self, _: &mut N, _: Timestamp, _: &[u8]) {}
+        fn flush(&mut self, _: &mut N) {}
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_side_path_error_holds_no_cycle_back() {
+        let bus = InProcessBus::new();
+        let mut port = bus.connect();
+        let mut a = ticker(7, 10);
+        let stats = realtime_with(
+            &mut a,
+            &mut port,
+            &mut FailsOnce(false),
+            tokio::time::sleep(Duration::from_millis(95)),
+            &mut |_| {},
+        )
+        .await;
+        assert_eq!(stats.receive_errors, 1);
+        assert_eq!(stats.sent, 10);
+        // A pause after the error (it was 20 ms) made the 10 ms cycle late by 15 ms.
+        assert!(stats.max_lateness < Duration::from_millis(1), "{stats:?}");
     }
 }
