@@ -100,7 +100,6 @@ def _outcomes(run) -> dict:
     keys = ["session_extended", "unlock_standing", "io_control_standing", "io_return", "unlock",
             "io_control_in_d", "clear_other_memory", "clear", "dtc_count_after_clear", "routine_in_d"]
     got = {k: run[k] for k in keys}
-    got["session_extended"] = {k: v for k, v in run["session_extended"].items()}
     got["routine_start"] = (run["routine_start"]["positive"], run["routine_start"]["record"][:2])
     got["self_test"] = (run["self_test"]["positive"], run["self_test"]["record"][:2])
     got["plant_lost"] = [dict(run[k]).get(PLANT_LOST) for k in ("dtcs_plant_lost", "dtcs_plant_back", "dtcs_after_reset")]

@@ -101,6 +101,11 @@ def open_bus(bus: str) -> can.BusABC:
     return can.Bus(interface=interface, channel=channel)
 
 
+def drive_off_at(t: float) -> Plan:
+    """D from `t` [s of the recorder's time], 30 % throttle 0.5 s later."""
+    return Plan(selector="D", throttle=30.0, selector_delay=t, throttle_delay=0.5)
+
+
 class Recorder(threading.Thread):
     """Drives DRV_Inputs every 10 ms and records every frame heard, with its kernel
     receive stamp."""
@@ -116,7 +121,7 @@ class Recorder(threading.Thread):
 
     def drive_off(self) -> None:
         """D from now, 30 % throttle 0.5 s later."""
-        self.plan = Plan(selector="D", throttle=30.0, selector_delay=time.monotonic() - self.t0, throttle_delay=0.5)
+        self.plan = drive_off_at(time.monotonic() - self.t0)
 
     def run(self) -> None:
         sender = E2ESender(self.bus, self.db, Stats())
@@ -148,7 +153,7 @@ class SimRecorder:
 
     def drive_off(self) -> None:
         """As Recorder.drive_off."""
-        self.plan = Plan(selector="D", throttle=30.0, selector_delay=self.link.now - self.t0, throttle_delay=0.5)
+        self.plan = drive_off_at(self.link.now - self.t0)
 
 
 class Tester:

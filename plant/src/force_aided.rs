@@ -205,6 +205,20 @@ pub fn parse_wear(s: &str) -> Result<[f64; 2], String> {
     }
 }
 
+/// What a worn plant says at start-up: where each clutch's plates touch [rad of motor
+/// angle], where 0x31 LearnKissPoints should find them (`plant`, `dct-sim serve`).
+pub fn plates_touch_line(plant: &PaperPlant, wear_mm: [f64; 2]) -> String {
+    let kiss = [0, 1].map(|k| {
+        plant
+            .actuator_model(k)
+            .map_or(f64::NAN, |a| a.true_kiss_angle_rad())
+    });
+    format!(
+        "clutch lining wear {} mm, {} mm: the plates touch at {:.3} rad, {:.3} rad of motor angle",
+        wear_mm[0], wear_mm[1], kiss[0], kiss[1]
+    )
+}
+
 /// A clutch and its actuator as the car has them: `plant --clutch-wear` and
 /// `plant --seized-actuator`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

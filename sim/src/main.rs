@@ -232,23 +232,16 @@ fn serve(
         ..Default::default()
     });
     let vehicle = dct_vehicle::Vehicle::builtin();
-    if clutch_wear != [0.0; 2] {
-        // As `plant` says it: where kiss-point learning should find them.
-        let p = dct_plant::force_aided::paper_plant_in(&vehicle, variant, condition);
-        let kiss = [0, 1].map(|k| {
-            p.actuator_model(k)
-                .map_or(f64::NAN, |a| a.true_kiss_angle_rad())
-        });
-        eprintln!(
-            "dct-sim serve: clutch lining wear {} mm, {} mm: the plates touch at {:.3} rad, {:.3} rad of motor angle",
-            clutch_wear[0], clutch_wear[1], kiss[0], kiss[1]
-        );
-    }
     let mut tcu = dct_tcu::Tcu::new(dct_tcu::strategy::Calibration::force_aided());
     let mut plant = dct_sim::serve::Restartable::started(
         || dct_plant::force_aided::paper_plant_in(&vehicle, variant, condition),
         Duration::ZERO,
     );
+    if let Some(p) = plant.node().filter(|_| clutch_wear != [0.0; 2]) {
+        // As `plant` says it.
+        let line = dct_plant::force_aided::plates_touch_line(p, clutch_wear);
+        eprintln!("dct-sim serve: {line}");
+    }
     let mut log = match out {
         Some(p) => Some(LogWriter::new(BufWriter::new(create(p)?), iface)),
         None => None,

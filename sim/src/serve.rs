@@ -71,8 +71,9 @@ impl<N: Node, F: Fn() -> N> Restartable<N, F> {
             self.live = Some((now, (self.make)()));
         }
     }
-    pub fn is_running(&self) -> bool {
-        self.live.is_some()
+    /// The running node, if any.
+    pub fn node(&self) -> Option<&N> {
+        self.live.as_ref().map(|(_, n)| n)
     }
 }
 

@@ -68,9 +68,8 @@ fn script(segments: &[Segment], paddles: &[(u64, u8)]) -> (DriverScript, Duratio
     (DriverScript { steps, paddles }, t + Duration::from_secs(2))
 }
 
-/// The timeline driven on the paper models: what went wrong, and how many selector
-/// moves were judged for jerk.
-fn drive(segments: &[Segment], paddles: &[(u64, u8)]) -> (Vec<String>, usize) {
+/// The timeline driven on the paper models: its trace, script and end.
+fn run(segments: &[Segment], paddles: &[(u64, u8)]) -> (Trace, DriverScript, Duration) {
     let (s, end) = script(segments, paddles);
     let cal = paper_calibration(Variant::ForceAided);
     let tr = run_script(
@@ -81,7 +80,21 @@ fn drive(segments: &[Segment], paddles: &[(u64, u8)]) -> (Vec<String>, usize) {
         Duration::from_millis(1),
     )
     .expect("in-process bus");
+    (tr, s, end)
+}
+
+/// The timeline driven on the paper models: what went wrong, and how many selector
+/// moves were judged for jerk.
+fn drive(segments: &[Segment], paddles: &[(u64, u8)]) -> (Vec<String>, usize) {
+    let (tr, s, _) = run(segments, paddles);
     violations(&tr, &s)
+}
+
+/// The largest |jerk| [m/s^3] of `jerk` (the trace's) from `from` to `to` [s].
+fn peak_jerk(tr: &Trace, jerk: &[f64], from: f64, to: f64) -> f64 {
+    jerk[tr.window(from, to)]
+        .iter()
+        .fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
 /// What went wrong in a run, judged on its trace, and how many moves were judged.
@@ -89,11 +102,7 @@ fn violations(tr: &Trace, s: &DriverScript) -> (Vec<String>, usize) {
     let mut v = Vec::new();
     let mut judged = 0;
     let jerk = tr.jerk();
-    let peak_jerk = |from, to| {
-        jerk[tr.window(from, to)]
-            .iter()
-            .fold(0.0f64, |m, x| m.max(x.abs()))
-    };
+    let peak_jerk = |from, to| peak_jerk(tr, &jerk, from, to);
     let after_start = tr.samples.iter().filter(|x| x.t >= 0.5);
     for x in after_start {
         if x.engine_rpm > ENGINE_LIMIT_RPM {
@@ -316,23 +325,11 @@ fn p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock() {
                 (p_ms, P, 0.0, 0.0),
                 (200, D, 0.0, 0.0),
             ];
-            let (s, end) = script(segs, &[]);
-            let cal = paper_calibration(Variant::ForceAided);
-            let tr = run_script(
-                Variant::ForceAided,
-                cal,
-                s.clone(),
-                end,
-                Duration::from_millis(1),
-            )
-            .expect("in-process bus");
+            let (tr, s, end) = run(segs, &[]);
             let (v, _) = violations(&tr, &s);
             assert!(v.is_empty(), "{segs:?}: {v:?}");
-            let jerk = tr.jerk();
             let from_p = (500 + launch) as f64 / 1000.0;
-            let peak = jerk[tr.window(from_p, end.as_secs_f64())]
-                .iter()
-                .fold(0.0f64, |m, x| m.max(x.abs()));
+            let peak = peak_jerk(&tr, &tr.jerk(), from_p, end.as_secs_f64());
             println!(
                 "launch {launch} ms, P {p_ms} ms, then D: peak jerk from P on {peak:.1} m/s^3"
             );

@@ -60,17 +60,9 @@ fn main() -> ExitCode {
                 seized: args.seized_actuator.contains(&(k as u8 + 1)),
             });
             let plant = dct_plant::force_aided::paper_plant_in(&vehicle, variant, condition);
-            // Where kiss-point learning should find them (0x31 LearnKissPoints).
-            let kiss = [0, 1].map(|k| {
-                plant
-                    .actuator_model(k)
-                    .map_or(f64::NAN, |a| a.true_kiss_angle_rad())
-            });
             if args.clutch_wear != [0.0; 2] {
-                eprintln!(
-                "plant: clutch lining wear {} mm, {} mm: the plates touch at {:.3} rad, {:.3} rad of motor angle",
-                args.clutch_wear[0], args.clutch_wear[1], kiss[0], kiss[1]
-            );
+                let line = dct_plant::force_aided::plates_touch_line(&plant, args.clutch_wear);
+                eprintln!("plant: {line}");
             }
             dct_io::shell::serve("plant", iface, plant, clock, events)
         }

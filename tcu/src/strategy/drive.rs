@@ -217,7 +217,8 @@ impl Strategy {
         let slip = i.engine_rpm - i.input_rpm[k];
         let torque = if slip > 0.0 {
             let j = self.cal.engine_inertia;
-            let sync = i.engine_torque_nm - j * self.input_rate[k] * RAD_S_PER_RPM
+            let locked = i.engine_torque_nm - j * self.input_rate[k] * RAD_S_PER_RPM;
+            let sync = locked
                 + j * (slip / self.cal.sync_approach.as_secs_f64() + self.cal.sync_min_rate_rpm_s)
                     * RAD_S_PER_RPM;
             // And no more than can fall to that locked value, at the rate the
@@ -226,7 +227,6 @@ impl Strategy {
             // The engine revved in P, M with the foot off: the revved launch held 114
             // Nm as the input shaft, rising with the car, met the engine still falling
             // 6500 rpm/s (75 m/s^3).
-            let locked = i.engine_torque_nm - j * self.input_rate[k] * RAD_S_PER_RPM;
             let r = self.cal.revved_launch_rate_nm_s;
             let fall = (2.0 * j * r * LAUNCH_SLIP_SHARE * slip * RAD_S_PER_RPM).sqrt();
             torque.min(sync.max(0.0)).min((locked + fall).max(0.0))
