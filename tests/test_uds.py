@@ -196,9 +196,19 @@ def _decoded(run, name):
     return [(t, m.decode(bytes.fromhex(d), decode_choices=False)) for t, i, d in run["frames"] if i == m.frame_id]
 
 
+def _heard_near(frames, sig, step):
+    """The signal in every frame heard from 10 ms before the request to 10 ms after
+    the response, and in the last frame before that: the TCU answers from the copy
+    it holds, and when the sender's frame is late (the VM's emulated CPU) that copy
+    is older than 10 ms at the request."""
+    before = [f[sig] for t, f in frames if t < step["t_req"] - 0.010][-1:]
+    return before + [f[sig] for t, f in frames if step["t_req"] - 0.010 <= t <= step["t_resp"] + 0.010]
+
+
 def test_dids_match_the_cyclic_frames_within_one_cycle(run):
     """Each DID read equals, to the coarser of the two resolutions, the signal of a
-    frame heard within one 10 ms cycle of the request-response window."""
+    frame heard within one 10 ms cycle of the request-response window, or of the
+    last one heard before it."""
     pairs = [("EngineSpeed", "ENG_Status", "ENG_Speed", 0.25),
              ("VehicleSpeed", "DCT_Status", "DCT_VehicleSpeed", 0.25),
              ("GearActual", "TCU_Status", "TCU_GearActual", 0),
@@ -208,7 +218,7 @@ def test_dids_match_the_cyclic_frames_within_one_cycle(run):
     for did, msg, sig, res in pairs:
         frames = _decoded(run, msg)
         for r in run["reads"]:
-            window = [f[sig] for t, f in frames if r["t_req"] - 0.010 <= t <= r["t_resp"] + 0.010]
+            window = _heard_near(frames, sig, r)
             assert window, f"no {msg} near a read"
             got = r["values"][did]
             assert min(abs(got - x) for x in window) <= res + 1e-9, f"{did} {got} vs {msg}.{sig} {window}"
@@ -414,7 +424,7 @@ def test_obd_speed_and_rpm_match_the_cyclic_frames_within_one_cycle(run):
         rpm = (256 * data[4] + data[5]) / 4
         for (value, msg, sig, res) in ((speed, "DCT_Status", "DCT_VehicleSpeed", 0.5),
                                        (rpm, "ENG_Status", "ENG_Speed", 0.25)):
-            window = [f[sig] for t, f in _decoded(run, msg) if s["t_req"] - 0.010 <= t <= s["t_resp"] + 0.010]
+            window = _heard_near(_decoded(run, msg), sig, s)
             assert window, f"no {msg} near {step}"
             assert min(abs(value - x) for x in window) <= res + 1e-9, f"{step}: {value} vs {msg}.{sig} {window}"
         speeds.append(speed)
@@ -436,8 +446,7 @@ def test_obd_gear_pid_a4_matches_tcu_status(run):
         data = bytes(msgs[0].data)
         assert data[:3] == bytes([0x41, 0xA4, 0x03]) and len(data) == 6, data.hex()
         gear, ratio = data[3] >> 4, (256 * data[4] + data[5]) / 1000
-        window = [f["TCU_GearActual"] for t, f in _decoded(run, "TCU_Status")
-                  if s["t_req"] - 0.010 <= t <= s["t_resp"] + 0.010]
+        window = _heard_near(_decoded(run, "TCU_Status"), "TCU_GearActual", s)
         assert gear in window, (step, gear, window)
         assert (ratio > 0) == (gear > 0), data.hex()
         ratios.setdefault(gear, set()).add(ratio)
