@@ -156,10 +156,10 @@ fn violations(tr: &Trace, s: &DriverScript) -> (Vec<String>, usize) {
 }
 
 proptest! {
-    // A fixed seed: CI runs the same 256 timelines every time (PROPTEST_RNG_SEED=N
+    // A fixed seed: CI runs the same 1024 timelines every time (PROPTEST_RNG_SEED=N
     // overrides it to try others; PROPTEST_CASES=N runs more).
     #![proptest_config(ProptestConfig {
-        cases: 256,
+        cases: 1024,
         rng_seed: proptest::test_runner::RngSeed::Fixed(11),
         ..ProptestConfig::default()
     })]
@@ -244,10 +244,19 @@ fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
 /// - the engine revved to its cut-off in P, M with the foot off, then D
 ///   (`PROPTEST_RNG_SEED=21 PROPTEST_CASES=1024`): the revved launch held 114 Nm as the
 ///   input shaft, rising with the car, met the engine still falling 6500 rpm/s, and the
-///   plates locked (75.1).
+///   plates locked (75.1);
+/// - reverse at full throttle to the cut-off, then D (`PROPTEST_RNG_SEED=21
+///   PROPTEST_CASES=1024`): the fuel cut's torque step swung the half shafts, they drove
+///   the engine past the hard guard, and the guard opened the clutch in one step (54.5;
+///   see `reverse_at_full_throttle_settles_under_the_cut_off`);
+/// - N at full throttle, then D with the foot off, M during the launch
+///   (`PROPTEST_RNG_SEED=23 PROPTEST_CASES=1024`): the launch, its torque bounded to fall
+///   to its locked value within half the slip, still locked with 40 Nm on the plates
+///   (31.2); and P at full throttle, D, M with the foot off, then D (`PROPTEST_RNG_SEED=25`,
+///   52.7). The bound is a third of the slip now.
 #[test]
 fn timelines_found_by_other_seeds_stay_within_the_invariants() {
-    let found: [&[Segment]; 11] = [
+    let found: [&[Segment]; 14] = [
         &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[
@@ -302,6 +311,24 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
             (500, M, 0.0, 0.0),
             (200, D, 0.0, 0.0),
         ],
+        &[
+            (1000, N, 0.0, 0.0),
+            (2326, P, 0.0, 0.0),
+            (3972, D, 0.0, 0.0),
+            (3729, 1, 100.0, 0.0),
+            (200, D, 100.0, 0.0),
+        ],
+        &[
+            (3385, N, 100.0, 0.0),
+            (879, D, 0.0, 0.0),
+            (200, M, 0.0, 0.0),
+        ],
+        &[
+            (541, P, 100.0, 0.0),
+            (200, D, 100.0, 0.0),
+            (500, M, 0.0, 0.0),
+            (200, D, 0.0, 0.0),
+        ],
     ];
     for segments in found {
         let (v, _) = drive(segments, &[]);
@@ -339,4 +366,32 @@ fn p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock() {
         }
     }
     assert!(worst.0 < JERK_BOUND, "{worst:?}");
+}
+
+/// Reverse at full throttle, held: no upshift can take the engine off its cut-off, so
+/// the TCU limits its torque as it nears it (`no_upshift_rev_limit_rpm`). Before, the
+/// engine met the 7000 rpm fuel cut at 54 km/h backwards; the torque step swung the half
+/// shafts, they drove the engine to 7087 rpm, and the hard guard opened and closed
+/// reverse's clutch (23.0 m/s^3, the motor at 92.4 W; 54.5 m/s^3 when D came as the
+/// guard tripped). Judged from the
+/// plant once the launch is over: the engine stays under the cut-off, each motor under
+/// the 50 W it is sized for, and the car's jerk, as the torque falls, under 15 m/s^3
+/// (13.0 measured, settling at 6892 rpm and 53 km/h; the release's torque fall through
+/// 1st is allowed 18).
+#[test]
+fn reverse_at_full_throttle_settles_under_the_cut_off() {
+    let (tr, _, end) = run(&[(12_000, 1, 100.0, 0.0)], &[]);
+    let after_launch = tr.window(3.0, end.as_secs_f64());
+    let top = tr.samples[after_launch.clone()]
+        .iter()
+        .fold(0.0f64, |m, x| m.max(x.engine_rpm));
+    let watts = tr.samples[after_launch].iter().fold(0.0f64, |m, x| {
+        m.max(x.electrical_w[0]).max(x.electrical_w[1])
+    });
+    let jerk = peak_jerk(&tr, &tr.jerk(), 3.0, 12.5);
+    let kmh = tr.samples.last().map_or(0.0, |x| x.vehicle_mps.abs() * 3.6);
+    println!("reverse held at full throttle: engine up to {top:.0} rpm, {kmh:.1} km/h, jerk {jerk:.1} m/s^3, motors up to {watts:.1} W");
+    assert!(top < 7000.0, "engine at {top:.0} rpm");
+    assert!(jerk < 15.0, "jerk {jerk:.1} m/s^3");
+    assert!(watts < 50.0, "{watts:.1} W");
 }

@@ -77,6 +77,15 @@ pub struct Calibration {
     /// 1st at full throttle). At 6800 the upshift's own flare still reached the cut-off
     /// (36 m/s^3); 6400 is just above D's full-throttle shift points (6342 measured).
     pub manual_max_rpm: f64,
+    /// In a gear with no upshift left (reverse, 6th), the engine torque limit falls
+    /// linearly from full at the first engine speed to zero at the second [rpm], so the
+    /// engine settles under its cut-off instead of hitting it: reverse at full throttle
+    /// met the 7000 rpm fuel cut at 54 km/h, the torque step swung the half shafts,
+    /// they drove the engine to 7087 rpm past the 7050 rpm hard guard, and the guard
+    /// opened and closed reverse's clutch (23 m/s^3, 92 W). From `manual_max_rpm`, where
+    /// M upshifts for the same reason; 500 rpm at the 1500 rpm/s reverse rises at full
+    /// throttle is a 0.33 s time constant, 130 Nm falling at about 390 Nm/s at first.
+    pub no_upshift_rev_limit_rpm: (f64, f64),
     /// In M, below this engine speed the TCU downshifts by itself [rpm] (lug guard).
     pub manual_min_rpm: f64,
     /// A coast downshift is skipped when the engine would turn slower than this in the
@@ -334,6 +343,7 @@ impl Calibration {
             max_rpm_after_downshift: 6000.0,
             min_rpm_after_upshift: 1100.0,
             manual_max_rpm: 6400.0,
+            no_upshift_rev_limit_rpm: (6400.0, 6900.0),
             manual_min_rpm: 1000.0,
             power_downshift_throttle_pct: 5.0,
             coast_down_min_rpm: 1200.0,

@@ -4,8 +4,12 @@ use super::{clutch_of, ClutchCmd, Inputs, Strategy, NEUTRAL, REVERSE};
 use std::time::Duration;
 
 /// A launching clutch keeps no more torque than can fall to its locked value within
-/// this share of the slip left (the rest in hand for the status's lag).
-const LAUNCH_SLIP_SHARE: f64 = 0.5;
+/// this share of the slip left (the rest in hand for the status's lag and the
+/// dual-mass flywheel's swing). At 0.5 the plates still locked with 40 Nm on them when
+/// the engine, revved in N and falling 8000 rpm/s with the foot off, met the shaft (31.2
+/// m/s^3; 52.7 revved in P, then D and M), `PROPTEST_RNG_SEED=23` and `25` with 1024
+/// timelines; at 0.35 they measure 11.4 and 14.3.
+const LAUNCH_SLIP_SHARE: f64 = 0.35;
 
 impl Strategy {
     /// No shift in progress: launch, creep, hold, and decide on the next shift.
@@ -23,6 +27,16 @@ impl Strategy {
         let Some(k) = clutch_of(self.gear) else {
             return;
         };
+        if self.gear == REVERSE || self.gear == 6 {
+            // No upshift to take the engine off its cut-off (see the calibration).
+            let (from, to) = self.cal.no_upshift_rev_limit_rpm;
+            // Linear: a smooth step (zero slope at both ends) measured more jerk, 15.1
+            // against 13.0 m/s^3, its steeper middle swinging the half shafts harder.
+            let share = (to - i.engine_rpm) / (to - from);
+            if share < 1.0 {
+                self.cap_torque(self.cal.engine_full_load_nm * share.max(0.0));
+            }
+        }
         let other = 1 - k;
         let mut pre = self.out.preselect;
         pre[k] = self.gear;
@@ -263,9 +277,44 @@ impl Strategy {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_util::{force, rolling};
+    use super::super::test_util::{force, road_kmh, rolling};
     use super::super::Selector;
     use super::*;
+
+    #[test]
+    fn without_an_upshift_left_the_engine_torque_falls_to_nothing_at_6900_rpm() {
+        let mut s = Strategy::default();
+        let mut i = rolling(Selector::R, 50.0);
+        i.engaged = [1, REVERSE];
+        i.throttle_pct = 100.0;
+        s.gear = REVERSE;
+        s.locked = true;
+        let limit = |s: &mut Strategy, i: &Inputs, rpm: f64, t: u64| {
+            let i = Inputs {
+                engine_rpm: rpm,
+                input_rpm: [rpm, rpm],
+                ..*i
+            };
+            s.step(Duration::from_millis(t), &i).torque_limit_nm
+        };
+        let full = s.cal.engine_full_load_nm;
+        assert_eq!(limit(&mut s, &i, 6400.0, 0), None);
+        assert_eq!(limit(&mut s, &i, 6650.0, 10), Some(0.5 * full));
+        assert_eq!(limit(&mut s, &i, 6950.0, 20), Some(0.0));
+        // 6th too (a fresh strategy: this one takes the car to roll backwards); 5th
+        // upshifts instead.
+        let mut s = Strategy {
+            locked: true,
+            ..Strategy::default()
+        };
+        i.selector = Selector::D;
+        i.engaged = [5, 6];
+        i.vehicle_kmh = road_kmh(&s.cal, 6650.0, 6);
+        s.gear = 6;
+        assert_eq!(limit(&mut s, &i, 6650.0, 30), Some(0.5 * full));
+        s.gear = 5;
+        assert_ne!(limit(&mut s, &i, 6650.0, 40), Some(0.5 * full));
+    }
 
     /// Standing in D with 1st and 2nd engaged, engine at 1000 rpm.
     fn standing() -> Inputs {

@@ -246,7 +246,7 @@ impl Strategy {
     }
 
     /// Lowers this step's engine torque limit to `limit` [Nm] (the lowest request wins).
-    fn cap_torque(&mut self, limit: f64) {
+    pub(super) fn cap_torque(&mut self, limit: f64) {
         let l = self.out.torque_limit_nm.map_or(limit, |l| l.min(limit));
         self.out.torque_limit_nm = Some(l);
     }
