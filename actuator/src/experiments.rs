@@ -248,6 +248,64 @@ pub fn torque_saving(with: &Trace, without: &Trace, w: (f64, f64)) -> f64 {
     1.0 - mean_abs_torque(with, w) / mean_abs_torque(without, w)
 }
 
+/// The figures the calibration scores, for one diaphragm: what `examples/calib` prints
+/// for `tools/calibrate.py` and what `tests/holdout.rs` predicts from a held-out fit.
+#[derive(Debug, Clone, Copy)]
+pub struct CalibrationFigures {
+    /// The 36 rad step's response time with and without the spring [ms] (`NAN` if it
+    /// never settles).
+    pub with_ms: f64,
+    pub without_ms: f64,
+    /// Motor torque saved by the spring during engagement and release [%].
+    pub saving_engage_pct: f64,
+    pub saving_release_pct: f64,
+    /// The normal force the no-spring actuator holds at 1.25 s of the profile [N]: it
+    /// must follow 3000 N.
+    pub without_holds_n: f64,
+    /// How long the no-spring step runs at the current limit [ms].
+    pub without_at_limit_ms: f64,
+    /// Mean motor torque saved on the 1000 N and the 3000 N plateaus [mN m].
+    pub saved_1000_mnm: f64,
+    pub saved_3000_mnm: f64,
+}
+
+impl CalibrationFigures {
+    pub fn of(p: &ActuatorParams, d: Diaphragm) -> Self {
+        let a = step_response(p, Variant::ForceAided, d);
+        let b = step_response(p, Variant::NoSpring, d);
+        let w = engagement(p, Variant::ForceAided, d);
+        let wo = engagement(p, Variant::NoSpring, d);
+        let saved = |window| (mean_abs_torque(&wo, window) - mean_abs_torque(&w, window)) * 1e3;
+        CalibrationFigures {
+            with_ms: a.response_time_s.map_or(f64::NAN, |t| t * 1e3),
+            without_ms: b.response_time_s.map_or(f64::NAN, |t| t * 1e3),
+            saving_engage_pct: torque_saving(&w, &wo, ENGAGE_WINDOW) * 100.0,
+            saving_release_pct: torque_saving(&w, &wo, DISENGAGE_WINDOW) * 100.0,
+            without_holds_n: wo
+                .iter()
+                .find(|s| s.t >= 1.25)
+                .map_or(0.0, |s| s.normal_force),
+            without_at_limit_ms: b.time_at_limit_s * 1e3,
+            saved_1000_mnm: saved(PLATEAU_1000),
+            saved_3000_mnm: saved(PLATEAU_3000),
+        }
+    }
+
+    /// In `examples/calib`'s order.
+    pub fn to_array(self) -> [f64; 8] {
+        [
+            self.with_ms,
+            self.without_ms,
+            self.saving_engage_pct,
+            self.saving_release_pct,
+            self.without_holds_n,
+            self.without_at_limit_ms,
+            self.saved_1000_mnm,
+            self.saved_3000_mnm,
+        ]
+    }
+}
+
 /// Result of the disturbance test.
 #[derive(Debug, Clone)]
 pub struct DisturbanceResult {

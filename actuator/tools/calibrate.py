@@ -11,6 +11,14 @@ stops growing over the travel, or when the downward diaphragm has no real fallin
 
   python3 actuator/tools/calibrate.py rand SEED N            # random search
   python3 actuator/tools/calibrate.py local SEED N START.json # local search from a point
+  python3 actuator/tools/calibrate.py holdout SPLIT SEED NRAND NLOCAL OUT.toml
+      # fit on a subset of the paper's results only and predict the rest (issue 14): SPLIT
+      # "savings" fits the step times and spring reductions and holds out the four torque
+      # savings and their growth with the force; "upward" fits the upward diaphragm's five
+      # figures and holds out the downward one's (its hump A, c1 is fixed at the centre of
+      # its search range: no upward figure depends on it). A random search of NRAND points,
+      # then NLOCAL local steps from the best; OUT.toml is the fitted parameter file,
+      # actuator/tests/holdout.rs evaluates it for the README.
 
 The point the shipped config came from (rounded to 4 significant digits):
   {"R": 0.1349, "kt": 0.02783, "J": 5.889e-05, "beta": 0.6925, "pre": 173.7, "kp": 62.44,
@@ -21,7 +29,7 @@ import re,subprocess,sys,os,math,random
 HERE=os.path.dirname(os.path.abspath(__file__))
 ROOT=os.path.dirname(os.path.dirname(HERE))
 base=open(os.path.join(HERE,'..','config','actuator.toml')).read()
-CALIB=os.path.join(ROOT,'target','actuator','release','examples','calib')
+CALIB=os.environ.get('DCT_CALIB',os.path.join(ROOT,'target','actuator','release','examples','calib'))
 TMP=os.environ.get('TMPDIR','/tmp')
 S36=2.0*36/(2*math.pi)*10/50
 def tables(sk,ex,A,c1,scale):
@@ -82,8 +90,57 @@ def score(r,slope):
     return sum(v*v for v in e)+10*sum(max(0,abs(v)-0.9)**2 for v in e)+pen
 space={'R':(0.1,0.8),'kt':(0.014,0.04),'J':(1.5e-5,1e-4),'beta':(0.6,0.88),'pre':(300,6000),'kp':(5,40),'kdr':(0.02,0.08),'kir':(2,15),
        'sk':(0.05,0.5),'ex':(0.7,1.3),'A':(800,2000),'c1':(1.0,1.6),'d':(0.03,0.08),'rr':(0.3,0.9),'ab':(0.02,0.06),'k':(1000,30000)}
+NAMES=['up with','up without','down with','down without','up reduction','down reduction',
+       'up saving engage','up saving release','down saving engage','down saving release']
+SPLITS={'savings':[0,1,2,3,4,5],'upward':[0,1,4,6,7]}
+HELD_FIXED={'upward':{'A':math.sqrt(800*2000),'c1':1.3}}
+def score_on(r,slope,fit):
+    """score() restricted to the fitted figures: the held-out ones, and the growth of the
+    saving when the savings are held out, do not count; the feasibility and shape
+    constraints (no-spring follows 3000 N, a falling downward segment) always do."""
+    if r is None or any(v!=v for v in r): return 1e9
+    pen=0
+    if r[4]<2940 or r[12]<2940: pen+=100
+    if 6 in fit and not (r[7]>r[6]*1.1>0): pen+=30
+    if 8 in fit and not (r[15]>r[14]*1.1>0): pen+=30
+    if slope>-300: pen+=100
+    e=errs(r); e=[e[i] for i in fit]
+    return sum(v*v for v in e)+10*sum(max(0,abs(v)-0.9)**2 for v in e)+pen
+def holdout(split,seed,nrand,nlocal,out):
+    import json
+    fit=SPLITS[split]; fixed=HELD_FIXED.get(split,{}); random.seed(seed)
+    lin={'ex','c1','beta','rr'}
+    def samp():
+        x={k:(random.uniform(a,b) if k in lin else math.exp(random.uniform(math.log(a),math.log(b)))) for k,(a,b) in space.items()}
+        x.update(fixed); return x
+    best,x=1e18,None
+    for it in range(nrand+nlocal):
+        if it<nrand or x is None:
+            y=samp()
+        else:
+            y={k:(v+random.gauss(0,0.03)*(space[k][1]-space[k][0]) if k in lin else v*math.exp(random.gauss(0,0.05))) for k,v in x.items()}
+            y['R']=max(y['R'],0.12); y['ab']=max(y['ab'],0.02); y.update(fixed)
+        r,sl=run(y); sc=score_on(r,sl,fit)
+        if sc<best:
+            best,x=sc,y
+            print(it,round(sc,3),[round(v,2) for v in errs(r)],flush=True)
+    r,_=run(x); e=errs(r)
+    print('point',json.dumps({k:float('%.4g'%v) for k,v in x.items()}))
+    for i,n in enumerate(NAMES):
+        print('%-20s %-8s %+.2f tolerances'%(n,'fitted' if i in fit else 'held out',e[i]))
+    txt,_=mk(x)
+    head=('# Held-out calibration (issue 14), split "%s": fitted on %s only.\n'
+          '# python3 actuator/tools/calibrate.py holdout %s %d %d %d %s\n# point %s\n'
+          %(split,', '.join(NAMES[i] for i in fit),split,seed,nrand,nlocal,os.path.relpath(out,ROOT) if os.path.isabs(out) else out,
+            json.dumps({k:float('%.4g'%v) for k,v in x.items()})))
+    open(out,'w').write(head+txt)
 if __name__=='__main__':
-    mode=sys.argv[1]; random.seed(int(sys.argv[2])); N=int(sys.argv[3])
+    mode=sys.argv[1]
+    if mode=='holdout':
+        if len(sys.argv)!=7 or sys.argv[2] not in SPLITS:
+            sys.exit('usage: calibrate.py holdout savings|upward SEED NRAND NLOCAL OUT.toml')
+        holdout(sys.argv[2],int(sys.argv[3]),int(sys.argv[4]),int(sys.argv[5]),sys.argv[6]); sys.exit(0)
+    random.seed(int(sys.argv[2])); N=int(sys.argv[3])
     lin={'ex','c1','beta','rr'}
     def samp():
         return {k:(random.uniform(a,b) if k in lin else math.exp(random.uniform(math.log(a),math.log(b)))) for k,(a,b) in space.items()}
