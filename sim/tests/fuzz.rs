@@ -3,11 +3,17 @@
 //! proptest drives the TCU core and the plant core with random frames (known IDs
 //! with random payloads, some with a valid E2E checksum so they get past the check;
 //! wrong lengths; unknown standard and extended IDs; remote frames) at random
-//! instants: 256 cases of 4000 frames, over a million frames a run. After every
-//! event, each node's output must decode, carry valid E2E values and stay in the
-//! DBC ranges, and the TCU must hold both clutches open while it hears no plant.
+//! instants: 256 cases of 4000 frames, over a million frames a run, once with the
+//! simple models and once with the paper models (the force-aided calibration, the
+//! paper plant). After every event, each node's output must decode, carry valid E2E
+//! values and stay in the DBC ranges, and the TCU must hold both clutches open while it
+//! hears no plant. (The nodes are not wired to each other here: whether the car stays
+//! safe when real frames go wrong is judged from the physics in `faults_paper.rs`.)
 use dct_core::{extended_id, Frame, Node};
 use dct_dbc::{decode, e2e, Messages, MESSAGES};
+use dct_plant::force_aided::paper_plant;
+use dct_plant::model::{ClutchActuator, Driveline};
+use dct_plant::Plant;
 use embedded_can::{Frame as _, Id, StandardId};
 use proptest::prelude::*;
 use std::time::Duration;
@@ -109,53 +115,70 @@ fn check_output(f: &Frame) -> Result<Messages, TestCaseError> {
     Ok(m)
 }
 
+/// The events through `tcu` and `plant`: every output checked, the TCU's clutches open
+/// while it hears no plant, the plant's forces finite, every frame counted.
+fn fuzz<A: ClutchActuator, D: Driveline>(
+    events: &[Event],
+    mut tcu: dct_tcu::Tcu,
+    mut plant: Plant<A, D>,
+) -> Result<(), TestCaseError> {
+    let mut now = Duration::ZERO;
+    // A random diagnostic frame can be an ECUReset (02 11 01 / 02 11 03), which
+    // restarts the TCU's volatile counters with it.
+    let mut reset = false;
+    for e in events {
+        now += Duration::from_micros(u64::from(e.dt_us));
+        let f = frame_of(e);
+        // A decoder on its own: never panics, and what decodes re-encodes to the same bytes.
+        if let Ok(m) = decode(f.id(), f.data()) {
+            prop_assert_eq!(m.data(), f.data());
+        }
+        for node in [&mut tcu as &mut dyn Node, &mut plant] {
+            node.handle_frame(now, &f);
+            while node.poll_timeout().is_some_and(|t| t <= now) {
+                node.handle_timeout(now);
+            }
+        }
+        while let Some(out) = tcu.poll_transmit() {
+            if let Messages::TcuClutchCmd(c) = check_output(&out)? {
+                if !tcu.inputs().plant_ok {
+                    prop_assert_eq!((c.tcu_c1_mode_raw_val(), c.tcu_c2_mode_raw_val()), (0, 0));
+                }
+            }
+        }
+        while let Some(out) = plant.poll_transmit() {
+            check_output(&out)?;
+        }
+        while let Some(ev) = tcu.poll_event() {
+            reset |= matches!(ev.kind, dct_core::EventKind::EcuReset { .. });
+        }
+        for k in 0..2 {
+            let a = plant.actuator(k).unwrap();
+            prop_assert!(a.normal_force_n.is_finite() && a.normal_force_n >= 0.0);
+        }
+    }
+    let rx = tcu.rx_stats();
+    if reset {
+        prop_assert!(rx.frames < events.len() as u64);
+    } else {
+        prop_assert_eq!(rx.frames, events.len() as u64);
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     #[test]
     fn random_frames_never_break_the_tcu_or_the_plant(events in prop::collection::vec(event(), 4000)) {
-        let mut tcu = dct_tcu::Tcu::default();
-        let mut plant = dct_plant::SimplePlant::simple();
-        let mut now = Duration::ZERO;
-        // A random diagnostic frame can be an ECUReset (02 11 01 / 02 11 03), which
-        // restarts the TCU's volatile counters with it.
-        let mut reset = false;
-        for e in &events {
-            now += Duration::from_micros(u64::from(e.dt_us));
-            let f = frame_of(e);
-            // A decoder on its own: never panics, and what decodes re-encodes to the same bytes.
-            if let Ok(m) = decode(f.id(), f.data()) {
-                prop_assert_eq!(m.data(), f.data());
-            }
-            for node in [&mut tcu as &mut dyn Node, &mut plant] {
-                node.handle_frame(now, &f);
-                while node.poll_timeout().is_some_and(|t| t <= now) {
-                    node.handle_timeout(now);
-                }
-            }
-            while let Some(out) = tcu.poll_transmit() {
-                if let Messages::TcuClutchCmd(c) = check_output(&out)? {
-                    if !tcu.inputs().plant_ok {
-                        prop_assert_eq!((c.tcu_c1_mode_raw_val(), c.tcu_c2_mode_raw_val()), (0, 0));
-                    }
-                }
-            }
-            while let Some(out) = plant.poll_transmit() {
-                check_output(&out)?;
-            }
-            while let Some(ev) = tcu.poll_event() {
-                reset |= matches!(ev.kind, dct_core::EventKind::EcuReset { .. });
-            }
-            for k in 0..2 {
-                let a = plant.actuator(k).unwrap();
-                prop_assert!(a.normal_force_n.is_finite() && a.normal_force_n >= 0.0);
-            }
-        }
-        let rx = tcu.rx_stats();
-        if reset {
-            prop_assert!(rx.frames < events.len() as u64);
-        } else {
-            prop_assert_eq!(rx.frames, events.len() as u64);
-        }
+        fuzz(&events, dct_tcu::Tcu::default(), dct_plant::SimplePlant::simple())?;
+    }
+
+    /// The same on the paper models: the force-aided calibration and the paper plant
+    /// (the binaries' defaults), whose own decoding and physics get the bad frames.
+    #[test]
+    fn random_frames_never_break_the_paper_tcu_or_plant(events in prop::collection::vec(event(), 4000)) {
+        let cal = dct_sim::paper::paper_calibration(dct_actuator::Variant::ForceAided);
+        fuzz(&events, dct_tcu::Tcu::new(cal), paper_plant(dct_actuator::Variant::ForceAided))?;
     }
 }

@@ -327,6 +327,20 @@ impl Strategy {
         self.out.preselect = pre;
         self.out.clutch = [ClutchCmd::Open; 2];
         self.out.phase = Phase::Fill;
+        if matches!(e.stage, Stage::Clamp { .. }) && self.stalling(i, frac) {
+            // Braked towards a stop while the synchronised clutch clamps: opened before
+            // the engine stalls, as when driving in the gear (`step_drive`). Braking at
+            // 55 % at 8 km/h, the engagement locked 1st at 796 rpm and clamped on until
+            // the hard guard opened it at 500 rpm, too late: the engine stalled (found
+            // with the bus faults of `sim/tests/faults_paper.rs`). Only once synchronised:
+            // while slipping the engine falls towards the shaft by design, and the
+            // guard's look-ahead on that fall would open the clutch early.
+            self.engage = None;
+            self.locked = false;
+            self.gear = e.gear;
+            self.out.phase = Phase::Idle;
+            return;
+        }
         let free = i.normal_force_n[other] <= self.cal.interlock_force_n;
         let releasing = self.release.is_some_and(|r| r.active[k]);
         e.stage = match e.stage {
