@@ -90,6 +90,16 @@ def score(r,slope):
     return sum(v*v for v in e)+10*sum(max(0,abs(v)-0.9)**2 for v in e)+pen
 space={'R':(0.1,0.8),'kt':(0.014,0.04),'J':(1.5e-5,1e-4),'beta':(0.6,0.88),'pre':(300,6000),'kp':(5,40),'kdr':(0.02,0.08),'kir':(2,15),
        'sk':(0.05,0.5),'ex':(0.7,1.3),'A':(800,2000),'c1':(1.0,1.6),'d':(0.03,0.08),'rr':(0.3,0.9),'ab':(0.02,0.06),'k':(1000,30000)}
+# Parameters searched on a linear scale; the others on a log scale.
+LIN={'ex','c1','beta','rr'}
+def sample():
+    """A random point of `space`."""
+    return {k:(random.uniform(a,b) if k in LIN else math.exp(random.uniform(math.log(a),math.log(b)))) for k,(a,b) in space.items()}
+def perturb(x):
+    """A local search's step from `x`."""
+    y={k:(v+random.gauss(0,0.03)*(space[k][1]-space[k][0]) if k in LIN else v*math.exp(random.gauss(0,0.05))) for k,v in x.items()}
+    y['R']=max(y['R'],0.12); y['ab']=max(y['ab'],0.02)
+    return y
 NAMES=['up with','up without','down with','down without','up reduction','down reduction',
        'up saving engage','up saving release','down saving engage','down saving release']
 SPLITS={'savings':[0,1,2,3,4,5],'upward':[0,1,4,6,7]}
@@ -109,17 +119,10 @@ def score_on(r,slope,fit):
 def holdout(split,seed,nrand,nlocal,out):
     import json
     fit=SPLITS[split]; fixed=HELD_FIXED.get(split,{}); random.seed(seed)
-    lin={'ex','c1','beta','rr'}
-    def samp():
-        x={k:(random.uniform(a,b) if k in lin else math.exp(random.uniform(math.log(a),math.log(b)))) for k,(a,b) in space.items()}
-        x.update(fixed); return x
     best,x=1e18,None
     for it in range(nrand+nlocal):
-        if it<nrand or x is None:
-            y=samp()
-        else:
-            y={k:(v+random.gauss(0,0.03)*(space[k][1]-space[k][0]) if k in lin else v*math.exp(random.gauss(0,0.05))) for k,v in x.items()}
-            y['R']=max(y['R'],0.12); y['ab']=max(y['ab'],0.02); y.update(fixed)
+        y=sample() if it<nrand or x is None else perturb(x)
+        y.update(fixed)
         r,sl=run(y); sc=score_on(r,sl,fit)
         if sc<best:
             best,x=sc,y
@@ -141,20 +144,13 @@ if __name__=='__main__':
             sys.exit('usage: calibrate.py holdout savings|upward SEED NRAND NLOCAL OUT.toml')
         holdout(sys.argv[2],int(sys.argv[3]),int(sys.argv[4]),int(sys.argv[5]),sys.argv[6]); sys.exit(0)
     random.seed(int(sys.argv[2])); N=int(sys.argv[3])
-    lin={'ex','c1','beta','rr'}
-    def samp():
-        return {k:(random.uniform(a,b) if k in lin else math.exp(random.uniform(math.log(a),math.log(b)))) for k,(a,b) in space.items()}
     if mode=='local':
         import json; x=json.load(open(sys.argv[4]))
     else:
-        x=samp()
+        x=sample()
     r,sl=run(x); best=score(r,sl)
     for it in range(N):
-        if mode=='local':
-            y={k:(v+random.gauss(0,0.03)*(space[k][1]-space[k][0]) if k in lin else v*math.exp(random.gauss(0,0.05))) for k,v in x.items()}
-            y['R']=max(y['R'],0.12); y['ab']=max(y['ab'],0.02)
-        else:
-            y=samp()
+        y=perturb(x) if mode=='local' else sample()
         r,sl=run(y); s=score(r,sl)
         if s<best:
             best=s; x=y

@@ -15,10 +15,13 @@ use dct_core::{Frame, Node, Timestamp};
 use dct_io::run::Lockstep;
 use dct_plant::force_aided::{paper_plant, PaperPlant};
 use dct_sim::paper::paper_calibration;
-use dct_sim::{DriverScript, ScriptedDriver};
+use dct_sim::ScriptedDriver;
+mod paper_drives;
 use embedded_can::Frame as _;
+use paper_drives::{script, segment, Segment, ENGINE_LIMIT_RPM, STALL_RPM};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 /// Per-frame fault rates [-] and the longest delay.
@@ -28,9 +31,6 @@ const DELAY: f64 = 0.02;
 const CORRUPT: f64 = 0.01;
 const MAX_DELAY_MS: u64 = 30;
 
-/// The engine's limit and stall speed [rpm], as in `safety_paper.rs`.
-const ENGINE_LIMIT_RPM: f64 = 7100.0;
-const STALL_RPM: f64 = 300.0;
 /// A clamp force under this is a drag, not a closed clutch [N] (the kiss point takes
 /// about 100 N).
 const DRAG_N: f64 = 100.0;
@@ -84,7 +84,7 @@ struct Faulty<N> {
     rng: Rng,
     silences: Vec<(Duration, Duration)>,
     held: Vec<(Timestamp, Frame)>,
-    ready: Vec<Frame>,
+    ready: VecDeque<Frame>,
     now: Timestamp,
     counts: Counts,
     /// No faults at all (to tell a fault's doing from the drive's).
@@ -98,7 +98,7 @@ impl<N: Node> Faulty<N> {
             rng: Rng(seed | 1),
             silences,
             held: Vec::new(),
-            ready: Vec::new(),
+            ready: VecDeque::new(),
             now: Duration::ZERO,
             counts: Counts::default(),
             clean: false,
@@ -108,7 +108,7 @@ impl<N: Node> Faulty<N> {
     fn fault(&mut self, mut f: Frame) {
         self.counts.sent += 1;
         if self.clean {
-            self.ready.push(f);
+            self.ready.push_back(f);
             return;
         }
         if self
@@ -139,10 +139,10 @@ impl<N: Node> Faulty<N> {
             return;
         }
         if self.rng.chance(DUPLICATE) {
-            self.ready.push(f);
+            self.ready.push_back(f);
             self.counts.duplicated += 1;
         }
-        self.ready.push(f);
+        self.ready.push_back(f);
     }
 }
 
@@ -164,7 +164,7 @@ impl<N: Node> Node for Faulty<N> {
         while let Some(f) = self.inner.poll_transmit() {
             self.fault(f);
         }
-        (!self.ready.is_empty()).then(|| self.ready.remove(0))
+        self.ready.pop_front()
     }
     fn poll_timeout(&self) -> Option<Timestamp> {
         let held = self.held.iter().map(|(t, _)| *t).min();
@@ -180,21 +180,15 @@ impl<N: Node> Node for Faulty<N> {
 /// false the plant's, true the TCU's) and the injector's seed.
 #[derive(Debug, Clone)]
 struct Case {
-    segments: Vec<(u64, u8, f64, f64)>,
+    segments: Vec<Segment>,
     paddles: Vec<(u64, u8)>,
     losses: Vec<(u64, u64, bool)>,
     seed: u64,
 }
 
 fn case() -> impl Strategy<Value = Case> {
-    let segment = (
-        prop_oneof![200u64..1000, 1000u64..4000],
-        prop_oneof![3 => Just(3u8), 2 => Just(4u8), 1 => 0u8..5],
-        prop_oneof![Just(0.0), Just(100.0), 0.0..100.0f64],
-        prop_oneof![4 => Just(0.0), 1 => 0.0..60.0f64],
-    );
     (
-        prop::collection::vec(segment, 2..8),
+        prop::collection::vec(segment(), 2..8),
         prop::collection::vec((500u64..15_000, 1u8..3), 0..6),
         prop::collection::vec((500u64..15_000, 50u64..1500, any::<bool>()), 0..3),
         any::<u64>(),
@@ -288,18 +282,7 @@ impl Judge {
 /// The case driven (`clean`: without any fault, to tell a fault's doing from the
 /// drive's): its judge and the faults applied.
 fn drive_with(c: &Case, clean: bool) -> (Judge, Counts) {
-    let mut t = Duration::from_millis(500);
-    let mut steps = vec![(Duration::ZERO, 0, 0.0, 0.0)];
-    for (ms, sel, thr, brk) in &c.segments {
-        steps.push((t, *sel, *thr, *brk));
-        t += Duration::from_millis(*ms);
-    }
-    let end = t + Duration::from_secs(2);
-    let paddles = c
-        .paddles
-        .iter()
-        .map(|(at, r)| (Duration::from_millis(*at), *r))
-        .collect();
+    let (script, end) = script(&c.segments, &c.paddles);
     let window = |whose: Option<bool>| {
         c.losses
             .iter()
@@ -316,7 +299,7 @@ fn drive_with(c: &Case, clean: bool) -> (Judge, Counts) {
     );
     tcu.clean = clean;
     plant.clean = clean;
-    let mut driver = ScriptedDriver::new(DriverScript { steps, paddles });
+    let mut driver = ScriptedDriver::new(script);
     let mut ls = Lockstep::new(3);
     let mut judge = Judge::new(window(None));
     let mut now = Duration::ZERO;
