@@ -12,6 +12,13 @@
 //! - **phase durations**: from the instant the TCU's shift phase becomes Fill, Torque,
 //!   Inertia, End and Idle again (the strategy's own state, sampled every 1 ms);
 //!   the shift time is fill + torque + inertia, as the paper counts its 0.9 s.
+//! - **phases from the physics** ([`PhysicalPhases`]): the torque phase from the first
+//!   on-coming clutch torque to the off-going clutch's zero torque, the inertia phase
+//!   from the on-coming clutch's slip reversal (its slip stops growing with the car and
+//!   starts to fall: the largest slip between the first on-coming torque and the
+//!   synchronisation) to the synchronisation (the on-coming slip reaches zero), all from
+//!   the driveline's clutch torques and speeds, sampled every 1 ms. They do not read the
+//!   TCU's timers, so they can disagree with them.
 //! - **jerk**: the vehicle's longitudinal acceleration (derivative of the vehicle speed)
 //!   low-pass filtered as a passenger feels it (2nd-order Butterworth, 10 Hz), then
 //!   differentiated.
@@ -234,7 +241,59 @@ impl ShiftTimes {
     }
 }
 
+/// A clutch carries torque from this magnitude on [Nm]: above the solver's rounding
+/// (an open clutch reports exactly 0) and far below the ~70 Nm of the shift, so an
+/// instant found with it is within one sample of the first (or last) torque.
+pub const CARRYING_NM: f64 = 1.0;
+
+/// Instants [s] of the 1 -> 2 shift measured from the driveline, not from the TCU.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhysicalPhases {
+    /// First sample at or after the fill's start with the on-coming clutch carrying torque.
+    pub torque_start: f64,
+    /// First sample after that with the off-going clutch carrying none.
+    pub torque_end: f64,
+    /// The on-coming slip's reversal: its largest value from `torque_start` to `sync`.
+    pub inertia_start: f64,
+    /// First sample after `torque_end` with the on-coming slip at zero or below.
+    pub sync: f64,
+}
+
+impl PhysicalPhases {
+    pub fn torque_s(&self) -> f64 {
+        self.torque_end - self.torque_start
+    }
+    pub fn inertia_s(&self) -> f64 {
+        self.sync - self.inertia_start
+    }
+}
+
 impl Trace {
+    /// The 1 -> 2 shift's torque and inertia phases measured from the physics (clutch 2
+    /// on-coming, clutch 1 off-going), searched from the TCU's fill start `from` on.
+    pub fn physical_phases(&self, from: f64) -> Option<PhysicalPhases> {
+        let (off, on) = (0, 1);
+        let slip = |s: &Sample| s.engine_rpm - s.input_rpm[on];
+        let after = |t: f64| self.samples.iter().filter(move |s| s.t >= t);
+        let torque_start = after(from)
+            .find(|s| s.clutch_torque_nm[on].abs() >= CARRYING_NM)?
+            .t;
+        let torque_end = after(torque_start)
+            .find(|s| s.clutch_torque_nm[off].abs() < CARRYING_NM)?
+            .t;
+        let sync = after(torque_end).find(|s| slip(s) <= 0.0)?.t;
+        let inertia_start = self.samples[self.window(torque_start, sync)]
+            .iter()
+            .max_by(|a, b| slip(a).total_cmp(&slip(b)))?
+            .t;
+        Some(PhysicalPhases {
+            torque_start,
+            torque_end,
+            inertia_start,
+            sync,
+        })
+    }
+
     /// The phase instants of the first 1 -> 2 shift, if it ran to completion: the
     /// samples' gears and phase through the log analyser's definition of a shift
     /// ([`crate::analysis::find_shifts`]), sampled every millisecond.
@@ -358,6 +417,9 @@ pub fn butterworth2(x: &[f64], fc_hz: f64, fs_hz: f64) -> Vec<f64> {
 pub struct Summary {
     pub times: ShiftTimes,
     pub times_no_spring: ShiftTimes,
+    /// The same shifts' phases measured from the driveline.
+    pub physics: PhysicalPhases,
+    pub physics_no_spring: PhysicalPhases,
     pub peak_jerk: f64,
     pub mean_power_w: f64,
     pub mean_power_no_spring_w: f64,
@@ -397,6 +459,22 @@ impl std::fmt::Display for Summary {
             n.end_s(),
             n.shift_s()
         )?;
+        for (name, p) in [
+            ("with spring", &self.physics),
+            ("no spring", &self.physics_no_spring),
+        ] {
+            writeln!(
+                f,
+                "from the physics ({name}): torque phase {:.3} s (first on-coming torque at \
+                 {:.3} s to the off-going clutch's zero torque), inertia phase {:.3} s (slip \
+                 reversal at {:.3} s to synchronisation at {:.3} s)",
+                p.torque_s(),
+                p.torque_start,
+                p.inertia_s(),
+                p.inertia_start,
+                p.sync
+            )?;
+        }
         writeln!(
             f,
             "peak jerk (10 Hz comfort-filtered), fill start to 0.5 s after the shift: {:.2} m/s^3",
@@ -426,6 +504,8 @@ pub fn summarise(with: &Trace, without: &Trace) -> Option<Summary> {
     Some(Summary {
         times: t,
         times_no_spring: n,
+        physics: with.physical_phases(t.fill)?,
+        physics_no_spring: without.physical_phases(n.fill)?,
         peak_jerk: with.peak_jerk(t.fill, t.done + 0.5),
         mean_power_w: with.mean_abs_power_w(1, t.fill, t.done),
         mean_power_no_spring_w: without.mean_abs_power_w(1, n.fill, n.done),

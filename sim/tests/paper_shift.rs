@@ -50,6 +50,35 @@ fn phase_durations_match_the_paper() {
     }
 }
 
+/// The same phases measured from the driveline instead of the TCU's state (the TCU's
+/// torque phase ends on a 200 ms timer, so its own duration cannot fail): the torque
+/// phase from the first on-coming clutch torque to the off-going clutch's zero torque,
+/// the inertia phase from the on-coming slip's reversal to synchronisation
+/// (`Trace::physical_phases`). Each within 20 % of the paper's 0.2 and 0.6 s, in this
+/// order in time, with the slip's reversal no earlier than the off-going clutch's
+/// release (the engine cannot be pulled down while the off-going clutch holds it) and
+/// no more than 20 ms after it.
+#[test]
+fn phases_measured_from_the_physics_match_the_paper() {
+    let (_, _, s) = runs();
+    for (name, p, t) in [
+        ("with spring", s.physics, s.times),
+        ("without spring", s.physics_no_spring, s.times_no_spring),
+    ] {
+        let msg = format!("{name}: {p:?}, TCU {t:?}");
+        assert!(within(p.torque_s(), 0.2, 0.2), "torque phase: {msg}");
+        assert!(within(p.inertia_s(), 0.6, 0.2), "inertia phase: {msg}");
+        assert!(t.fill <= p.torque_start, "{msg}");
+        assert!(p.torque_start < p.torque_end, "{msg}");
+        let lag = p.inertia_start - p.torque_end;
+        assert!(
+            (0.0..=0.02).contains(&lag),
+            "slip reversal {lag} s after the release: {msg}"
+        );
+        assert!(p.sync < t.done, "{msg}");
+    }
+}
+
 /// The fill drives the on-coming motor through the clearance at the current limit and
 /// brakes it (negative current) before the kiss point; the plates then touch softly.
 ///
@@ -167,6 +196,24 @@ fn the_readme_states_the_figures_of_a_fresh_run() {
             t.torque_s()
         ),
         format!("inertia phase {:.3} s", t.inertia_s()),
+        format!(
+            "torque phase {:.3} s and inertia phase {:.3} s",
+            s.physics.torque_s(),
+            s.physics.inertia_s()
+        ),
+        format!(
+            "without the spring {:.3} and {:.3} s",
+            s.physics_no_spring.torque_s(),
+            s.physics_no_spring.inertia_s()
+        ),
+        format!(
+            "the plates touch {:.0} ms later",
+            1e3 * (s.physics_no_spring.torque_start - s.physics.torque_start)
+        ),
+        format!(
+            "{:.0} ms before the plates lock",
+            1e3 * (s.physics.sync - t.end)
+        ),
         format!("peak jerk {:.2} m/s^3", s.peak_jerk),
         format!(
             "peak electrical power of the on-coming motor {:.1} W",

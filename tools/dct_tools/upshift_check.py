@@ -121,7 +121,8 @@ def check_upshift(db: Any, series: dict[str, Series], t_ref: float) -> Result:
     g1 = _choice(db, msg, "TCU_GearActual", "Gear1")
     g2 = _choice(db, msg, "TCU_GearActual", "Gear2")
     rows = analysis.shift_rows(series, t_ref)
-    r.data.update(gear1_at_s=None, gear2_at_s=None, shift_start_s=None, phases=[], phase_ms={}, gear2_in_phase=None)
+    r.data.update(gear1_at_s=None, gear2_at_s=None, shift_start_s=None, phases=[], phase_ms={}, gear2_in_phase=None,
+                  slip_reversal_s=None, sync_s=None, inertia_from_slip_ms=None)
     if not rows:
         r.fail("no decodable TCU_Status frames")
         return r
@@ -157,11 +158,35 @@ def check_upshift(db: Any, series: dict[str, Series], t_ref: float) -> Result:
     seq = [p.name for p in sh.phases]
     r.data["phases"] = seq
     r.data["phase_ms"] = {name: _ms(d) for name, d in sh.phase_durations().items()}
+    torque = next((p.start for p in sh.phases if p.name == "Torque"), None)
+    r.data.update(inertia_from_slip(series, t_ref, torque) if torque is not None else {})
     if seq != list(PHASES):
         r.fail(f"shift phases ran {' > '.join(seq) or '(none)'}, expected {' > '.join(PHASES)}")
     if seq and sh.idle_at is None and not sh.aborted:
         r.fail("shift phase never returns to Idle")
     return r
+
+
+def inertia_from_slip(series: dict[str, Series], t_ref: float, torque_start: float) -> dict[str, float | None]:
+    """The 1 -> 2 upshift's inertia phase from the plant's speeds on the bus, not from the TCU's
+    phases: the on-coming clutch's slip (ENG_Speed - DCT_InputSpeed2, each DCT_Status frame with the
+    last ENG_Status before it) reverses (its largest value after the TCU's Torque phase starts, up to
+    the synchronisation) and reaches zero (the synchronisation). The same definition as the closed
+    loop's `Trace::physical_phases` (sim/src/paper.rs), on the bus's quantised values."""
+    eng, dct = series["ENG_Status"], series["DCT_Status"]
+    none = {"slip_reversal_s": None, "sync_s": None, "inertia_from_slip_ms": None}
+    slip, j = [], -1
+    for t, v in zip(dct.times, dct.values):
+        while j + 1 < len(eng.times) and eng.times[j + 1] <= t:
+            j += 1
+        if j >= 0 and t - t_ref >= torque_start:
+            slip.append((t - t_ref, eng.values[j]["ENG_Speed"] - v["DCT_InputSpeed2"]))
+    end = next((i for i, (_, s) in enumerate(slip) if s <= 0.0), None)
+    if end is None or end == 0:
+        return none
+    reversal = max(slip[:end], key=lambda x: x[1])[0]
+    return {"slip_reversal_s": round(reversal, 6), "sync_s": round(slip[end][0], 6),
+            "inertia_from_slip_ms": _ms(slip[end][0] - reversal)}
 
 
 # --------------------------------------------------------------------------- c. forces
@@ -343,6 +368,8 @@ def render(out: dict[str, Any], opt: Options) -> str:
                  f"{_fmt(u.data['gear2_at_s'])} s, shift from {_fmt(u.data['shift_start_s'])} s, actual=2 during {_fmt(u.data['gear2_in_phase'])}")
     for p, ms in u.data["phase_ms"].items():
         lines.append(f"  {p:<8} {_fmt(ms):>9} ms")
+    lines.append(f"  inertia from the slip: {_fmt(u.data.get('inertia_from_slip_ms'))} ms (reversal at "
+                 f"{_fmt(u.data.get('slip_reversal_s'))} s, synchronised at {_fmt(u.data.get('sync_s'))} s)")
     lines.append(f"c. clutch forces (Force>{opt.force_on:g} N held {opt.force_hold * 1e3:g} ms -> >{opt.force_min:g} N; "
                  f"Open held {opt.open_hold * 1e3:g} ms -> <{opt.open_max:g} N; lag <= {opt.max_lag * 1e3:g} ms)")
     for r in out["clutches"]:
