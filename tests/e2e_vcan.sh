@@ -31,9 +31,10 @@ start_probe "$out/e2e"
 trap stop_probe EXIT # an early exit must not leave a SCHED_FIFO 90 process behind
 rt 60 candump -r 4194304 -L vcan0 > "$live" &
 dump=$!
-# P for 3 s (while the nodes start), then D, then 25 % throttle 0.5 s later.
+# P for 3 s (while the nodes start), then D, then 25 % throttle 0.5 s later, for
+# DCT_E2E_DRIVE_S s (default 15; tools/host-clock-figures drives longer).
 rt 60 "$py/dct-drive" --interface socketcan --channel vcan0 --e2e autosar-e2e --selector D --throttle 25 \
-    --selector-delay 3 --throttle-delay 0.5 --duration 15 > "$out/drive.log" 2>&1 &
+    --selector-delay 3 --throttle-delay 0.5 --duration "${DCT_E2E_DRIVE_S:-15}" > "$out/drive.log" 2>&1 &
 drive=$!
 wait_for_driver e2e "$live" "$out/drive.log" || exit 1
 RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 --events "$out/plant.events" 2> "$out/plant.log" &

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 
+import reliability_bounds
 import stall_evidence
 from dct_tools import analysis, candump, e2e, load_db
 from dct_tools import events as node_events
@@ -66,6 +67,11 @@ OPEN, FORCE = (_choice("TCU_ClutchCmd", "TCU_C1_Mode", n) for n in ("Open", "For
 assert (OPEN, FORCE) == tuple(_choice("TCU_ClutchCmd", "TCU_C2_Mode", n) for n in ("Open", "Force"))
 # Injected frames per kind (tests/faults_vcan.sh passes these to inject.py).
 N_INJECT = 50
+# The TCU stamps a frame when it processes it, not with its arrival on the bus: a TCU woken
+# a few ms late sees a gap longer than the log's.
+TCU_LATE_S = 0.006
+# The plant's status messages the TCU supervises.
+PLANT_STATUS = ("ENG_Status", "DCT_Status", "ACT1_Status", "ACT2_Status")
 
 
 # ----------------------------------------------------------------- the log
@@ -531,25 +537,45 @@ def analyse(c: Campaign) -> dict:
     if d0 and d1:
         grow = {k: int(d1.sig[k] - d0.sig[k]) for k in keys}
         p5["tcu_counters"] = grow
-        # What the log says the TCU should have counted (frames it reads with a wrong
-        # length; frames of IDs it does not read, but not its own, which it never receives).
-        lo, hi = d0.t, d1.t
-        span = [f for f in c.frames if lo < f.timestamp <= hi]
         reads = {ID[n] for n in TCU_READS}
-        known = set(LENGTH)
-        own = sum(len(c.between(n, lo + 1e-9, hi + 1e-9)) for n in TCU_TX)
-        p5["log_expected"] = {
-            # IDs not in the DBC, and DBC IDs the TCU does not read (its own frames excepted:
-            # it never receives them)
-            "TCU_Diag_Unknown": sum(1 for f in span if f.arbitration_id not in known
-                                    or (f.arbitration_id not in reads and len(f.data) == LENGTH[f.arbitration_id])) - own,
-            # any DBC ID with a length other than the DBC's
-            "TCU_Diag_Malformed": sum(1 for f in span if f.arbitration_id in known and len(f.data) != LENGTH[f.arbitration_id]),
-            # frames of the protected messages the TCU checks with a wrong CRC (frames with a valid
-            # CRC but a wrong counter are dropped too, and not in this count)
-            "TCU_Diag_E2eDropped": sum(1 for f in span if f.arbitration_id in CHECKED and len(f.data) == 8
-                                       and not genuine(DB, CHECKED[f.arbitration_id], bytes(f.data))),
-        }
+        diag = {m.frame_id for m in DB.messages if m.dbc and any(k in m.dbc.attributes for k in ("DiagRequest", "DiagResponse"))}
+        dbc_len = {m.frame_id: m.length for m in DB.messages if not m.is_extended_frame}
+        transport = lambda f: f.arbitration_id in diag and 1 <= len(f.data) <= dbc_len[f.arbitration_id]  # noqa: E731
+
+        def log_expected(lo: float, hi: float) -> dict[str, int]:
+            """What the log says the TCU may have counted between two of its TCU_Diag frames.
+            Upper bounds, by the rules of dct_dbc::receive (every DBC message, not only the
+            cyclic ones): a DBC ID with a length other than the DBC's is malformed, except a
+            diagnostic message's 1 to 8 bytes (ISO-TP, unpadded), which a node that does not
+            serve that ID ignores; an ID not in the DBC, or one the TCU does not read, is
+            unknown (its own frames excepted: it never receives them). The TCU may count
+            fewer (frames lost in its socket under the flood), never more."""
+            span = [f for f in c.frames if lo < f.timestamp <= hi]
+            own = sum(len(c.between(n, lo + 1e-9, hi + 1e-9)) for n in TCU_TX)
+            std = [f for f in span if not f.is_extended]
+            return {
+                "TCU_Diag_Unknown": sum(1 for f in std if f.arbitration_id not in dbc_len or transport(f)
+                                        or (f.arbitration_id not in reads and len(f.data) == dbc_len[f.arbitration_id]))
+                + sum(1 for f in span if f.is_extended) - own,
+                "TCU_Diag_Malformed": sum(1 for f in std if f.arbitration_id in dbc_len
+                                          and len(f.data) != dbc_len[f.arbitration_id] and not transport(f)),
+                # frames of the protected messages the TCU checks with a wrong CRC (frames with a
+                # valid CRC but a wrong counter are dropped too, and not in this count)
+                "TCU_Diag_E2eDropped": sum(1 for f in span if f.arbitration_id in CHECKED and len(f.data) == 8
+                                           and not genuine(DB, CHECKED[f.arbitration_id], bytes(f.data))),
+            }
+
+        # A counter saturates at its signal's maximum (16 bits): each is compared with the log
+        # up to its last TCU_Diag below that, and the table says when it saturated.
+        diag_msg = DB.get_message_by_name("TCU_Diag")
+        p5["log_expected"], p5["saturated_after_s"] = {}, {}
+        for k in keys[:3]:
+            top = diag_msg.get_signal_by_name(k).maximum
+            below = [m for m in c.between("TCU_Diag", d0.t, d1.t + 1e-9) if m.sig[k] < top]
+            last = below[-1] if below else d0
+            p5["log_expected"][k] = (int(last.sig[k] - d0.sig[k]), log_expected(d0.t, last.t)[k])
+            if d1.sig[k] >= top:
+                p5["saturated_after_s"][k] = round(last.t - first_flood, 1)
         for k in keys[:3]:
             if grow[k] <= 0:
                 fail(f"flood: {k} did not grow ({grow[k]})")
@@ -597,6 +623,34 @@ def analyse(c: Campaign) -> dict:
     p5["gear_dtc_unexplained"] = [round(t - t0, 3) for t in raised if not any(0 <= t - ti <= 0.05 for ti in impostors)]
     if foreign:
         fail(f"flood: the TCU's gear changed without a shift of its own: {p5['foreign_gear_changes']}")
+    # The TCU cannot count more unknown or malformed frames than the bus carried.
+    for k, (got, most) in p5.get("log_expected", {}).items():
+        if k != "TCU_Diag_E2eDropped" and got > most:
+            fail(f"flood: {k} +{got}, more than the log's {most}")
+    # Each plant-status loss the TCU detected in the flood must be real: the message's frames
+    # that E2E accepts (its receiver replayed over every frame of the ID) had none for 25 ms
+    # (less TCU_LATE_S) before it. Each TCU_FaultActive must follow such a loss within 0.5 s.
+    losses, unexplained = [], []
+    for n in PLANT_STATUS:
+        msg = DB.get_message_by_name(n)
+        lost_at = c.tcu_loss_times(n)
+        acc: list[float] = []
+        simulate_receiver(c.raw(msg, t0 - 1.0, t1 + 0.5), lost_at, t0, t1, accepted=acc, name=n)
+        for tl in (t for t in lost_at if t0 <= t < t1):
+            before = [a for a in acc if a < tl]
+            gap = tl - before[-1] if before else float("inf")
+            entry = (n, round(tl - t0, 3), round(gap * 1e3, 1))
+            losses.append(entry)
+            if gap < 0.025 - TCU_LATE_S:
+                unexplained.append(entry)
+    p5["losses"] = sorted(losses, key=lambda x: x[1])
+    if unexplained:
+        fail(f"flood: the TCU lost {unexplained} with E2E-valid frames less than 25 ms before")
+    lost_t = [t0 + x[1] for x in losses]
+    p5["unexplained_fault_frames"] = sum(1 for m in fl_st if m.sig["TCU_FaultActive"]
+                                         and not any(0 <= m.t - tl <= 0.5 for tl in lost_t))
+    if p5["unexplained_fault_frames"]:
+        fail(f"flood: TCU_FaultActive in {p5['unexplained_fault_frames']} TCU_Status with no loss before them")
     r["flood"] = p5
 
     # --- 6. injection
@@ -680,7 +734,6 @@ def analyse(c: Campaign) -> dict:
     # frame dropped (a VM stall reordering frames) leaves 20 ms, so a driver frame
     # late by over 5 ms then trips the timeout.
     # Faults are allowed only after such a gap (and are reported).
-    TCU_LATE_S = 0.006
 
     def gaps_over(ts: list[float], lim: float) -> list[tuple[float, float]]:
         return [(a, b) for a, b in zip(ts, ts[1:]) if b - a > lim and b > t0 - 0.5 and a < t1]
@@ -730,6 +783,7 @@ def analyse(c: Campaign) -> dict:
     if bad:
         fail(f"injection: a gear change other than a schedule upshift during the injection ({seq})")
     r["inject"] = p6
+    r["failures"] += reliability_bounds.violations(r)
     return r
 
 
@@ -848,16 +902,22 @@ def table(r: dict) -> str:
     ]
     per = p5["periods"]
     cnt = p5.get("tcu_counters", {})
+    sat, exp = p5.get("saturated_after_s", {}), p5.get("log_expected", {})
     rows.append((
         "`cangen vcan0 -g 0 -i` flood (random IDs, DLC, data; SCHED_OTHER nice 19)",
         f"{p5['flood_frames']} frames in {p5['duration_s']:.1f} s ({p5['rate_fps']:.0f}/s)",
-        f"TCU_Diag_Unknown +{cnt.get('TCU_Diag_Unknown')}, _Malformed +{cnt.get('TCU_Diag_Malformed')}, "
-        f"_E2eDropped +{cnt.get('TCU_Diag_E2eDropped')}, _Timeouts +{cnt.get('TCU_Diag_Timeouts')}; "
+        ", ".join(f"{'TCU_Diag' if k == 'TCU_Diag_Unknown' else ''}_{k.split('_')[-1]} +{cnt.get(k)}"
+                  + (f" (saturated at 65535 after {sat[k]} s; by then +{exp[k][0]}, of {exp[k][1]} in the log)"
+                     if k in sat else f" (of {exp[k][1]} in the log)" if k in exp and k != "TCU_Diag_E2eDropped" else "")
+                  for k in ("TCU_Diag_Unknown", "TCU_Diag_Malformed", "TCU_Diag_E2eDropped"))
+        + f", _Timeouts +{cnt.get('TCU_Diag_Timeouts')}; "
         f"TCU_FaultActive in {p5['fault_frames']} of {p5['status_frames']} TCU_Status {p5['dtcs']}; "
         f"(gear actual, target) went through {len(p5['gears'])} states, {p5['gears'][0]} to {p5['gears'][-1]}; "
         f"{len(p5['impostors'])} flood frame(s) on DCT_Status passed E2E with gears not the plant's "
         f"{[g for _, g in p5['impostors']]}, GearImplausible raised {p5['gear_dtc_raised']} time(s) after them "
-        f"(in {p5['gear_dtc_frames']} TCU_Status)",
+        f"(in {p5['gear_dtc_frames']} TCU_Status); {len(p5['losses'])} plant-status loss(es) detected "
+        f"{[(n, f'{ms:.1f} ms without a valid frame') for n, _, ms in p5['losses']]}, "
+        f"{p5['unexplained_fault_frames']} TCU_FaultActive without one",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
         + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"
         + (f", longest {max(p5['stalls_ms']):.1f} ms" if p5["stalls_ms"] else ""),
@@ -892,8 +952,9 @@ def table(r: dict) -> str:
                      f"{p7['gears']}, none but its own shifts; both clutches Open in {p7['both_open_cmds']} TCU_ClutchCmd; "
                      f"the plant's gears {p7['plant_gears']}; vehicle speed {p7['speed_kmh'][0]} -> {p7['speed_kmh'][1]} km/h",
                      "-"))
-    out = ["| fault | how many | observed reaction | measured time |", "|---|---|---|---|"]
-    out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    out = ["| fault | how many | observed reaction | measured time (one run) | bound tested on every run |",
+           "|---|---|---|---|---|"]
+    out += [f"| {a} | {b} | {c} | {d} | {reliability_bounds.row_bounds(a)} |" for a, b, c, d in rows]
     return "\n".join(out)
 
 
@@ -995,3 +1056,18 @@ def test_forged_status_frames_dropped_counted_and_not_noticed(result):
             assert p["dropped"][k] == N_INJECT
         assert abs(p["dropped"][k] - sim) <= resyncs
     assert p["both_open_cmds"] == 0 and p["foreign_gear_changes"] == []
+
+
+@pytest.mark.vcan
+def test_readme_table_has_this_runs_rows_and_bounds(result):
+    """The README's table is a run of this campaign: the same rows in the same order, the same
+    counts where they are exact (every row but the flood's), and the bounds this run was held to.
+    Its measured times are one run's; this run's are held to the same bounds."""
+    readme = reliability_bounds.parse_table(reliability_bounds.readme_table((REPO / "README.md").read_text()))
+    fresh = reliability_bounds.parse_table((OUT / "reliability.md").read_text())
+    key = reliability_bounds.row_key
+    assert [key(r[0]) for r in readme] == [key(r[0]) for r in fresh]
+    for a, b in zip(readme, fresh):
+        assert a[4] == b[4], (a[0], a[4], b[4])
+        if not key(a[0]).startswith("`cangen"):
+            assert a[1] == b[1], (a[0], a[1], b[1])

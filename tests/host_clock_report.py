@@ -1,0 +1,96 @@
+"""The report of tools/host-clock-figures: reads the end-to-end run's and the fault campaign's
+files from a VM on the host clock, prints the distributions and writes OUT/figures.md.
+
+The same analyses as the gating tests (dct_tools.upshift_check; tests/test_faults_vcan.py's
+campaign analysis and its bounds), so the two sets of figures (instruction-count clock in CI,
+host clock here) mean the same. Nothing here fails on a figure: a failed check is reported.
+    host_clock_report.py OUT E2E_RC FAULTS_RC DRIVE_S
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import test_faults_vcan as campaign  # noqa: E402
+
+from dct_tools import candump, load_db, upshift_check  # noqa: E402
+
+
+def e2e_figures(out: Path, skip_s: float) -> tuple[list[str], dict]:
+    db = load_db()
+    frames, _ = candump.read_log(out / "bus.log")
+    drv = db.get_message_by_name("DRV_Inputs").frame_id
+    end = max(f.timestamp for f in frames if f.arbitration_id == drv)
+    frames = [f for f in frames if f.timestamp <= end]
+    res = upshift_check.analyse(db, frames, upshift_check.Options(skip_start=skip_s))
+    rows = []
+    for r in res["periods"]:
+        d = r.data
+        rows.append(f"| {d['message']} | {d['cycle_ms']} | {d['count']} | {d['median_ms']:.2f} | {d['p99_ms']:.2f} | "
+                    f"{d['max_gap_ms']:.1f} | {d['max_gap_ms'] / d['cycle_ms']:.2f} |")
+    # Timeouts with no fault injected: the diag counters' growth over the judged span.
+    counts = {}
+    for diag, sig in (("TCU_Diag", "TCU_Diag_Timeouts"), ("PLANT_Diag", "PLANT_Diag_Timeouts")):
+        m = db.get_message_by_name(diag)
+        vals = [(f.timestamp, db.decode_message(m.frame_id, f.data)[sig]) for f in frames if f.arbitration_id == m.frame_id]
+        t0 = vals[0][0] + skip_s if vals else 0.0
+        judged = [v for t, v in vals if t >= t0]
+        counts[diag] = (int(judged[-1] - judged[0]) if judged else None,
+                        (vals[-1][0] - t0) if vals else 0.0)
+    return rows, {"upshift": res["upshift"].passed, "pass": res["pass"], "timeouts": counts,
+                  "failures": upshift_check.failures(res)}
+
+
+def main(argv: list[str]) -> int:
+    out, e2e_rc, faults_rc, drive_s = Path(argv[0]), int(argv[1]), int(argv[2]), float(argv[3])
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    lines = [f"Host clock (`DCT_VM_ICOUNT=off`), commit {commit}, `tools/host-clock-figures` "
+             f"(end-to-end run: {drive_s:g} s of driving; exit statuses: end-to-end {e2e_rc}, campaign {faults_rc}).", ""]
+    ok = True
+    if (out / "e2e" / "bus.log").exists():
+        rows, e = e2e_figures(out / "e2e", campaign_skip := 2.0)
+        lines += [f"End-to-end run, periods after the first {campaign_skip:g} s:", "",
+                  "| message | cycle [ms] | frames | median [ms] | p99 [ms] | largest gap [ms] | gap / cycle |",
+                  "|---|---|---|---|---|---|---|", *rows, ""]
+        for diag, (n, span) in e["timeouts"].items():
+            per_h = f"{n / span * 3600:.0f} per hour" if n is not None and span > 0 else "n/a"
+            lines.append(f"- {diag} timeouts with no fault injected: {n} in {span:.0f} s ({per_h})")
+        lines.append(f"- the 1 -> 2 upshift: {'passed' if e['upshift'] else 'FAILED'}; the gating checks "
+                     f"(instruction-count clock in CI): {'all pass' if e['pass'] else '; '.join(e['failures'][:6])}")
+        lines.append("")
+    else:
+        ok = False
+        lines.append("End-to-end run: no log (see e2e.err).")
+    if (out / "faults" / "bus.log").exists():
+        c = campaign.load(out / "faults")
+        try:
+            r = campaign.analyse(c)
+            r["inject_status"] = campaign.analyse_status_injection(c, r)
+            p2, p3 = r.get("plant_kill", {}), r.get("tcu_kill", {})
+            f = lambda v: "n/a" if v is None else f"{v:.1f} ms"  # noqa: E731
+            lines += ["Fault campaign:", "",
+                      f"- `kill -9` plant: both clutches Open {f(p2.get('safe_ms'))} after its last frame "
+                      f"(bound 30 ms); healed {f(p2.get('heal_ms'))} after its restart",
+                      f"- `kill -9` TCU: the plant releases {f(p3.get('react_ms'))} after the last command (bound 45 ms), "
+                      f"both under 50 N at {f(p3.get('released_ms'))} (bound 225 ms)",
+                      "- flood: " + "; ".join(f"{n} median {v[0]:.2f} ms, largest gap {v[1]:.1f} ms"
+                                              for n, v in r.get("flood", {}).get("periods", {}).items()),
+                      f"- the campaign's checks: {len(r['failures']) + len(r['period_failures'])} failed"
+                      + (": " + "; ".join((r["failures"] + r["period_failures"])[:8]) if r["failures"] or r["period_failures"] else ""),
+                      ""]
+        except (AssertionError, KeyError, ValueError, IndexError) as exc:
+            lines.append(f"Fault campaign: the analysis stopped: {exc!r}")
+    else:
+        ok = False
+        lines.append("Fault campaign: no log (see faults.err).")
+    text = "\n".join(lines)
+    (out / "figures.md").write_text(text + "\n")
+    print(text)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
