@@ -5,6 +5,7 @@
 
 pub mod kernel_diag;
 pub mod nvm;
+pub mod test_fault;
 
 use dct_io::lockstep::Participant;
 use dct_io::shell::{Clock, EventSink};

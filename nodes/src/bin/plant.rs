@@ -64,7 +64,32 @@ fn main() -> ExitCode {
                 let line = dct_plant::force_aided::plates_touch_line(&plant, args.clutch_wear);
                 eprintln!("plant: {line}");
             }
-            dct_io::shell::serve("plant", iface, plant, clock, events)
+            match std::env::var_os(dct_nodes::test_fault::ENV) {
+                None => dct_io::shell::serve("plant", iface, plant, clock, events),
+                Some(file) => match dct_nodes::test_fault::this_run_drops(file.as_ref()) {
+                    Ok((drops, n)) => {
+                        eprintln!(
+                            "plant: WARNING: {} is set (a test-only fault): start {n}, {}",
+                            dct_nodes::test_fault::ENV,
+                            if drops {
+                                "this run goes silent for 200 ms at 5 s"
+                            } else {
+                                "this run is healthy"
+                            }
+                        );
+                        if drops {
+                            let silenced = dct_nodes::test_fault::Silenced::new(plant);
+                            dct_io::shell::serve("plant", iface, silenced, clock, events)
+                        } else {
+                            dct_io::shell::serve("plant", iface, plant, clock, events)
+                        }
+                    }
+                    Err(e) => {
+                        eprintln!("plant: {}: {e}", dct_nodes::test_fault::ENV);
+                        ExitCode::from(2)
+                    }
+                },
+            }
         }
         Model::Simple if args.clutch_wear != [0.0; 2] || !args.seized_actuator.is_empty() => {
             eprintln!(
