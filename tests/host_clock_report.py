@@ -4,7 +4,7 @@ files from a VM on the host clock, prints the distributions and writes OUT/figur
 The same analyses as the gating tests (dct_tools.upshift_check; tests/test_faults_vcan.py's
 campaign analysis and its bounds), so the two sets of figures (instruction-count clock in CI,
 host clock here) mean the same. Nothing here fails on a figure: a failed check is reported.
-    host_clock_report.py OUT E2E_RC FAULTS_RC DRIVE_S
+    host_clock_report.py OUT E2E_RC FAULTS_RC DRIVE_S [ICOUNT_RC]
 """
 from __future__ import annotations
 
@@ -19,51 +19,70 @@ import test_faults_vcan as campaign  # noqa: E402
 from dct_tools import candump, load_db, upshift_check  # noqa: E402
 
 
-def e2e_figures(out: Path, skip_s: float) -> tuple[list[str], dict]:
+def e2e_figures(out: Path, skip_s: float) -> dict:
+    """Periods, timeouts with no fault injected and bus-wide silences of one end-to-end run."""
     db = load_db()
     frames, _ = candump.read_log(out / "bus.log")
     drv = db.get_message_by_name("DRV_Inputs").frame_id
     end = max(f.timestamp for f in frames if f.arbitration_id == drv)
     frames = [f for f in frames if f.timestamp <= end]
     res = upshift_check.analyse(db, frames, upshift_check.Options(skip_start=skip_s))
-    rows = []
-    for r in res["periods"]:
-        d = r.data
-        rows.append(f"| {d['message']} | {d['cycle_ms']} | {d['count']} | {d['median_ms']:.2f} | {d['p99_ms']:.2f} | "
-                    f"{d['max_gap_ms']:.1f} | {d['max_gap_ms'] / d['cycle_ms']:.2f} |")
-    # Timeouts with no fault injected: the diag counters' growth over the judged span.
+    periods = {r.data["message"]: r.data for r in res["periods"]}
     counts = {}
     for diag, sig in (("TCU_Diag", "TCU_Diag_Timeouts"), ("PLANT_Diag", "PLANT_Diag_Timeouts")):
         m = db.get_message_by_name(diag)
         vals = [(f.timestamp, db.decode_message(m.frame_id, f.data)[sig]) for f in frames if f.arbitration_id == m.frame_id]
         t0 = vals[0][0] + skip_s if vals else 0.0
         judged = [v for t, v in vals if t >= t0]
-        counts[diag] = (int(judged[-1] - judged[0]) if judged else None,
-                        (vals[-1][0] - t0) if vals else 0.0)
-    return rows, {"upshift": res["upshift"].passed, "pass": res["pass"], "timeouts": counts,
-                  "failures": upshift_check.failures(res)}
+        counts[diag] = (int(judged[-1] - judged[0]) if judged else None, (vals[-1][0] - t0) if vals else 0.0)
+    ts = sorted(f.timestamp for f in frames)
+    start = ts[0] + skip_s
+    silences = [b - a for a, b in zip(ts, ts[1:]) if a >= start]
+    return {"periods": periods, "upshift": res["upshift"].passed, "pass": res["pass"], "timeouts": counts,
+            "failures": upshift_check.failures(res), "silence_ms": 1e3 * max(silences, default=0.0),
+            "silences_over_30ms": sum(1 for s in silences if s > 0.030)}
+
+
+def e2e_lines(runs: list[tuple[str, dict]], skip_s: float) -> list[str]:
+    head = "| message | cycle [ms] | " + " | ".join(f"{name}: median / p99 / largest gap [ms]" for name, _ in runs) + " |"
+    lines = [f"End-to-end run (tests/e2e_vcan.sh), periods after the first {skip_s:g} s:", "", head,
+             "|---|---|" + "---|" * len(runs)]
+    for msg, d0 in runs[0][1]["periods"].items():
+        cells = []
+        for _, e in runs:
+            d = e["periods"].get(msg)
+            cells.append("n/a" if d is None else f"{d['median_ms']:.2f} / {d['p99_ms']:.2f} / {d['max_gap_ms']:.1f}")
+        lines.append(f"| {msg} | {d0['cycle_ms']} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for name, e in runs:
+        parts = []
+        for diag, (n, span) in e["timeouts"].items():
+            per_h = f"{n / span * 3600:.0f} per hour" if n is not None and span > 0 else "n/a"
+            parts.append(f"{diag}_Timeouts +{n} in {span:.0f} s ({per_h})")
+        checks = "all pass" if e["pass"] else f"{len(e['failures'])} fail, e.g. {e['failures'][0]}"
+        lines.append(f"- {name}: {'; '.join(parts)} with no fault injected; longest bus-wide silence "
+                     f"{e['silence_ms']:.1f} ms ({e['silences_over_30ms']} over 30 ms); the 1 -> 2 upshift "
+                     f"{'passed' if e['upshift'] else 'FAILED'}; the CI checks on the log: {checks}")
+    lines.append("")
+    return lines
 
 
 def main(argv: list[str]) -> int:
     out, e2e_rc, faults_rc, drive_s = Path(argv[0]), int(argv[1]), int(argv[2]), float(argv[3])
+    icount_rc = int(argv[4]) if len(argv) > 4 else None
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    lines = [f"Host clock (`DCT_VM_ICOUNT=off`), commit {commit}, `tools/host-clock-figures` "
-             f"(end-to-end run: {drive_s:g} s of driving; exit statuses: end-to-end {e2e_rc}, campaign {faults_rc}).", ""]
+    lines = [f"Commit {commit}, `tools/host-clock-figures`: {drive_s:g} s of driving, end-to-end exit statuses: "
+             f"instruction-count clock {icount_rc}, host clock {e2e_rc}; fault campaign on the host clock {faults_rc}.", ""]
     ok = True
-    if (out / "e2e" / "bus.log").exists():
-        rows, e = e2e_figures(out / "e2e", campaign_skip := 2.0)
-        lines += [f"End-to-end run, periods after the first {campaign_skip:g} s:", "",
-                  "| message | cycle [ms] | frames | median [ms] | p99 [ms] | largest gap [ms] | gap / cycle |",
-                  "|---|---|---|---|---|---|---|", *rows, ""]
-        for diag, (n, span) in e["timeouts"].items():
-            per_h = f"{n / span * 3600:.0f} per hour" if n is not None and span > 0 else "n/a"
-            lines.append(f"- {diag} timeouts with no fault injected: {n} in {span:.0f} s ({per_h})")
-        lines.append(f"- the 1 -> 2 upshift: {'passed' if e['upshift'] else 'FAILED'}; the gating checks "
-                     f"(instruction-count clock in CI): {'all pass' if e['pass'] else '; '.join(e['failures'][:6])}")
-        lines.append("")
-    else:
+    skip = 2.0
+    runs = [(name, e2e_figures(out / d, skip)) for name, d in (("instruction-count clock", "e2e-icount"),
+                                                                ("host clock", "e2e"))
+            if (out / d / "bus.log").exists()]
+    if runs:
+        lines += e2e_lines(runs, skip)
+    if not any(name == "host clock" for name, _ in runs):
         ok = False
-        lines.append("End-to-end run: no log (see e2e.err).")
+        lines.append("End-to-end run on the host clock: no log (see e2e.err).")
     if (out / "faults" / "bus.log").exists():
         c = campaign.load(out / "faults")
         try:
@@ -71,7 +90,7 @@ def main(argv: list[str]) -> int:
             r["inject_status"] = campaign.analyse_status_injection(c, r)
             p2, p3 = r.get("plant_kill", {}), r.get("tcu_kill", {})
             f = lambda v: "n/a" if v is None else f"{v:.1f} ms"  # noqa: E731
-            lines += ["Fault campaign:", "",
+            lines += ["Fault campaign on the host clock (tests/faults_vcan.sh):", "",
                       f"- `kill -9` plant: both clutches Open {f(p2.get('safe_ms'))} after its last frame "
                       f"(bound 30 ms); healed {f(p2.get('heal_ms'))} after its restart",
                       f"- `kill -9` TCU: the plant releases {f(p3.get('react_ms'))} after the last command (bound 45 ms), "

@@ -12,5 +12,6 @@
 #![forbid(unsafe_code)]
 
 pub mod actuator;
-pub mod plot;
+/// The figures' PNG drawing (its own crate: `dct-sim sweep` draws with it too).
+pub use dct_plot as plot;
 pub mod shift;

@@ -13,6 +13,7 @@ pub mod paper;
 pub mod readme;
 pub mod scenario;
 pub mod serve;
+pub mod sweep;
 
 use dct_core::{Frame, Node, Timestamp};
 use dct_dbc::e2e::{self, AliveCounter};

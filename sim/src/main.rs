@@ -9,6 +9,8 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+mod sweep_cli;
+
 /// Runs the TCU, the plant and a scripted driver together on the in-process bus,
 /// in virtual time (much faster than real time, identical on every run), and writes
 /// every frame to a candump-format log that `cantools decode`, canplayer and the
@@ -86,6 +88,50 @@ enum Cmd {
         #[arg(long, value_name = "MM[,MM]", value_parser = dct_plant::force_aided::parse_wear, default_value = "0")]
         clutch_wear: [f64; 2],
     },
+    /// Runs a sweep file (tools/scenarios/README.md, "Sweeps"): its scenario once for every
+    /// combination of the parameters it varies (throttle, grade, kiss-point error,
+    /// torque-phase length, lining wear), each in virtual time against the TCU (the `tcu`
+    /// binary's calibration) and the paper plant, on all cores. Writes OUT/NAME.csv (one row
+    /// per run: its parameters, the 1 -> 2 shift's phase times from the TCU and from the
+    /// physics, peak jerk, motor energy and peak power, tie-up torque, top engine speed,
+    /// pass/fail against the file's `pass:` bounds) and OUT/NAME.png (the summary against
+    /// the first parameter). A failing run does not stop the sweep: each is listed at the
+    /// end with its parameters and the command that replays it alone as a candump log.
+    /// Exit status 0 when every run passed, 1 when any failed, 2 for a bad file.
+    Sweep {
+        /// The sweep file (YAML).
+        file: PathBuf,
+        /// Folder for the CSV and the PNG (created if missing).
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+        /// Runs at once [threads]; 0: one per core.
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Only this part of the sweep: runs I, I+N, I+2N, ... (0 <= I < N). Each shard
+        /// writes OUT/NAME.shard-I-of-N.csv; `dct-sim merge` joins them.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<dct_sim::sweep::Shard>,
+        /// Replay run K alone: its candump log to --log, its row to standard output.
+        #[arg(long, value_name = "K", requires = "log")]
+        run: Option<usize>,
+        /// With --run: where to write the run's candump log.
+        #[arg(long, value_name = "LOG")]
+        log: Option<PathBuf>,
+        /// No progress bar (it is also off when standard error is not a terminal).
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Joins shard CSVs of one sweep (`dct-sim sweep --shard`) into the CSV the unsharded
+    /// sweep writes, row for row, and draws its PNG. A run given twice or missing, or
+    /// shards of different sweeps (their headers differ), is an error (exit status 2).
+    Merge {
+        /// The merged CSV (its PNG goes next to it, .png for .csv).
+        #[arg(long)]
+        out: PathBuf,
+        /// The shards' CSVs, in any order.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+    },
     /// Shift phases, peak comfort-filtered jerk and message periods of a candump log, as
     /// the JSON object of `python -m dct_tools.analysis LOG --json` (same fields and
     /// definitions; tools/dct_tools/analysis.py documents them). Bad lines are warned
@@ -147,6 +193,7 @@ fn main() -> anyhow::Result<()> {
         };
         std::process::exit(analyse(log, channel.as_deref(), &opts));
     }
+    sweep_or_merge(&args.cmd);
     if let Some(Cmd::Serve {
         out,
         iface,
@@ -213,6 +260,31 @@ fn main() -> anyhow::Result<()> {
             dct_tcu::Tcu::default(),
             dct_plant::SimplePlant::simple(),
         ),
+    }
+}
+
+/// `dct-sim sweep` and `dct-sim merge` run to their exit status; other commands return.
+fn sweep_or_merge(cmd: &Option<Cmd>) {
+    if let Some(Cmd::Sweep {
+        file,
+        out,
+        jobs,
+        shard,
+        run,
+        log,
+        quiet,
+    }) = cmd
+    {
+        let opts = sweep_cli::Options {
+            out: out.clone(),
+            jobs: *jobs,
+            shard: shard.unwrap_or(dct_sim::sweep::Shard::ALL),
+            quiet: *quiet,
+        };
+        std::process::exit(sweep_cli::main(file, &opts, run.zip(log.clone())));
+    }
+    if let Some(Cmd::Merge { out, shards }) = cmd {
+        std::process::exit(sweep_cli::merge(out, shards));
     }
 }
 

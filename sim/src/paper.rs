@@ -156,26 +156,64 @@ fn run_sampled(
     script: impl Drive,
     every: Duration,
     max: Duration,
-    mut stop: impl FnMut(Duration, &Sample) -> bool,
+    stop: impl FnMut(Duration, &Sample) -> bool,
 ) -> Result<Trace, BusError> {
-    let mut plant = paper_plant(variant);
-    let mut tcu = dct_tcu::Tcu::new(cal);
-    let mut driver = ScriptedDriver::new(script);
-    let mut ls = Lockstep::new(3);
-    let mut now = Duration::ZERO;
-    let mut samples = Vec::with_capacity((max.as_nanos() / every.as_nanos().max(1)) as usize + 1);
-    while now < max {
-        now += every;
-        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})?;
-        // Bring the physics to `now` (the plant integrates lazily, at its events).
-        plant.handle_timeout(now);
-        let s = sample(now, &tcu, &plant);
-        samples.push(s);
-        if stop(now, &s) {
-            break;
+    let run = ClosedLoop {
+        variant,
+        plant: paper_plant(variant),
+        cal,
+        every,
+        max,
+    };
+    run.sampled(script, stop, |_, _| {})
+}
+
+/// A closed loop to run: the paper plant as given (its variant, for the trace), the TCU's
+/// calibration, the sampling period and the longest run.
+pub struct ClosedLoop {
+    pub variant: Variant,
+    pub plant: PaperPlant,
+    pub cal: Calibration,
+    pub every: Duration,
+    pub max: Duration,
+}
+
+impl ClosedLoop {
+    /// Runs `script` against the TCU and the plant in lockstep, sampled every `every`
+    /// until `max` or until `stop` says so after a sample; every frame sent goes to
+    /// `sink` (a candump log, or nothing).
+    pub fn sampled(
+        self,
+        script: impl Drive,
+        mut stop: impl FnMut(Duration, &Sample) -> bool,
+        mut sink: impl FnMut(Duration, &dct_core::Frame),
+    ) -> Result<Trace, BusError> {
+        let ClosedLoop {
+            variant,
+            mut plant,
+            cal,
+            every,
+            max,
+        } = self;
+        let mut tcu = dct_tcu::Tcu::new(cal);
+        let mut driver = ScriptedDriver::new(script);
+        let mut ls = Lockstep::new(3);
+        let mut now = Duration::ZERO;
+        let mut samples =
+            Vec::with_capacity((max.as_nanos() / every.as_nanos().max(1)) as usize + 1);
+        while now < max {
+            now += every;
+            ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, &mut sink)?;
+            // Bring the physics to `now` (the plant integrates lazily, at its events).
+            plant.handle_timeout(now);
+            let s = sample(now, &tcu, &plant);
+            samples.push(s);
+            if stop(now, &s) {
+                break;
+            }
         }
+        Ok(Trace { variant, samples })
     }
-    Ok(Trace { variant, samples })
 }
 
 fn sample(now: Duration, tcu: &dct_tcu::Tcu, plant: &PaperPlant) -> Sample {

@@ -151,18 +151,7 @@ impl Scenario {
     /// Validates scenario text; `label` names it in errors.
     pub fn parse(text: &str, label: &str) -> Result<Self, ScenarioError> {
         let ctx = Ctx { label };
-        let mut parser = saphyr_parser::Parser::new_from_str(text);
-        let mut loader: YamlLoader<'_, MarkedYaml<'_>> = YamlLoader::default();
-        loader.early_parse(false);
-        let scanned = parser.load(&mut loader, true);
-        if let Some(e) = scanned.err().or_else(|| loader.error().cloned()) {
-            return Err(ScenarioError(format!(
-                "{label}:{}: not valid YAML: {}",
-                e.marker().line(),
-                e.info()
-            )));
-        }
-        let docs = loader.into_documents();
+        let docs = documents(text, label)?;
         match docs.as_slice() {
             [] => Err(ctx.err(None, "", "empty file")),
             [root] if matches!(root.data, YamlData::BadValue) => {
@@ -181,6 +170,31 @@ impl Scenario {
     /// needs a longer run: the values hold after the last event, as in a longer file).
     pub fn with_duration(mut self, seconds: f64) -> Self {
         self.duration_s = seconds;
+        self
+    }
+
+    /// The same timeline with every non-zero throttle value set to `pct` (steps and
+    /// ramps keep their times; a ramp from or to 0 still starts or ends at 0): what
+    /// `dct-sim sweep` varies as `throttle`.
+    pub fn with_throttle(mut self, pct: f64) -> Self {
+        let set = |v: &mut f64| {
+            if *v != 0.0 {
+                *v = pct;
+            }
+        };
+        set(&mut self.start[THROTTLE]);
+        for seg in &mut self.segments[THROTTLE] {
+            set(&mut seg.v0);
+            set(&mut seg.v1);
+        }
+        self
+    }
+
+    /// The same timeline on a road of constant grade `pct` (rise over run in percent)
+    /// from start to end, the file's grade events replaced: `dct-sim sweep`'s `grade`.
+    pub fn with_grade(mut self, pct: f64) -> Self {
+        self.start[GRADE] = pct;
+        self.segments[GRADE].clear();
         self
     }
 
@@ -254,6 +268,23 @@ impl Drive for Scenario {
     fn last_frame(&self) -> Option<Timestamp> {
         Some(self.end())
     }
+}
+
+/// The YAML documents of `text`, scalars unresolved (see the module's comment), with a
+/// syntax error as `label:line: not valid YAML: ...`.
+fn documents<'t>(text: &'t str, label: &str) -> Result<Vec<MarkedYaml<'t>>, ScenarioError> {
+    let mut parser = saphyr_parser::Parser::new_from_str(text);
+    let mut loader: YamlLoader<'_, MarkedYaml<'_>> = YamlLoader::default();
+    loader.early_parse(false);
+    let scanned = parser.load(&mut loader, true);
+    if let Some(e) = scanned.err().or_else(|| loader.error().cloned()) {
+        return Err(ScenarioError(format!(
+            "{label}:{}: not valid YAML: {}",
+            e.marker().line(),
+            e.info()
+        )));
+    }
+    Ok(loader.into_documents())
 }
 
 fn message() -> &'static MessageSpec {
@@ -715,6 +746,8 @@ fn show(node: &MarkedYaml<'_>) -> String {
 fn g(v: f64) -> String {
     format!("{v}")
 }
+
+pub mod sweep;
 
 #[cfg(test)]
 mod tests;

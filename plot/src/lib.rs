@@ -1,4 +1,5 @@
-//! Shared by the actuator figures (13-20) and the shift figures (21, 22).
+//! Shared by the paper's actuator figures (13-20) and shift figures (21, 22) (dct-paper),
+//! and the summary of `dct-sim sweep`.
 //!
 //! PNG figures with plotters' bitmap backend. Text needs a TrueType font, loaded once at run
 //! time from [`FONT_PATH`] (Debian package fonts-dejavu-core); without it no PNG is written.
@@ -65,6 +66,36 @@ fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - m, hi + m)
 }
 
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A panel's axes over the ranges `xs` and `ys`, with their labels.
+fn axes<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    xs: (f64, f64),
+    ys: (f64, f64),
+    x_label: &str,
+    y_label: &str,
+) -> Result<Chart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(8)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+        .map_err(|e| anyhow!("{e:?}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    Ok(chart)
+}
+
 /// Draw stacked panels sharing the x axis into a PNG.
 pub fn panels_png(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<()> {
     ensure_font()?;
@@ -88,19 +119,7 @@ pub fn panels_png(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> 
                 .iter()
                 .flat_map(|s| s.points.iter().map(|p| p.1)),
         );
-        let mut chart = ChartBuilder::on(area)
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(70)
-            .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
-            .map_err(|e| anyhow!("{e:?}"))?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(panel.y_label.as_str())
-            .label_style(("sans-serif", 14))
-            .draw()
-            .map_err(|e| anyhow!("{e:?}"))?;
+        let mut chart = axes(area, xs, ys, x_label, &panel.y_label)?;
         for (k, s) in panel.series.iter().enumerate() {
             let c = COLORS[k % COLORS.len()];
             chart
@@ -121,6 +140,45 @@ pub fn panels_png(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> 
                 .draw()
                 .map_err(|e| anyhow!("{e:?}"))?;
         }
+    }
+    root.present()
+        .map_err(|e| anyhow!("{e:?}"))
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// One panel of points: (x, y), drawn as dots (a sweep's runs, in no order).
+pub struct Scatter {
+    /// y axis label
+    pub y_label: String,
+    /// the points
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Draw stacked scatter panels sharing the x axis into a PNG.
+pub fn scatter_png(path: &Path, title: &str, x_label: &str, panels: &[Scatter]) -> Result<()> {
+    ensure_font()?;
+    let h = 60 + 220 * panels.len().max(1) as u32;
+    let root = BitMapBackend::new(path, (900, h)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let areas = root.split_evenly((panels.len().max(1), 1));
+    for (panel, area) in panels.iter().zip(areas.iter()) {
+        let xs = range(panel.points.iter().map(|p| p.0));
+        let ys = range(panel.points.iter().map(|p| p.1));
+        let mut chart = axes(area, xs, ys, x_label, &panel.y_label)?;
+        let c = COLORS[0];
+        chart
+            .draw_series(
+                panel
+                    .points
+                    .iter()
+                    .filter(|p| p.0.is_finite() && p.1.is_finite())
+                    .map(|&p| Circle::new(p, 3, c.filled())),
+            )
+            .map_err(|e| anyhow!("{e:?}"))?;
     }
     root.present()
         .map_err(|e| anyhow!("{e:?}"))
