@@ -206,6 +206,11 @@ pub struct Actuator {
     energy: EnergyFlows,
     /// stored energy at the start of the ledger
     energy_start: StoredEnergy,
+    /// The last nut load the sub-step computed and its inputs' bits (motor angle, piston
+    /// disturbance, lining wear): a clutch held or open keeps its angle for thousands of
+    /// sub-steps, and the lever geometry, the diaphragm table and the spring moment then
+    /// give the same load, bit for bit.
+    nut_memo: (u64, u64, u64, f64),
 }
 
 /// Snapshot of the outputs.
@@ -302,6 +307,7 @@ impl Actuator {
             track_energy: false,
             energy: EnergyFlows::default(),
             energy_start: StoredEnergy::default(),
+            nut_memo: (u64::MAX, u64::MAX, u64::MAX, f64::NAN),
         };
         a.set_substep(h);
         if variant == Variant::ExistingProduction {
@@ -418,6 +424,23 @@ impl Actuator {
         let (d, r) = (s.pivot_distance_m, s.arm_m);
         let l = (d * d + r * r - 2.0 * d * r * phi.cos()).sqrt();
         -crate::energy::released_by_spring(s.preload_n, s.stiffness_n_per_m, l - (d - r))
+    }
+
+    /// [`Self::fa_nut_force`], computed again only when its inputs changed.
+    #[inline]
+    fn fa_nut_force_memo(&mut self, theta: f64) -> f64 {
+        let key = (
+            theta.to_bits(),
+            self.disturbance_n.to_bits(),
+            self.dia.wear_m.to_bits(),
+        );
+        let (a, b, c, f) = self.nut_memo;
+        if (a, b, c) == key {
+            return f;
+        }
+        let f = self.fa_nut_force(theta);
+        self.nut_memo = (key.0, key.1, key.2, f);
+        f
     }
 
     /// Axial load on the nut (N, positive opposes forward motion) for the force-aided and
@@ -616,15 +639,15 @@ impl Actuator {
         if self.variant == Variant::ExistingProduction {
             self.lever_substeps(st.theta);
         }
+        let f = match self.variant {
+            Variant::ExistingProduction => self.ex_last_roller_force,
+            _ => self.fa_nut_force_memo(st.theta),
+        };
         let d = &self.drive;
         // electrical: exact for frozen speed
         let i_inf = (u - d.kt * st.omega) / d.r;
         let i_new = i_inf + (st.current - i_inf) * self.decay;
         let i_mean = i_inf + (st.current - i_inf) * self.decay_mean;
-        let f = match self.variant {
-            Variant::ExistingProduction => self.ex_last_roller_force,
-            _ => self.fa_nut_force(st.theta),
-        };
         let tau = d.kt * i_mean - f * d.k_lead;
         let mut omega = st.omega;
         let mut stuck = st.stuck || omega == 0.0;

@@ -108,20 +108,32 @@ impl core::fmt::Debug for Frame {
 
 /// `ID#DATA` as candump prints it (`123#DEADBEEF`, `12345678#00`, `123#R`).
 pub fn format_frame(f: &Frame) -> String {
+    let mut s = String::with_capacity(8 + 1 + 2 * 8);
+    push_frame(&mut s, f);
+    s
+}
+
+/// Appends [`format_frame`]'s text to `s`: a log writer's line buffer, with no allocation
+/// per frame (a single-process run writes about a thousand frames per simulated second).
+pub fn push_frame(s: &mut String, f: &Frame) {
     use embedded_can::Frame as _;
-    let mut s = if f.is_extended() {
-        format!("{:08X}#", f.raw_id())
-    } else {
-        format!("{:03X}#", f.raw_id())
-    };
+    const HEX: &[u8; 16] = b"0123456789ABCDEF";
+    let hex = |v: u32| char::from(HEX[(v & 0xF) as usize]);
+    // candump's widths: 3 digits for a standard identifier (<= 0x7FF), 8 for an extended one.
+    let digits = if f.is_extended() { 8 } else { 3 };
+    let id = f.raw_id();
+    for k in (0..digits).rev() {
+        s.push(hex(id >> (4 * k)));
+    }
+    s.push('#');
     if f.is_remote_frame() {
         s.push('R');
     } else {
-        for b in f.data() {
-            s.push_str(&format!("{b:02X}"));
+        for &b in f.data() {
+            s.push(hex(u32::from(b) >> 4));
+            s.push(hex(u32::from(b)));
         }
     }
-    s
 }
 
 /// An extended identifier, for frames of foreign traffic.

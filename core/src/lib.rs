@@ -22,7 +22,7 @@ pub mod supervision;
 pub mod timer;
 
 pub use event::{Event, EventKind, EventQueue};
-pub use frame::{extended_id, format_frame, Frame};
+pub use frame::{extended_id, format_frame, push_frame, Frame};
 
 use std::time::Duration;
 

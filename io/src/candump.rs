@@ -12,13 +12,18 @@ use std::time::Duration;
 
 /// One log line, newline included.
 pub fn format_line(t: Timestamp, iface: &str, f: &Frame) -> String {
-    format!(
-        "({:010}.{:06}) {} {}\n",
-        t.as_secs(),
-        t.subsec_micros(),
-        iface,
-        format_frame(f)
-    )
+    let mut s = String::with_capacity(64);
+    push_line(&mut s, t, iface, f);
+    s
+}
+
+/// Appends [`format_line`]'s text to `s`.
+fn push_line(s: &mut String, t: Timestamp, iface: &str, f: &Frame) {
+    use std::fmt::Write as _;
+    // Writing to a String cannot fail.
+    let _ = write!(s, "({:010}.{:06}) {iface} ", t.as_secs(), t.subsec_micros());
+    dct_core::push_frame(s, f);
+    s.push('\n');
 }
 
 /// Writes frames to a candump log.
@@ -26,6 +31,8 @@ pub struct LogWriter<W: Write> {
     out: W,
     iface: String,
     frames: u64,
+    /// The line being written, kept for the next: no allocation per frame.
+    line: String,
 }
 
 impl<W: Write> LogWriter<W> {
@@ -34,12 +41,14 @@ impl<W: Write> LogWriter<W> {
             out,
             iface: iface.to_string(),
             frames: 0,
+            line: String::with_capacity(64),
         }
     }
     pub fn write(&mut self, t: Timestamp, f: &Frame) -> io::Result<()> {
         self.frames += 1;
-        self.out
-            .write_all(format_line(t, &self.iface, f).as_bytes())
+        self.line.clear();
+        push_line(&mut self.line, t, &self.iface, f);
+        self.out.write_all(self.line.as_bytes())
     }
     /// Frames written so far.
     pub fn frames(&self) -> u64 {

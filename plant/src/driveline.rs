@@ -159,6 +159,9 @@ pub struct FourDofDriveline {
     throttle_actual: f64,
     energy: EnergyLedger,
     last: DrivelineState,
+    /// The last sub-step's factorised system and Delassus matrix, used again while the
+    /// gears, the sub-step and the friction rows are the same.
+    factored: Option<Box<Factored>>,
 }
 
 impl Default for FourDofDriveline {
@@ -188,6 +191,7 @@ impl FourDofDriveline {
             energy: EnergyLedger::default(),
             last: DrivelineState::default(),
             p: params,
+            factored: None,
         };
         d.energy.kinetic = d.kinetic();
         d.energy.initial = d.energy.kinetic;
@@ -336,14 +340,14 @@ impl FourDofDriveline {
     }
 
     /// Net engine torque on the crank [Nm] and the throttle it amounts to [%].
-    fn engine(&mut self, h: f64, u: &DrivelineInputs) -> (f64, f64) {
+    fn engine(&mut self, h: f64, u: &DrivelineInputs, k: &PerStep) -> (f64, f64) {
         let p = &self.p;
         let rpm = self.w[P] * RPM;
-        let pedal = (u.throttle_pct / 100.0).clamp(0.0, 1.0);
+        let pedal = k.pedal;
         let full = p.full_load_nm(rpm.max(0.0));
         let fric0 = p.friction.0 + p.friction.1 * rpm.abs();
         // Pedal: 0 -> closed-throttle torque (-friction), 1 -> full load, progressive.
-        let demand = (1.0 - (1.0 - pedal).powf(p.pedal_progression)) * (full + fric0);
+        let demand = k.pedal_share * (full + fric0);
         self.t_lag += (demand - self.t_lag) * (h / p.torque_lag_s).min(1.0);
         let running = rpm > p.stall_rpm;
         let mut comb = 0.0;
@@ -377,25 +381,34 @@ impl FourDofDriveline {
     }
 
     /// One sub-step of `h` seconds.
-    fn substep(&mut self, h: f64, u: &DrivelineInputs) {
+    fn substep(&mut self, h: f64, u: &DrivelineInputs, k: &PerStep) {
         self.update_sync(h, u);
-        let (t_eng, throttle) = self.engine(h, u);
+        let (t_eng, throttle) = self.engine(h, u, k);
         self.engine_torque = t_eng;
         self.throttle_actual = throttle;
-        let p = self.p.clone();
+        let p = &self.p;
         let j = self.inertia();
         let ratio = [
             p.overall_ratio(self.engaged[0]),
             p.overall_ratio(self.engaged[1]),
         ];
         let t = reduction(&ratio);
-        let f = self.explicit_forces(&p, t_eng, u);
-        let springs = springs(&p);
-        let (ab, bb) = self.body_system(h, &j, &f, &springs);
-        let (a, b) = reduce(&t, &ab, &bb, &ratio);
-        let fr = self.friction_elements(&p, u);
+        let f = self.explicit_forces(p, t_eng, k);
+        let springs = springs(p);
+        let bb = self.body_rhs(h, &j, &f, &springs);
+        let b = reduce_rhs(&t, &bb, &ratio);
+        let fr = self.friction_elements(p, u, k);
         let act = self.active_rows(&fr, &t);
-        let del = Delassus::new(a, b, &act);
+        let key = (self.engaged, h.to_bits());
+        let fa = match self.factored.take() {
+            Some(fa) if fa.fits(key, &act) => fa,
+            _ => {
+                let a = reduce_matrix(&t, &body_matrix(h, &j, &springs), &ratio);
+                Box::new(Factored::new(key, a, &act))
+            }
+        };
+        let del = fa.delassus(b, &act);
+        self.factored = Some(fa);
         let (lam, state) = self.impulses(h, &fr, &act, &del);
         let w_new = velocities(&t, &del, &lam, act.n);
         self.account_bodies(h, t_eng, &j, &f, &springs, &w_new);
@@ -407,7 +420,7 @@ impl FourDofDriveline {
 
     /// Explicit forces on the bodies [Nm]: engine, input-shaft drag, aerodynamic drag
     /// and grade (smooth and slow, so not part of the implicit system).
-    fn explicit_forces(&self, p: &DrivelineParams, t_eng: f64, u: &DrivelineInputs) -> [f64; NB] {
+    fn explicit_forces(&self, p: &DrivelineParams, t_eng: f64, k: &PerStep) -> [f64; NB] {
         let mut f = [0.0; NB];
         f[P] = t_eng;
         for k in 0..2 {
@@ -415,41 +428,28 @@ impl FourDofDriveline {
         }
         let v = self.w[W] * p.tyre_radius_m;
         let aero = 0.5 * p.air_density * p.cd * p.frontal_area_m2 * v * v.abs();
-        let grade = p.mass_kg * G * u.grade_rad.sin();
+        let grade = p.mass_kg * G * k.sin_grade;
         f[W] = -(aero + grade) * p.tyre_radius_m;
         f
     }
 
-    /// Body-space matrix and right-hand side with the springs and dampers integrated
-    /// implicitly (backward Euler): `Ab w_new = bb` without the friction impulses.
-    fn body_system(
-        &self,
-        h: f64,
-        j: &[f64; NB],
-        f: &[f64; NB],
-        springs: &[Spring; 2],
-    ) -> ([[f64; NB]; NB], [f64; NB]) {
-        let mut ab = [[0.0; NB]; NB];
+    /// Body-space right-hand side with the springs and dampers integrated implicitly
+    /// (backward Euler): `Ab w_new = bb` without the friction impulses ([`body_matrix`]).
+    fn body_rhs(&self, h: f64, j: &[f64; NB], f: &[f64; NB], springs: &[Spring; 2]) -> [f64; NB] {
         let mut bb = [0.0; NB];
         for i in 0..NB {
-            ab[i][i] = j[i];
             bb[i] = j[i] * self.w[i] + h * f[i];
         }
-        for (s, &(a, b, k, c)) in springs.iter().enumerate() {
-            let e = h * (c + h * k);
-            ab[a][a] += e;
-            ab[b][b] += e;
-            ab[a][b] -= e;
-            ab[b][a] -= e;
+        for (s, &(a, b, k, _)) in springs.iter().enumerate() {
             bb[a] -= h * k * self.twist[s];
             bb[b] += h * k * self.twist[s];
         }
-        (ab, bb)
+        bb
     }
 
     /// Friction elements: body-space rows (slip = row . w) and static and kinetic
     /// capacities [Nm] of both clutches, both synchroniser cones and the ground.
-    fn friction_elements(&self, p: &DrivelineParams, u: &DrivelineInputs) -> Friction {
+    fn friction_elements(&self, p: &DrivelineParams, u: &DrivelineInputs, k: &PerStep) -> Friction {
         let mut rows = [[0.0; NB]; NF];
         let mut cap_s = [0.0; NF];
         let mut cap_k = [0.0; NF];
@@ -471,7 +471,7 @@ impl FourDofDriveline {
         }
         rows[GROUND][W] = 1.0;
         let brake = (u.brake_pct / 100.0).clamp(0.0, 1.0) * p.max_brake_nm;
-        let rolling = p.mass_kg * G * p.rolling * u.grade_rad.cos() * p.tyre_radius_m;
+        let rolling = p.mass_kg * G * p.rolling * k.cos_grade * p.tyre_radius_m;
         cap_s[GROUND] = brake + rolling;
         cap_k[GROUND] = brake + rolling;
         Friction { rows, cap_s, cap_k }
@@ -616,14 +616,41 @@ impl Driveline for FourDofDriveline {
         }
         let n = (dt / self.p.max_substep_s - 1e-9).ceil().max(1.0) as usize;
         let h = dt / n as f64;
+        let k = PerStep::new(&self.p, inputs);
         for _ in 0..n {
-            self.substep(h, inputs);
+            self.substep(h, inputs, &k);
         }
         self.last = self.report();
     }
 
     fn state(&self) -> DrivelineState {
         self.last
+    }
+}
+
+/// What the inputs make of a step's sub-steps, the same in each: computed once per
+/// `step` (the trigonometry and the pedal's power law cost as much as the rest of a
+/// sub-step's explicit forces).
+#[derive(Debug, Clone, Copy)]
+struct PerStep {
+    sin_grade: f64,
+    cos_grade: f64,
+    /// The pedal's share of the engine's torque range, `1 - (1 - pedal)^progression`.
+    pedal_share: f64,
+    /// The pedal, 0..1.
+    pedal: f64,
+}
+
+impl PerStep {
+    fn new(p: &DrivelineParams, u: &DrivelineInputs) -> Self {
+        let pedal = (u.throttle_pct / 100.0).clamp(0.0, 1.0);
+        let (sin_grade, cos_grade) = u.grade_rad.sin_cos();
+        PerStep {
+            sin_grade,
+            cos_grade,
+            pedal_share: 1.0 - (1.0 - pedal).powf(p.pedal_progression),
+            pedal,
+        }
     }
 }
 
@@ -669,16 +696,31 @@ fn reduction(ratio: &[Option<f64>; 2]) -> [[f64; NB]; NB] {
     t
 }
 
-/// The system in reduced coordinates, `A = T' Ab T`, `b = T' bb`, with the dummy
-/// coordinates of the engaged shafts pinned to zero.
-fn reduce(
+/// Body-space matrix of the sub-step's implicit system (`Ab` of [`FourDofDriveline::body_rhs`]):
+/// the inertias and the springs and dampers integrated by backward Euler over `h`.
+fn body_matrix(h: f64, j: &[f64; NB], springs: &[Spring; 2]) -> [[f64; NB]; NB] {
+    let mut ab = [[0.0; NB]; NB];
+    for i in 0..NB {
+        ab[i][i] = j[i];
+    }
+    for &(a, b, k, c) in springs {
+        let e = h * (c + h * k);
+        ab[a][a] += e;
+        ab[b][b] += e;
+        ab[a][b] -= e;
+        ab[b][a] -= e;
+    }
+    ab
+}
+
+/// The system matrix in reduced coordinates, `A = T' Ab T`, with the dummy coordinates of
+/// the engaged shafts pinned.
+fn reduce_matrix(
     t: &[[f64; NB]; NB],
     ab: &[[f64; NB]; NB],
-    bb: &[f64; NB],
     ratio: &[Option<f64>; 2],
-) -> ([[f64; NB]; NB], [f64; NB]) {
+) -> [[f64; NB]; NB] {
     let mut a = [[0.0; NB]; NB];
-    let mut b = [0.0; NB];
     for r in 0..NB {
         for c in 0..NB {
             let mut s = 0.0;
@@ -692,15 +734,89 @@ fn reduce(
             }
             a[r][c] = s;
         }
-        b[r] = (0..NB).map(|i| t[i][r] * bb[i]).sum();
     }
     for k in 0..2 {
         if ratio[k].is_some() {
             a[S + k][S + k] = 1.0; // dummy coordinate
+        }
+    }
+    a
+}
+
+/// The right-hand side in reduced coordinates, `b = T' bb`, zero on the dummy coordinates.
+fn reduce_rhs(t: &[[f64; NB]; NB], bb: &[f64; NB], ratio: &[Option<f64>; 2]) -> [f64; NB] {
+    let mut b = [0.0; NB];
+    for r in 0..NB {
+        b[r] = (0..NB).map(|i| t[i][r] * bb[i]).sum();
+    }
+    for k in 0..2 {
+        if ratio[k].is_some() {
             b[S + k] = 0.0;
         }
     }
-    (a, b)
+    b
+}
+
+/// The factorised reduced system of a sub-step and the friction elements' responses to it
+/// (`y_m = A^-1 g_m'`, `wd_ml = g_m y_l`): they depend on the gears engaged, the sub-step
+/// and the active friction rows only, which stay the same for most sub-steps, so they are
+/// computed again only when one of those changes (the same arithmetic: the results are
+/// those of computing them every sub-step, bit for bit).
+#[derive(Debug, Clone)]
+struct Factored {
+    key: ([u8; 2], u64),
+    lu: Lu,
+    n: usize,
+    g: [[f64; NB]; NF],
+    y: [[f64; NB]; NF],
+    wd: [[f64; NF]; NF],
+}
+
+impl Factored {
+    fn new(key: ([u8; 2], u64), a: [[f64; NB]; NB], act: &Active) -> Self {
+        let (n, g) = (act.n, act.g);
+        let lu = Lu::new(a);
+        let mut y = [[0.0; NB]; NF]; // A^-1 g_j'
+        for m in 0..n {
+            y[m] = lu.solve(g[m]);
+        }
+        let mut wd = [[0.0; NF]; NF];
+        for m in 0..n {
+            for l in 0..n {
+                wd[m][l] = dot(&g[m], &y[l]);
+            }
+        }
+        Factored {
+            key,
+            lu,
+            n,
+            g,
+            y,
+            wd,
+        }
+    }
+
+    /// Whether this factorisation is the one of a sub-step with `key` and `act`.
+    fn fits(&self, key: ([u8; 2], u64), act: &Active) -> bool {
+        let same =
+            |a: &[f64; NB], b: &[f64; NB]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        self.key == key && self.n == act.n && (0..act.n).all(|m| same(&self.g[m], &act.g[m]))
+    }
+
+    /// The Delassus problem of the right-hand side `b`.
+    fn delassus(&self, b: [f64; NB], act: &Active) -> Delassus {
+        let q_free = self.lu.solve(b);
+        let mut c0 = [0.0; NF];
+        for m in 0..act.n {
+            c0[m] = dot(&act.g[m], &q_free);
+        }
+        Delassus {
+            q_free,
+            y: self.y,
+            wd: self.wd,
+            c0,
+        }
+    }
 }
 
 /// The free velocities and the friction elements' Delassus problem: `q_free = A^-1 b`,
@@ -710,27 +826,6 @@ struct Delassus {
     y: [[f64; NB]; NF],
     wd: [[f64; NF]; NF],
     c0: [f64; NF],
-}
-
-impl Delassus {
-    fn new(a: [[f64; NB]; NB], b: [f64; NB], act: &Active) -> Self {
-        let (n, g) = (act.n, &act.g);
-        let lu = Lu::new(a);
-        let q_free = lu.solve(b);
-        let mut y = [[0.0; NB]; NF]; // A^-1 g_j'
-        for m in 0..n {
-            y[m] = lu.solve(g[m]);
-        }
-        let mut wd = [[0.0; NF]; NF];
-        let mut c0 = [0.0; NF];
-        for m in 0..n {
-            c0[m] = dot(&g[m], &q_free);
-            for l in 0..n {
-                wd[m][l] = dot(&g[m], &y[l]);
-            }
-        }
-        Delassus { q_free, y, wd, c0 }
-    }
 }
 
 /// New body velocities: the free ones plus the friction impulses' response, mapped from
@@ -754,6 +849,7 @@ fn dot(a: &[f64; NB], b: &[f64; NB]) -> f64 {
 }
 
 /// LU factorisation with partial pivoting of the 6 x 6 system matrix.
+#[derive(Debug, Clone)]
 struct Lu {
     a: [[f64; NB]; NB],
     perm: [usize; NB],
