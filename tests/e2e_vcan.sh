@@ -41,6 +41,7 @@ RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 --events "$out/plant
 plant=$!
 RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 --events "$out/tcu.events" 2> "$out/tcu.log" &
 tcu=$!
+test_stall_vm 2> "$out/test-stall.log" & # test-only, off unless DCT_TEST_STALL_VM is set
 status=0
 wait "$drive" || status=$?
 ps -o pid,comm,time,pcpu -p "$dump,$plant,$tcu" > "$out/cpu.txt" 2>&1 || true

@@ -67,3 +67,21 @@ stop_nodes() {
     wait "$plant" 2>/dev/null || true
     stop_probe
 }
+
+# test_stall_vm: a test-only stall of the whole VM, for the retry rule's demonstration
+# (issue 14). Off unless DCT_TEST_STALL_VM=FILE is set: each call adds one to the count in
+# FILE, and the first (count 1) stops every CPU for 200 ms, 6 s after the call: a busy loop
+# per CPU at SCHED_FIFO 98, above the probe (90) and the nodes (60), ended by `timeout` at 99.
+# To the guest that is what the emulator pausing looks like; run it in the background.
+test_stall_vm() {
+    [ -n "${DCT_TEST_STALL_VM:-}" ] || return 0
+    n=$(( $(cat "$DCT_TEST_STALL_VM" 2>/dev/null || echo 0) + 1 ))
+    echo "$n" > "$DCT_TEST_STALL_VM"
+    [ "$n" = 1 ] || return 0
+    echo "test_stall_vm: DCT_TEST_STALL_VM is set (test only): every CPU stops for 200 ms in 6 s" >&2
+    sleep 6
+    for c in $(seq 0 $(( $(nproc) - 1 ))); do
+        taskset -c "$c" chrt -f 99 timeout 0.2 chrt -f 98 sh -c 'while :; do :; done' &
+    done
+    wait
+}
