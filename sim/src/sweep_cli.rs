@@ -93,9 +93,10 @@ fn run_all(sweep: &SweepFile, opts: &Options) -> anyhow::Result<i32> {
     let threads = pool.current_num_threads();
     let simulated: f64 = outcomes.len() as f64 * sweep.scenario.end().as_secs_f64();
     println!(
-        "dct-sim sweep: {}: {} runs on {threads} threads in {wall:.2} s ({:.1} runs/s, {:.0}x real time); {} failed; {}",
+        "dct-sim sweep: {}: {} runs on {threads} thread{} in {wall:.2} s ({:.1} runs/s, {:.0}x real time); {} failed; {}",
         sweep.name,
         outcomes.len(),
+        if threads == 1 { "" } else { "s" },
         outcomes.len() as f64 / wall.max(1e-9),
         simulated / wall.max(1e-9),
         outcomes.iter().filter(|o| !o.passed()).count(),
