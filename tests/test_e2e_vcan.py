@@ -155,8 +155,8 @@ def test_e2e_values_on_the_bus_are_correct(analysis):
 def test_shift_phases_match_the_closed_loop_run_within_two_cycles(analysis):
     """The same 1 -> 2 upshift without a bus (dct-sim: TCU core and plant core stepped
     together in virtual time, the same driver at 25 %) has the same phase durations as
-    the two processes on vcan0, within two CAN cycles (20 ms) each: the TCU's phases, and
-    the inertia phase measured from the plant's speeds on the bus."""
+    the two processes on vcan0, within two CAN cycles (20 ms) each: the TCU's phases; and
+    the inertia phase measured from the plant's speeds on the bus within four (40 ms)."""
     sim = REPO / "target" / "release" / "dct-sim"
     assert sim.exists(), "build first (cargo build --release --bins)"
     log = OUT / "closed_loop.log"
@@ -174,11 +174,14 @@ def test_shift_phases_match_the_closed_loop_run_within_two_cycles(analysis):
         assert abs(bus[phase] - ms) <= 20.0, f"{phase}: {bus[phase]} ms on vcan0, {ms} ms in the closed loop"
     # The TCU's torque phase ends on its 200 ms timer, so the comparison above cannot fail for
     # it: the inertia phase measured from the plant's speeds (slip reversal to synchronisation,
-    # upshift_check.inertia_from_slip) must agree too.
+    # upshift_check.inertia_from_slip) must agree too. Each log samples the slip every 10 ms, so
+    # each of the four instants is known to one cycle: within 40 ms (vcan0 runs measured 650,
+    # 670 and 680 ms against the closed loop's 660; a clutch that drags or lets go early moves
+    # it by far more).
     slip_bus, slip_loop = analysis["upshift"].data["inertia_from_slip_ms"], ref.data["inertia_from_slip_ms"]
     print(f"inertia phase from the slip [ms]: vcan0 {slip_bus}, closed loop {slip_loop}")
     assert slip_bus is not None and slip_loop is not None
-    assert abs(slip_bus - slip_loop) <= 20.0, f"inertia from the slip: {slip_bus} ms on vcan0, {slip_loop} ms in the closed loop"
+    assert abs(slip_bus - slip_loop) <= 40.0, f"inertia from the slip: {slip_bus} ms on vcan0, {slip_loop} ms in the closed loop"
 
 
 @pytest.mark.vcan
