@@ -14,6 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import reliability_bounds  # noqa: E402
 import test_faults_vcan as campaign  # noqa: E402
 
 from dct_tools import candump, load_db, upshift_check  # noqa: E402
@@ -90,11 +91,14 @@ def main(argv: list[str]) -> int:
             r["inject_status"] = campaign.analyse_status_injection(c, r)
             p2, p3 = r.get("plant_kill", {}), r.get("tcu_kill", {})
             f = lambda v: "n/a" if v is None else f"{v:.1f} ms"  # noqa: E731
+            # The bounds every CI run is held to (the reliability table's), beside these.
+            hi = lambda section, name: f"{reliability_bounds.BOUNDS[(section, name)][1]:g} ms"  # noqa: E731
             lines += ["Fault campaign on the host clock (tests/faults_vcan.sh):", "",
                       f"- `kill -9` plant: both clutches Open {f(p2.get('safe_ms'))} after its last frame "
-                      f"(bound 30 ms); healed {f(p2.get('heal_ms'))} after its restart",
-                      f"- `kill -9` TCU: the plant releases {f(p3.get('react_ms'))} after the last command (bound 45 ms), "
-                      f"both under 50 N at {f(p3.get('released_ms'))} (bound 225 ms)",
+                      f"(bound {hi('plant_kill', 'safe_ms')}); healed {f(p2.get('heal_ms'))} after its restart",
+                      f"- `kill -9` TCU: the plant releases {f(p3.get('react_ms'))} after the last command "
+                      f"(bound {hi('tcu_kill', 'react_ms')}), "
+                      f"both under 50 N at {f(p3.get('released_ms'))} (bound {hi('tcu_kill', 'released_ms')})",
                       "- flood: " + "; ".join(f"{n} median {v[0]:.2f} ms, largest gap {v[1]:.1f} ms"
                                               for n, v in r.get("flood", {}).get("periods", {}).items()),
                       f"- the campaign's checks: {len(r['failures']) + len(r['period_failures'])} failed"

@@ -6,6 +6,8 @@ is tested. All in ms, after the event each figure names.
 """
 from __future__ import annotations
 
+import markdown_tables
+
 # (section, figure) -> (lowest, highest, why); None: no bound on that side.
 BOUNDS: dict[tuple[str, str], tuple[float | None, float | None, str]] = {
     ("plant_kill", "safe_ms"): (None, 30.0, "three 10 ms cycles"),
@@ -61,13 +63,10 @@ ROW_RULES: dict[str, str] = {
 
 def row_bounds(label: str) -> str:
     """The bound column of the row whose fault column is ``label``."""
-    for key, figures in ROW_FIGURES.items():
-        if label.startswith(key):
-            return "; ".join(describe(f) for f in figures)
-    for key, rule in ROW_RULES.items():
-        if label.startswith(key):
-            return rule
-    raise KeyError(f"no bound for the reliability row {label!r}")
+    key = row_key(label)
+    if key in ROW_FIGURES:
+        return "; ".join(describe(f) for f in ROW_FIGURES[key])
+    return ROW_RULES[key]
 
 
 def violations(result: dict) -> list[str]:
@@ -91,16 +90,8 @@ def row_key(label: str) -> str:
 
 
 def parse_table(text: str) -> list[list[str]]:
-    """The rows (cells stripped) of the first markdown table in ``text`` whose header starts
-    with "| fault |", without the header and its rule."""
-    lines = text.splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith("| fault |"))
-    rows = []
-    for line in lines[start + 2:]:
-        if not line.startswith("|"):
-            break
-        rows.append([c.strip() for c in line.strip().strip("|").split(" | ")])
-    return rows
+    """The rows of the first table in ``text`` whose header starts with "| fault |"."""
+    return markdown_tables.parse_table(text, "| fault |")
 
 
 def readme_table(readme: str) -> str:

@@ -569,11 +569,14 @@ def analyse(c: Campaign) -> dict:
         # up to its last TCU_Diag below that, and the table says when it saturated.
         diag_msg = DB.get_message_by_name("TCU_Diag")
         p5["log_expected"], p5["saturated_after_s"] = {}, {}
+        expected_by_end: dict[float, dict[str, int]] = {}  # one pass over the log per window end
         for k in keys[:3]:
             top = diag_msg.get_signal_by_name(k).maximum
             below = [m for m in c.between("TCU_Diag", d0.t, d1.t + 1e-9) if m.sig[k] < top]
             last = below[-1] if below else d0
-            p5["log_expected"][k] = (int(last.sig[k] - d0.sig[k]), log_expected(d0.t, last.t)[k])
+            if last.t not in expected_by_end:
+                expected_by_end[last.t] = log_expected(d0.t, last.t)
+            p5["log_expected"][k] = (int(last.sig[k] - d0.sig[k]), expected_by_end[last.t][k])
             if d1.sig[k] >= top:
                 p5["saturated_after_s"][k] = round(last.t - first_flood, 1)
         for k in keys[:3]:
@@ -630,7 +633,7 @@ def analyse(c: Campaign) -> dict:
     # Each plant-status loss the TCU detected in the flood must be real: the message's frames
     # that E2E accepts (its receiver replayed over every frame of the ID) had none for 25 ms
     # (less TCU_LATE_S) before it. Each TCU_FaultActive must follow such a loss within 0.5 s.
-    losses, unexplained = [], []
+    losses, unexplained, lost_t = [], [], []
     for n in PLANT_STATUS:
         msg = DB.get_message_by_name(n)
         lost_at = c.tcu_loss_times(n)
@@ -641,12 +644,12 @@ def analyse(c: Campaign) -> dict:
             gap = tl - before[-1] if before else float("inf")
             entry = (n, round(tl - t0, 3), round(gap * 1e3, 1))
             losses.append(entry)
+            lost_t.append(tl)
             if gap < 0.025 - TCU_LATE_S:
                 unexplained.append(entry)
     p5["losses"] = sorted(losses, key=lambda x: x[1])
     if unexplained:
         fail(f"flood: the TCU lost {unexplained} with E2E-valid frames less than 25 ms before")
-    lost_t = [t0 + x[1] for x in losses]
     p5["unexplained_fault_frames"] = sum(1 for m in fl_st if m.sig["TCU_FaultActive"]
                                          and not any(0 <= m.t - tl <= 0.5 for tl in lost_t))
     if p5["unexplained_fault_frames"]:

@@ -9,20 +9,14 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import markdown_tables
 from dct_tools import load_db
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def table(header: str) -> list[list[str]]:
-    lines = (REPO / "README.md").read_text().splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith(header))
-    rows = []
-    for line in lines[start + 2:]:
-        if not line.startswith("|"):
-            break
-        rows.append([c.strip() for c in line.strip().strip("|").split(" | ")])
-    return rows
+    return markdown_tables.parse_table((REPO / "README.md").read_text(), header)
 
 
 def names(cell: str) -> list[str]:

@@ -408,9 +408,9 @@ impl FourDofDriveline {
             }
         };
         let del = fa.delassus(b, &act);
-        self.factored = Some(fa);
         let (lam, state) = self.impulses(h, &fr, &act, &del);
         let w_new = velocities(&t, &del, &lam, act.n);
+        self.factored = Some(fa);
         self.account_bodies(h, t_eng, &j, &f, &springs, &w_new);
         self.account_friction(h, &fr, &act, &lam, &state, &w_new);
         self.w = w_new;
@@ -506,7 +506,7 @@ impl FourDofDriveline {
         h: f64,
         fr: &Friction,
         act: &Active,
-        del: &Delassus,
+        del: &Delassus<'_>,
     ) -> ([f64; NF], [i8; NF]) {
         let n = act.n;
         let mut state = [0i8; NF];
@@ -521,7 +521,7 @@ impl FourDofDriveline {
             };
             beta[m] = h * if stuck { fr.cap_s[e] } else { fr.cap_k[e] };
         }
-        let mut lam = solve_box(&del.wd, &del.c0, &beta, n, &mut state);
+        let mut lam = solve_box(del.wd, &del.c0, &beta, n, &mut state);
         // An element that broke away slips with its kinetic capacity.
         let mut again = false;
         for m in 0..n {
@@ -533,7 +533,7 @@ impl FourDofDriveline {
             }
         }
         if again {
-            lam = solve_box(&del.wd, &del.c0, &beta, n, &mut state);
+            lam = solve_box(del.wd, &del.c0, &beta, n, &mut state);
         }
         (lam, state)
     }
@@ -804,7 +804,7 @@ impl Factored {
     }
 
     /// The Delassus problem of the right-hand side `b`.
-    fn delassus(&self, b: [f64; NB], act: &Active) -> Delassus {
+    fn delassus(&self, b: [f64; NB], act: &Active) -> Delassus<'_> {
         let q_free = self.lu.solve(b);
         let mut c0 = [0.0; NF];
         for m in 0..act.n {
@@ -812,8 +812,8 @@ impl Factored {
         }
         Delassus {
             q_free,
-            y: self.y,
-            wd: self.wd,
+            y: &self.y,
+            wd: &self.wd,
             c0,
         }
     }
@@ -821,16 +821,17 @@ impl Factored {
 
 /// The free velocities and the friction elements' Delassus problem: `q_free = A^-1 b`,
 /// `y_m = A^-1 g_m'`, slips `c0 + wd lam` with `c0_m = g_m q_free`, `wd_ml = g_m y_l`.
-struct Delassus {
+struct Delassus<'a> {
     q_free: [f64; NB],
-    y: [[f64; NB]; NF],
-    wd: [[f64; NF]; NF],
+    /// Borrowed from the factorisation they depend on ([`Factored`]): no copy per sub-step.
+    y: &'a [[f64; NB]; NF],
+    wd: &'a [[f64; NF]; NF],
     c0: [f64; NF],
 }
 
 /// New body velocities: the free ones plus the friction impulses' response, mapped from
 /// reduced coordinates back to the bodies.
-fn velocities(t: &[[f64; NB]; NB], del: &Delassus, lam: &[f64; NF], n: usize) -> [f64; NB] {
+fn velocities(t: &[[f64; NB]; NB], del: &Delassus<'_>, lam: &[f64; NF], n: usize) -> [f64; NB] {
     let mut q = del.q_free;
     for m in 0..n {
         for c in 0..NB {

@@ -331,7 +331,7 @@ fn range(sig: &str) -> (f64, f64) {
 
 fn build(ctx: &Ctx<'_>, root: &MarkedYaml<'_>) -> Result<Scenario, ScenarioError> {
     let top = ctx.mapping(root, "", &["name", "duration", "events"], &TOP)?;
-    let get = |k: &str| top.iter().find(|(n, _, _)| *n == k).map(|(_, _, v)| *v);
+    let get = |k: &str| field(&top, k);
     // mapping() has checked the required fields; no unwrap on file content all the same.
     let need =
         |k: &str| get(k).ok_or_else(|| ctx.err(Some(root), "", &format!("missing field '{k}'")));
@@ -483,7 +483,7 @@ fn numeric_event(
     let (lo, hi) = range(NUMERIC[k].1);
     if let YamlData::Mapping(_) = node.data {
         let ramp = ctx.mapping(node, path, &["to", "over"], &["to", "over"])?;
-        let field = |f: &str| ramp.iter().find(|(n, _, _)| *n == f).map_or(node, |r| r.2);
+        let field = |f: &str| field(&ramp, f).unwrap_or(node);
         let to = ctx.number(
             field("to"),
             &format!("{path}.to"),
@@ -529,6 +529,14 @@ enum Scalar<'a> {
 
 /// Entries of a mapping: (key, key node, value node).
 type Fields<'n, 'y> = Vec<(&'n str, &'n MarkedYaml<'y>, &'n MarkedYaml<'y>)>;
+
+/// The value node of field `key`, if the mapping has it.
+fn field<'n, 'y>(fields: &Fields<'n, 'y>, key: &str) -> Option<&'n MarkedYaml<'y>> {
+    fields
+        .iter()
+        .find(|(n, _, _)| *n == key)
+        .map(|(_, _, v)| *v)
+}
 
 struct Ctx<'a> {
     label: &'a str,

@@ -161,11 +161,11 @@ fn judge(file: &SweepFile, metrics: &[Option<f64>]) -> Vec<String> {
             }
             (Check::Range { .. }, None) => out.push(format!("{name} not measured")),
             (Check::Range { min, max }, Some(v)) => {
-                if min.is_some_and(|m| v < m) {
-                    out.push(format!("{name} {} < {}", fmt(v), fmt(min.unwrap_or(v))));
+                if let Some(m) = min.filter(|m| v < *m) {
+                    out.push(format!("{name} {} < {}", fmt(v), fmt(m)));
                 }
-                if max.is_some_and(|m| v > m) {
-                    out.push(format!("{name} {} > {}", fmt(v), fmt(max.unwrap_or(v))));
+                if let Some(m) = max.filter(|m| v > *m) {
+                    out.push(format!("{name} {} > {}", fmt(v), fmt(m)));
                 }
             }
             _ => {}

@@ -61,11 +61,11 @@ fn run_all(sweep: &SweepFile, opts: &Options) -> anyhow::Result<i32> {
     });
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
-    let mut outcomes = outcomes
+    // collect() keeps the order of `runs` (ascending), whatever thread ran each.
+    let outcomes = outcomes
         .into_iter()
         .collect::<Result<Vec<_>, _>>()
         .map_err(anyhow::Error::msg)?;
-    outcomes.sort_by_key(|o| o.run);
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     let stem = if opts.shard == Shard::ALL {

@@ -12,7 +12,7 @@
 //!   completed: true
 //!   peak_jerk_m_s3: {max: 10}
 //! ```
-use super::{range, Ctx, Scalar, Scenario, ScenarioError};
+use super::{field, range, Ctx, Scalar, Scenario, ScenarioError};
 use saphyr::{MarkedYaml, YamlData};
 use std::path::Path;
 
@@ -133,7 +133,7 @@ impl SweepFile {
             &["name", "scenario", "vary"],
             &["name", "description", "scenario", "vary", "pass"],
         )?;
-        let get = |k: &str| top.iter().find(|(n, _, _)| *n == k).map(|(_, _, v)| *v);
+        let get = |k: &str| field(&top, k);
         let need = |k: &str| {
             get(k).ok_or_else(|| ctx.err(Some(root), "", &format!("missing field '{k}'")))
         };
@@ -232,7 +232,7 @@ fn spaced(
         &["from", "to", "steps"],
         &["from", "to", "steps"],
     )?;
-    let field = |k: &str| f.iter().find(|(n, _, _)| *n == k).map_or(node, |x| x.2);
+    let field = |k: &str| field(&f, k).unwrap_or(node);
     let from = ctx.number(
         field("from"),
         &format!("{path}.from"),
@@ -279,7 +279,7 @@ fn pass(ctx: &Ctx<'_>, node: &MarkedYaml<'_>) -> Result<Vec<(&'static str, Check
             }
         } else {
             let b = ctx.mapping(v, &path, &[], &["min", "max"])?;
-            let get = |k: &str| b.iter().find(|(n, _, _)| *n == k).map(|x| x.2);
+            let get = |k: &str| field(&b, k);
             let num = |k: &str| {
                 get(k)
                     .map(|n| ctx.number(n, &format!("{path}.{k}"), None, None, false))
