@@ -69,15 +69,21 @@ def row_bounds(label: str) -> str:
     return ROW_RULES[key]
 
 
+# How the campaign's failure messages name each section: its tests select their failures by
+# these prefixes (test_faults_vcan.py), so a bound's failure must carry its section's.
+SECTION_LABEL = {"plant_kill": "plant kill", "tcu_kill": "TCU kill", "link": "link down/up"}
+
+
 def violations(result: dict) -> list[str]:
     """Each figure outside its bound or missing, as a failure message."""
     out = []
     for (section, name), (lo, hi, why) in BOUNDS.items():
         v = result.get(section, {}).get(name)
+        label = SECTION_LABEL[section]
         if v is None:
-            out.append(f"{section}: {name} not measured")
+            out.append(f"{label}: {name} not measured")
         elif (lo is not None and v < lo) or (hi is not None and v > hi):
-            out.append(f"{section}: {name} {v:.1f} ms outside its bound: {describe((section, name))}")
+            out.append(f"{label}: {name} {v:.1f} ms outside its bound: {describe((section, name))}")
     return out
 
 

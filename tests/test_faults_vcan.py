@@ -365,8 +365,6 @@ def analyse(c: Campaign) -> dict:
         prev = c.last(["TCU_ClutchCmd"], opened.t - 0.1, opened.t)
         p2["open_after_prev_cmd_ms"] = (opened.t - prev.t) * 1e3 if prev else None
         p2["detect_deadline_ms"] = 25.0
-        if p2["safe_ms"] > 30.0:
-            fail(f"plant kill: both Open {p2['safe_ms']:.1f} ms after the plant's last frame (limit 30 ms)")
         not_open = [m for m in c.between("TCU_ClutchCmd", opened.t, t_np) if modes(m) != (OPEN, OPEN)]
         if not_open:
             fail(f"plant kill: {len(not_open)} TCU_ClutchCmd not Open while the plant was gone")
@@ -440,15 +438,10 @@ def analyse(c: Campaign) -> dict:
             fail(f"TCU kill: {key} back over 50 N while the TCU was gone ({after[0].sig[key]} N)")
     if react:
         p3["react_ms"] = (min(react) - t_lt) * 1e3
-        if p3["react_ms"] > 25.0 + 10.0 + 10.0:
-            fail(f"TCU kill: actuators started to release {p3['react_ms']:.1f} ms after the TCU's last command "
-                 "(limit: 25 ms timeout + one 10 ms status cycle + 10 ms)")
     else:
         fail("TCU kill: no actuator released")
     if len(low) == 2:
         p3["released_ms"] = (max(low) - t_lt) * 1e3
-        if p3["released_ms"] > 25.0 + 200.0:
-            fail(f"TCU kill: both forces < 50 N only {p3['released_ms']:.0f} ms after the last command")
         if "react_ms" in p3:
             p3["release_time_ms"] = p3["released_ms"] - p3["react_ms"]
     back = c.first("PLANT_Diag", t_nt, lambda m: m.sig["PLANT_Diag_CommandsLost"] == 0)
@@ -786,6 +779,7 @@ def analyse(c: Campaign) -> dict:
     if bad:
         fail(f"injection: a gear change other than a schedule upshift during the injection ({seq})")
     r["inject"] = p6
+    # The timing bounds, one list (tests/reliability_bounds.py), in each section's failures.
     r["failures"] += reliability_bounds.violations(r)
     return r
 

@@ -21,3 +21,14 @@ def test_every_readme_row_states_the_bounds_the_campaign_tests():
     # every bounded figure appears in some row
     named = {f for figures in reliability_bounds.ROW_FIGURES.values() for f in figures}
     assert named == set(reliability_bounds.BOUNDS)
+
+
+def test_a_bound_broken_fails_its_sections_test():
+    """Each bound's failure carries the prefix its section's test in test_faults_vcan.py selects
+    (plant, TCU, link): a broken bound must fail a test, not only be printed."""
+    prefixes = {"plant_kill": "plant", "tcu_kill": "TCU", "link": "link"}
+    result = {s: {n: 1e6 for (s2, n) in reliability_bounds.BOUNDS if s2 == s} for s in prefixes}
+    fails = reliability_bounds.violations(result)
+    assert len(fails) == len(reliability_bounds.BOUNDS)
+    for (section, name) in reliability_bounds.BOUNDS:
+        assert any(f.startswith(prefixes[section]) and name in f for f in fails), (section, name, fails)
