@@ -29,6 +29,7 @@ pub mod shell;
 pub mod socketcan;
 #[cfg(feature = "udp_multicast")]
 pub mod udp_multicast;
+mod wake;
 
 pub use dct_core::{Frame, Node, Timestamp};
 

@@ -1,6 +1,7 @@
 //! The two ways to drive [`Node`]s: in real time over a [`Transport`] (the binaries),
 //! and in lockstep virtual time over the in-process bus (tests, single-process runs).
 use crate::inproc::{InProcessBus, Port};
+use crate::wake::Wake;
 use crate::{BusError, Frame, Node, Timestamp, Transport};
 use dct_core::Event;
 use std::future::Future;
@@ -17,10 +18,22 @@ pub struct RunStats {
     pub max_lateness: Duration,
 }
 
+/// Which timer the real-time loop waits on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Timer {
+    /// A `timerfd` at absolute deadlines, microseconds late at most where the kernel
+    /// runs the node when due (Linux; elsewhere tokio's timer, logged): the binaries'.
+    Precise,
+    /// tokio's timer, 1 ms resolution: the one its paused test clock drives.
+    Tokio,
+}
+
 /// Runs `node` on `transport` in real time until `shutdown` completes.
 ///
 /// Deadlines are absolute (start + `poll_timeout`), so a late wake-up does not
-/// push every later cycle back: the mean period stays exact. I/O errors (an
+/// push every later cycle back: the mean period stays exact. [`Timer::Precise`]
+/// sends a node's cycles within microseconds of their deadlines, not up to 2 ms
+/// after as tokio's millisecond timer does (`crate::wake`). I/O errors (an
 /// interface that goes down, a full queue) are logged and counted, and the loop goes
 /// on, so a node survives `ip link set vcan0 down` and resumes when it comes back up.
 ///
@@ -29,10 +42,11 @@ pub struct RunStats {
 pub async fn realtime<N: Node, T: Transport>(
     node: &mut N,
     transport: &mut T,
+    timer: Timer,
     shutdown: impl Future<Output = ()>,
     on_event: &mut impl FnMut(Event),
 ) -> RunStats {
-    realtime_with(node, transport, &mut NoSide, shutdown, on_event).await
+    realtime_with(node, transport, &mut NoSide, timer, shutdown, on_event).await
 }
 
 /// A second path between a node and the outside, besides its frames: whole messages
@@ -65,18 +79,24 @@ pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
     node: &mut N,
     transport: &mut T,
     side: &mut S,
+    timer: Timer,
     shutdown: impl Future<Output = ()>,
     on_event: &mut impl FnMut(Event),
 ) -> RunStats {
     let start = tokio::time::Instant::now();
+    let mut wake = match timer {
+        Timer::Precise => Wake::precise(start),
+        Timer::Tokio => Wake::Tokio,
+    };
     let mut stats = RunStats::default();
     let mut last_error_log: Option<tokio::time::Instant> = None;
     tokio::pin!(shutdown);
     loop {
-        let deadline = node.poll_timeout().map(|t| start + t);
+        let due = node.poll_timeout();
+        let deadline = due.map(|t| start + t);
         let sleep = async {
-            match deadline {
-                Some(d) => tokio::time::sleep_until(d).await,
+            match due {
+                Some(t) => wake.until(start, t).await,
                 None => std::future::pending::<()>().await,
             }
         };
@@ -926,6 +946,7 @@ mod tests {
         let stats = realtime(
             &mut a,
             &mut port,
+            Timer::Tokio,
             tokio::time::sleep(Duration::from_millis(995)),
             &mut |_| {},
         )
@@ -962,6 +983,7 @@ mod tests {
             &mut a,
             &mut port,
             &mut FailsOnce(false),
+            Timer::Tokio,
             tokio::time::sleep(Duration::from_millis(95)),
             &mut |_| {},
         )

@@ -1,6 +1,6 @@
 //! The shell of a node binary: logging, signals, events, and serving a node on an
 //! interface.
-use crate::run::{lockstep, realtime, realtime_with, LockstepProtocol, NoSide, Side};
+use crate::run::{lockstep, realtime, realtime_with, LockstepProtocol, NoSide, Side, Timer};
 use crate::Node;
 use dct_core::{Event, EventKind};
 use std::io::Write;
@@ -376,14 +376,26 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
     match (clock, side) {
         (Clock::Realtime, Some(side)) => {
             tracing::info!("{name} running on {on}");
-            realtime_with(node, transport, side, shutdown_signal(), &mut |e| {
-                events.emit(e)
-            })
+            realtime_with(
+                node,
+                transport,
+                side,
+                Timer::Precise,
+                shutdown_signal(),
+                &mut |e| events.emit(e),
+            )
             .await
         }
         (Clock::Realtime, None) => {
             tracing::info!("{name} running on {on}");
-            realtime(node, transport, shutdown_signal(), &mut |e| events.emit(e)).await
+            realtime(
+                node,
+                transport,
+                Timer::Precise,
+                shutdown_signal(),
+                &mut |e| events.emit(e),
+            )
+            .await
         }
         (Clock::Lockstep(p), _) => {
             match pin_to_one_cpu() {
