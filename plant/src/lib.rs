@@ -501,7 +501,16 @@ impl<A: ClutchActuator, D: Driveline> Node for Plant<A, D> {
 
     fn poll_timeout(&self) -> Option<Timestamp> {
         let deadlines = self.monitors.iter().filter_map(|m| m.deadline());
-        deadlines.chain(self.timers.next()).min()
+        let report = self.timers.next();
+        // One physics step before a report, the steps up to then: the report's own
+        // wake-up then integrates one step, not every step since the last frame, so
+        // its frames leave on time however long the physics took (on a slow CPU the
+        // status frames' largest gap came from that work). The steps and their inputs
+        // are the same either way: a step uses the commands received before its end.
+        let prewake = report
+            .and_then(|t| t.checked_sub(self.step))
+            .filter(|&t| t > self.sim_time);
+        deadlines.chain(report).chain(prewake).min()
     }
 
     fn poll_event(&mut self) -> Option<Event> {
@@ -835,6 +844,32 @@ mod tests {
                 .count();
             assert_eq!(got, n, "id {id:#x}");
         }
+    }
+
+    #[test]
+    fn wakes_one_physics_step_before_each_report_so_the_report_integrates_one_step() {
+        let mut p = SimplePlant::simple();
+        let step = p.step;
+        let mut now = Timestamp::ZERO;
+        let mut reports = 0;
+        while now < 200 * MS {
+            let Some(t) = p.poll_timeout() else {
+                panic!("the plant always has a report due")
+            };
+            let from = p.sim_time;
+            p.handle_timeout(t);
+            let sent = std::iter::from_fn(|| p.poll_transmit()).count();
+            if sent > 0 {
+                reports += 1;
+                // the steps since the last frame were integrated at the wake before
+                assert!(
+                    t - from <= step,
+                    "a report at {t:?} integrated from {from:?}"
+                );
+            }
+            now = t;
+        }
+        assert!(reports >= 20, "{reports} reports in 200 ms");
     }
 
     #[test]
