@@ -231,6 +231,23 @@ fn pin_to_one_cpu() -> Result<usize, String> {
     Ok(cpu)
 }
 
+/// Locks the pages mapped now (the binary's code above all) in memory, so that no cycle
+/// waits for a page read from disk: in the VM, where the binary is on a 9p share, the
+/// TCU's first run of a shift phase's code took a major page fault and sent its frames
+/// 1.7 ms late (tools/bench-periods counts the faults). `MCL_CURRENT` only: with
+/// `MCL_FUTURE` a later allocation beyond `RLIMIT_MEMLOCK` would fail, not just fault.
+#[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
+fn lock_memory(name: &str) {
+    use nix::sys::mman::{mlockall, MlockAllFlags};
+    match mlockall(MlockAllFlags::MCL_CURRENT) {
+        Ok(()) => tracing::info!("{name}: memory locked (no page reads from disk in a cycle)"),
+        Err(e) => tracing::info!(
+            "{name}: memory not locked ({e}): a page read from disk may delay a cycle; \
+             as root, or with a higher RLIMIT_MEMLOCK (ulimit -l), it is"
+        ),
+    }
+}
+
 /// The whole life of a node binary on an interface: open it (or explain why not), run
 /// until SIGINT/SIGTERM, log what happened. `iface` is a SocketCAN interface
 /// (`vcan0`, `can0`) or a python-can `udp_multicast` bus
@@ -375,6 +392,7 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
     let on = transport.name().to_string();
     match (clock, side) {
         (Clock::Realtime, Some(side)) => {
+            lock_memory(name);
             tracing::info!("{name} running on {on}");
             realtime_with(
                 node,
@@ -387,6 +405,7 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
             .await
         }
         (Clock::Realtime, None) => {
+            lock_memory(name);
             tracing::info!("{name} running on {on}");
             realtime(
                 node,
