@@ -16,6 +16,11 @@ pub struct RunStats {
     pub receive_errors: u64,
     /// How late `handle_timeout` ran after the deadline, at worst.
     pub max_lateness: Duration,
+    /// The longest the node's own work on a timer took (`handle_timeout`): what one
+    /// cycle needs of a CPU at most, the physics' or the strategy's cost at its worst.
+    pub max_cycle_work: Duration,
+    /// When (since the start) that cycle was due.
+    pub max_cycle_work_at: Duration,
 }
 
 /// Which timer the real-time loop waits on.
@@ -126,7 +131,12 @@ pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
                 if let Some(d) = deadline {
                     stats.max_lateness = stats.max_lateness.max(tokio::time::Instant::now() - d);
                 }
+                let work = std::time::Instant::now();
                 node.handle_timeout(now);
+                if work.elapsed() > stats.max_cycle_work {
+                    stats.max_cycle_work = work.elapsed();
+                    stats.max_cycle_work_at = now;
+                }
             }
             r = transport.recv() => match r {
                 Ok(f) => {
@@ -957,6 +967,57 @@ mod tests {
         }
         assert_eq!(n, 100);
         assert_eq!(stats.sent, 100);
+    }
+
+    /// A ticker whose cycle due at `slow_at` takes `work` of real CPU time.
+    struct SlowOnce {
+        inner: Ticker,
+        slow_at: Timestamp,
+        work: Duration,
+    }
+    impl Node for SlowOnce {
+        fn handle_frame(&mut self, now: Timestamp, frame: &Frame) {
+            self.inner.handle_frame(now, frame)
+        }
+        fn handle_timeout(&mut self, now: Timestamp) {
+            if now == self.slow_at {
+                let t = std::time::Instant::now();
+                while t.elapsed() < self.work {
+                    std::hint::spin_loop();
+                }
+            }
+            self.inner.handle_timeout(now)
+        }
+        fn poll_transmit(&mut self) -> Option<Frame> {
+            self.inner.poll_transmit()
+        }
+        fn poll_timeout(&self) -> Option<Timestamp> {
+            self.inner.poll_timeout()
+        }
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn the_longest_cycle_work_is_measured_with_its_time() {
+        let bus = InProcessBus::new();
+        let mut port = bus.connect();
+        let mut a = SlowOnce {
+            inner: ticker(7, 10),
+            slow_at: Duration::from_millis(50),
+            work: Duration::from_millis(5),
+        };
+        let stats = realtime(
+            &mut a,
+            &mut port,
+            Timer::Tokio,
+            tokio::time::sleep(Duration::from_millis(95)),
+            &mut |_| {},
+        )
+        .await;
+        assert!(
+            stats.max_cycle_work >= Duration::from_millis(5),
+            "{stats:?}"
+        );
+        assert_eq!(stats.max_cycle_work_at, Duration::from_millis(50));
     }
 
     /// A side path that fails once, 5 ms in (a socket reporting a stored error).

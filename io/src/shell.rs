@@ -373,6 +373,8 @@ async fn serve_on<N: Node, T: crate::Transport, S: Side<N>>(
         send_errors = stats.send_errors,
         receive_errors = stats.receive_errors,
         max_lateness_us = stats.max_lateness.as_micros() as u64,
+        max_cycle_work_us = stats.max_cycle_work.as_micros() as u64,
+        max_cycle_work_at_s = stats.max_cycle_work_at.as_secs_f64(),
         "{name} stopped {}",
         counts(&transport)
     );
