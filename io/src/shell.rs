@@ -231,13 +231,19 @@ fn pin_to_one_cpu() -> Result<usize, String> {
     Ok(cpu)
 }
 
-/// Locks the pages mapped now (the binary's code above all) in memory, so that no cycle
-/// waits for a page read from disk: in the VM, where the binary is on a 9p share, the
-/// TCU's first run of a shift phase's code took a major page fault and sent its frames
-/// 1.7 ms late (tools/bench-periods counts the faults). `MCL_CURRENT` only: with
-/// `MCL_FUTURE` a later allocation beyond `RLIMIT_MEMLOCK` would fail, not just fault.
+/// Keeps the kernel's memory management out of the node's cycles:
+/// - locks the pages mapped now (the binary's code above all), so that no cycle waits
+///   for a page read from disk: in the VM, where the binary is on a 9p share, the TCU's
+///   first run of a shift phase's code took a major page fault and sent its frames
+///   1.7 ms late (tools/bench-periods counts the faults). `MCL_CURRENT` only: with
+///   `MCL_FUTURE` a later allocation beyond `RLIMIT_MEMLOCK` would fail, not just fault;
+/// - opts out of transparent huge pages, so that khugepaged never collapses this
+///   process's pages: a collapse copies 2 MiB inside the kernel without a preemption
+///   point, and in the VM it held a CPU, the SCHED_FIFO nodes on it included, for up to
+///   2 ms at a time (a scheduler trace of the 1 -> 2 upshift; the system-wide setting,
+///   `transparent_hugepage=never`, keeps other processes' collapses away too).
 #[cfg(any(feature = "socketcan", feature = "udp_multicast"))]
-fn lock_memory(name: &str) {
+fn prepare_memory(name: &str) {
     use nix::sys::mman::{mlockall, MlockAllFlags};
     match mlockall(MlockAllFlags::MCL_CURRENT) {
         Ok(()) => tracing::info!("{name}: memory locked (no page reads from disk in a cycle)"),
@@ -245,6 +251,11 @@ fn lock_memory(name: &str) {
             "{name}: memory not locked ({e}): a page read from disk may delay a cycle; \
              as root, or with a higher RLIMIT_MEMLOCK (ulimit -l), it is"
         ),
+    }
+    if let Err(e) = nix::sys::prctl::set_thp_disable(true) {
+        tracing::info!(
+            "{name}: transparent huge pages not disabled ({e}): khugepaged may delay a cycle"
+        );
     }
 }
 
@@ -394,7 +405,7 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
     let on = transport.name().to_string();
     match (clock, side) {
         (Clock::Realtime, Some(side)) => {
-            lock_memory(name);
+            prepare_memory(name);
             tracing::info!("{name} running on {on}");
             realtime_with(
                 node,
@@ -407,7 +418,7 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
             .await
         }
         (Clock::Realtime, None) => {
-            lock_memory(name);
+            prepare_memory(name);
             tracing::info!("{name} running on {on}");
             realtime(
                 node,
