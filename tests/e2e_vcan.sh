@@ -26,24 +26,40 @@ ip link show vcan0 >/dev/null
 # The log goes to the VM's memory first: writes to the shared host folder cost the
 # emulated CPU far more, and are copied once at the end.
 live=$(mktemp -p /dev/shm bus.XXXXXX 2>/dev/null || mktemp)
+# So do the nodes' logs and events files: a node writes an event as it happens, in its
+# cycle, and a write to the share once held the TCU's next cycle back by 2 ms (an
+# emulated CPU's cost, not a node's; tools/bench-periods).
+nodes_out=$(mktemp -d -p /dev/shm nodes.XXXXXX 2>/dev/null || mktemp -d)
+save_nodes() { [ -d "$nodes_out" ] && cp "$nodes_out"/* "$out/" 2>/dev/null; rm -rf "$nodes_out"; }
 # The stall probe (tests/vcan-common.sh), the only evidence on which the test may run again.
 start_probe "$out/e2e"
-trap stop_probe EXIT # an early exit must not leave a SCHED_FIFO 90 process behind
+trap 'stop_probe; save_nodes' EXIT # an early exit must not leave a SCHED_FIFO 90 process behind
 rt 60 candump -r 4194304 -L vcan0 > "$live" &
 dump=$!
+# Test-only, off unless DCT_E2E_REFERENCE=1 (tools/bench-periods): a 10 ms frame the kernel's
+# broadcast manager sends on the same bus, the yardstick for the nodes' periods.
+if [ "${DCT_E2E_REFERENCE:-0}" = 1 ]; then
+    "$py/python" -m dct_tools.reference --channel vcan0 > "$out/reference.log" 2>&1 &
+    reference=$!
+fi
 # P for 3 s (while the nodes start), then D, then 25 % throttle 0.5 s later, for
 # DCT_E2E_DRIVE_S s (default 15; tools/host-clock-figures drives longer).
 rt 60 "$py/dct-drive" --interface socketcan --channel vcan0 --e2e autosar-e2e --selector D --throttle 25 \
     --selector-delay 3 --throttle-delay 0.5 --duration "${DCT_E2E_DRIVE_S:-15}" > "$out/drive.log" 2>&1 &
 drive=$!
 wait_for_driver e2e "$live" "$out/drive.log" || exit 1
-RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/plant" --iface vcan0 --events "$out/plant.events" 2> "$out/plant.log" &
+RUST_LOG=${RUST_LOG:-info} rt "${DCT_E2E_NODE_PRIO:-60}" "$bin/plant" --iface vcan0 --events "$nodes_out/plant.events" 2> "$nodes_out/plant.log" &
 plant=$!
-RUST_LOG=${RUST_LOG:-info} rt 60 "$bin/tcu" --iface vcan0 --events "$out/tcu.events" 2> "$out/tcu.log" &
+RUST_LOG=${RUST_LOG:-info} rt "${DCT_E2E_NODE_PRIO:-60}" "$bin/tcu" --iface vcan0 --events "$nodes_out/tcu.events" 2> "$nodes_out/tcu.log" &
 tcu=$!
 test_stall_vm 2> "$out/test-stall.log" & # test-only, off unless DCT_TEST_STALL_VM is set
+# Each node's CPU use, from 1 s after its start (start-up left out) to the drive's end; the
+# sample (a few short processes) falls in the first 2 s that the period checks leave out:
+# taken later, it held the nodes' frames back by up to 2.6 ms in the VM.
+(sleep 1; cpu_sample plant="$plant" tcu="$tcu" candump="$dump" > "$out/cpu.start") &
 status=0
 wait "$drive" || status=$?
+cpu_sample plant="$plant" tcu="$tcu" candump="$dump" > "$out/cpu.end"
 ps -o pid,comm,time,pcpu -p "$dump,$plant,$tcu" > "$out/cpu.txt" 2>&1 || true
 sleep 0.3
 kill -TERM "$tcu" "$plant" 2>/dev/null || true
@@ -53,6 +69,8 @@ kill -INT "$dump" 2>/dev/null || true
 wait "$dump" 2>/dev/null || true
 cp "$live" "$out/bus.log" && rm -f "$live"
 stop_probe
+save_nodes
+if [ -n "${reference:-}" ]; then kill -TERM "$reference" 2>/dev/null || true; wait "$reference" || status=$?; fi
 
 # A down interface: a one-line error that names it and says how to bring it up.
 ip link add dev vcan9 type vcan

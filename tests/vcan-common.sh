@@ -27,6 +27,8 @@ wait_for_driver() {
 # The tests retry a run only when its probe saw the machine stall (issue 14).
 # The records go to the VM's memory first (as the bus logs do: a write to the 9p share
 # would cost the probe's own writer thread at that priority), and are copied at the stop.
+# DCT_PROBE_LATE_MS (default 5, the retry rule's) records smaller delays too
+# (tools/bench-periods sets 1: the machine's own hiccups beside a late frame).
 start_probe() {
     probe= probe_dest=$1.probe
     if [ ! -x "$bin/stall-probe" ]; then
@@ -34,7 +36,7 @@ start_probe() {
         return 0
     fi
     probe_live=$(mktemp -p /dev/shm probe.XXXXXX 2>/dev/null || mktemp)
-    rt 90 "$bin/stall-probe" --out "$probe_live" &
+    rt 90 "$bin/stall-probe" --out "$probe_live" --late-ms "${DCT_PROBE_LATE_MS:-5}" &
     probe=$!
 }
 
@@ -84,4 +86,20 @@ test_stall_vm() {
         taskset -c "$c" chrt -f 99 timeout 0.2 chrt -f 98 sh -c 'while :; do :; done' &
     done
     wait
+}
+
+# cpu_sample NAME=PID...: one line per process, "NAME CPU_S UPTIME_S MAJFLT": the CPU time
+# it has used (user + system, /proc/PID/stat), the machine's uptime (/proc/uptime) when read
+# and its major page faults so far (each one a read from disk that stops the process).
+# Two samples give a node's CPU use over the window between them, in per cent of one core
+# (tools/bench-periods, issue 15); a process that is gone gives no line.
+cpu_sample() {
+    tck=$(getconf CLK_TCK)
+    up=$(cut -d' ' -f1 /proc/uptime)
+    for np in "$@"; do
+        name=${np%%=*} pid=${np#*=}
+        # The fields after the command's name, which may hold spaces: ") S PPID ...".
+        stat=$(sed 's/^.*) //' "/proc/$pid/stat" 2>/dev/null) || continue
+        echo "$stat" | awk -v n="$name" -v t="$tck" -v u="$up" '{ printf "%s %.3f %s %d\n", n, ($12 + $13) / t, u, $10 }'
+    done
 }
