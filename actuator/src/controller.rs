@@ -70,6 +70,16 @@ impl Controller {
         self.voltage_v = voltage_v;
     }
 
+    /// The bits of the controller's state (integrators and last outputs).
+    fn state_bits(&self) -> [u64; 4] {
+        [
+            self.pos_int.to_bits(),
+            self.cur_int.to_bits(),
+            self.current_ref_a.to_bits(),
+            self.voltage_v.to_bits(),
+        ]
+    }
+
     /// One controller period: returns the bridge voltage, V. `omega` is the measured speed.
     /// Drops the part of the position integral that pushes into the open stop: with
     /// the reference on the stop (Open) the error is zero there and the integral would
@@ -196,6 +206,7 @@ impl ActuatorWithController {
         self.act.use_configured_substep();
         let open = matches!(cmd, Command::Open);
         for _ in 0..n as u64 {
+            let before = self.act.dynamic_bits().map(|a| (a, self.ctl.state_bits()));
             let st = self.act.drive_state();
             if open && st.theta <= 0.0 {
                 self.ctl.unwind_at_open_stop();
@@ -205,6 +216,16 @@ impl ActuatorWithController {
                 .update(self.theta_ref, st.theta, st.omega, st.current);
             for _ in 0..subs {
                 self.act.substep(u);
+            }
+            // A period that left the actuator and its controller exactly as they were, bit
+            // for bit, under the same reference, will do so again: the rest of this call's
+            // periods are skipped, with the same result as running them (a clutch held or
+            // open sits at such a fixed point for most of a drive). The energy ledger, which
+            // grows every sub-step, turns this off.
+            if before.is_some()
+                && before == self.act.dynamic_bits().map(|a| (a, self.ctl.state_bits()))
+            {
+                break;
             }
         }
     }

@@ -856,6 +856,27 @@ impl Actuator {
     pub fn electrical_power_w(&self) -> f64 {
         self.voltage * self.current_mean
     }
+    /// The bits of everything a sub-step changes, or `None` while the energy ledger runs
+    /// (it grows every sub-step). Two equal values mean the sub-steps between them left the
+    /// actuator exactly where it was: see [`crate::controller::ActuatorWithController::step`].
+    pub(crate) fn dynamic_bits(&self) -> Option<[u64; 9]> {
+        if self.track_energy {
+            return None;
+        }
+        let s = &self.state;
+        Some([
+            s.theta.to_bits(),
+            s.omega.to_bits(),
+            s.current.to_bits(),
+            u64::from(s.stuck),
+            self.voltage.to_bits(),
+            self.current_mean.to_bits(),
+            self.lever.phi.to_bits(),
+            self.lever.phi_dot.to_bits(),
+            self.ex_last_roller_force.to_bits(),
+        ])
+    }
+
     /// Bridge voltage of the last sub-step, V.
     pub fn voltage_v(&self) -> f64 {
         self.voltage
