@@ -110,6 +110,19 @@ impl Controller {
     }
 }
 
+/// Whether two bit patterns are equal, element by element with an early exit: most periods
+/// change the first (the current), and a call to `memcmp` for the whole array cost 5 % of
+/// `dct-sim`'s time (perf).
+#[inline]
+fn same_bits<const N: usize>(a: &[u64; N], b: &[u64; N]) -> bool {
+    for i in 0..N {
+        if a[i] != b[i] {
+            return false;
+        }
+    }
+    true
+}
+
 /// The actuator with its controller: what the plant embeds.
 #[derive(Debug, Clone)]
 pub struct ActuatorWithController {
@@ -222,10 +235,10 @@ impl ActuatorWithController {
             // periods are skipped, with the same result as running them (a clutch held or
             // open sits at such a fixed point for most of a drive). The energy ledger, which
             // grows every sub-step, turns this off.
-            if before.is_some()
-                && before == self.act.dynamic_bits().map(|a| (a, self.ctl.state_bits()))
-            {
-                break;
+            if let (Some((a0, c0)), Some(a1)) = (before, self.act.dynamic_bits()) {
+                if same_bits(&a0, &a1) && same_bits(&c0, &self.ctl.state_bits()) {
+                    break;
+                }
             }
         }
     }

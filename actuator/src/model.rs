@@ -865,9 +865,9 @@ impl Actuator {
         }
         let s = &self.state;
         Some([
+            s.current.to_bits(),
             s.theta.to_bits(),
             s.omega.to_bits(),
-            s.current.to_bits(),
             u64::from(s.stuck),
             self.voltage.to_bits(),
             self.current_mean.to_bits(),
