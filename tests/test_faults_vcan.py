@@ -643,10 +643,19 @@ def analyse(c: Campaign) -> dict:
     p5["losses"] = sorted(losses, key=lambda x: x[1])
     if unexplained:
         fail(f"flood: the TCU lost {unexplained} with E2E-valid frames less than 25 ms before")
-    p5["unexplained_fault_frames"] = sum(1 for m in fl_st if m.sig["TCU_FaultActive"]
-                                         and not any(0 <= m.t - tl <= 0.5 for tl in lost_t))
+    # ... or, with GearImplausible as its DTC, an impostor (above) within 0.5 s before it: the
+    # TCU's right answer to a forged gear that E2E could not catch (in a CI run, 1 impostor
+    # claiming gears (7, 1) gave GearImplausible in 2 TCU_Status, which this check called
+    # unexplained while it only knew losses).
+    def explained(m) -> bool:
+        if any(0 <= m.t - tl <= 0.5 for tl in lost_t):
+            return True
+        return int(m.sig["TCU_ActiveDtc"]) == DTC_GEAR and any(0 <= m.t - ti <= 0.5 for ti in impostors)
+
+    p5["unexplained_fault_frames"] = sum(1 for m in fl_st if m.sig["TCU_FaultActive"] and not explained(m))
     if p5["unexplained_fault_frames"]:
-        fail(f"flood: TCU_FaultActive in {p5['unexplained_fault_frames']} TCU_Status with no loss before them")
+        fail(f"flood: TCU_FaultActive in {p5['unexplained_fault_frames']} TCU_Status with no loss or impostor "
+             "before them")
     r["flood"] = p5
 
     # --- 6. injection
