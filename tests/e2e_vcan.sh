@@ -60,7 +60,6 @@ test_stall_vm 2> "$out/test-stall.log" & # test-only, off unless DCT_TEST_STALL_
 status=0
 wait "$drive" || status=$?
 cpu_sample plant="$plant" tcu="$tcu" candump="$dump" > "$out/cpu.end"
-ps -o pid,comm,time,pcpu -p "$dump,$plant,$tcu" > "$out/cpu.txt" 2>&1 || true
 sleep 0.3
 kill -TERM "$tcu" "$plant" 2>/dev/null || true
 wait "$tcu" || status=$?

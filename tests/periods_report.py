@@ -17,6 +17,7 @@ median within 1 % of 10 ms (HOST_MEDIAN_TOL). Nothing here asserts a figure on i
 """
 from __future__ import annotations
 
+import functools
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,32 +90,21 @@ def cpu_use(run: Path) -> dict[str, CpuUse]:
             for n in a if n in b and b[n][1] > a[n][1]}
 
 
-def probe_threshold_ms(run: Path) -> float | None:
-    """The smallest delay the run's stall probe recorded (its start line's late_ms)."""
-    try:
-        first = (run / "e2e.probe").read_text(errors="replace").partition("\n")[0]
-    except OSError:
-        return None
-    for kv in first.split()[1:]:
-        k, _, v = kv.partition("=")
-        if k == "late_ms":
-            try:
-                return float(v)
-            except ValueError:
-                return None
-    return None
-
-
-def machine_late(run: Path, t0: float, t1: float) -> Late | None:
+def machine_late(probe: stall_evidence.Probe, t0: float, t1: float) -> Late | None:
     """The stall probe's latest wake-up (tools/stall-probe, SCHED_FIFO 90 above the nodes, no
     part of the product) between the log times t0 and t1, if it recorded one: a late frame
     beside it was held up by the machine, not by its node."""
-    probe = stall_evidence.read(run / "e2e.probe")
     if probe.error or probe.epoch is None:
         return None
     # a wake-up at t that was late_ms late means the CPU was taken from late_ms before t
     near = [x for x in probe.late if probe.epoch + x.t >= t0 and probe.epoch + x.t - x.late_ms / 1e3 <= t1]
     return max(near, key=lambda x: x.late_ms, default=None)
+
+
+@functools.cache
+def dbc():
+    """The CAN matrix, loaded once per report (every run and the host-clock check need it)."""
+    return load_db()
 
 
 def run_lines(name: str, run: Path) -> tuple[list[str], bool]:
@@ -157,7 +147,7 @@ SUMMARY_HEADER = ["| run | reference: p99 / largest gap [ms] | " + " | ".join(
 
 def run_report(name: str, run: Path) -> tuple[list[str], bool, list[Periods], str]:
     """run_lines, every message's periods, and the run's row of the summary (SUMMARY_HEADER)."""
-    db = load_db()
+    db = dbc()
     frames, _ = candump.read_log(run / "bus.log")
     ref, msgs = window_periods(frames, db)
     cpu = cpu_use(run)
@@ -182,14 +172,15 @@ def run_report(name: str, run: Path) -> tuple[list[str], bool, list[Periods], st
         cells.append(f"{m.p99_ms:.3f} / {m.max_gap_ms:.3f} ({m.p99_ms / ref.p99_ms:.3f}, {m.max_gap_ms / ref.max_gap_ms:.3f})")
     lines.append("")
     probe_cells = []
+    probe = stall_evidence.read(run / "e2e.probe")
     for m in msgs:
         if m.name not in JUDGED or m.max_gap_ms <= ref.max_gap_ms * m.cycle_ms / ref.cycle_ms:
             continue
-        x = machine_late(run, m.max_gap_at, m.max_gap_at + m.max_gap_ms / 1e3)
+        x = machine_late(probe, m.max_gap_at, m.max_gap_at + m.max_gap_ms / 1e3)
         t = m.max_gap_at - frames[0].timestamp
         lines.append(f"{m.name}'s largest gap ({m.max_gap_ms:.3f} ms), at {t:.3f} s into the log: " + (
             f"within it the stall probe (SCHED_FIFO 90, above the nodes) woke {x.late_ms:.2f} ms late on CPU {x.cpu}."
-            if x else f"the stall probe recorded no delay within it (it records delays >= {probe_threshold_ms(run)} ms)."))
+            if x else f"the stall probe recorded no delay within it (it records delays >= {probe.late_ms_min} ms)."))
         probe_cells.append(f"{m.name.split('_')[0]}: {x.late_ms:.2f}" if x else f"{m.name.split('_')[0]}: none")
     if lines[-1]:
         lines.append("")
@@ -221,7 +212,7 @@ def main(argv: list[str]) -> int:
             more, ok, msgs, row = run_report(name, Path(run))
             rows.append(row)
             if bench and i == len(pairs) - 1:
-                host_ok, said = plant_medians_hold(msgs, load_db())
+                host_ok, said = plant_medians_hold(msgs, dbc())
                 verdicts += [f"On the host clock: {said[0][0].lower()}{said[0][1:]}", f"On the host clock "
                              f"{upshift_done(Path(run))}."]
         except (OSError, ValueError) as exc:

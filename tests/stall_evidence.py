@@ -51,6 +51,7 @@ class Probe:
     policy: str = ""
     rt_runtime_us: str = ""
     epoch: float | None = None  # gettimeofday s at t = 0
+    late_ms_min: float | None = None  # the smallest delay it records (--late-ms)
     covered_s: float = 0.0  # the time every CPU's thread reported alive through
     wakeups: int = 0
     late: list[Late] = field(default_factory=list)
@@ -103,6 +104,7 @@ def read(path: Path) -> Probe:
                 p.epoch = float(f["epoch"])
                 p.policy = f["policy"]
                 p.rt_runtime_us = f.get("rt_runtime_us", "unknown")
+                p.late_ms_min = float(f["late_ms"]) if "late_ms" in f else None
             elif kind == "late":
                 p.late.append(Late(int(f["cpu"]), float(f["t"]), float(f["late_ms"])))
             elif kind == "alive":

@@ -403,10 +403,12 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
     events: &mut EventSink,
 ) -> crate::run::RunStats {
     let on = transport.name().to_string();
+    if matches!(clock, Clock::Realtime) {
+        prepare_memory(name);
+        tracing::info!("{name} running on {on}");
+    }
     match (clock, side) {
         (Clock::Realtime, Some(side)) => {
-            prepare_memory(name);
-            tracing::info!("{name} running on {on}");
             realtime_with(
                 node,
                 transport,
@@ -418,8 +420,6 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
             .await
         }
         (Clock::Realtime, None) => {
-            prepare_memory(name);
-            tracing::info!("{name} running on {on}");
             realtime(
                 node,
                 transport,
