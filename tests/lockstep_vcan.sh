@@ -9,6 +9,7 @@
 # OUT/<name>.<k>.log) from one Python process (python -m dct_tools.lockstep_many): in
 # the VM a Python start costs seconds, more than a short timeline's run. Their
 # expectations are not checked and they write no .out summary.
+# DCT_LOCKSTEP_BATCH=STEPS: dct-replay's --batch (default: its own).
 # Exit status 1 when any run's expectations failed (or a --one-process run failed).
 set -u
 out=${1:?usage: lockstep_vcan.sh OUT [RUNS] [SCENARIO...]}
@@ -47,7 +48,7 @@ while [ $# -gt 0 ]; do
         done
         live=$(mktemp -p /dev/shm "$name.XXXXXX" 2>/dev/null || mktemp)
         rc=0
-        "$py/dct-replay" "$sc" --interface socketcan --channel vcan0 --clock lockstep --log "$live" \
+        "$py/dct-replay" "$sc" --interface socketcan --channel vcan0 --clock lockstep ${DCT_LOCKSTEP_BATCH:+--batch "$DCT_LOCKSTEP_BATCH"} --log "$live" \
             > "$out/$name.$k.out" 2> "$out/$name.$k.err" || rc=$?
         stop_nodes
         cp "$live" "$out/$name.$k.log" && rm -f "$live"

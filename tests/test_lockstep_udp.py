@@ -9,7 +9,9 @@ leave the machine). Every scenario file of tools/scenarios/ and the 64 random dr
 timelines of dct_tools.timeline run twice each. The two logs of each must be
 identical, byte for byte; each scenario file meets its expectations, judged from its
 log; and the dct-sim log of each random timeline is its lockstep log frame for frame,
-but for the SIM_* frames.
+but for the SIM_* frames. The runs use the driver's default batch of steps
+(dct_tools.lockstep.BATCH); a few run again one step at a time (``--batch 1``) and
+must give the same log, byte for byte.
 
 These are separate processes on a real transport, as over vcan0, but without the
 VM's emulated CPU: tests/test_scenarios_vcan.py runs the same checks on a real vcan0
@@ -29,7 +31,7 @@ from pathlib import Path
 
 import pytest
 
-from dct_tools import candump, load_db, replay, scenario, timeline
+from dct_tools import candump, load_db, lockstep, replay, scenario, timeline
 from lockstep_logs import first_difference, sim_difference
 import netns
 
@@ -120,3 +122,31 @@ def test_a_random_timeline_gives_identical_logs_and_the_dct_sim_log(runs, tmp_pa
     assert n > 3000, f"seed {seed}: only {n} frames without SIM_*"
     assert diff is None, (f"seed {seed}: the lockstep log over udp_multicast (SIM_* frames left out) and the "
                           f"dct-sim log differ {diff}")
+
+
+#: Run again one step at a time: a scenario file and two random timelines.
+UNBATCHED = ["paper_upshift", "kickdown"]
+UNBATCHED_SEEDS = SEEDS[:2]
+
+
+@pytest.fixture(scope="module")
+def unbatched(runs, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("unbatched")
+    files = [REPO / "tools" / "scenarios" / f"{n}.yaml" for n in UNBATCHED] + [runs.timelines[s] for s in UNBATCHED_SEEDS]
+    cmd = netns.in_private_netns(
+           sys.executable, "-m", "dct_tools.lockstep_many", str(out), "1", *map(str, files),
+           "--interface", "udp_multicast", "--channel", GROUP, "--bin", str(BIN_DIR), "--batch", "1")
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    print(p.stdout[-2000:])
+    print(p.stderr[-2000:])
+    return out
+
+
+@pytest.mark.parametrize("name", UNBATCHED + [f"random_{s:03d}" for s in UNBATCHED_SEEDS])
+def test_one_step_at_a_time_gives_the_batched_log(runs, unbatched, name):
+    one = unbatched / f"{name}.1.log"
+    assert one.exists(), f"{name}: no log with --batch 1"
+    a, _ = _two_logs(runs, name)
+    b = one.read_bytes()
+    assert a == b, (f"{name}: the lockstep log with a batch of {lockstep.BATCH} steps and the one with --batch 1 "
+                    f"differ {first_difference(a, b)}")

@@ -4,6 +4,7 @@ use crate::inproc::{InProcessBus, Port};
 use crate::wake::Wake;
 use crate::{BusError, Frame, Node, Timestamp, Transport};
 use dct_core::Event;
+use std::collections::VecDeque;
 use std::future::Future;
 use std::time::Duration;
 
@@ -236,9 +237,13 @@ pub struct LockstepProtocol {
 /// step n - 1 with their closing frames: the TCU waits for `SIM_Step` n (its turn)
 /// and `SIM_PlantAck` n - 1 (but not on its first turn); the plant for `SIM_TcuAck` n
 /// (its turn), also every TCU frame of step n, and `SIM_Step` n, in either order. The
-/// driver ends step n on both acknowledgements and every frame they count, and only
-/// then sends its own frames of step n. So no sender sends a frame of step n + 1 before
-/// every receiver holds all of its step n, which makes the count unambiguous.
+/// driver sends its own frames of step n after `SIM_Step` n: at once when it runs a
+/// batch of steps (the `SIM_Step`s of the whole batch, each followed by its frames, go
+/// out before the first turn is taken, and the turns are queued), else once it holds
+/// both acknowledgements of step n. Either way each sender's frames of step n come
+/// after its closing frame of step n - 1 and before that of step n, which makes the
+/// count unambiguous, and a turn takes only frames of earlier steps: a batch gives the
+/// nodes the same frames at the same turns as one step at a time.
 struct Tags {
     me: Sender,
     turn: u8,
@@ -250,8 +255,9 @@ struct Tags {
     open: [u32; 3],
     /// Per sender: frames of its last closed step still to come.
     owed: [u32; 3],
-    /// The last step that gave this node its turn.
-    due: Option<u32>,
+    /// Steps that gave this node its turn and that it has not taken yet, in order (more
+    /// than one when the driver runs a batch of steps).
+    due: VecDeque<u32>,
     done: Option<u32>,
     /// (step, sender, virtual time of the step, frame), in arrival order.
     pending: Vec<(u32, Sender, Timestamp, Frame)>,
@@ -276,7 +282,7 @@ impl Tags {
             plant_ack: None,
             open: [0; 3],
             owed: [0; 3],
-            due: None,
+            due: VecDeque::new(),
             done: None,
             pending: Vec::new(),
             crossed: 0,
@@ -324,7 +330,9 @@ impl Tags {
                     Sender::Plant => self.step.max(self.tcu_ack),
                     _ => self.step,
                 };
-                self.crossed += u64::from(old.unwrap_or(0) != k);
+                // Ahead of the last step seen: the frame overtook its step's SIM_Step (a
+                // frame of an earlier step is normal in a batch, whose SIM_Steps go ahead).
+                self.crossed += u64::from(old.unwrap_or(0) < k);
                 self.pending
                     .push((k, sender, self.size.saturating_mul(k), f));
                 None
@@ -358,17 +366,18 @@ impl Tags {
             (Some(Control::Ack { .. }), Sender::Driver) => None,
         };
         if let Some(n) = trigger {
-            if self.done.is_some_and(|d| n <= d) {
-                tracing::warn!("lockstep: step {n} after step {:?}: ignored", self.done);
+            let last = self.due.back().copied().or(self.done);
+            if last.is_some_and(|d| n <= d) {
+                tracing::warn!("lockstep: step {n} after step {last:?}: ignored");
             } else {
-                self.due = Some(n);
+                self.due.push_back(n);
             }
         }
     }
 
     /// The step whose turn can be taken now.
     fn ready(&self) -> Option<u32> {
-        let n = self.due.filter(|&n| self.done.is_none_or(|d| n > d))?;
+        let n = *self.due.front()?;
         let complete = |s: Sender| self.owed[s as usize] == 0;
         let others = match self.me {
             Sender::Plant => self.step.is_some_and(|s| s >= n) && complete(Sender::Tcu),
@@ -388,6 +397,7 @@ impl Tags {
         self.pending = later;
         // Stable: each sender's frames stay in their arrival order.
         now.sort_by_key(|(k, s, _, _)| (*k, *s));
+        self.due.retain(|&d| d > n);
         self.done = Some(n);
         now.into_iter().map(|(_, _, at, f)| (at, f)).collect()
     }
@@ -430,7 +440,9 @@ pub async fn lockstep<N: Node, T: Transport>(
         };
         stats.received += 1;
         tags.receive((proto.classify)(&f), f);
-        if let Some(number) = tags.ready() {
+        // One frame can make more than one queued turn ready (a batch's SIM_Steps came
+        // ahead): each is taken before the next frame is read.
+        while let Some(number) = tags.ready() {
             let t = tags.size.saturating_mul(number);
             for (at, frame) in tags.take(number) {
                 node.handle_frame(at, &frame);
@@ -914,6 +926,75 @@ mod tests {
         );
         // Each turn's acknowledgement counts the plant's one frame of it.
         assert_eq!(acks_sent(&sent), [(4, 0, 1), (7, 1, 1), (9, 2, 1)]);
+    }
+
+    /// A driver that runs a batch sends the SIM_Steps of several steps, each followed by
+    /// its frames, before the first turn: the TCU takes every turn in order, each once the
+    /// plant has acknowledged the step before, with the frames one step at a time gives.
+    #[tokio::test(start_paused = true)]
+    async fn a_batch_of_steps_sent_ahead_gives_the_tcu_each_turn_in_order() {
+        use crate::lockstep::Participant::{Plant, Tcu};
+        let script = vec![
+            step(0, 0), // turn 0
+            data(DRV, 0),
+            step(1, 1),
+            data(DRV, 1),
+            step(2, 1),
+            data(DRV, 2),
+            data(PLANT, 0),
+            ack(Plant, 0, 1), // turn 1
+            data(PLANT, 1),
+            ack(Plant, 1, 1), // turn 2
+        ];
+        let (seen, sent) = run_script(Tcu, TCU, script).await;
+        assert_eq!(
+            seen,
+            [
+                Seen::Turn(0),
+                Seen::Frame(0, u32::from(DRV), 0),
+                Seen::Frame(0, u32::from(PLANT), 0),
+                Seen::Turn(10),
+                Seen::Frame(10, u32::from(DRV), 1),
+                Seen::Frame(10, u32::from(PLANT), 1),
+                Seen::Turn(20),
+            ]
+        );
+        assert_eq!(acks_sent(&sent), [(1, 0, 1), (8, 1, 1), (10, 2, 1)]);
+    }
+
+    /// The plant in a batch: its turns follow the TCU's acknowledgements, though every
+    /// SIM_Step of the batch (and the driver's frames of later steps) came first.
+    #[tokio::test(start_paused = true)]
+    async fn a_batch_of_steps_sent_ahead_gives_the_plant_each_turn_in_order() {
+        use crate::lockstep::Participant::{Plant, Tcu};
+        let script = vec![
+            step(0, 0),
+            data(DRV, 0),
+            step(1, 1),
+            data(DRV, 1),
+            step(2, 1),
+            data(DRV, 2),
+            data(TCU, 0),
+            ack(Tcu, 0, 1), // turn 0
+            data(TCU, 1),
+            ack(Tcu, 1, 1), // turn 1
+            data(TCU, 2),
+            ack(Tcu, 2, 1), // turn 2
+        ];
+        let (seen, sent) = run_script(Plant, PLANT, script).await;
+        assert_eq!(
+            seen,
+            [
+                Seen::Turn(0),
+                Seen::Frame(0, u32::from(DRV), 0),
+                Seen::Frame(0, u32::from(TCU), 0),
+                Seen::Turn(10),
+                Seen::Frame(10, u32::from(DRV), 1),
+                Seen::Frame(10, u32::from(TCU), 1),
+                Seen::Turn(20),
+            ]
+        );
+        assert_eq!(acks_sent(&sent), [(8, 0, 1), (10, 1, 1), (12, 2, 1)]);
     }
 
     /// The driver's `SIM_Step` n may overtake its frames of step n - 1 just as well.

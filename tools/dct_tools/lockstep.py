@@ -12,6 +12,17 @@ with the DBC's SIM_Step frame.  One step n (virtual time t = n * step):
   4. once we hold both acknowledgements and every frame they count, we send our
      DRV_Inputs of t (at its DBC cycle time), which ends the step.
 
+A batch of steps (``batch``, the default BATCH) saves the round trip through Python per
+step: our frames depend on the time only, so SIM_Step n and our DRV_Inputs of step n
+go out at once, for every step of the batch, and we wait only for the acknowledgements
+of its last step.  The nodes queue the turns and take them one after another, each
+with the frames of earlier steps only, so they get the same frames at the same turns
+and the recording is the same, byte for byte, as one step at a time.  On SocketCAN we
+sleep on a second socket that hears only SIM_PlantAck (a kernel filter) and read the
+batch's frames afterwards without waiting, instead of waking up for each frame.
+Another sender on our side of the bus (a diagnostic tester) is tagged with the step
+it arrives in, which in a batch is a race: run such a bus with ``batch=1``.
+
 A frame is tagged with the step its sender sent it in, by that sender's own
 closing frames (see Tagger), which count the step's frames: on vcan a frame can
 overtake an earlier one of the same sender (frames are queued per CPU), so no
@@ -38,6 +49,15 @@ from . import candump
 from .drive import MESSAGE, E2ESender, Stats, _Stop
 
 STEP = "SIM_Step"
+#: Steps per batch by default. Over udp_multicast on this project's 2-core host a batch of
+#: 5, 10 or 25 took the paper's 10 s upshift in 0.29-0.33 s against 0.39-0.49 s one step
+#: at a time (python -m dct_tools.lockstep_many, twice each): a round trip costs its
+#: wake-ups' latency. In the VM on the instruction-count clock, where idle time costs
+#: nothing, 1 and 5 gave 12.1-12.2x real time and 25 11.5-11.7x (tools/bench-lockstep):
+#: there the cost is each frame's work, and the nodes' wake-ups on SIM_Steps ahead of
+#: their turn add a little. 10 steps are about 130 frames, which a socket holds with
+#: room to spare once its receive buffer is raised (_raise_rcvbuf).
+BATCH = 10
 END_ACK = ("SIM_PlantAck", "SIM_PlantAckStep")
 TCU_ACK = ("SIM_TcuAck", "SIM_TcuAckStep")
 #: The canonical order of a step's frames: by sender, each one's acknowledgement last.
@@ -73,10 +93,15 @@ class Tagger:
         self.late = 0
         #: frames no acknowledgement counted (another process sending as the TCU or the plant)
         self.uncounted = 0
+        #: frames an acknowledgement counted that had not arrived by the sender's next one
+        #: (lost on the way to us: a receive buffer overrun)
+        self.lost = 0
         self.step = 0
         # sender -> [(step, (id, extended, data))] in arrival order; acknowledgements apart
         self.pending: dict[str, list[tuple[int, tuple[int, bool, bytes]]]] = {s: [] for s in SENDERS}
         self.acks: dict[str, list[tuple[int, tuple[int, bool, bytes]]]] = {s: [] for s in SENDERS}
+        #: queues (by id) whose tags did not grow in arrival order
+        self._mixed: set[int] = set()
 
     def receive(self, can_id: int, ext: bool, data: bytes) -> bool:
         """Tags a received frame; True for an acknowledgement (of any step)."""
@@ -87,7 +112,8 @@ class Tagger:
             n = int.from_bytes(data[:4], "little")
             counted = int.from_bytes(data[4:6], "little")
             self.last_ack[who] = n
-            self.acks[who].append((n, frame))
+            self._append(self.acks[who], n, frame)
+            self.lost += self.owed[who]
             self.owed[who] = max(0, counted - self.open[who])
             self.uncounted += max(0, self.open[who] - counted)
             self.open[who] = 0
@@ -102,7 +128,7 @@ class Tagger:
         else:
             self.open[who] += 1
             tag = self.last_ack[who] + 1
-        self.pending[who].append((tag, frame))
+        self._append(self.pending[who], tag, frame)
         return False
 
     def complete(self) -> bool:
@@ -114,9 +140,29 @@ class Tagger:
         out: list[tuple[int, bool, bytes]] = []
         for who in SENDERS:
             for queue in (self.pending[who], self.acks[who]):
-                out.extend(f for k, f in queue if k <= n)
-                queue[:] = [(k, f) for k, f in queue if k > n]
+                if id(queue) in self._mixed:
+                    out.extend(f for k, f in queue if k <= n)
+                    queue[:] = [(k, f) for k, f in queue if k > n]
+                    if all(a[0] <= b[0] for a, b in zip(queue, queue[1:])):
+                        self._mixed.discard(id(queue))
+                    continue
+                # In order, the frames of steps up to n are a prefix: a batch of B steps
+                # costs B prefixes, not B scans of all its frames.
+                i = 0
+                while i < len(queue) and queue[i][0] <= n:
+                    i += 1
+                out.extend(f for _, f in queue[:i])
+                del queue[:i]
         return out
+
+    def _append(self, queue: list[tuple[int, tuple[int, bool, bytes]]], tag: int,
+                frame: tuple[int, bool, bytes]) -> None:
+        # A sender's tags only grow in arrival order (a late frame takes its sender's last
+        # acknowledgement, an open one the step after it, and a node acknowledges its steps
+        # in order); acknowledgements out of order (an impostor's) mark the queue mixed.
+        if queue and tag < queue[-1][0]:
+            self._mixed.add(id(queue))
+        queue.append((tag, frame))
 
 
 @contextlib.contextmanager
@@ -168,6 +214,64 @@ class _Logged(E2ESender):
         self.frames.append(candump.Frame(self.t, self.channel, self.msg.frame_id, self.msg.is_extended_frame, data))
 
 
+#: Receive buffer asked for [bytes]: a frame takes about 1 KiB of it (its socket buffer),
+#: and a batch of BATCH steps about 130 frames; the default (208 KiB on Linux) was
+#: overrun by a batch of 25 over udp_multicast, where our own frames come back too.
+RCVBUF = 1 << 20
+
+
+def _raise_rcvbuf(bus: Any) -> None:
+    """Room for a batch's frames in the bus's socket, which hold them until we read them:
+    SO_RCVBUFFORCE as root, else SO_RCVBUF (up to the kernel's rmem_max). A bus without a
+    socket (python-can's virtual bus) keeps its own queue."""
+    import socket
+
+    try:
+        fd = bus.fileno()
+    except (AttributeError, NotImplementedError, OSError):
+        return
+    if not isinstance(fd, int) or fd < 0:
+        return
+    # fromfd duplicates the descriptor: the option is set on the bus's socket, and only
+    # the duplicate is closed.
+    with socket.fromfd(fd, socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        for opt in (getattr(socket, "SO_RCVBUFFORCE", 33), socket.SO_RCVBUF):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, opt, RCVBUF)
+                return
+            except OSError:
+                continue
+
+
+def _ack_waiter(bus: Any, channel: str, ack_id: int) -> Callable[[float], int | None] | None:
+    """On SocketCAN: wait(timeout) -> the step number of the next SIM_PlantAck, or None on
+    timeout, from a second socket that the kernel's filter lets hear only that ID; else
+    None (other buses filter in Python, which wakes for every frame anyway)."""
+    if type(bus).__name__ != "SocketcanBus":
+        return None
+    import select
+
+    import can
+    from can.interfaces.socketcan.socketcan import dissect_can_frame
+
+    try:
+        waiter = can.Bus(interface="socketcan", channel=channel,
+                         can_filters=[{"can_id": ack_id, "can_mask": 0x7FF, "extended": False}])
+    except (can.CanError, OSError):
+        return None
+    sock = waiter.socket
+
+    def wait(timeout: float) -> int | None:
+        ready, _, _ = select.select([sock], [], [], timeout)
+        if not ready:
+            return None
+        _id, _length, _flags, data = dissect_can_frame(sock.recv(72))
+        return int.from_bytes(data[:4], "little")  # SIM_PlantAckStep: bits 0..31, as Tagger reads it
+
+    wait.close = waiter.shutdown  # type: ignore[attr-defined]
+    return wait
+
+
 def _receiver(bus: Any) -> Callable[[float], tuple[int, bool, bytes] | None]:
     """recv(timeout) -> (id, extended, data) of the next data frame, or None on timeout.
 
@@ -193,11 +297,18 @@ def _receiver(bus: Any) -> Callable[[float], tuple[int, bool, bytes] | None]:
             return (msg.arbitration_id, msg.is_extended_id, bytes(msg.data))
         return slow
 
+    import socket
+
     def fast(timeout: float) -> tuple[int, bool, bytes] | None:
-        ready, _, _ = select.select([sock], [], [], timeout)
-        if not ready:
-            return None
-        can_id, length, _flags, data = dissect_can_frame(sock.recv(72))
+        # A frame already queued is read without select (in a batch, most are).
+        try:
+            raw = sock.recv(72, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            ready, _, _ = select.select([sock], [], [], timeout)
+            if not ready:
+                return None
+            raw = sock.recv(72)
+        can_id, length, _flags, data = dissect_can_frame(raw)
         if can_id & (k.CAN_ERR_FLAG | k.CAN_RTR_FLAG):
             return (-1, False, b"")
         ext = bool(can_id & k.CAN_EFF_FLAG)
@@ -206,31 +317,41 @@ def _receiver(bus: Any) -> Callable[[float], tuple[int, bool, bytes] | None]:
     return fast
 
 
-def _missing(n: int, t: float, acked: set[int], tcu_ack_id: int, tagger: Tagger, timeout: float,
+def _missing(tagger: Tagger, end: int, acked: set[int], tcu_ack_id: int, timeout: float,
              channel: str) -> str:
-    """Why step n did not end within the timeout, for LockstepError."""
+    """Why the batch up to step ``end`` did not end within the timeout, for LockstepError."""
     if len(acked) == 2:
         owed = ", ".join(f"{k} of the {who}'s" for who, k in tagger.owed.items() if k)
-        return (f"step {n} (t = {t:.3f} s): both acknowledgements arrived, but not {owed} frames they "
-                f"count, within {timeout:g} s: a frame was lost on {channel} (receive buffer overrun?)")
-    tcu_done = tcu_ack_id in acked
-    who = "plant" if tcu_done else "tcu"
-    return (f"no {'SIM_PlantAck' if tcu_done else 'SIM_TcuAck'} for step {n} (t = {t:.3f} s) within "
-            f"{timeout:g} s: is the {who} running with --clock lockstep on {channel}?")
+        return (f"step {end}: both acknowledgements arrived, but not {owed} frames they count, within "
+                f"{timeout:g} s: a frame was lost on {channel} (receive buffer overrun?)")
+    # The first step a node has not acknowledged: the TCU's turn comes before the plant's.
+    tcu, plant = tagger.last_ack["TCU"], tagger.last_ack["PLANT"]
+    if plant > tcu:
+        # The plant takes its turn only on the TCU's acknowledgement: that one was sent.
+        return (f"SIM_TcuAck for step {tcu + 1} never reached us, though the plant acknowledged step {plant}: "
+                f"lost on {channel} (receive buffer overrun? try a smaller batch)")
+    who, msg, n = ("tcu", "SIM_TcuAck", tcu + 1) if tcu <= plant else ("plant", "SIM_PlantAck", plant + 1)
+    return (f"no {msg} for step {n} within {timeout:g} s: is the {who} running with "
+            f"--clock lockstep on {channel}?")
 
 
 def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],
         final: Callable[[float], dict[str, Any]], step_s: float = 0.01, stop: _Stop | None = None,
-        ack_timeout: float = 5.0, progress: IO[str] | None = None) -> tuple[list[candump.Frame], Stats, float]:
+        ack_timeout: float = 5.0, progress: IO[str] | None = None,
+        batch: int = BATCH) -> tuple[list[candump.Frame], Stats, float]:
     """Step the bus from t = 0 to ``duration``; returns (recording, sender stats, wall seconds).
 
     ``signals(t)`` are the DRV_Inputs values at t; the last DRV_Inputs frame carries
-    ``final(t)`` (foot off), as the real-time replay ends.  Raises LockstepError when a
-    node does not acknowledge within ``ack_timeout`` s (wall clock)."""
+    ``final(t)`` (foot off), as the real-time replay ends.  ``batch`` steps go out at
+    once (1: a round trip per step; the recording is the same).  Raises LockstepError
+    when no acknowledgement comes within ``ack_timeout`` s (wall clock) of the one
+    before while a node owes one, or when a frame the nodes sent did not reach us."""
+    if batch < 1:
+        raise ValueError(f"the batch must be at least 1 step, got {batch}")
     if type(bus).__name__ == "UdpMulticastBus":
         bus = _WithoutEcho(bus)
     with _one_cpu(bus):
-        return _run(db, bus, channel, duration, signals, final, step_s, stop, ack_timeout, progress)
+        return _run(db, bus, channel, duration, signals, final, step_s, stop, ack_timeout, progress, batch)
 
 
 class _WithoutEcho:
@@ -277,7 +398,7 @@ class _WithoutEcho:
 
 def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],
          final: Callable[[float], dict[str, Any]], step_s: float, stop: _Stop | None,
-         ack_timeout: float, progress: IO[str] | None) -> tuple[list[candump.Frame], Stats, float]:
+         ack_timeout: float, progress: IO[str] | None, batch: int) -> tuple[list[candump.Frame], Stats, float]:
     import can
 
     stop = stop or _Stop()
@@ -295,6 +416,9 @@ def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[fl
     drv = _Logged(bus, db, stats, frames, channel)
     last = int(round(duration / step_s))
     recv = _receiver(bus)
+    if batch > 1:
+        _raise_rcvbuf(bus)
+    waiter = _ack_waiter(bus, channel, ack.frame_id) if batch > 1 else None
     tagger = Tagger(db)
     # Locals for the loop below (a dozen frames per step, and the VM's CPU is slow).
     append, Frame, mono, Message, send = frames.append, candump.Frame, time.monotonic, can.Message, bus.send
@@ -307,45 +431,83 @@ def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[fl
     wall0 = mono()
     next_progress = wall0 + 1.0
     own = 0  # our frames of the step before, counted in the next SIM_Step
-    for n in range(last + 1):
-        if stop.requested:
-            break
-        t = n * step_s
-        drv.t = t
-        data = bytes(enc_step({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": tcu_turn,
-                               "SIM_StepDriverFrames": min(own, driver_frames_max)},
-                              scaling=False, strict=False))
-        number = n.to_bytes(4, "little")
-        send(Message(arbitration_id=step_id, is_extended_id=False, data=data))
-        append(Frame(t, channel, step_id, False, data))
-        tagger.step = n
-        deadline = mono() + ack_timeout
-        acked: set[int] = set()
-        # The step ends with both acknowledgements, in either order, and every frame
-        # they count (see Tagger).
-        while len(acked) < 2 or not tagger.complete():
-            got = recv(max(0.0, deadline - mono()))
-            if got is None:
-                raise LockstepError(_missing(n, t, acked, tcu_ack_id, tagger, ack_timeout, channel))
-            can_id, ext, data = got
-            if can_id < 0:
-                continue  # error or remote frame: not recorded (as candump -L shows data frames)
-            if receive(can_id, ext, data) and can_id in ack_ids and data[:4] == number:
-                acked.add(can_id)
-        # Our frames of step n go out only now: both nodes have taken their turn n, so
-        # none of them can arrive at a node before SIM_Step n (nor be taken for step n + 1's).
-        before = len(frames)
-        if n % per == 0:
-            drv.send(final(t) if n + per > last else signals(t))
-        own = len(frames) - before
-        for can_id, ext, data in tagger.take(n):
-            append(Frame(t, channel, can_id, ext, data))
-        if progress is not None and time.monotonic() >= next_progress:
-            wall = time.monotonic() - wall0
-            print(f"\rlockstep t = {t:6.2f} s of {duration:g} s, {t / wall if wall else 0:.1f}x real time ",
-                  end="", file=progress, flush=True)
-            next_progress += 1.0
+    first = 0
+    try:
+        while first <= last and not stop.requested:
+            end = min(first + batch, last + 1) - 1
+            # Our frames of each step of the batch, SIM_Step first: with batch = 1 the
+            # DRV_Inputs go out only once both nodes have taken their turn (below).
+            ours: list[list[candump.Frame]] = []
+            for n in range(first, end + 1):
+                t = n * step_s
+                data = bytes(enc_step({"SIM_StepNumber": n, "SIM_StepSize": size_us, "SIM_StepNode": tcu_turn,
+                                       "SIM_StepDriverFrames": min(own, driver_frames_max)},
+                                      scaling=False, strict=False))
+                send(Message(arbitration_id=step_id, is_extended_id=False, data=data))
+                drv.t, drv.frames = t, [Frame(t, channel, step_id, False, data)]
+                ours.append(drv.frames)
+                if batch > 1:
+                    own = _send_own(drv, n, per, last, signals, final, t)
+            tagger.step = end
+            number = end.to_bytes(4, "little")
+            # Each acknowledgement is due within ack_timeout of the one before.
+            deadline = mono() + ack_timeout
+            if waiter is not None:
+                # Asleep until the plant acknowledges the batch's last step (it does so
+                # after the TCU's acknowledgement of it): its frames are queued by then.
+                while True:
+                    got_n = waiter(max(0.0, deadline - mono()))
+                    if got_n is None or got_n == end:
+                        break
+                    deadline = mono() + ack_timeout
+            acked: set[int] = set()
+            # The batch ends with both acknowledgements of its last step, in either order,
+            # and every frame they count (see Tagger).
+            while len(acked) < 2 or not tagger.complete():
+                got = recv(max(0.0, deadline - mono()))
+                if got is None:
+                    raise LockstepError(_missing(tagger, end, acked, tcu_ack_id, ack_timeout, channel))
+                can_id, ext, data = got
+                if can_id < 0:
+                    continue  # error or remote frame: not recorded (as candump -L shows data frames)
+                if receive(can_id, ext, data):
+                    deadline = mono() + ack_timeout
+                    if can_id in ack_ids and data[:4] == number:
+                        acked.add(can_id)
+            if tagger.lost:
+                raise LockstepError(f"steps {first}..{end} (t = {first * step_s:.3f}..{end * step_s:.3f} s): "
+                                    f"{tagger.lost} frames the nodes counted never reached us on {channel} "
+                                    f"(receive buffer overrun? try a smaller batch)")
+            if batch == 1:
+                # Our frames of step n go out only now: both nodes have taken their turn n, so
+                # none of them can arrive at a node before SIM_Step n (nor be taken for step n + 1's).
+                own = _send_own(drv, end, per, last, signals, final, end * step_s)
+            for n, mine in zip(range(first, end + 1), ours):
+                t = n * step_s
+                frames.extend(mine)
+                for can_id, ext, data in tagger.take(n):
+                    append(Frame(t, channel, can_id, ext, data))
+            first = end + 1
+            if progress is not None and mono() >= next_progress:
+                wall = mono() - wall0
+                t = end * step_s
+                print(f"\rlockstep t = {t:6.2f} s of {duration:g} s, {t / wall if wall else 0:.1f}x real time ",
+                      end="", file=progress, flush=True)
+                next_progress += 1.0
+    finally:
+        if waiter is not None:
+            waiter.close()  # type: ignore[attr-defined]
     if progress is not None:
         print(file=progress)
     stats.reordered, stats.uncounted = tagger.late, tagger.uncounted
     return frames, stats, time.monotonic() - wall0
+
+
+def _send_own(drv: _Logged, n: int, per: int, last: int, signals: Callable[[float], dict[str, Any]],
+              final: Callable[[float], dict[str, Any]], t: float) -> int:
+    """Sends our frames of step n (DRV_Inputs at its cycle time, the foot off in the last
+    one) into the step's recording; how many went out, for the next SIM_Step's count."""
+    before = len(drv.frames)
+    if n % per == 0:
+        drv.send(final(t) if n + per > last else signals(t))
+    return len(drv.frames) - before

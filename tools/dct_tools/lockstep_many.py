@@ -81,7 +81,7 @@ def _stop(procs: Sequence[subprocess.Popen]) -> None:
 
 
 def run_one(db, sc, path: Path, k: int, out: Path, bindir: Path, channel: str,
-            interface: str = "socketcan") -> tuple[str | None, str]:
+            interface: str = "socketcan", batch: int = lockstep.BATCH) -> tuple[str | None, str]:
     """One lockstep run with fresh nodes: (None when it ran to the end, else what failed;
     what the recorder saw of the bus's reordering)."""
     import can
@@ -99,7 +99,7 @@ def run_one(db, sc, path: Path, k: int, out: Path, bindir: Path, channel: str,
             return f"cannot open {channel}", ""
         try:
             frames, stats, _wall = lockstep.run(db, bus, channel, sc.duration, sc.signals,
-                                                lambda t: final_values(sc, t))
+                                                lambda t: final_values(sc, t), batch=batch)
         except (lockstep.LockstepError, can.CanError, OSError) as exc:
             return str(exc), ""
         finally:
@@ -124,8 +124,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--channel", default=None,
                    help="SocketCAN interface (default vcan0) or udp_multicast group (default 239.74.163.2, "
                         "python-can's IPv4 group)")
+    p.add_argument("--batch", type=int, default=lockstep.BATCH, metavar="STEPS",
+                   help="steps sent at once (dct-replay --batch; default: %(default)s)")
     args = p.parse_args(argv)
     channel = args.channel or default_channel(args.interface)
+    if args.batch < 1:
+        print(f"{PROG}: --batch must be at least 1 step, got {args.batch}", file=sys.stderr)
+        return 2
     if args.runs < 1:
         print(f"{PROG}: RUNS must be >= 1, got {args.runs}", file=sys.stderr)
         return 2
@@ -143,7 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for path, sc in scenarios:
         for k in range(1, args.runs + 1):
             t0 = time.monotonic()
-            why, seen = run_one(db, sc, path, k, out, bindir, channel, args.interface)
+            why, seen = run_one(db, sc, path, k, out, bindir, channel, args.interface, args.batch)
             # the guest's clock: what the run cost in the VM, starts included
             print(f"lockstep: {path.stem} run {k}: {'ok' if why is None else 'FAILED: ' + why} "
                   f"({sc.duration:g} s virtual in {time.monotonic() - t0:.2f} s{seen})", flush=True)

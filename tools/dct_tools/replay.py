@@ -458,6 +458,8 @@ def _ms(v: float | None) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .lockstep import BATCH
+
     p = argparse.ArgumentParser(
         prog=PROG,
         description=f"Replay a scenario file as {MESSAGE} (E2E protected, at its DBC cycle time), record the bus "
@@ -491,6 +493,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: the step, a divisor of every cycle time (default: %(default)s)")
     p.add_argument("--ack-timeout", type=float, default=5.0, metavar="S",
                    help="lockstep: how long to wait for a node's acknowledgement of a step (default: %(default)s)")
+    p.add_argument("--batch", type=int, default=None, metavar="STEPS",
+                   help="lockstep: steps sent at once, without a round trip through this script per step; the "
+                        "log is the same for any value. 1 if another process sends on the driver's side of the "
+                        "bus (a diagnostic tester): its frames are tagged with the step they arrive in, a race "
+                        f"in a batch (default: {BATCH}; see dct_tools/lockstep.py for the figures)")
     return p
 
 
@@ -590,6 +597,10 @@ def main_lockstep(args: argparse.Namespace, db: Any, sc: Scenario) -> int:
     if not 0 < args.step_ms <= 65.535:
         print(f"{PROG}: --step-ms must be in (0, 65.535], got {args.step_ms:g}", file=sys.stderr)
         return 2
+    batch = lockstep.BATCH if args.batch is None else args.batch
+    if batch < 1:
+        print(f"{PROG}: --batch must be at least 1 step, got {batch}", file=sys.stderr)
+        return 2
     bus = open_bus(PROG, args.interface, args.channel)
     if bus is None:
         return 2
@@ -597,7 +608,7 @@ def main_lockstep(args: argparse.Namespace, db: Any, sc: Scenario) -> int:
         with stop_on_signals() as stop:
             frames, stats, wall = lockstep.run(db, bus, args.channel, sc.duration, sc.signals,
                                                lambda t: final_values(sc, t), args.step_ms / 1000.0, stop,
-                                               args.ack_timeout, sys.stderr)
+                                               args.ack_timeout, sys.stderr, batch)
     except ValueError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2

@@ -51,7 +51,7 @@ class FakeNode(threading.Thread):
         self.bus.shutdown()
 
 
-def one_run(channel: str):
+def one_run(channel: str, batch: int = lockstep.BATCH):
     nodes = [FakeNode(channel, "Tcu", "TCU_Status", "SIM_TcuAck", "SIM_TcuAckStep"),
              FakeNode(channel, "Plant", "DCT_Status", "SIM_PlantAck", "SIM_PlantAckStep")]
     for n in nodes:
@@ -59,7 +59,8 @@ def one_run(channel: str):
     bus = can.Bus(interface="virtual", channel=channel)
     try:
         frames, stats, _ = lockstep.run(db, bus, channel, 0.05, lambda t: {"DRV_ThrottlePedal": 25.0, "DRV_Selector": "D"},
-                                        lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01)
+                                        lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01,
+                                        batch=batch)
     finally:
         bus.shutdown()
         for n in nodes:
@@ -84,6 +85,39 @@ def test_two_runs_give_the_same_frames_in_the_same_order():
     b, _ = one_run("ls-repeat-b")
     strip = [(f.timestamp, f.arbitration_id, f.data) for f in a]
     assert strip == [(f.timestamp, f.arbitration_id, f.data) for f in b]
+
+
+def test_a_batch_records_what_one_step_at_a_time_records():
+    # 6 steps: batches of 4 and 2, against a round trip per step
+    a, sa = one_run("ls-batch-1", batch=1)
+    b, sb = one_run("ls-batch-4", batch=4)
+    assert len(a) == 36
+    assert [(f.timestamp, f.arbitration_id, f.data) for f in a] == [(f.timestamp, f.arbitration_id, f.data) for f in b]
+    assert (sa.sent, sb.sent) == (6, 6)
+
+
+def test_the_batch_must_be_at_least_one_step():
+    bus = can.Bus(interface="virtual", channel="ls-batch-0")
+    try:
+        with pytest.raises(ValueError, match="at least 1 step"):
+            lockstep.run(db, bus, "ls-batch-0", 0.05, lambda t: {}, lambda t: {}, batch=0)
+    finally:
+        bus.shutdown()
+
+
+def test_a_frame_that_never_arrives_is_counted_as_lost_at_the_next_acknowledgement():
+    # In a batch the driver looks at the acknowledgements only after its last step: a
+    # frame step 0's acknowledgement counted and that had not come by step 1's is lost.
+    tagger = lockstep.Tagger(db)
+    status, tcu_ack = (db.get_message_by_name(n).frame_id for n in ("TCU_Status", "SIM_TcuAck"))
+    tagger.receive(status, False, b"a0")
+    tagger.receive(tcu_ack, False, (0).to_bytes(4, "little") + (2).to_bytes(2, "little"))
+    tagger.receive(status, False, b"a1")  # step 0's second frame, late
+    tagger.receive(tcu_ack, False, (1).to_bytes(4, "little") + (2).to_bytes(2, "little"))
+    assert tagger.lost == 0
+    tagger.receive(status, False, b"b1")  # one of step 1's two
+    tagger.receive(tcu_ack, False, (2).to_bytes(4, "little") + (0).to_bytes(2, "little"))
+    assert tagger.lost == 1 and tagger.complete()
 
 
 def test_a_missing_node_is_a_clear_error():
@@ -216,3 +250,16 @@ def test_a_bus_that_hears_itself_drops_one_received_copy_per_frame_sent():
     # both echoes dropped; the third frame like ours is owed nothing and comes through
     assert [(m.arbitration_id, bytes(m.data)) for m in got if m is not None] == [(theirs, b"\x01"), (ours, b"\x01")]
     assert got[2] is None
+
+
+def test_acknowledgements_out_of_order_are_still_taken_by_step():
+    # An impostor's SIM_TcuAck 5 before the TCU's 3: each is recorded in its own step.
+    tagger = lockstep.Tagger(db)
+    tcu_ack = db.get_message_by_name("SIM_TcuAck").frame_id
+    five = (5).to_bytes(4, "little") + bytes(2)
+    three = (3).to_bytes(4, "little") + bytes(2)
+    tagger.receive(tcu_ack, False, five)
+    tagger.receive(tcu_ack, False, three)
+    assert tagger.take(2) == []
+    assert tagger.take(3) == [(tcu_ack, False, three)]
+    assert tagger.take(5) == [(tcu_ack, False, five)]
