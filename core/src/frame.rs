@@ -118,22 +118,32 @@ pub fn format_frame(f: &Frame) -> String {
 pub fn push_frame(s: &mut String, f: &Frame) {
     use embedded_can::Frame as _;
     const HEX: &[u8; 16] = b"0123456789ABCDEF";
-    let hex = |v: u32| char::from(HEX[(v & 0xF) as usize]);
+    let hex = |v: u32| HEX[(v & 0xF) as usize];
+    // One buffer pushed at once (a push per character cost half a log line's time):
+    // 8 ID digits, '#', 16 data digits.
+    let mut buf = [0u8; 25];
+    let mut n = 0;
     // candump's widths: 3 digits for a standard identifier (<= 0x7FF), 8 for an extended one.
     let digits = if f.is_extended() { 8 } else { 3 };
     let id = f.raw_id();
     for k in (0..digits).rev() {
-        s.push(hex(id >> (4 * k)));
+        buf[n] = hex(id >> (4 * k));
+        n += 1;
     }
-    s.push('#');
+    buf[n] = b'#';
+    n += 1;
     if f.is_remote_frame() {
-        s.push('R');
+        buf[n] = b'R';
+        n += 1;
     } else {
-        for &b in f.data() {
-            s.push(hex(u32::from(b) >> 4));
-            s.push(hex(u32::from(b)));
+        for &b in f.data().iter().take(8) {
+            buf[n] = hex(u32::from(b) >> 4);
+            buf[n + 1] = hex(u32::from(b));
+            n += 2;
         }
     }
+    // Only ASCII hex digits, '#' and 'R' were written.
+    s.push_str(std::str::from_utf8(&buf[..n]).unwrap_or_default());
 }
 
 /// An extended identifier, for frames of foreign traffic.

@@ -19,11 +19,46 @@ pub fn format_line(t: Timestamp, iface: &str, f: &Frame) -> String {
 
 /// Appends [`format_line`]'s text to `s`.
 fn push_line(s: &mut String, t: Timestamp, iface: &str, f: &Frame) {
-    use std::fmt::Write as _;
-    // Writing to a String cannot fail.
-    let _ = write!(s, "({:010}.{:06}) {iface} ", t.as_secs(), t.subsec_micros());
+    // `format!("({:010}.{:06}) ", ..)` by hand, into one buffer pushed at once: the
+    // formatting machinery cost about 1100 instructions a line, a tenth of a `dct-sim`
+    // launch (callgrind).
+    let mut buf = [0u8; 32]; // "(" + up to 20 digits + "." + 6 + ") "
+    let mut n = 0;
+    buf[n] = b'(';
+    n += 1;
+    n += put_decimal(&mut buf[n..], t.as_secs(), 10);
+    buf[n] = b'.';
+    n += 1;
+    n += put_decimal(&mut buf[n..], u64::from(t.subsec_micros()), 6);
+    buf[n..n + 2].copy_from_slice(b") ");
+    n += 2;
+    // Only ASCII digits and punctuation were written.
+    s.push_str(std::str::from_utf8(&buf[..n]).unwrap_or_default());
+    s.push_str(iface);
+    s.push(' ');
     dct_core::push_frame(s, f);
     s.push('\n');
+}
+
+/// Writes `v` in decimal, zero-padded to at least `width` digits (as `{:0width$}`), at
+/// the start of `out`; returns how many bytes (`out` holds at least 20 and `width`).
+fn put_decimal(out: &mut [u8], mut v: u64, width: usize) -> usize {
+    let mut digits = [0u8; 20]; // u64::MAX has 20, least significant first
+    let mut n = 0;
+    loop {
+        digits[n] = b'0' + (v % 10) as u8;
+        n += 1;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    let len = n.max(width);
+    out[..len - n].fill(b'0');
+    for (o, d) in out[len - n..len].iter_mut().zip(digits[..n].iter().rev()) {
+        *o = *d;
+    }
+    len
 }
 
 /// Writes frames to a candump log.
@@ -250,6 +285,29 @@ impl<R: BufRead> Iterator for LogReader<R> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn timestamps_are_formatted_as_candump_and_format_do() {
+        let f = Frame::standard(0x110, &[0x01]).unwrap();
+        for us in [
+            0,
+            1,
+            999_999,
+            1_000_000,
+            12_345_678,
+            9_999_999_999_999_999,
+            10_000_000_000_000_000,
+            u64::MAX,
+        ] {
+            let t = Duration::from_micros(us);
+            let want = format!(
+                "({:010}.{:06}) can0 110#01\n",
+                t.as_secs(),
+                t.subsec_micros()
+            );
+            assert_eq!(format_line(t, "can0", &f), want, "{us} us");
+        }
+    }
 
     #[test]
     fn lines_look_like_candump() {
