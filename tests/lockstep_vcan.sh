@@ -2,7 +2,8 @@
 # Lockstep time on a real vcan0: `plant` and `tcu` started with --clock lockstep,
 # dct-replay --clock lockstep as their clock. Per scenario given (default: the paper's
 # 1 -> 2 upshift) it runs `runs` times (default 1) with fresh nodes each time and
-# writes OUT/<name>.<k>.log (virtual timestamps), OUT/<name>.<k>.out (summary, speed).
+# writes OUT/<name>.<k>.log (virtual timestamps), OUT/<name>.<k>.out (summary, speed),
+# OUT/<name>.<k>.cpu (the nodes' CPU time, tests/vcan-common.sh's cpu_sample).
 # Run it where vcan0 is up (tools/with-vcan0 makes sure of that):
 #   tools/with-vcan0 -- tests/lockstep_vcan.sh OUT [RUNS] [SCENARIO...] [--one-process SCENARIO...]
 # The scenarios after --one-process run the same way (fresh nodes per run, the same
@@ -50,6 +51,8 @@ while [ $# -gt 0 ]; do
         rc=0
         "$py/dct-replay" "$sc" --interface socketcan --channel vcan0 --clock lockstep ${DCT_LOCKSTEP_BATCH:+--batch "$DCT_LOCKSTEP_BATCH"} --log "$live" \
             > "$out/$name.$k.out" 2> "$out/$name.$k.err" || rc=$?
+        # CPU the nodes used, their start included (tools/bench-lockstep prints it)
+        cpu_sample plant=$plant tcu=$tcu > "$out/$name.$k.cpu"
         stop_nodes
         cp "$live" "$out/$name.$k.log" && rm -f "$live"
         echo "lockstep: $name run $k: exit $rc; $(grep -h 'expectations passed\|x real time' "$out/$name.$k.out" | tr '\n' ' ')$(tail -n 1 "$out/$name.$k.err")"

@@ -45,9 +45,16 @@ fn run_all(sweep: &SweepFile, opts: &Options) -> anyhow::Result<i32> {
     let bar = ProgressBar::with_draw_target(Some(runs.len() as u64), target(opts.quiet));
     bar.set_style(
         ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} runs, {per_sec}, ETA {eta} ({elapsed} so far)",
+            "{bar:40} {pos}/{len} runs, {rate}, ETA {eta} ({elapsed} so far)",
         )
-        .context("progress bar template")?,
+        .context("progress bar template")?
+        // indicatif's {per_sec} prints four decimals ("50.9675/s").
+        .with_key(
+            "rate",
+            |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = write!(w, "{:.1} runs/s", state.per_sec());
+            },
+        ),
     );
     let started = Instant::now();
     let outcomes: Vec<Result<Outcome, String>> = pool.install(|| {

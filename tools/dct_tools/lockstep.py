@@ -318,7 +318,7 @@ def _receiver(bus: Any) -> Callable[[float], tuple[int, bool, bytes] | None]:
 
 
 def _missing(tagger: Tagger, end: int, acked: set[int], tcu_ack_id: int, timeout: float,
-             channel: str) -> str:
+             channel: str, batch: int = 1) -> str:
     """Why the batch up to step ``end`` did not end within the timeout, for LockstepError."""
     if len(acked) == 2:
         owed = ", ".join(f"{k} of the {who}'s" for who, k in tagger.owed.items() if k)
@@ -331,8 +331,10 @@ def _missing(tagger: Tagger, end: int, acked: set[int], tcu_ack_id: int, timeout
         return (f"SIM_TcuAck for step {tcu + 1} never reached us, though the plant acknowledged step {plant}: "
                 f"lost on {channel} (receive buffer overrun? try a smaller batch)")
     who, msg, n = ("tcu", "SIM_TcuAck", tcu + 1) if tcu <= plant else ("plant", "SIM_PlantAck", plant + 1)
+    # A node from before batches dropped a turn whose SIM_Step came ahead of it.
+    old = f" (a {who} older than batches of steps needs --batch 1)" if batch > 1 and n > 0 else ""
     return (f"no {msg} for step {n} within {timeout:g} s: is the {who} running with "
-            f"--clock lockstep on {channel}?")
+            f"--clock lockstep on {channel}?{old}")
 
 
 def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[float], dict[str, Any]],
@@ -466,7 +468,7 @@ def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[fl
             while len(acked) < 2 or not tagger.complete():
                 got = recv(max(0.0, deadline - mono()))
                 if got is None:
-                    raise LockstepError(_missing(tagger, end, acked, tcu_ack_id, ack_timeout, channel))
+                    raise LockstepError(_missing(tagger, end, acked, tcu_ack_id, ack_timeout, channel, batch))
                 can_id, ext, data = got
                 if can_id < 0:
                     continue  # error or remote frame: not recorded (as candump -L shows data frames)
