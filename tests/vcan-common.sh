@@ -92,8 +92,9 @@ test_stall_vm() {
 # it has used (user + system, /proc/PID/stat), the machine's uptime (/proc/uptime) when read
 # and its major page faults so far (each one a read from disk that stops the process).
 # Two samples give a node's CPU use over the window between them, in per cent of one core
-# (tools/bench-periods, issue 15); a process that is gone gives no line.
-cpu_sample() {
+# (tools/bench-periods, issue 15); a process that is gone gives no line. A subshell: its
+# variables (name, pid, ...) would overwrite the caller's, sh having no local ones.
+cpu_sample() (
     tck=$(getconf CLK_TCK)
     up=$(cut -d' ' -f1 /proc/uptime)
     for np in "$@"; do
@@ -102,4 +103,4 @@ cpu_sample() {
         stat=$(sed 's/^.*) //' "/proc/$pid/stat" 2>/dev/null) || continue
         echo "$stat" | awk -v n="$name" -v t="$tck" -v u="$up" '{ printf "%s %.3f %s %d\n", n, ($12 + $13) / t, u, $10 }'
     done
-}
+)
