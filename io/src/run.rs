@@ -240,10 +240,11 @@ pub struct LockstepProtocol {
 /// driver sends its own frames of step n after `SIM_Step` n: at once when it runs a
 /// batch of steps (the `SIM_Step`s of the whole batch, each followed by its frames, go
 /// out before the first turn is taken, and the turns are queued), else once it holds
-/// both acknowledgements of step n. Either way each sender's frames of step n come
-/// after its closing frame of step n - 1 and before that of step n, which makes the
-/// count unambiguous, and a turn takes only frames of earlier steps: a batch gives the
-/// nodes the same frames at the same turns as one step at a time.
+/// both acknowledgements of step n. Either way each sender sends its frames of step n
+/// after its closing frame of step n - 1 and before that of step n; a count sorts out
+/// a frame that one closing frame overtook, so a batching driver must keep its frames
+/// in order (pinned to one CPU, as dct-replay is). A turn takes only frames of earlier
+/// steps: a batch gives the nodes the same frames at the same turns as one step at a time.
 struct Tags {
     me: Sender,
     turn: u8,
@@ -261,8 +262,9 @@ struct Tags {
     done: Option<u32>,
     /// (step, sender, virtual time of the step, frame), in arrival order.
     pending: Vec<(u32, Sender, Timestamp, Frame)>,
-    /// Frames whose tag differs from the last step number seen (the old rule): how
-    /// often the bus reordered across senders, for the log at exit.
+    /// Frames tagged with a step after the last `SIM_Step` (or, at the plant, the last
+    /// `SIM_TcuAck`) seen: frames that overtook their step's opening frame from another
+    /// sender, for the log at exit. (A frame of an earlier step is normal in a batch.)
     crossed: u64,
     /// Frames that arrived after their sender's closing frame of their step: how often
     /// the bus reordered one sender's frames, for the log at exit.
@@ -472,7 +474,7 @@ pub async fn lockstep<N: Node, T: Transport>(
     }
     if tags.crossed > 0 {
         tracing::info!(
-            "lockstep: {} frames arrived out of their step's order across senders (tagged by their sender)",
+            "lockstep: {} frames arrived before the frame that opened their step, from another sender (tagged by their sender)",
             tags.crossed
         );
     }

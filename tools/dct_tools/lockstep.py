@@ -19,9 +19,13 @@ of its last step.  The nodes queue the turns and take them one after another, ea
 with the frames of earlier steps only, so they get the same frames at the same turns
 and the recording is the same, byte for byte, as one step at a time.  On SocketCAN we
 sleep on a second socket that hears only SIM_PlantAck (a kernel filter) and read the
-batch's frames afterwards without waiting, instead of waking up for each frame.
-Another sender on our side of the bus (a diagnostic tester) is tagged with the step
-it arrives in, which in a batch is a race: run such a bus with ``batch=1``.
+batch's frames afterwards without waiting, instead of waking up for each frame.  A
+batch needs our frames to keep their order on the bus (this process pinned to one CPU,
+see _one_cpu): they go out back to back, and a SIM_Step's count sorts out a frame
+overtaken by one closing frame, not by two; unpinned, we run one step at a time.
+Another sender on our side of the bus (a diagnostic tester) is a race in a batch: we
+tag its frames with the batch's last step, the nodes with the last SIM_Step they
+had seen.  Run such a bus with ``batch=1``.
 
 A frame is tagged with the step its sender sent it in, by that sender's own
 closing frames (see Tagger), which count the step's frames: on vcan a frame can
@@ -30,9 +34,9 @@ arrival order is trusted.  A node waits for every other sender's frames of step
 n - 1 before its turn n (the TCU: SIM_Step n and SIM_PlantAck n - 1; the plant:
 SIM_TcuAck n, every TCU frame of step n, and SIM_Step n, in either order), and
 computes step n from what was sent up to step n - 1 (the order of the in-process
-lockstep of dct-sim).  Only one node sends at a time, and nobody sends a frame of
-step n + 1 before every receiver holds all of step n: the frames and their bytes
-are the same on every run, and the recording puts each step's frames in a
+lockstep of dct-sim).  The nodes take turns, and one step at a time nobody sends a
+frame of step n + 1 before every receiver holds all of step n (in a batch our own
+frames go ahead, in order): the frames and their bytes are the same on every run, and the recording puts each step's frames in a
 canonical order (Tagger.take), with virtual timestamps (t of the step).  Nothing
 waits for the wall clock: the run takes as long as the nodes and this script need
 per step.
@@ -50,9 +54,9 @@ from .drive import MESSAGE, E2ESender, Stats, _Stop
 
 STEP = "SIM_Step"
 #: Steps per batch by default. Over udp_multicast on this project's 2-core host a batch of
-#: 5, 10 or 25 took the paper's 10 s upshift in 0.29-0.33 s against 0.39-0.49 s one step
-#: at a time (python -m dct_tools.lockstep_many, twice each): a round trip costs its
-#: wake-ups' latency. In the VM on the instruction-count clock, where idle time costs
+#: 10 took the paper's 10 s upshift in 0.28-0.32 s against 0.37-0.48 s one step at a
+#: time (python -m dct_tools.lockstep_many, twice each, twice; 5 and 25 as 10): a round
+#: trip costs its wake-ups' latency. In the VM on the instruction-count clock, where idle time costs
 #: nothing, 1 and 5 gave 12.1-12.2x real time and 25 11.5-11.7x (tools/bench-lockstep):
 #: there the cost is each frame's work, and the nodes' wake-ups on SIM_Steps ahead of
 #: their turn add a little. 10 steps are about 130 frames, which a socket holds with
@@ -111,9 +115,10 @@ class Tagger:
             # SIM_*AckStep: bits 0..31, SIM_*AckFrames: bits 32..47, little endian
             n = int.from_bytes(data[:4], "little")
             counted = int.from_bytes(data[4:6], "little")
-            self.last_ack[who] = n
+            # An acknowledgement skipped (a batch looks only at its last one) is lost too.
+            self.lost += self.owed[who] + max(0, n - self.last_ack[who] - 1)
+            self.last_ack[who] = max(n, self.last_ack[who])
             self._append(self.acks[who], n, frame)
-            self.lost += self.owed[who]
             self.owed[who] = max(0, counted - self.open[who])
             self.uncounted += max(0, self.open[who] - counted)
             self.open[who] = 0
@@ -165,23 +170,40 @@ class Tagger:
         queue.append((tag, frame))
 
 
+def _os_socket(bus: Any) -> bool:
+    """True for a bus on an operating-system socket (SocketCAN, udp_multicast), whose
+    frames the kernel can reorder; False for python-can's in-process virtual bus."""
+    try:
+        fd = bus.fileno()
+    except (AttributeError, NotImplementedError, OSError):
+        return False
+    return isinstance(fd, int) and fd >= 0
+
+
 @contextlib.contextmanager
-def _one_cpu(bus: Any) -> Iterator[None]:
-    """On a SocketCAN bus, runs on the first CPU this process may use, as the nodes do
-    with --clock lockstep (dct-io's ``pin_to_one_cpu``): vcan queues a frame on the
+def _one_cpu(bus: Any) -> Iterator[bool]:
+    """On a bus with an OS socket, runs on one CPU, as the nodes do with --clock
+    lockstep (dct-io's ``pin_to_one_cpu``): vcan and loopback queue a frame on the
     sending CPU, so a sender moved to another CPU between SIM_Step and its DRV_Inputs
-    could see the second overtake the first.  The old mask is restored afterwards
-    (child processes started later inherit it)."""
-    if getattr(bus, "socket", None) is None or not hasattr(os, "sched_setaffinity"):
-        yield
+    could see the second overtake the first.  The last CPU this process may use, where
+    the nodes take the first: with two or more, we record a batch while they compute
+    (over udp_multicast on the 2-core host the paper's upshift took 0.28-0.32 s in
+    batches of 10, against 0.40-0.51 s on the nodes' CPU).  Yields whether our frames
+    keep their order (pinned, or a bus that keeps it).  The old mask is restored
+    afterwards (child processes started later inherit it)."""
+    if not _os_socket(bus):
+        yield True
+        return
+    if not hasattr(os, "sched_setaffinity"):
+        yield False
         return
     old = os.sched_getaffinity(0)
     try:
-        os.sched_setaffinity(0, {min(old)})
+        os.sched_setaffinity(0, {max(old)})
     except OSError:
-        old = set()  # cannot pin: the count in SIM_Step still tags every frame right
+        old = set()  # cannot pin: one step at a time, the count in SIM_Step still tags every frame right
     try:
-        yield
+        yield bool(old)
     finally:
         if old:
             os.sched_setaffinity(0, old)
@@ -352,7 +374,14 @@ def run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[flo
         raise ValueError(f"the batch must be at least 1 step, got {batch}")
     if type(bus).__name__ == "UdpMulticastBus":
         bus = _WithoutEcho(bus)
-    with _one_cpu(bus):
+    with _one_cpu(bus) as in_order:
+        if batch > 1 and not in_order:
+            # A batch's SIM_Steps and DRV_Inputs go out back to back: a SIM_Step count
+            # sorts out one frame overtaken, not a frame overtaken by two steps.
+            batch = 1
+            if progress is not None:
+                print("lockstep: cannot pin to one CPU, so our frames could overtake each other: "
+                      "one step at a time (--batch 1)", file=progress)
         return _run(db, bus, channel, duration, signals, final, step_s, stop, ack_timeout, progress, batch)
 
 
@@ -452,14 +481,18 @@ def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[fl
                     own = _send_own(drv, n, per, last, signals, final, t)
             tagger.step = end
             number = end.to_bytes(4, "little")
-            # Each acknowledgement is due within ack_timeout of the one before.
+            # Each acknowledgement is due within ack_timeout of the one before it.
             deadline = mono() + ack_timeout
+            waited = waiter is not None
             if waiter is not None:
                 # Asleep until the plant acknowledges the batch's last step (it does so
                 # after the TCU's acknowledgement of it): its frames are queued by then.
                 while True:
                     got_n = waiter(max(0.0, deadline - mono()))
-                    if got_n is None or got_n == end:
+                    if got_n is None:
+                        deadline = mono()  # timed out: only what is queued is read below
+                        break
+                    if got_n == end:
                         break
                     deadline = mono() + ack_timeout
             acked: set[int] = set()
@@ -473,13 +506,17 @@ def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[fl
                 if can_id < 0:
                     continue  # error or remote frame: not recorded (as candump -L shows data frames)
                 if receive(can_id, ext, data):
-                    deadline = mono() + ack_timeout
+                    if not waited:
+                        # read as they come; after the waiter they were queued, and the
+                        # waiter has already timed the plant's
+                        deadline = mono() + ack_timeout
                     if can_id in ack_ids and data[:4] == number:
                         acked.add(can_id)
             if tagger.lost:
                 raise LockstepError(f"steps {first}..{end} (t = {first * step_s:.3f}..{end * step_s:.3f} s): "
-                                    f"{tagger.lost} frames the nodes counted never reached us on {channel} "
-                                    f"(receive buffer overrun? try a smaller batch)")
+                                    f"{tagger.lost} frames or acknowledgements the nodes sent never reached us on "
+                                    f"{channel} (receive buffer overrun? try a smaller batch), or another sender "
+                                    f"acknowledged a step in a node's name")
             if batch == 1:
                 # Our frames of step n go out only now: both nodes have taken their turn n, so
                 # none of them can arrive at a node before SIM_Step n (nor be taken for step n + 1's).

@@ -263,3 +263,75 @@ def test_acknowledgements_out_of_order_are_still_taken_by_step():
     assert tagger.take(2) == []
     assert tagger.take(3) == [(tcu_ack, False, three)]
     assert tagger.take(5) == [(tcu_ack, False, five)]
+
+
+class DropsOneAck(ScriptedBus):
+    """ScriptedBus that loses the TCU's acknowledgement of step 1 (a receive buffer overrun)."""
+
+    def send(self, msg: can.Message) -> None:
+        super().send(msg)
+        ack = db.get_message_by_name("SIM_TcuAck").frame_id
+        self.queue = [m for m in self.queue
+                      if not (m.arbitration_id == ack and db.decode_message("SIM_TcuAck", m.data)["SIM_TcuAckStep"] == 1)]
+
+
+@pytest.mark.parametrize("batch", [1, 4])
+def test_a_lost_acknowledgement_is_an_error_in_a_batch_as_one_step_at_a_time(batch):
+    # In a batch the driver waits only for the acknowledgements of the last step: the one
+    # of step 1 that never came must still fail the run, not shift step 2's frames into step 1.
+    with pytest.raises(lockstep.LockstepError, match="never reached us|no SIM_TcuAck for step 1"):
+        lockstep.run(db, DropsOneAck(), "vcan0", 0.03, lambda t: {"DRV_ThrottlePedal": 25.0, "DRV_Selector": "D"},
+                     lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01, ack_timeout=0.2,
+                     batch=batch)
+
+
+def test_a_skipped_acknowledgement_counts_as_lost():
+    tagger = lockstep.Tagger(db)
+    tcu_ack = db.get_message_by_name("SIM_TcuAck").frame_id
+    for n in (0, 2):
+        tagger.receive(tcu_ack, False, n.to_bytes(4, "little") + bytes(2))
+    assert tagger.lost == 1
+
+
+class _SocketVirtualBus:
+    """python-can's virtual bus that claims an OS socket (as SocketCAN's or udp_multicast's)."""
+
+    def __init__(self, channel: str) -> None:
+        import socket
+        self._bus = can.Bus(interface="virtual", channel=channel)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def fileno(self) -> int:
+        return self._sock.fileno()
+
+    def __getattr__(self, name: str):
+        return getattr(self._bus, name)
+
+    def shutdown(self) -> None:
+        self._bus.shutdown()
+        self._sock.close()
+
+
+def test_a_driver_that_cannot_pin_itself_runs_one_step_at_a_time(monkeypatch):
+    import io
+    import os
+
+    def refuse(pid, cpus):
+        raise OSError(22, "Invalid argument")
+    monkeypatch.setattr(os, "sched_setaffinity", refuse)
+    nodes = [FakeNode("ls-nopin", "Tcu", "TCU_Status", "SIM_TcuAck", "SIM_TcuAckStep"),
+             FakeNode("ls-nopin", "Plant", "DCT_Status", "SIM_PlantAck", "SIM_PlantAckStep")]
+    for n in nodes:
+        n.start()
+    bus = _SocketVirtualBus("ls-nopin")
+    said = io.StringIO()
+    try:
+        frames, _, _ = lockstep.run(db, bus, "ls-nopin", 0.05, lambda t: {"DRV_ThrottlePedal": 25.0, "DRV_Selector": "D"},
+                                    lambda t: {"DRV_ThrottlePedal": 0.0, "DRV_Selector": "D"}, step_s=0.01,
+                                    progress=said, batch=4)
+    finally:
+        bus.shutdown()
+        for n in nodes:
+            n.close()
+    assert "one step at a time (--batch 1)" in said.getvalue()
+    assert len(frames) == 36
