@@ -623,11 +623,16 @@ def analyse(c: Campaign) -> dict:
     for k, (got, most) in p5.get("log_expected", {}).items():
         if k != "TCU_Diag_E2eDropped" and got > most:
             fail(f"flood: {k} +{got}, more than the log's {most}")
-    # Each plant-status loss the TCU detected in the flood must be real: the message's frames
-    # that E2E accepts (its receiver replayed over every frame of the ID) had none for 25 ms
-    # (less TCU_LATE_S) before it. Each TCU_FaultActive must follow such a loss within 0.5 s.
+    # Each loss the TCU detected in the flood (a plant status or the driver's inputs) must be
+    # real: the message's frames that E2E accepts (its receiver replayed over every frame of
+    # the ID, the state machine included) had none for 25 ms (less TCU_LATE_S) before it.
+    # Each TCU_FaultActive must follow such a loss within 0.5 s. (In a CI run four flood
+    # frames on DRV_Inputs' ID with wrong CRCs came within 22 ms, among the driver's: 3
+    # errors in the state machine's window of 4 made it INVALID, the TCU dropped the next
+    # two genuine frames as its DBC says, and rightly raised DriverInputsLost for 3
+    # TCU_Status, which this check called unexplained while it knew only plant losses.)
     losses, unexplained, lost_t = [], [], []
-    for n in PLANT_STATUS:
+    for n in PLANT_STATUS + (DRV.name,):
         msg = DB.get_message_by_name(n)
         lost_at = c.tcu_loss_times(n)
         acc: list[float] = []
@@ -921,7 +926,7 @@ def table(r: dict) -> str:
         f"(gear actual, target) went through {len(p5['gears'])} states, {p5['gears'][0]} to {p5['gears'][-1]}; "
         f"{len(p5['impostors'])} flood frame(s) on DCT_Status passed E2E with gears not the plant's "
         f"{[g for _, g in p5['impostors']]}, GearImplausible raised {p5['gear_dtc_raised']} time(s) after them "
-        f"(in {p5['gear_dtc_frames']} TCU_Status); {len(p5['losses'])} plant-status loss(es) detected "
+        f"(in {p5['gear_dtc_frames']} TCU_Status); {len(p5['losses'])} loss(es) of a monitored message detected "
         f"{[(n, f'{ms:.1f} ms without a valid frame') for n, _, ms in p5['losses']]}, "
         f"{p5['unexplained_fault_frames']} TCU_FaultActive without one",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
