@@ -248,15 +248,11 @@ def _raise_rcvbuf(bus: Any) -> None:
     socket (python-can's virtual bus) keeps its own queue."""
     import socket
 
-    try:
-        fd = bus.fileno()
-    except (AttributeError, NotImplementedError, OSError):
-        return
-    if not isinstance(fd, int) or fd < 0:
+    if not _os_socket(bus):
         return
     # fromfd duplicates the descriptor: the option is set on the bus's socket, and only
     # the duplicate is closed.
-    with socket.fromfd(fd, socket.AF_INET, socket.SOCK_DGRAM) as sock:
+    with socket.fromfd(bus.fileno(), socket.AF_INET, socket.SOCK_DGRAM) as sock:
         for opt in (getattr(socket, "SO_RCVBUFFORCE", 33), socket.SO_RCVBUF):
             try:
                 sock.setsockopt(socket.SOL_SOCKET, opt, RCVBUF)
@@ -484,7 +480,7 @@ def _run(db: Any, bus: Any, channel: str, duration: float, signals: Callable[[fl
             # Each acknowledgement is due within ack_timeout of the one before it.
             deadline = mono() + ack_timeout
             waited = waiter is not None
-            if waiter is not None:
+            if waited:
                 # Asleep until the plant acknowledges the batch's last step (it does so
                 # after the TCU's acknowledgement of it): its frames are queued by then.
                 while True:
