@@ -51,8 +51,9 @@ ROW_RULES: dict[str, str] = {
                                     "stall the probe saw is run again); Unknown, Malformed, E2eDropped grow, Unknown and "
                                     "Malformed no more than the log carried; each loss after 25 ms without an E2E-valid "
                                     "frame (less 6 ms), each TCU_FaultActive within 0.5 s after one, or with "
-                                    "GearImplausible after a forged frame E2E let through; no gear change but the "
-                                    "TCU's own shifts",
+                                    "GearImplausible after a forged frame E2E let through; each lever position E2E let "
+                                    "through in one frame answered by LeverUnconfirmed within 50 ms, none without one; "
+                                    "no gear change but the TCU's own shifts",
     "DRV_Inputs with a": "E2eDropped + exactly the frames injected (within the log replay's resyncs)",
     "all injected frames": "the total within the log replay's resyncs; TCU_FaultActive only after a monitored "
                            "message had no valid frame for 25 ms (less 6 ms); gears only by the schedule",

@@ -617,6 +617,31 @@ def analyse(c: Campaign) -> dict:
     p5["gear_dtc_frames"] = sum(1 for m in fl_st if int(m.sig["TCU_ActiveDtc"]) == DTC_GEAR)
     p5["gear_dtc_raised"] = len(raised)
     p5["gear_dtc_unexplained"] = [round(t - t0, 3) for t in raised if not any(0 <= t - ti <= 0.05 for ti in impostors)]
+    # The same for the driver's DRV_Inputs: a flood frame E2E accepts whose lever position
+    # (one the table has: 5..14 are counted malformed) differs from both accepted
+    # neighbours' (the driver holds the lever in D through the flood). In a CI run one said
+    # N in 4th and the TCU went to neutral for 0.44 s; a new position now needs two frames
+    # in a row. Each such frame must be answered by a LeverUnconfirmed event within 50 ms
+    # (the next frame, 10 ms later, not repeating it), and each event must follow one.
+    raw_drv = c.raw(DRV, t0 - 1.0, t1)
+    drv_acc: list[float] = []
+    simulate_receiver(raw_drv, c.tcu_loss_times(DRV.name), t0, t1, accepted=drv_acc, name=DRV.name)
+    drv_by_t = {m.t: m for m in raw_drv}
+    drv_st = [drv_by_t[t] for t in drv_acc]
+    levers = [int(DB.decode_message(DRV.frame_id, m.data, decode_choices=False)["DRV_Selector"]) for m in drv_st]
+    lever_odd = [k for k in range(1, len(drv_st) - 1)
+                 if levers[k] != levers[k - 1] and levers[k] != levers[k + 1] and not 5 <= levers[k] <= 14]
+    lever_impostors = [drv_st[k].t for k in lever_odd]
+    unconfirmed = [e["wall"] for e in node_events.select(c.tcu_events, "LeverUnconfirmed") if t0 <= e["wall"] < t1]
+    p5["lever_impostors"] = [(round(drv_st[k].t - t0, 3), levers[k]) for k in lever_odd]
+    p5["lever_unconfirmed"] = len(unconfirmed)
+    p5["lever_impostors_acted_on"] = [round(ti - t0, 3) for ti in lever_impostors
+                                      if not any(0 <= tu - ti <= 0.05 for tu in unconfirmed)]
+    p5["lever_unconfirmed_unexplained"] = [round(tu - t0, 3) for tu in unconfirmed
+                                           if not any(0 <= tu - ti <= 0.05 for ti in lever_impostors)]
+    if p5["lever_impostors_acted_on"] or p5["lever_unconfirmed_unexplained"]:
+        fail(f"flood: forged lever positions {p5['lever_impostors']} against LeverUnconfirmed events at "
+             f"{[round(t - t0, 3) for t in unconfirmed]}")
     if foreign:
         fail(f"flood: the TCU's gear changed without a shift of its own: {p5['foreign_gear_changes']}")
     # The TCU cannot count more unknown or malformed frames than the bus carried.
@@ -926,7 +951,9 @@ def table(r: dict) -> str:
         f"(gear actual, target) went through {len(p5['gears'])} states, {p5['gears'][0]} to {p5['gears'][-1]}; "
         f"{len(p5['impostors'])} flood frame(s) on DCT_Status passed E2E with gears not the plant's "
         f"{[g for _, g in p5['impostors']]}, GearImplausible raised {p5['gear_dtc_raised']} time(s) after them "
-        f"(in {p5['gear_dtc_frames']} TCU_Status); {len(p5['losses'])} loss(es) of a monitored message detected "
+        f"(in {p5['gear_dtc_frames']} TCU_Status); {len(p5['lever_impostors'])} on DRV_Inputs with a lever "
+        f"position not the driver's {[g for _, g in p5['lever_impostors']]}, LeverUnconfirmed (not acted on) "
+        f"{p5['lever_unconfirmed']} time(s); {len(p5['losses'])} loss(es) of a monitored message detected "
         f"{[(n, f'{ms:.1f} ms without a valid frame') for n, _, ms in p5['losses']]}, "
         f"{p5['unexplained_fault_frames']} TCU_FaultActive without one",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())

@@ -45,6 +45,9 @@ pub enum EventKind {
     },
     /// A manual shift request was refused.
     ShiftRefused { reason: &'static str },
+    /// A lever position came in one frame only (the next frame did not repeat it) and
+    /// was not acted on: a forged or corrupted frame that passed the end-to-end check.
+    LeverUnconfirmed { position: &'static str },
     /// A protected frame failed its end-to-end check and was dropped.
     E2eDropped {
         message: &'static str,
@@ -74,6 +77,7 @@ impl EventKind {
             EventKind::DtcHealed { .. } => "DtcHealed",
             EventKind::PhaseChanged { .. } => "PhaseChanged",
             EventKind::ShiftRefused { .. } => "ShiftRefused",
+            EventKind::LeverUnconfirmed { .. } => "LeverUnconfirmed",
             EventKind::E2eDropped { .. } => "E2eDropped",
             EventKind::EncodeFailed { .. } => "EncodeFailed",
             EventKind::Overflow { .. } => "Overflow",
@@ -88,6 +92,7 @@ impl EventKind {
             EventKind::LossDetected { .. }
                 | EventKind::DtcRaised { .. }
                 | EventKind::E2eDropped { .. }
+                | EventKind::LeverUnconfirmed { .. }
                 | EventKind::EncodeFailed { .. }
                 | EventKind::Overflow { .. }
         )

@@ -82,6 +82,10 @@ pub fn log_event(name: &str, e: &Event) {
             phase,
         } => tracing::info!(t, "gear {gear_actual} -> {gear_target}, phase {phase}"),
         EventKind::ShiftRefused { reason } => tracing::info!(t, "shift request refused: {reason}"),
+        EventKind::LeverUnconfirmed { position } => tracing::warn!(
+            t,
+            "DRV_Selector {position} in one frame only (the next did not repeat it): not acted on"
+        ),
         EventKind::E2eDropped { message, verdict } => {
             tracing::debug!(t, "{message} dropped by the E2E check: {verdict}")
         }
@@ -146,6 +150,7 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
             put("phase", (*phase).into());
         }
         EventKind::ShiftRefused { reason } => put("reason", (*reason).into()),
+        EventKind::LeverUnconfirmed { position } => put("position", (*position).into()),
         EventKind::E2eDropped { message, verdict } => {
             put("message", (*message).into());
             put("verdict", (*verdict).into());

@@ -136,6 +136,7 @@ fn a_clutch_adjustment_in_n_frees_its_shaft_first_and_never_moves_the_car() {
     // Before: 1st on the odd shaft in N, the clutch open.
     let before = at(&s, 0.99);
     assert_eq!(before.1, 1, "1st preselected in N: {before:?}");
+    assert!(before.3 < 1.0, "the clutch open in N: {before:?}");
     // Held at 10 rad with the shaft free, the clutch pressed, the car still.
     let held = at(&s, 3.5);
     assert_eq!(held.1, 0, "the odd shaft in neutral: {held:?}");
@@ -145,14 +146,16 @@ fn a_clutch_adjustment_in_n_frees_its_shaft_first_and_never_moves_the_car() {
     for x in s.iter().filter(|x| x.0 < 4.0) {
         assert!(x.4.abs() < 0.01, "the car moved: {x:?}");
         assert!(x.5 > 600.0, "the engine fell: {x:?}");
-        // The clutch moves only once the shaft is free.
-        if x.1 != 0 {
+        // From the tester's request on, the clutch moves only once the shaft is free.
+        // (Before it, D's creep presses it to the kiss point until N opens it again.)
+        if x.0 >= 1.02 && x.1 != 0 {
             assert!(x.3 < 1.0, "clutch pressed with a gear on its shaft: {x:?}");
         }
     }
-    // D ends the adjustment at the next control cycle: the plates are free 50 ms after
-    // the move (the driver's frame, the TCU's cycle, 30 ms of travel; measured 4.05 s).
-    let d = at(&s, 4.05);
+    // D ends the adjustment at the next control cycle: the plates are free 60 ms after
+    // the move (the driver's two frames, the second confirming the lever; the TCU's
+    // cycle; 30 ms of travel; measured 4.06 s).
+    let d = at(&s, 4.06);
     assert!(d.3 < 1.0, "still pressed after D: {d:?}");
     // Handed back, the shaft stays in neutral (the TCU's own gear command) until the
     // clutch is open (under the 50 N interlock force): no gear is asked for under a

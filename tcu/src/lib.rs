@@ -90,6 +90,10 @@ pub struct Tcu {
     gears_plausible: bool,
     /// The lever's last position was SNA (read as N).
     lever_sna: bool,
+    /// The raw lever position (DRV_Selector) acted on, and the one of the last frame
+    /// E2E accepted: a new position is acted on when two frames in a row carry it.
+    lever_acted: u8,
+    lever_seen: Option<u8>,
     /// Which clutch a tester controlled (0x2F) at the last control step, and which
     /// are being handed back: their shafts stay in neutral and the clutch open until
     /// the plant reports it open, so no gear goes in under a pressed clutch.
@@ -137,6 +141,8 @@ impl Tcu {
             rebooting_until: None,
             gears_plausible: true,
             lever_sna: false,
+            lever_acted: u8::from(DrvInputsDrvSelector::P),
+            lever_seen: None,
             io_last: [false; 2],
             io_hand_back: [false; 2],
             clutch_sent: [ClutchCmd::Open; 2],
@@ -405,6 +411,8 @@ impl Tcu {
                 self.inputs.throttle_pct = 0.0;
                 self.inputs.shift_request = ShiftRequest::None;
                 self.inputs.driver_ok = false;
+                // The lever's next position is confirmed afresh.
+                self.lever_seen = None;
             } else {
                 self.inputs.plant_ok = false;
                 if k == DCT {
@@ -444,6 +452,32 @@ impl Tcu {
                 .push(now, EventKind::DtcHealed { code: code_raw }),
             None => {}
         }
+    }
+
+    /// Whether a frame's lever position (raw DRV_Selector) may be acted on: the one
+    /// acted on, or a new one the frame before carried too.
+    ///
+    /// A new lever position is acted on when the next frame repeats it, 10 ms later. A
+    /// profile 1 check lets about one random frame in 256 × 15 / 2 through (8-bit CRC,
+    /// counter window); in a cangen flood one most likely said N in 4th at speed: the TCU
+    /// went to neutral and had 4th back 0.44 s later. A lever moved by hand stays in a position for many
+    /// frames; two forged frames in a row that agree are a 1 in 10^7 chance. Until then
+    /// nothing of the frame is acted on (its pedal values are a forgery's as well).
+    fn lever_confirmed(&mut self, now: Timestamp, lever: u8) -> bool {
+        let seen = self.lever_seen.replace(lever);
+        if let Some(s) = seen.filter(|s| *s != lever && *s != self.lever_acted) {
+            self.events.push(
+                now,
+                EventKind::LeverUnconfirmed {
+                    position: value_name(DrvInputs::RAW_ID, "DRV_Selector", s),
+                },
+            );
+        }
+        if lever != self.lever_acted && seen != Some(lever) {
+            return false;
+        }
+        self.lever_acted = lever;
+        true
     }
 
     fn read(&mut self, now: Timestamp, msg: Messages) {
@@ -487,6 +521,9 @@ impl Tcu {
                     // window by chance (a cangen flood did, with raw 10, and the TCU went
                     // to N at 90 km/h). The whole frame is not acted on; SNA is.
                     self.rx.malformed += 1;
+                    return;
+                }
+                if !self.lever_confirmed(now, m.drv_selector_raw_val()) {
                     return;
                 }
                 self.lever_sna = matches!(
@@ -1235,6 +1272,48 @@ mod tests {
             r.tcu.inputs().selector,
             Selector::N,
             "a valid position is acted on again"
+        );
+    }
+
+    #[test]
+    fn a_new_lever_position_is_acted_on_at_its_second_frame_only() {
+        let mut r = Rig::new();
+        r.run(500 * MS, true, true);
+        let _ = events(&mut r.tcu);
+        // One frame with N (a run feeds again at the instant the last one ended, and
+        // at every 10 ms up to its end), then D again: not acted on at all, and reported.
+        r.selector = u8::from(DrvInputsDrvSelector::N);
+        r.run(500 * MS, true, true);
+        assert_eq!(r.tcu.inputs().selector, Selector::D, "N in one frame");
+        r.selector = u8::from(DrvInputsDrvSelector::D);
+        r.run(510 * MS, true, true);
+        assert_eq!(r.tcu.inputs().selector, Selector::D);
+        let unconfirmed: Vec<_> = events(&mut r.tcu)
+            .into_iter()
+            .filter_map(|e| match e.kind {
+                EventKind::LeverUnconfirmed { position } => Some((e.at, position)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(unconfirmed, [(500 * MS, "N")]);
+        // N held: acted on at its second frame, 10 ms after the first.
+        r.selector = u8::from(DrvInputsDrvSelector::N);
+        r.run(510 * MS, true, true);
+        assert_eq!(r.tcu.inputs().selector, Selector::D, "the first frame of N");
+        r.run(520 * MS, true, true);
+        assert_eq!(r.tcu.inputs().selector, Selector::N, "the second");
+        // After a loss of the driver's frames the new position is confirmed afresh.
+        r.run(600 * MS, true, false);
+        assert!(!r.tcu.inputs().driver_ok);
+        r.selector = u8::from(DrvInputsDrvSelector::D);
+        r.run(700 * MS, true, true);
+        assert!(r.tcu.inputs().driver_ok);
+        assert_eq!(r.tcu.inputs().selector, Selector::D, "D after the loss");
+        assert!(
+            !events(&mut r.tcu)
+                .iter()
+                .any(|e| matches!(e.kind, EventKind::LeverUnconfirmed { .. })),
+            "a held position is no unconfirmed one"
         );
     }
 
