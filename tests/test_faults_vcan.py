@@ -334,6 +334,49 @@ def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, co
     return dropped, resyncs
 
 
+# Speed signals of the plant's status messages and how far one frame's value may sit
+# from the midpoint of its accepted neighbours' before it is an outlier (a ramp's frame
+# sits on the midpoint; the free shafts' fastest genuine change is about 1200 rpm per
+# frame, the engine's 99 rpm, over the scenario files).
+SPEED_OUTLIER = {
+    "DCT_Status": {"DCT_InputSpeed1": 300.0, "DCT_InputSpeed2": 300.0, "DCT_OutputSpeed": 20.0,
+                   "DCT_VehicleSpeed": 5.0},
+    "ENG_Status": {"ENG_Speed": 300.0},
+}
+
+
+def speed_rejections(c: Campaign, name: str, accepted: list[float], t0: float, t1: float) -> tuple[set, list]:
+    """The frames of ``name`` (instants among ``accepted``, the E2E receiver's replay) that
+    the TCU reported not acting on for their speeds (SpeedImplausible events, on the log's
+    clock), and the events for which the frame is no outlier among its accepted neighbours
+    (SPEED_OUTLIER): a genuine frame the TCU refused. The frame is the worst outlier within
+    60 ms before the event: a DCT_Status event comes at its own frame, an ENG_Status event
+    at the frame after the held one (which did not confirm it), and the TCU may wait behind
+    a flood for the CPU (50 ms, as for GearImplausible)."""
+    events = [e["wall"] for e in node_events.select(c.tcu_events, "SpeedImplausible", message=name)
+              if t0 <= e["wall"] < t1]
+    msg = DB.get_message_by_name(name)
+    by_t = {m.t: m for m in c.raw(msg, t0 - 1.0, t1 + 0.5)}
+    values = [DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False) for t in accepted]
+    def off(k: int) -> float:
+        """How far frame k sits from its neighbours' midpoint, in SPEED_OUTLIER's limits
+        (over 1: an outlier; a frame beside one is off by about half as much)."""
+        if not 0 < k < len(accepted) - 1:
+            return 0.0
+        return max(abs(values[k][sg] - (values[k - 1][sg] + values[k + 1][sg]) / 2) / lim
+                   for sg, lim in SPEED_OUTLIER[name].items())
+
+    rejected, unexplained = set(), []
+    for w in events:
+        near = [(off(k), k) for k, t in enumerate(accepted) if w - 0.06 <= t <= w + 0.002]
+        worst = max(near, default=(0.0, None))
+        if worst[0] > 1.0:
+            rejected.add(accepted[worst[1]])
+        else:
+            unexplained.append(round(w - t0, 3))
+    return rejected, unexplained
+
+
 def analyse(c: Campaign) -> dict:
     r: dict = {"failures": [], "period_failures": [], "gap_failures": [], "median_failures": 0, "rows": []}
     fail = r["failures"].append
@@ -662,6 +705,12 @@ def analyse(c: Campaign) -> dict:
         lost_at = c.tcu_loss_times(n)
         acc: list[float] = []
         simulate_receiver(c.raw(msg, t0 - 1.0, t1 + 0.5), lost_at, t0, t1, accepted=acc, name=n)
+        if n in SPEED_OUTLIER:
+            # Frames the TCU refused for their speeds do not keep the link alive either.
+            refused, wrong = speed_rejections(c, n, acc, t0, t1)
+            p5.setdefault("speed_refused", {})[n] = len(refused)
+            p5.setdefault("speed_refused_wrongly", {})[n] = wrong
+            acc = [a for a in acc if a not in refused]
         for tl in (t for t in lost_at if t0 <= t < t1):
             before = [a for a in acc if a < tl]
             gap = tl - before[-1] if before else float("inf")
@@ -671,6 +720,13 @@ def analyse(c: Campaign) -> dict:
             if gap < 0.025 - TCU_LATE_S:
                 unexplained.append(entry)
     p5["losses"] = sorted(losses, key=lambda x: x[1])
+    wrongly = {n: w for n, w in p5.get("speed_refused_wrongly", {}).items() if w}
+    if wrongly:
+        fail(f"flood: SpeedImplausible without a frame off its neighbours' speeds at {wrongly}")
+    outside = [(e["message"], round(e["wall"] - t0, 3)) for e in node_events.select(c.tcu_events, "SpeedImplausible")
+               if not t_fs <= e["wall"] < t_fe + 0.1]
+    if outside:
+        fail(f"flood: SpeedImplausible outside the flood, where every frame is the plant's: {outside}")
     if unexplained:
         fail(f"flood: the TCU lost {unexplained} with E2E-valid frames less than 25 ms before")
     # ... or, with GearImplausible as its DTC, an impostor (above) within 0.5 s before it: the
@@ -955,7 +1011,9 @@ def table(r: dict) -> str:
         f"position not the driver's {[g for _, g in p5['lever_impostors']]}, LeverUnconfirmed (not acted on) "
         f"{p5['lever_unconfirmed']} time(s); {len(p5['losses'])} loss(es) of a monitored message detected "
         f"{[(n, f'{ms:.1f} ms without a valid frame') for n, _, ms in p5['losses']]}, "
-        f"{p5['unexplained_fault_frames']} TCU_FaultActive without one",
+        f"{p5['unexplained_fault_frames']} TCU_FaultActive without one; SpeedImplausible (not acted on) "
+        f"{sum(p5.get('speed_refused', {}).values())} time(s) {p5.get('speed_refused', {})}, each after a frame off "
+        f"its neighbours' speeds",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
         + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"
         + (f", longest {max(p5['stalls_ms']):.1f} ms" if p5["stalls_ms"] else ""),

@@ -48,6 +48,12 @@ pub enum EventKind {
     /// A lever position came in one frame only (the next frame did not repeat it) and
     /// was not acted on: a forged or corrupted frame that passed the end-to-end check.
     LeverUnconfirmed { position: &'static str },
+    /// A plant status frame passed the end-to-end check with speeds the gearbox or the
+    /// engine cannot have (`detail` says which) and was not acted on.
+    SpeedImplausible {
+        message: &'static str,
+        detail: String,
+    },
     /// A protected frame failed its end-to-end check and was dropped.
     E2eDropped {
         message: &'static str,
@@ -78,6 +84,7 @@ impl EventKind {
             EventKind::PhaseChanged { .. } => "PhaseChanged",
             EventKind::ShiftRefused { .. } => "ShiftRefused",
             EventKind::LeverUnconfirmed { .. } => "LeverUnconfirmed",
+            EventKind::SpeedImplausible { .. } => "SpeedImplausible",
             EventKind::E2eDropped { .. } => "E2eDropped",
             EventKind::EncodeFailed { .. } => "EncodeFailed",
             EventKind::Overflow { .. } => "Overflow",
@@ -93,6 +100,7 @@ impl EventKind {
                 | EventKind::DtcRaised { .. }
                 | EventKind::E2eDropped { .. }
                 | EventKind::LeverUnconfirmed { .. }
+                | EventKind::SpeedImplausible { .. }
                 | EventKind::EncodeFailed { .. }
                 | EventKind::Overflow { .. }
         )

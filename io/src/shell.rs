@@ -86,6 +86,9 @@ pub fn log_event(name: &str, e: &Event) {
             t,
             "DRV_Selector {position} in one frame only (the next did not repeat it): not acted on"
         ),
+        EventKind::SpeedImplausible { message, detail } => {
+            tracing::warn!(t, "{message} not acted on: {detail}")
+        }
         EventKind::E2eDropped { message, verdict } => {
             tracing::debug!(t, "{message} dropped by the E2E check: {verdict}")
         }
@@ -151,6 +154,10 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
         }
         EventKind::ShiftRefused { reason } => put("reason", (*reason).into()),
         EventKind::LeverUnconfirmed { position } => put("position", (*position).into()),
+        EventKind::SpeedImplausible { message, detail } => {
+            put("message", (*message).into());
+            put("detail", detail.as_str().into());
+        }
         EventKind::E2eDropped { message, verdict } => {
             put("message", (*message).into());
             put("verdict", (*verdict).into());

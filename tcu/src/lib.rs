@@ -16,6 +16,7 @@ pub mod plausibility;
 mod routines;
 pub mod schedule;
 pub mod self_test;
+pub mod speed_check;
 pub mod strategy;
 
 use dct_core::supervision::{RxMonitor, Transition};
@@ -26,6 +27,7 @@ use dct_dbc::*;
 use diag::{Diagnostics, Live};
 use dtc::{Change, Dtc, DtcMemory, Snapshot, Test};
 use plausibility::{GearCheck, Verdict};
+use speed_check::{EngineSpeed, StatusSpeeds};
 use std::collections::VecDeque;
 use strategy::{Calibration, ClutchCmd, Inputs, Selector, ShiftRequest, Strategy, NEUTRAL};
 
@@ -42,6 +44,7 @@ const MONITORED: [&str; 5] = [
     "ACT2_Status",
 ];
 const DRV: usize = 0;
+const ENG: usize = 1;
 const DCT: usize = 2;
 
 /// The TCU's cyclic work, each at its message's DBC cycle time, handled in this order
@@ -94,6 +97,8 @@ pub struct Tcu {
     /// E2E accepted: a new position is acted on when two frames in a row carry it.
     lever_acted: u8,
     lever_seen: Option<u8>,
+    /// The engine speeds acted on and last seen (speed_check).
+    engine_speed: EngineSpeed,
     /// Which clutch a tester controlled (0x2F) at the last control step, and which
     /// are being handed back: their shafts stay in neutral and the clutch open until
     /// the plant reports it open, so no gear goes in under a pressed clutch.
@@ -143,6 +148,7 @@ impl Tcu {
             lever_sna: false,
             lever_acted: u8::from(DrvInputsDrvSelector::P),
             lever_seen: None,
+            engine_speed: EngineSpeed::default(),
             io_last: [false; 2],
             io_hand_back: [false; 2],
             clutch_sent: [ClutchCmd::Open; 2],
@@ -419,6 +425,9 @@ impl Tcu {
                     // A plant that comes back may be a restarted one, in any gear.
                     self.gears.forget();
                 }
+                if k == ENG {
+                    self.engine_speed.forget();
+                }
             }
             // The sender may have restarted: its sequence starts over.
             self.e2e[k].resync();
@@ -480,6 +489,55 @@ impl Tcu {
         true
     }
 
+    /// Whether a plant status frame's speeds may be the plant's (speed_check); the
+    /// ones that cannot are reported and not acted on.
+    fn speeds_plausible(&mut self, now: Timestamp, msg: &Messages) -> bool {
+        let (message, detail) = match msg {
+            Messages::DctStatus(m) => {
+                let s = StatusSpeeds {
+                    engaged: [
+                        m.dct_odd_gear_engaged_raw_val(),
+                        m.dct_even_gear_engaged_raw_val(),
+                    ],
+                    input_rpm: [
+                        f64::from(m.dct_input_speed1()),
+                        f64::from(m.dct_input_speed2()),
+                    ],
+                    output_rpm: f64::from(m.dct_output_speed()),
+                    vehicle_kmh: f64::from(m.dct_vehicle_speed()),
+                };
+                let cal = self.strategy.calibration();
+                let Some(why) =
+                    speed_check::inconsistency(&s, &cal.overall_ratio, cal.tyre_radius_m)
+                else {
+                    return true;
+                };
+                ("DCT_Status", why)
+            }
+            Messages::EngStatus(m) => {
+                let a = self
+                    .engine_speed
+                    .admit(now, f64::from(m.eng_speed()), EngStatus::CYCLE);
+                if let Some(v) = a.unconfirmed {
+                    self.events.push(
+                        now,
+                        EventKind::SpeedImplausible {
+                            message: "ENG_Status",
+                            detail: format!(
+                                "ENG_Speed {v:.0} rpm in one frame only (the next did not confirm the jump)"
+                            ),
+                        },
+                    );
+                }
+                return a.act;
+            }
+            _ => return true,
+        };
+        self.events
+            .push(now, EventKind::SpeedImplausible { message, detail });
+        false
+    }
+
     fn read(&mut self, now: Timestamp, msg: Messages) {
         let outcome = match &msg {
             Messages::DrvInputs(m) => self.e2e[DRV].check(m),
@@ -494,7 +552,7 @@ impl Tcu {
         };
         let k = match msg {
             Messages::DrvInputs(_) => DRV,
-            Messages::EngStatus(_) => 1,
+            Messages::EngStatus(_) => ENG,
             Messages::DctStatus(_) => DCT,
             Messages::Act1Status(_) => 3,
             _ => 4,
@@ -506,6 +564,12 @@ impl Tcu {
                 return; // the INITIAL frame only starts the sequence
             }
             self.e2e_dropped(now, k, outcome);
+            return;
+        }
+        // Nor do speeds no gearbox or engine can have: a persistent mismatch (a TCU
+        // calibrated for another gearbox) ends in the loss's safe state, not in acting
+        // on stale speeds.
+        if !self.speeds_plausible(now, &msg) {
             return;
         }
         self.frame_ok(now, k);
@@ -1090,6 +1154,8 @@ mod tests {
         engaged: [u8; 2],
         /// The vehicle speed it reports [km/h].
         speed_kmh: f64,
+        /// Added to the odd shaft's speed it reports [rpm] (0: what a gearbox has).
+        odd_rpm_error: f64,
     }
 
     impl Rig {
@@ -1103,6 +1169,7 @@ mod tests {
                 plant: Default::default(),
                 engaged: [1, 2],
                 speed_kmh: 0.0,
+                odd_rpm_error: 0.0,
             }
         }
 
@@ -1152,11 +1219,24 @@ mod tests {
     impl Rig {
         /// One protected frame of each plant status message the TCU reads.
         fn plant_frames(&mut self) -> [Frame; 4] {
+            // Speeds as a gearbox has them (speed_check): the output's from the vehicle's,
+            // an engaged shaft's from its gear's overall ratio.
+            let cal = self.tcu.strategy().calibration();
+            let output_rpm =
+                self.speed_kmh / 3.6 / cal.tyre_radius_m * 60.0 / std::f64::consts::TAU;
+            let shaft = |g: u8| cal.engine_rpm_in(g, output_rpm);
+            let (odd_rpm, even_rpm) = (
+                shaft(self.engaged[0]) + self.odd_rpm_error,
+                shaft(self.engaged[1]),
+            );
             let c = &mut self.plant;
             let mut d = DctStatus::zeroed();
             d.set_dct_odd_gear_engaged_raw_val(self.engaged[0]);
             d.set_dct_even_gear_engaged_raw_val(self.engaged[1]);
             d.set_dct_vehicle_speed_nearest(self.speed_kmh).unwrap();
+            d.set_dct_output_speed_nearest(output_rpm).unwrap();
+            d.set_dct_input_speed1_nearest(odd_rpm).unwrap();
+            d.set_dct_input_speed2_nearest(even_rpm).unwrap();
             e2e::protect(&mut d, c[1].next_value());
             let mut e = EngStatus::zeroed();
             e.set_eng_speed_nearest(1500.0).unwrap();
@@ -1315,6 +1395,39 @@ mod tests {
                 .any(|e| matches!(e.kind, EventKind::LeverUnconfirmed { .. })),
             "a held position is no unconfirmed one"
         );
+    }
+
+    #[test]
+    fn speeds_no_gearbox_has_are_not_acted_on_and_never_fitting_ones_are_a_loss() {
+        let mut r = Rig::new();
+        r.speed_kmh = 20.0;
+        r.run(1000 * MS, true, true);
+        let _ = events(&mut r.tcu);
+        let taken = r.tcu.inputs().input_rpm;
+        assert!(taken[0] > 900.0, "1st at 20 km/h: {taken:?}");
+        // One frame with the odd shaft 500 rpm off 1st's speed: not acted on, reported.
+        r.odd_rpm_error = 500.0;
+        r.run(1000 * MS, true, true);
+        assert_eq!(r.tcu.inputs().input_rpm, taken);
+        let implausible: Vec<_> = events(&mut r.tcu)
+            .into_iter()
+            .filter_map(|e| match e.kind {
+                EventKind::SpeedImplausible { message, detail } => Some((message, detail)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(implausible.len(), 1, "{implausible:?}");
+        assert!(implausible[0].1.contains("odd shaft"), "{implausible:?}");
+        // Never fitting (a TCU calibrated for another gearbox): the frames keep no link
+        // alive, and the TCU goes to the loss's safe state after its timeout.
+        r.run(1100 * MS, true, true);
+        assert!(r.tcu.dtcs().is_active(Dtc::PlantStatusLost));
+        assert!(!r.tcu.inputs().plant_ok);
+        // Fitting again: back after the recovery frames.
+        r.odd_rpm_error = 0.0;
+        r.run(1200 * MS, true, true);
+        assert!(r.tcu.inputs().plant_ok);
+        assert!(!r.tcu.dtcs().is_active(Dtc::PlantStatusLost));
     }
 
     #[test]
@@ -1539,9 +1652,10 @@ mod tests {
         assert_eq!(r.tcu.inputs().engaged, [1, 2]);
         events(&mut r.tcu);
         // The plant claims 5th and reverse, which the TCU never preselected, and a
-        // speed: none of such a frame is taken (its speeds would drive the schedule).
+        // speed (the shafts' speeds to match): none of such a frame is taken (its speeds
+        // would drive the schedule).
         r.engaged = [5, 7];
-        r.speed_kmh = 200.0;
+        r.speed_kmh = 30.0;
         r.run(1200 * MS, true, true);
         assert_eq!(
             r.tcu.inputs().vehicle_kmh,

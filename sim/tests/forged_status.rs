@@ -1,0 +1,201 @@
+//! One forged plant status frame that passes E2E profile 1 (a random frame on an ID does
+//! about once in 1920) must not move the car. Before the TCU checked the speeds
+//! (`dct_tcu::speed_check`), one `DCT_Status` with the plant's own gears but both shafts
+//! at 8000 rpm, or one `ENG_Status` saying 200 rpm, in the 2 -> 3 upshift's torque phase
+//! made the TCU end the shift wrongly: 0.3 s later the on-coming clutch was open where it
+//! held 2227 N, and the engine 1822 rpm off.
+//!
+//! The forged frames are copies of the plant's next frame with other speeds and the
+//! counter its next genuine frame will carry (the one a receiver accepts), in steady 2nd
+//! and in the torque phase. Judged from the plant's physics: both clutches' clamp forces
+//! and the engaged gears are those of the same drive without the forged frame.
+use dct_actuator::Variant;
+use dct_core::{EventKind, Frame, Node, Timestamp};
+use dct_dbc::{e2e, DctStatus, EngStatus};
+use dct_io::run::Lockstep;
+use dct_plant::force_aided::{paper_plant, PaperPlant};
+use dct_sim::paper::paper_calibration;
+use dct_sim::{DriverScript, ScriptedDriver};
+use embedded_can::{Frame as _, Id};
+use std::collections::VecDeque;
+use std::time::Duration;
+mod forged;
+use forged::{instants, moved, next_counter, sample, Trace, AFTER, END};
+
+/// A copy of a genuine frame with other speeds and the next counter, protected again.
+type Forgery = Box<dyn Fn(&[u8]) -> Option<Frame>>;
+
+fn engine_at(rpm: f32) -> impl Fn(&[u8]) -> Option<Frame> {
+    move |d| {
+        let mut m = EngStatus::try_from(d).ok()?;
+        m.set_eng_speed(rpm).ok()?;
+        let c = next_counter(m.eng_status_alive_counter());
+        e2e::protect(&mut m, c);
+        Some(Frame::from_frame(&m))
+    }
+}
+
+/// Both shafts at 8000 rpm, the plant's gears and output speed kept.
+fn shafts_racing(d: &[u8]) -> Option<Frame> {
+    let mut m = DctStatus::try_from(d).ok()?;
+    m.set_dct_input_speed1_nearest(8000.0).ok()?;
+    m.set_dct_input_speed2_nearest(8000.0).ok()?;
+    let c = next_counter(m.dct_status_alive_counter());
+    e2e::protect(&mut m, c);
+    Some(Frame::from_frame(&m))
+}
+
+/// The vehicle at 250 km/h, the rest kept.
+fn vehicle_racing(d: &[u8]) -> Option<Frame> {
+    let mut m = DctStatus::try_from(d).ok()?;
+    m.set_dct_vehicle_speed(250.0).ok()?;
+    let c = next_counter(m.dct_status_alive_counter());
+    e2e::protect(&mut m, c);
+    Some(Frame::from_frame(&m))
+}
+
+fn raw_id(f: &Frame) -> u32 {
+    match f.id() {
+        Id::Standard(s) => u32::from(s.as_raw()),
+        Id::Extended(e) => e.as_raw(),
+    }
+}
+
+/// The plant, with one forged frame `AFTER` its first frame of `id` at or after `at`.
+struct Forger<F: Fn(&[u8]) -> Option<Frame>> {
+    plant: PaperPlant,
+    at: Timestamp,
+    id: u32,
+    forge: F,
+    forged: Option<(Timestamp, Frame)>,
+    done: bool,
+    out: VecDeque<Frame>,
+}
+
+impl<F: Fn(&[u8]) -> Option<Frame>> Node for Forger<F> {
+    fn handle_frame(&mut self, now: Timestamp, f: &Frame) {
+        self.plant.handle_frame(now, f)
+    }
+    fn handle_timeout(&mut self, now: Timestamp) {
+        if self.plant.poll_timeout().is_some_and(|t| t <= now) {
+            self.plant.handle_timeout(now);
+        }
+        self.take(now);
+        if let Some((_, f)) = self.forged.take_if(|(t, _)| *t <= now) {
+            self.out.push_back(f);
+        }
+    }
+    fn poll_transmit(&mut self) -> Option<Frame> {
+        // The plant answers frames too (not the status frames forged here).
+        while let Some(f) = self.plant.poll_transmit() {
+            self.out.push_back(f);
+        }
+        self.out.pop_front()
+    }
+    fn poll_timeout(&self) -> Option<Timestamp> {
+        let forged = self.forged.as_ref().map(|(t, _)| *t);
+        match (self.plant.poll_timeout(), forged) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+}
+
+impl<F: Fn(&[u8]) -> Option<Frame>> Forger<F> {
+    fn take(&mut self, now: Timestamp) {
+        while let Some(f) = self.plant.poll_transmit() {
+            if !self.done && now >= self.at && raw_id(&f) == self.id {
+                self.done = true;
+                let forged = (self.forge)(f.data()).expect("a forgery of the plant's own frame");
+                self.forged = Some((now + AFTER, forged));
+            }
+            self.out.push_back(f);
+        }
+    }
+}
+
+/// The paper's upshift drive at 60 % pedal for `end`, with the forgery of `id` at `at`;
+/// and the TCU's SpeedImplausible events (message).
+fn drive<F: Fn(&[u8]) -> Option<Frame>>(
+    at: Timestamp,
+    id: u32,
+    forge: F,
+    end: Duration,
+) -> (Trace, Vec<&'static str>) {
+    let mut driver = ScriptedDriver::new(DriverScript::upshift(60.0));
+    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
+    let mut plant = Forger {
+        plant: paper_plant(Variant::ForceAided),
+        at,
+        id,
+        forge,
+        forged: None,
+        done: false,
+        out: VecDeque::new(),
+    };
+    let mut ls = Lockstep::new(3);
+    let (mut trace, mut implausible) = (Trace::new(), Vec::new());
+    let mut now = Duration::ZERO;
+    while now < end {
+        now += Duration::from_millis(1);
+        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})
+            .expect("the in-process bus");
+        // Bring the physics to `now` (the plant integrates lazily, at its events).
+        plant.plant.handle_timeout(now);
+        plant.take(now);
+        trace.push(sample(&plant.plant));
+        while let Some(e) = tcu.poll_event() {
+            if let EventKind::SpeedImplausible { message, .. } = e.kind {
+                implausible.push(message);
+            }
+        }
+    }
+    if at < end {
+        assert!(
+            plant.done && plant.forged.is_none(),
+            "the forged frame went out"
+        );
+    }
+    (trace, implausible)
+}
+
+#[test]
+fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
+    let (clean, none) = drive(Duration::MAX, 0, engine_at(0.0), END);
+    assert!(
+        none.is_empty(),
+        "the plant's own speeds are plausible: {none:?}"
+    );
+    let eng = u32::from(EngStatus::RAW_ID);
+    let dct = u32::from(DctStatus::RAW_ID);
+    let forgeries: [(&str, u32, Forgery); 4] = [
+        ("ENG_Speed 200 rpm", eng, Box::new(engine_at(200.0))),
+        ("ENG_Speed 7600 rpm", eng, Box::new(engine_at(7600.0))),
+        (
+            "both input shafts at 8000 rpm",
+            dct,
+            Box::new(shafts_racing),
+        ),
+        ("the vehicle at 250 km/h", dct, Box::new(vehicle_racing)),
+    ];
+    let mut failures = Vec::new();
+    for at in instants(&clean) {
+        for (what, id, forge) in &forgeries {
+            let (forged, implausible) = drive(Duration::from_millis(at as u64), *id, forge, END);
+            if let Some(how) = moved(&clean, &forged, at) {
+                failures.push(format!("{what} at {at} ms: {how}"));
+            }
+            let message = if *id == eng {
+                "ENG_Status"
+            } else {
+                "DCT_Status"
+            };
+            if implausible != [message] {
+                failures.push(format!(
+                    "{what} at {at} ms: SpeedImplausible {implausible:?}"
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}

@@ -1,0 +1,50 @@
+"""The fault campaign's speed check (tests/test_faults_vcan.py, speed_rejections) on frames
+made here, without a VM: a forged frame E2E let through among the plant's is found at a
+SpeedImplausible event and taken out of the frames that keep the link alive, and an event
+with no such frame near it (the TCU refusing the plant's own speeds) is reported."""
+from types import SimpleNamespace
+
+import test_faults_vcan as T
+from dct_tools import e2e
+
+DCT = T.DB.get_message_by_name("DCT_Status")
+THIRD = T._choice(DCT.name, "DCT_OddGearEngaged", "Gear3")
+FOURTH = T._choice(DCT.name, "DCT_EvenGearEngaged", "Gear4")
+
+
+def frames(forged_at: int | None) -> list:
+    """DCT_Status every 10 ms, 3rd and 4th engaged, the car accelerating; frame
+    ``forged_at`` has both shafts at 8000 rpm."""
+    out = []
+    for k in range(20):
+        v = 40.0 + 0.1 * k
+        o = v / 3.6 / 0.312 * 60 / 6.2832
+        sig = {"DCT_InputSpeed1": 6.247 * o, "DCT_InputSpeed2": 4.441 * o, "DCT_OutputSpeed": o,
+               "DCT_VehicleSpeed": v, "DCT_OddGearEngaged": THIRD, "DCT_EvenGearEngaged": FOURTH}
+        if k == forged_at:
+            sig.update(DCT_InputSpeed1=8000, DCT_InputSpeed2=8000)
+        data = e2e.encode_protected(T.DB, DCT.name, sig, k % 15)
+        out.append(T.Msg(100.0 + 0.01 * k, DCT.name, data, {}))
+    return out
+
+
+def campaign(msgs: list, event_walls: list[float]):
+    return SimpleNamespace(
+        raw=lambda msg, a, b=float("inf"): [m for m in msgs if a <= m.t < b],
+        tcu_events=[{"event": "SpeedImplausible", "message": DCT.name, "wall": w, "node": "tcu"}
+                    for w in event_walls])
+
+
+def test_a_forged_frame_at_an_event_is_taken_out():
+    msgs = frames(forged_at=8)
+    acc = [m.t for m in msgs]
+    # The TCU wrote the event 3 ms after the frame, and the next frame came first.
+    refused, wrong = T.speed_rejections(campaign(msgs, [msgs[9].t + 0.003]), DCT.name, acc, 99.0, 101.0)
+    assert refused == {msgs[8].t} and wrong == []
+
+
+def test_an_event_without_an_outlier_is_a_refused_genuine_frame():
+    msgs = frames(forged_at=None)
+    acc = [m.t for m in msgs]
+    refused, wrong = T.speed_rejections(campaign(msgs, [msgs[8].t + 0.001]), DCT.name, acc, 99.0, 101.0)
+    assert refused == set() and wrong == [round(msgs[8].t + 0.001 - 99.0, 3)]
