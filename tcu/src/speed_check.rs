@@ -127,8 +127,10 @@ mod tests {
 
     const MS: Duration = Duration::from_millis(1);
     const CYCLE: Duration = Duration::from_millis(10);
-    /// The built-in vehicle's overall ratios (vehicle/dct250.toml).
-    const RATIOS: [f64; 7] = [15.237, 9.449, 6.247, 4.441, 3.373, 2.731, 15.260];
+    /// The built-in vehicle's overall ratios (vehicle/dct250.toml): 3rd 6.247, 4th 4.441.
+    fn ratios() -> [f64; 7] {
+        crate::strategy::Calibration::default().overall_ratio
+    }
 
     fn status(engaged: [u8; 2], input_rpm: [f64; 2], output_rpm: f64) -> StatusSpeeds {
         let kmh = output_rpm * std::f64::consts::TAU / 60.0 * 0.312 * 3.6;
@@ -144,20 +146,20 @@ mod tests {
     fn engaged_shafts_turn_with_the_output() {
         // 3rd engaged at 400 rpm at the output: 2499 rpm; 4th preselected: 1776.
         let ok = status([3, 4], [2499.0, 1776.0], 400.0);
-        assert_eq!(inconsistency(&ok, &RATIOS, 0.312), None);
+        assert_eq!(inconsistency(&ok, &ratios(), 0.312), None);
         // A free shaft may turn at any speed.
         let free = status([3, 0], [2499.0, 7000.0], 400.0);
-        assert_eq!(inconsistency(&free, &RATIOS, 0.312), None);
+        assert_eq!(inconsistency(&free, &ratios(), 0.312), None);
         // The tolerance: 25 rpm and 2 % of 2499 rpm.
         let edge = status([3, 4], [2499.0 + 74.0, 1776.0], 400.0);
-        assert_eq!(inconsistency(&edge, &RATIOS, 0.312), None);
+        assert_eq!(inconsistency(&edge, &ratios(), 0.312), None);
         let off = status([3, 4], [2499.0 + 76.0, 1776.0], 400.0);
-        assert!(inconsistency(&off, &RATIOS, 0.312).is_some_and(|w| w.contains("odd shaft")));
+        assert!(inconsistency(&off, &ratios(), 0.312).is_some_and(|w| w.contains("odd shaft")));
         let forged = status([3, 4], [8000.0, 8000.0], 400.0);
-        assert!(inconsistency(&forged, &RATIOS, 0.312).is_some());
+        assert!(inconsistency(&forged, &ratios(), 0.312).is_some());
         let mut fast = ok;
         fast.vehicle_kmh += 10.5;
-        assert!(inconsistency(&fast, &RATIOS, 0.312).is_some_and(|w| w.contains("vehicle")));
+        assert!(inconsistency(&fast, &ratios(), 0.312).is_some_and(|w| w.contains("vehicle")));
     }
 
     #[test]

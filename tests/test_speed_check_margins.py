@@ -1,0 +1,116 @@
+"""The TCU's speed checks (tcu/src/speed_check.rs, stated in dbc/dct.dbc's comments on
+ENG_Status and DCT_Status) never refuse the plant's own frames: over every scenario file and
+full launches at 10 to 100 % pedal, with both plants, the largest deviations stay under the
+DBC's tolerances, and they are the figures the README gives.
+
+- an engaged shaft against the output's speed times its gear's overall ratio (vehicle/dct250.toml);
+- the vehicle speed against the output's over the tyre;
+- the engine's change between frames (the simple plant's start from 0 to idle in one step is
+  the one jump beyond, and it is confirmed by the next frame).
+
+Needs target/release/dct-sim, or $DCT_SIM."""
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from dct_tools import candump, load_db
+
+REPO = Path(__file__).resolve().parents[1]
+SIM = Path(os.environ.get("DCT_SIM", REPO / "target" / "release" / "dct-sim"))
+SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
+DB = load_db()
+ENG = DB.get_message_by_name("ENG_Status")
+DCT = DB.get_message_by_name("DCT_Status")
+# The tyre's rolling radius the TCU's calibration uses [m] (tcu/src/strategy/calibration.rs).
+TYRE_M = 0.312
+
+
+def overall_ratios() -> list[float]:
+    g = tomllib.loads((REPO / "vehicle" / "dct250.toml").read_text())["gearbox"]
+    return [r * g["final_drives"][k] for r, k in zip(g["ratios"], g["gear_final_drive"])]
+
+
+def tolerances() -> dict[str, float]:
+    eng = DB.get_message_by_name("ENG_Status").comment
+    dct = DB.get_message_by_name("DCT_Status").comment
+    shaft = re.search(r"more than (\d+) rpm \+ (\d+) %", dct)
+    kmh = re.search(r"more than (\d+) km/h", dct)
+    rate = re.search(r"than (\d+) rpm/s", eng)
+    assert shaft and kmh and rate, "the DBC's comments state the speed checks"
+    return {"shaft_rpm": float(shaft[1]), "shaft_share": float(shaft[2]) / 100, "vehicle_kmh": float(kmh[1]),
+            "engine_rpm_per_s": float(rate[1])}
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory) -> dict[tuple[str, str], list]:
+    if not SIM.exists():
+        pytest.skip(f"{SIM} missing: cargo build --release --bins")
+    out = tmp_path_factory.mktemp("speeds")
+    runs = {}
+    for model in ("paper", "simple"):
+        cmds = {p.stem: ["scenario", str(p)] for p in SCENARIOS}
+        for pedal in (10, 30, 60, 100):
+            cmds[f"launch{pedal}"] = ["--throttle", str(pedal), "--duration", "20"]
+        for name, args in cmds.items():
+            log = out / f"{model}-{name}.log"
+            subprocess.run([str(SIM), "--model", model, *args, "--out", str(log)], check=True, capture_output=True,
+                           timeout=120)
+            runs[(model, name)] = [f for f in candump.iter_log(log) if f.arbitration_id in (ENG.frame_id, DCT.frame_id)]
+    return runs
+
+
+def deviations(frames: list) -> dict:
+    ratios = overall_ratios()
+    worst = {"shaft_rpm": 0.0, "shaft_excess": -math.inf, "vehicle_kmh": 0.0, "engine_jumps": []}
+    tol = tolerances()
+    prev = None
+    for f in frames:
+        s = DB.decode_message(f.arbitration_id, f.data, decode_choices=False)
+        if f.arbitration_id == ENG.frame_id:
+            if prev is not None:
+                worst["engine_jumps"].append((f.timestamp, abs(s["ENG_Speed"] - prev[1]), f.timestamp - prev[0]))
+            prev = (f.timestamp, s["ENG_Speed"])
+            continue
+        out = s["DCT_OutputSpeed"]
+        for gear, speed in (("DCT_OddGearEngaged", "DCT_InputSpeed1"), ("DCT_EvenGearEngaged", "DCT_InputSpeed2")):
+            g = int(s[gear])
+            if 1 <= g <= len(ratios):
+                want = ratios[g - 1] * out
+                d = abs(s[speed] - want)
+                worst["shaft_rpm"] = max(worst["shaft_rpm"], d)
+                worst["shaft_excess"] = max(worst["shaft_excess"], d - tol["shaft_rpm"] - tol["shaft_share"] * want)
+        kmh = out * 2 * math.pi / 60 * TYRE_M * 3.6
+        worst["vehicle_kmh"] = max(worst["vehicle_kmh"], abs(s["DCT_VehicleSpeed"] - kmh))
+    return worst
+
+
+def test_the_plants_own_speeds_pass_the_checks_and_match_the_readme(logs):
+    tol = tolerances()
+    per = {k: deviations(v) for k, v in logs.items()}
+    shaft = max(d["shaft_rpm"] for d in per.values())
+    vehicle = max(d["vehicle_kmh"] for d in per.values())
+    paper_jump = max(j for (m, _), d in per.items() if m == "paper" for _, j, _ in d["engine_jumps"])
+    assert all(d["shaft_excess"] < 0 for d in per.values()), "an engaged shaft beyond the tolerance"
+    assert vehicle < tol["vehicle_kmh"]
+    # Beyond the engine's reach over the time since the frame before: only the simple
+    # plant's first frames (0 to idle in one step), which the next frame confirms.
+    beyond = [(k, round(t, 3), j) for k, d in per.items() for t, j, dt in d["engine_jumps"]
+              if j > tol["engine_rpm_per_s"] * max(dt, 0.01)]
+    assert all(k[0] == "simple" and t <= 0.011 for k, t, _ in beyond), beyond
+    readme = (REPO / "README.md").read_text()
+    said = re.search(r"overall ratio \(25 rpm\s+\+ 2 %; ([\d.]+) rpm at most", readme)
+    said_v = re.search(r"over the tyre \(10 km/h; ([\d.]+) at most\)", readme)
+    said_e = re.search(r"\((\d+) rpm between frames at most in the paper plant", readme)
+    assert said and said_v and said_e, "the README states the margins"
+    print(f"largest: engaged shaft {shaft:.2f} rpm off, vehicle {vehicle:.2f} km/h off, paper engine "
+          f"{paper_jump:.1f} rpm between frames; beyond the engine's reach: {beyond}")
+    assert float(said[1]) == pytest.approx(shaft, abs=0.05)
+    assert float(said_v[1]) == pytest.approx(vehicle, abs=0.05)
+    assert float(said_e[1]) == pytest.approx(paper_jump, abs=0.5)
