@@ -350,11 +350,12 @@ def speed_rejections(c: Campaign, name: str, accepted: list[float], t0: float, t
     the TCU reported not acting on for their speeds (SpeedImplausible events, on the log's
     clock), and the events for which the frame is no outlier among its accepted neighbours
     (SPEED_OUTLIER): a genuine frame the TCU refused. The frame is the worst outlier within
-    60 ms before the event: a DCT_Status event comes at its own frame, an ENG_Status event
-    at the frame after the held one (which did not confirm it), and the TCU may wait behind
-    a flood for the CPU (50 ms, as for GearImplausible)."""
+    90 ms before the event: a DCT_Status event comes at its own frame, an ENG_Status event
+    at the next frame accepted after the held one (10 to 30 ms later: the forged counter makes
+    the genuine frames after it repeated or out of sequence), and the TCU may wait behind a
+    flood for the CPU (50 ms, as for GearImplausible)."""
     events = [e["wall"] for e in node_events.select(c.tcu_events, "SpeedImplausible", message=name)
-              if t0 <= e["wall"] < t1]
+              if t0 <= e["wall"] < t1 + 0.1]
     msg = DB.get_message_by_name(name)
     by_t = {m.t: m for m in c.raw(msg, t0 - 1.0, t1 + 0.5)}
     values = [DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False) for t in accepted]
@@ -368,7 +369,7 @@ def speed_rejections(c: Campaign, name: str, accepted: list[float], t0: float, t
 
     rejected, unexplained = set(), []
     for w in events:
-        near = [(off(k), k) for k, t in enumerate(accepted) if w - 0.06 <= t <= w + 0.002]
+        near = [(off(k), k) for k, t in enumerate(accepted) if w - 0.09 <= t <= w + 0.002]
         worst = max(near, default=(0.0, None))
         if worst[0] > 1.0:
             rejected.add(accepted[worst[1]])
@@ -674,17 +675,31 @@ def analyse(c: Campaign) -> dict:
     levers = [int(DB.decode_message(DRV.frame_id, m.data, decode_choices=False)["DRV_Selector"]) for m in drv_st]
     lever_odd = [k for k in range(1, len(drv_st) - 1)
                  if levers[k] != levers[k - 1] and levers[k] != levers[k + 1] and not 5 <= levers[k] <= 14]
-    lever_impostors = [drv_st[k].t for k in lever_odd]
-    unconfirmed = [e["wall"] for e in node_events.select(c.tcu_events, "LeverUnconfirmed") if t0 <= e["wall"] < t1]
+    # The TCU reports one at the next frame it accepts (a forged counter makes the genuine
+    # frames after it repeated or out of sequence: 10 to 30 ms later), or at a loss of the
+    # driver's frames; one within 0.3 s after such a loss came while the TCU was recovering
+    # and took no frame at all, and is not judged.
+    drv_lost = c.tcu_loss_times(DRV.name)
+    recovering = [k for k in lever_odd if any(0 <= drv_st[k].t - tl <= 0.3 for tl in drv_lost)]
+    lever_odd = [k for k in lever_odd if k not in recovering]
+    unconfirmed = [e["wall"] for e in node_events.select(c.tcu_events, "LeverUnconfirmed")
+                   if t0 <= e["wall"] < t1 + 0.1]
     p5["lever_impostors"] = [(round(drv_st[k].t - t0, 3), levers[k]) for k in lever_odd]
+    p5["lever_impostors_recovering"] = len(recovering)
     p5["lever_unconfirmed"] = len(unconfirmed)
-    p5["lever_impostors_acted_on"] = [round(ti - t0, 3) for ti in lever_impostors
-                                      if not any(0 <= tu - ti <= 0.05 for tu in unconfirmed)]
+    # From the next accepted frame (or the frame itself, for a loss right after it).
+    p5["lever_impostors_acted_on"] = [round(drv_st[k].t - t0, 3) for k in lever_odd
+                                      if not any(0 <= tu - drv_st[k + 1].t <= 0.05 or 0 <= tu - drv_st[k].t <= 0.05
+                                                 for tu in unconfirmed)]
     p5["lever_unconfirmed_unexplained"] = [round(tu - t0, 3) for tu in unconfirmed
-                                           if not any(0 <= tu - ti <= 0.05 for ti in lever_impostors)]
+                                           if not any(0 <= tu - drv_st[k].t <= 0.1 for k in lever_odd + recovering)]
     if p5["lever_impostors_acted_on"] or p5["lever_unconfirmed_unexplained"]:
         fail(f"flood: forged lever positions {p5['lever_impostors']} against LeverUnconfirmed events at "
              f"{[round(t - t0, 3) for t in unconfirmed]}")
+    outside_lever = [round(e["wall"] - t0, 3) for e in node_events.select(c.tcu_events, "LeverUnconfirmed")
+                     if not t_fs <= e["wall"] < t_fe + 0.1]
+    if outside_lever:
+        fail(f"flood: LeverUnconfirmed outside the flood, where the lever stays in D: {outside_lever}")
     if foreign:
         fail(f"flood: the TCU's gear changed without a shift of its own: {p5['foreign_gear_changes']}")
     # The TCU cannot count more unknown or malformed frames than the bus carried.

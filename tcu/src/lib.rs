@@ -417,8 +417,16 @@ impl Tcu {
                 self.inputs.throttle_pct = 0.0;
                 self.inputs.shift_request = ShiftRequest::None;
                 self.inputs.driver_ok = false;
-                // The lever's next position is confirmed afresh.
-                self.lever_seen = None;
+                // The lever's next position is confirmed afresh; one waiting for its
+                // confirmation was in one frame only.
+                if let Some(p) = self.lever_seen.take().filter(|p| *p != self.lever_acted) {
+                    self.events.push(
+                        now,
+                        EventKind::LeverUnconfirmed {
+                            position: value_name(DrvInputs::RAW_ID, "DRV_Selector", p),
+                        },
+                    );
+                }
             } else {
                 self.inputs.plant_ok = false;
                 if k == DCT {
@@ -505,6 +513,14 @@ impl Tcu {
                     ],
                     output_rpm: f64::from(m.dct_output_speed()),
                     vehicle_kmh: f64::from(m.dct_vehicle_speed()),
+                    // A signal at its range's end may stand for more (above 240 km/h
+                    // downhill the output's does): the checks leave it out.
+                    saturated: [
+                        m.dct_input_speed1() >= DctStatus::DCT_INPUT_SPEED1_MAX,
+                        m.dct_input_speed2() >= DctStatus::DCT_INPUT_SPEED2_MAX,
+                        m.dct_output_speed() >= DctStatus::DCT_OUTPUT_SPEED_MAX,
+                        m.dct_vehicle_speed() >= DctStatus::DCT_VEHICLE_SPEED_MAX,
+                    ],
                 };
                 let cal = self.strategy.calibration();
                 let Some(why) =
@@ -1382,9 +1398,22 @@ mod tests {
         assert_eq!(r.tcu.inputs().selector, Selector::D, "the first frame of N");
         r.run(520 * MS, true, true);
         assert_eq!(r.tcu.inputs().selector, Selector::N, "the second");
-        // After a loss of the driver's frames the new position is confirmed afresh.
+        // One frame with R, then the driver's frames are lost: R was in one frame only.
+        let _ = events(&mut r.tcu);
+        r.selector = u8::from(DrvInputsDrvSelector::R);
+        r.run(520 * MS, true, true);
         r.run(600 * MS, true, false);
         assert!(!r.tcu.inputs().driver_ok);
+        assert_eq!(r.tcu.inputs().selector, Selector::N);
+        let unconfirmed: Vec<_> = events(&mut r.tcu)
+            .into_iter()
+            .filter_map(|e| match e.kind {
+                EventKind::LeverUnconfirmed { position } => Some(position),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(unconfirmed, ["R"]);
+        // After the loss the new position is confirmed afresh.
         r.selector = u8::from(DrvInputsDrvSelector::D);
         r.run(700 * MS, true, true);
         assert!(r.tcu.inputs().driver_ok);

@@ -43,6 +43,9 @@ pub struct StatusSpeeds {
     pub input_rpm: [f64; 2],
     pub output_rpm: f64,
     pub vehicle_kmh: f64,
+    /// Input 1, input 2, output, vehicle at the end of their signal's range: a check
+    /// that needs one of them is left out.
+    pub saturated: [bool; 4],
 }
 
 /// Why a `DCT_Status` frame's speeds cannot be the gearbox's, or `None` when they can.
@@ -60,6 +63,9 @@ pub fn inconsistency(
         else {
             continue; // no gear: the shaft turns freely
         };
+        if s.saturated[k] || s.saturated[2] {
+            continue;
+        }
         let want = r * s.output_rpm;
         if (s.input_rpm[k] - want).abs() > SHAFT_TOL_RPM + SHAFT_TOL_SHARE * want {
             return Some(format!(
@@ -69,7 +75,7 @@ pub fn inconsistency(
         }
     }
     let kmh = s.output_rpm * std::f64::consts::TAU / 60.0 * tyre_radius_m * 3.6;
-    if (s.vehicle_kmh - kmh).abs() > VEHICLE_TOL_KMH {
+    if !s.saturated[2] && !s.saturated[3] && (s.vehicle_kmh - kmh).abs() > VEHICLE_TOL_KMH {
         return Some(format!(
             "vehicle at {:.1} km/h, where the output's {:.1} rpm gives {kmh:.1}",
             s.vehicle_kmh, s.output_rpm
@@ -139,6 +145,7 @@ mod tests {
             input_rpm,
             output_rpm,
             vehicle_kmh: kmh,
+            saturated: [false; 4],
         }
     }
 
@@ -160,6 +167,17 @@ mod tests {
         let mut fast = ok;
         fast.vehicle_kmh += 10.5;
         assert!(inconsistency(&fast, &ratios(), 0.312).is_some_and(|w| w.contains("vehicle")));
+    }
+
+    #[test]
+    fn a_signal_at_its_range_end_is_left_out() {
+        // 6th at the output signal's end (2047.5 rpm, 240.7 km/h on this tyre; downhill
+        // the car can be faster): the vehicle's 255 km/h no longer fits the output's.
+        let mut top = status([0, 6], [0.0, 5590.0], 2047.5);
+        top.vehicle_kmh = 255.0;
+        assert!(inconsistency(&top, &ratios(), 0.312).is_some());
+        top.saturated[2] = true;
+        assert_eq!(inconsistency(&top, &ratios(), 0.312), None);
     }
 
     #[test]
