@@ -28,9 +28,8 @@ def frames(forged_at: int | None) -> list:
     return out
 
 
-def campaign(msgs: list, event_walls: list[float]):
+def campaign(event_walls: list[float]):
     return SimpleNamespace(
-        raw=lambda msg, a, b=float("inf"): [m for m in msgs if a <= m.t < b],
         tcu_events=[{"event": "SpeedImplausible", "message": DCT.name, "wall": w, "node": "tcu"}
                     for w in event_walls])
 
@@ -39,12 +38,12 @@ def test_a_forged_frame_at_an_event_is_taken_out():
     msgs = frames(forged_at=8)
     acc = [m.t for m in msgs]
     # The TCU wrote the event 3 ms after the frame, and the next frame came first.
-    refused, wrong = T.speed_rejections(campaign(msgs, [msgs[9].t + 0.003]), DCT.name, acc, 99.0, 101.0)
+    refused, wrong = T.speed_rejections(campaign([msgs[9].t + 0.003]), DCT.name, msgs, acc, 99.0, 101.0)
     assert refused == {msgs[8].t} and wrong == []
 
 
 def test_an_event_without_an_outlier_is_a_refused_genuine_frame():
     msgs = frames(forged_at=None)
     acc = [m.t for m in msgs]
-    refused, wrong = T.speed_rejections(campaign(msgs, [msgs[8].t + 0.001]), DCT.name, acc, 99.0, 101.0)
+    refused, wrong = T.speed_rejections(campaign([msgs[8].t + 0.001]), DCT.name, msgs, acc, 99.0, 101.0)
     assert refused == set() and wrong == [round(msgs[8].t + 0.001 - 99.0, 3)]

@@ -345,8 +345,10 @@ SPEED_OUTLIER = {
 }
 
 
-def speed_rejections(c: Campaign, name: str, accepted: list[float], t0: float, t1: float) -> tuple[set, list]:
-    """The frames of ``name`` (instants among ``accepted``, the E2E receiver's replay) that
+def speed_rejections(c: Campaign, name: str, raw: list[Msg], accepted: list[float], t0: float,
+                     t1: float) -> tuple[set, list]:
+    """The frames of ``name`` (instants among ``accepted``, the E2E receiver's replay over
+    ``raw``, every frame of the ID) that
     the TCU reported not acting on for their speeds (SpeedImplausible events, on the log's
     clock), and the events for which the frame is no outlier among its accepted neighbours
     (SPEED_OUTLIER): a genuine frame the TCU refused. The frame is the worst outlier within
@@ -357,7 +359,7 @@ def speed_rejections(c: Campaign, name: str, accepted: list[float], t0: float, t
     events = [e["wall"] for e in node_events.select(c.tcu_events, "SpeedImplausible", message=name)
               if t0 <= e["wall"] < t1 + 0.1]
     msg = DB.get_message_by_name(name)
-    by_t = {m.t: m for m in c.raw(msg, t0 - 1.0, t1 + 0.5)}
+    by_t = {m.t: m for m in raw}
     values = [DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False) for t in accepted]
     def off(k: int) -> float:
         """How far frame k sits from its neighbours' midpoint, in SPEED_OUTLIER's limits
@@ -719,10 +721,11 @@ def analyse(c: Campaign) -> dict:
         msg = DB.get_message_by_name(n)
         lost_at = c.tcu_loss_times(n)
         acc: list[float] = []
-        simulate_receiver(c.raw(msg, t0 - 1.0, t1 + 0.5), lost_at, t0, t1, accepted=acc, name=n)
+        raw_n = c.raw(msg, t0 - 1.0, t1 + 0.5)
+        simulate_receiver(raw_n, lost_at, t0, t1, accepted=acc, name=n)
         if n in SPEED_OUTLIER:
             # Frames the TCU refused for their speeds do not keep the link alive either.
-            refused, wrong = speed_rejections(c, n, acc, t0, t1)
+            refused, wrong = speed_rejections(c, n, raw_n, acc, t0, t1)
             p5.setdefault("speed_refused", {})[n] = len(refused)
             p5.setdefault("speed_refused_wrongly", {})[n] = wrong
             acc = [a for a in acc if a not in refused]

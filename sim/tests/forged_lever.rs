@@ -14,58 +14,21 @@ use dct_io::run::Lockstep;
 use dct_plant::force_aided::{paper_plant, PaperPlant};
 use dct_sim::paper::paper_calibration;
 use dct_sim::{DriverScript, ScriptedDriver};
-use embedded_can::Frame as _;
-use std::collections::VecDeque;
 use std::time::Duration;
 mod forged;
-use forged::{instants, moved, next_counter, sample, Trace, AFTER, END};
+use forged::{instants, moved, next_counter, sample, Forger, Trace, END};
 
 /// Raw DRV_Selector values the forged frames carry: P, R, N and SNA (not available).
 const FORGED: [u8; 4] = [0, 1, 2, 15];
 
-/// The scripted driver, with one forged frame `AFTER` its first frame at or after
-/// `at`: a copy of that frame with `selector` and the next counter, protected again.
-struct Forger {
-    driver: ScriptedDriver,
-    at: Timestamp,
-    selector: u8,
-    forged: Option<(Timestamp, Frame)>,
-    done: bool,
-    out: VecDeque<Frame>,
-}
-
-impl Node for Forger {
-    fn handle_frame(&mut self, now: Timestamp, f: &Frame) {
-        self.driver.handle_frame(now, f)
-    }
-    fn handle_timeout(&mut self, now: Timestamp) {
-        if self.driver.poll_timeout().is_some_and(|t| t <= now) {
-            self.driver.handle_timeout(now);
-        }
-        while let Some(f) = self.driver.poll_transmit() {
-            if !self.done && now >= self.at {
-                self.done = true;
-                let mut m = DrvInputs::try_from(f.data()).expect("the driver's own frame");
-                m.set_drv_selector_raw_val(self.selector);
-                let next = next_counter(m.drv_inputs_alive_counter());
-                e2e::protect(&mut m, next);
-                self.forged = Some((now + AFTER, Frame::from_frame(&m)));
-            }
-            self.out.push_back(f);
-        }
-        if let Some((_, f)) = self.forged.take_if(|(t, _)| *t <= now) {
-            self.out.push_back(f);
-        }
-    }
-    fn poll_transmit(&mut self) -> Option<Frame> {
-        self.out.pop_front()
-    }
-    fn poll_timeout(&self) -> Option<Timestamp> {
-        let forged = self.forged.as_ref().map(|(t, _)| *t);
-        match (self.driver.poll_timeout(), forged) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        }
+/// A copy of the driver's frame with `selector` and the next counter, protected again.
+fn with_selector(selector: u8) -> impl Fn(&[u8]) -> Option<Frame> {
+    move |d| {
+        let mut m = DrvInputs::try_from(d).ok()?;
+        m.set_drv_selector_raw_val(selector);
+        let next = next_counter(m.drv_inputs_alive_counter());
+        e2e::protect(&mut m, next);
+        Some(Frame::from_frame(&m))
     }
 }
 
@@ -73,14 +36,12 @@ impl Node for Forger {
 /// carrying `selector` when given; and the TCU's LeverUnconfirmed events (position).
 fn drive(forge: Option<(Timestamp, u8)>, end: Duration) -> (Trace, Vec<&'static str>) {
     let (at, selector) = forge.unwrap_or((Duration::MAX, 0));
-    let mut driver = Forger {
-        driver: ScriptedDriver::new(DriverScript::upshift(60.0)),
+    let mut driver = Forger::new(
+        ScriptedDriver::new(DriverScript::upshift(60.0)),
         at,
-        selector,
-        forged: None,
-        done: false,
-        out: VecDeque::new(),
-    };
+        u32::from(DrvInputs::RAW_ID),
+        with_selector(selector),
+    );
     let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
     let mut plant: PaperPlant = paper_plant(Variant::ForceAided);
     let mut ls = Lockstep::new(3);
@@ -101,10 +62,7 @@ fn drive(forge: Option<(Timestamp, u8)>, end: Duration) -> (Trace, Vec<&'static 
         }
     }
     if forge.is_some() {
-        assert!(
-            driver.done && driver.forged.is_none(),
-            "the forged frame went out"
-        );
+        assert!(driver.sent(), "the forged frame went out");
     }
     (trace, unconfirmed)
 }

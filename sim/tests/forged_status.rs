@@ -13,14 +13,12 @@ use dct_actuator::Variant;
 use dct_core::{EventKind, Frame, Node, Timestamp};
 use dct_dbc::{e2e, DctStatus, EngStatus};
 use dct_io::run::Lockstep;
-use dct_plant::force_aided::{paper_plant, PaperPlant};
+use dct_plant::force_aided::paper_plant;
 use dct_sim::paper::paper_calibration;
 use dct_sim::{DriverScript, ScriptedDriver};
-use embedded_can::{Frame as _, Id};
-use std::collections::VecDeque;
 use std::time::Duration;
 mod forged;
-use forged::{instants, moved, next_counter, sample, Trace, AFTER, END};
+use forged::{instants, moved, next_counter, sample, Forger, Trace, END};
 
 /// A copy of a genuine frame with other speeds and the next counter, protected again.
 type Forgery = Box<dyn Fn(&[u8]) -> Option<Frame>>;
@@ -35,83 +33,26 @@ fn engine_at(rpm: f32) -> impl Fn(&[u8]) -> Option<Frame> {
     }
 }
 
-/// Both shafts at 8000 rpm, the plant's gears and output speed kept.
-fn shafts_racing(d: &[u8]) -> Option<Frame> {
+/// A copy of the plant's DCT_Status with `change` made and the next counter.
+fn status_with(d: &[u8], change: impl FnOnce(&mut DctStatus) -> Option<()>) -> Option<Frame> {
     let mut m = DctStatus::try_from(d).ok()?;
-    m.set_dct_input_speed1_nearest(8000.0).ok()?;
-    m.set_dct_input_speed2_nearest(8000.0).ok()?;
+    change(&mut m)?;
     let c = next_counter(m.dct_status_alive_counter());
     e2e::protect(&mut m, c);
     Some(Frame::from_frame(&m))
+}
+
+/// Both shafts at 8000 rpm, the plant's gears and output speed kept.
+fn shafts_racing(d: &[u8]) -> Option<Frame> {
+    status_with(d, |m| {
+        m.set_dct_input_speed1_nearest(8000.0).ok()?;
+        m.set_dct_input_speed2_nearest(8000.0).ok()
+    })
 }
 
 /// The vehicle at 250 km/h, the rest kept.
 fn vehicle_racing(d: &[u8]) -> Option<Frame> {
-    let mut m = DctStatus::try_from(d).ok()?;
-    m.set_dct_vehicle_speed(250.0).ok()?;
-    let c = next_counter(m.dct_status_alive_counter());
-    e2e::protect(&mut m, c);
-    Some(Frame::from_frame(&m))
-}
-
-fn raw_id(f: &Frame) -> u32 {
-    match f.id() {
-        Id::Standard(s) => u32::from(s.as_raw()),
-        Id::Extended(e) => e.as_raw(),
-    }
-}
-
-/// The plant, with one forged frame `AFTER` its first frame of `id` at or after `at`.
-struct Forger<F: Fn(&[u8]) -> Option<Frame>> {
-    plant: PaperPlant,
-    at: Timestamp,
-    id: u32,
-    forge: F,
-    forged: Option<(Timestamp, Frame)>,
-    done: bool,
-    out: VecDeque<Frame>,
-}
-
-impl<F: Fn(&[u8]) -> Option<Frame>> Node for Forger<F> {
-    fn handle_frame(&mut self, now: Timestamp, f: &Frame) {
-        self.plant.handle_frame(now, f)
-    }
-    fn handle_timeout(&mut self, now: Timestamp) {
-        if self.plant.poll_timeout().is_some_and(|t| t <= now) {
-            self.plant.handle_timeout(now);
-        }
-        self.take(now);
-        if let Some((_, f)) = self.forged.take_if(|(t, _)| *t <= now) {
-            self.out.push_back(f);
-        }
-    }
-    fn poll_transmit(&mut self) -> Option<Frame> {
-        // The plant answers frames too (not the status frames forged here).
-        while let Some(f) = self.plant.poll_transmit() {
-            self.out.push_back(f);
-        }
-        self.out.pop_front()
-    }
-    fn poll_timeout(&self) -> Option<Timestamp> {
-        let forged = self.forged.as_ref().map(|(t, _)| *t);
-        match (self.plant.poll_timeout(), forged) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        }
-    }
-}
-
-impl<F: Fn(&[u8]) -> Option<Frame>> Forger<F> {
-    fn take(&mut self, now: Timestamp) {
-        while let Some(f) = self.plant.poll_transmit() {
-            if !self.done && now >= self.at && raw_id(&f) == self.id {
-                self.done = true;
-                let forged = (self.forge)(f.data()).expect("a forgery of the plant's own frame");
-                self.forged = Some((now + AFTER, forged));
-            }
-            self.out.push_back(f);
-        }
-    }
+    status_with(d, |m| m.set_dct_vehicle_speed(250.0).ok())
 }
 
 /// The paper's upshift drive at 60 % pedal for `end`, with the forgery of `id` at `at`;
@@ -124,15 +65,7 @@ fn drive<F: Fn(&[u8]) -> Option<Frame>>(
 ) -> (Trace, Vec<&'static str>) {
     let mut driver = ScriptedDriver::new(DriverScript::upshift(60.0));
     let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
-    let mut plant = Forger {
-        plant: paper_plant(Variant::ForceAided),
-        at,
-        id,
-        forge,
-        forged: None,
-        done: false,
-        out: VecDeque::new(),
-    };
+    let mut plant = Forger::new(paper_plant(Variant::ForceAided), at, id, forge);
     let mut ls = Lockstep::new(3);
     let (mut trace, mut implausible) = (Trace::new(), Vec::new());
     let mut now = Duration::ZERO;
@@ -141,9 +74,9 @@ fn drive<F: Fn(&[u8]) -> Option<Frame>>(
         ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})
             .expect("the in-process bus");
         // Bring the physics to `now` (the plant integrates lazily, at its events).
-        plant.plant.handle_timeout(now);
+        plant.inner.handle_timeout(now);
         plant.take(now);
-        trace.push(sample(&plant.plant));
+        trace.push(sample(&plant.inner));
         while let Some(e) = tcu.poll_event() {
             if let EventKind::SpeedImplausible { message, .. } = e.kind {
                 implausible.push(message);
@@ -151,10 +84,7 @@ fn drive<F: Fn(&[u8]) -> Option<Frame>>(
         }
     }
     if at < end {
-        assert!(
-            plant.done && plant.forged.is_none(),
-            "the forged frame went out"
-        );
+        assert!(plant.sent(), "the forged frame went out");
     }
     (trace, implausible)
 }

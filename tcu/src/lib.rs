@@ -420,12 +420,7 @@ impl Tcu {
                 // The lever's next position is confirmed afresh; one waiting for its
                 // confirmation was in one frame only.
                 if let Some(p) = self.lever_seen.take().filter(|p| *p != self.lever_acted) {
-                    self.events.push(
-                        now,
-                        EventKind::LeverUnconfirmed {
-                            position: value_name(DrvInputs::RAW_ID, "DRV_Selector", p),
-                        },
-                    );
+                    self.lever_unconfirmed(now, p);
                 }
             } else {
                 self.inputs.plant_ok = false;
@@ -483,18 +478,20 @@ impl Tcu {
     fn lever_confirmed(&mut self, now: Timestamp, lever: u8) -> bool {
         let seen = self.lever_seen.replace(lever);
         if let Some(s) = seen.filter(|s| *s != lever && *s != self.lever_acted) {
-            self.events.push(
-                now,
-                EventKind::LeverUnconfirmed {
-                    position: value_name(DrvInputs::RAW_ID, "DRV_Selector", s),
-                },
-            );
+            self.lever_unconfirmed(now, s);
         }
         if lever != self.lever_acted && seen != Some(lever) {
             return false;
         }
         self.lever_acted = lever;
         true
+    }
+
+    /// Reports a lever position (raw) that came in one frame only.
+    fn lever_unconfirmed(&mut self, now: Timestamp, raw: u8) {
+        let position = value_name(DrvInputs::RAW_ID, "DRV_Selector", raw);
+        self.events
+            .push(now, EventKind::LeverUnconfirmed { position });
     }
 
     /// Whether a plant status frame's speeds may be the plant's (speed_check); the

@@ -1,8 +1,11 @@
 //! What the forged-frame tests share (`forged_lever.rs`, `forged_status.rs`): the plant's
-//! physics sampled every millisecond, the instants a frame is forged at, and the
-//! comparison with the same drive without the forged frame.
+//! physics sampled every millisecond, the node that forges the frame, the instants it is
+//! forged at, and the comparison with the same drive without it.
+use dct_core::{Frame, Node, Timestamp};
 use dct_dbc::e2e;
 use dct_plant::force_aided::PaperPlant;
+use embedded_can::{Frame as _, Id};
+use std::collections::VecDeque;
 use std::time::Duration;
 
 /// The forged frame follows a genuine one by this much (a flood frame between two).
@@ -81,4 +84,84 @@ pub fn moved(clean: &Trace, forged: &Trace, at: usize) -> Option<String> {
             gears.map(|k| (k, forged[k].1, clean[k].1))
         )
     })
+}
+
+/// A node (the driver or the plant) with one forged frame `AFTER` its first frame of `id`
+/// at or after `at`: `forge` makes it from that frame's data.
+pub struct Forger<N: Node, F: Fn(&[u8]) -> Option<Frame>> {
+    pub inner: N,
+    pub at: Timestamp,
+    pub id: u32,
+    pub forge: F,
+    pub forged: Option<(Timestamp, Frame)>,
+    pub done: bool,
+    out: VecDeque<Frame>,
+}
+
+impl<N: Node, F: Fn(&[u8]) -> Option<Frame>> Forger<N, F> {
+    pub fn new(inner: N, at: Timestamp, id: u32, forge: F) -> Self {
+        Forger {
+            inner,
+            at,
+            id,
+            forge,
+            forged: None,
+            done: false,
+            out: VecDeque::new(),
+        }
+    }
+
+    /// Whether the forged frame went out.
+    pub fn sent(&self) -> bool {
+        self.done && self.forged.is_none()
+    }
+
+    /// Takes what the inner node sent at `now` (also after bringing it to `now` from
+    /// outside), forging from the first frame of `id`.
+    pub fn take(&mut self, now: Timestamp) {
+        while let Some(f) = self.inner.poll_transmit() {
+            if !self.done && now >= self.at && raw_id(&f) == self.id {
+                self.done = true;
+                let forged = (self.forge)(f.data()).expect("a forgery of the node's own frame");
+                self.forged = Some((now + AFTER, forged));
+            }
+            self.out.push_back(f);
+        }
+    }
+}
+
+impl<N: Node, F: Fn(&[u8]) -> Option<Frame>> Node for Forger<N, F> {
+    fn handle_frame(&mut self, now: Timestamp, f: &Frame) {
+        self.inner.handle_frame(now, f)
+    }
+    fn handle_timeout(&mut self, now: Timestamp) {
+        if self.inner.poll_timeout().is_some_and(|t| t <= now) {
+            self.inner.handle_timeout(now);
+        }
+        self.take(now);
+        if let Some((_, f)) = self.forged.take_if(|(t, _)| *t <= now) {
+            self.out.push_back(f);
+        }
+    }
+    fn poll_transmit(&mut self) -> Option<Frame> {
+        // The inner node answers frames too (the plant: not the frames forged here).
+        while let Some(f) = self.inner.poll_transmit() {
+            self.out.push_back(f);
+        }
+        self.out.pop_front()
+    }
+    fn poll_timeout(&self) -> Option<Timestamp> {
+        let forged = self.forged.as_ref().map(|(t, _)| *t);
+        match (self.inner.poll_timeout(), forged) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+}
+
+fn raw_id(f: &Frame) -> u32 {
+    match f.id() {
+        Id::Standard(s) => u32::from(s.as_raw()),
+        Id::Extended(e) => e.as_raw(),
+    }
 }
