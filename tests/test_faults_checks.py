@@ -47,3 +47,35 @@ def test_an_event_without_an_outlier_is_a_refused_genuine_frame():
     acc = [m.t for m in msgs]
     refused, wrong = T.speed_rejections(campaign([msgs[8].t + 0.001]), DCT.name, msgs, acc, 99.0, 101.0)
     assert refused == set() and wrong == [round(msgs[8].t + 0.001 - 99.0, 3)]
+
+
+ENG = T.DB.get_message_by_name("ENG_Status")
+
+
+def engine_frames(torques: list[float]) -> list:
+    """ENG_Status every 10 ms at 2000 rpm with the given torques."""
+    return [T.Msg(100.0 + 0.01 * k, ENG.name,
+                  e2e.encode_protected(T.DB, ENG.name, {"ENG_Speed": 2000.0, "ENG_Torque": v, "ENG_ThrottleActual": 60},
+                                       k % 15), {})
+            for k, v in enumerate(torques)]
+
+
+def test_a_forged_engine_torque_at_an_event_is_taken_out():
+    msgs = engine_frames([150.0] * 8 + [400.0] + [150.0] * 8)
+    acc = [m.t for m in msgs]
+    c = SimpleNamespace(tcu_events=[{"event": "TorqueImplausible", "message": ENG.name, "wall": msgs[9].t + 0.003,
+                                     "node": "tcu"}])
+    refused, wrong = T.speed_rejections(c, ENG.name, msgs, acc, 99.0, 101.0)
+    assert refused == {msgs[8].t} and wrong == []
+    # The TCU's rule holds the forged frame and acts on the genuine one after it.
+    assert T.torque_holds(msgs, acc) == {msgs[8].t}
+
+
+def test_a_genuine_torque_after_a_gap_waits_for_the_next_frame():
+    # A cut from 150 to -20 Nm while two frames were lost: the first frame after the gap
+    # is held (it keeps no link alive), the next confirms it.
+    msgs = engine_frames([150.0] * 5 + [-20.0] * 5)
+    acc = [m.t for m in msgs if m not in msgs[5:7]]
+    assert T.torque_holds(msgs, acc) == {msgs[7].t}
+    # The TCU's reach is the DBC's.
+    assert T.ENGINE_TORQUE_REACH_NM == 150.0

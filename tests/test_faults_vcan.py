@@ -15,6 +15,7 @@ OUT/reliability.md (OUT: $DCT_FAULTS_OUT, default out/faults).
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -334,15 +335,39 @@ def simulate_receiver(drv: list[Msg], losses: list[float], count_from: float, co
     return dropped, resyncs
 
 
-# Speed signals of the plant's status messages and how far one frame's value may sit
-# from the midpoint of its accepted neighbours' before it is an outlier (a ramp's frame
-# sits on the midpoint; the free shafts' fastest genuine change is about 1200 rpm per
-# frame, the engine's 99 rpm, over the scenario files).
+# Speed signals of the plant's status messages (and the engine's torque) and how far one
+# frame's value may sit from the midpoint of its accepted neighbours' before it is an
+# outlier (a ramp's frame sits on the midpoint; the free shafts' fastest genuine change is
+# about 1200 rpm per frame, the engine's 99 rpm, over the scenario files; the torque's 117
+# Nm, in a cut the TCU's limit makes, against the TCU's reach of 150 Nm).
 SPEED_OUTLIER = {
     "DCT_Status": {"DCT_InputSpeed1": 300.0, "DCT_InputSpeed2": 300.0, "DCT_OutputSpeed": 20.0,
                    "DCT_VehicleSpeed": 5.0},
-    "ENG_Status": {"ENG_Speed": 300.0},
+    "ENG_Status": {"ENG_Speed": 300.0, "ENG_Torque": 100.0},
 }
+# The TCU's reach for ENG_Torque between frames [Nm], as the DBC states it.
+_reach = re.search(r"ENG_Torque more than (\d+) Nm", DB.get_message_by_name("ENG_Status").comment or "")
+assert _reach, "the DBC states the TCU's torque check"
+ENGINE_TORQUE_REACH_NM = float(_reach[1])
+
+
+def torque_holds(raw: list[Msg], accepted: list[float]) -> set:
+    """The ENG_Status frames (instants among ``accepted``) the TCU holds for their torque:
+    one more than ENGINE_TORQUE_REACH_NM from the frame acted on last and from the frame
+    before it waits for the next to confirm it (DBC), and keeps no link alive until then.
+    A genuine frame after a gap in which the torque moved further is one of them."""
+    msg = DB.get_message_by_name("ENG_Status")
+    by_t = {m.t: m for m in raw}
+    held, acted, seen = set(), None, None
+    for t in accepted:
+        v = DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False)["ENG_Torque"]
+        near = [x for x in (acted, seen) if x is not None]
+        seen = v
+        if acted is None or any(abs(v - x) <= ENGINE_TORQUE_REACH_NM for x in near):
+            acted = v
+        else:
+            held.add(t)
+    return held
 
 
 def speed_rejections(c: Campaign, name: str, raw: list[Msg], accepted: list[float], t0: float,
@@ -356,7 +381,8 @@ def speed_rejections(c: Campaign, name: str, raw: list[Msg], accepted: list[floa
     at the next frame accepted after the held one (10 to 30 ms later: the forged counter makes
     the genuine frames after it repeated or out of sequence), and the TCU may wait behind a
     flood for the CPU (50 ms, as for GearImplausible)."""
-    events = [e["wall"] for e in node_events.select(c.tcu_events, "SpeedImplausible", message=name)
+    kinds = ("SpeedImplausible", "TorqueImplausible") if name == "ENG_Status" else ("SpeedImplausible",)
+    events = [e["wall"] for k in kinds for e in node_events.select(c.tcu_events, k, message=name)
               if t0 <= e["wall"] < t1 + 0.1]
     msg = DB.get_message_by_name(name)
     by_t = {m.t: m for m in raw}
@@ -728,6 +754,10 @@ def analyse(c: Campaign) -> dict:
             refused, wrong = speed_rejections(c, n, raw_n, acc, t0, t1)
             p5.setdefault("speed_refused", {})[n] = len(refused)
             p5.setdefault("speed_refused_wrongly", {})[n] = wrong
+            if n == "ENG_Status":
+                held = torque_holds(raw_n, acc) - refused
+                p5["torque_held"] = len(held)
+                refused |= held
             acc = [a for a in acc if a not in refused]
         for tl in (t for t in lost_at if t0 <= t < t1):
             before = [a for a in acc if a < tl]
@@ -740,11 +770,12 @@ def analyse(c: Campaign) -> dict:
     p5["losses"] = sorted(losses, key=lambda x: x[1])
     wrongly = {n: w for n, w in p5.get("speed_refused_wrongly", {}).items() if w}
     if wrongly:
-        fail(f"flood: SpeedImplausible without a frame off its neighbours' speeds at {wrongly}")
-    outside = [(e["message"], round(e["wall"] - t0, 3)) for e in node_events.select(c.tcu_events, "SpeedImplausible")
+        fail(f"flood: SpeedImplausible or TorqueImplausible without a frame off its neighbours' values at {wrongly}")
+    outside = [(e["message"], round(e["wall"] - t0, 3))
+               for k in ("SpeedImplausible", "TorqueImplausible") for e in node_events.select(c.tcu_events, k)
                if not t_fs <= e["wall"] < t_fe + 0.1]
     if outside:
-        fail(f"flood: SpeedImplausible outside the flood, where every frame is the plant's: {outside}")
+        fail(f"flood: Speed- or TorqueImplausible outside the flood, where every frame is the plant's: {outside}")
     if unexplained:
         fail(f"flood: the TCU lost {unexplained} with E2E-valid frames less than 25 ms before")
     # ... or, with GearImplausible as its DTC, an impostor (above) within 0.5 s before it: the
@@ -1029,9 +1060,10 @@ def table(r: dict) -> str:
         f"position not the driver's {[g for _, g in p5['lever_impostors']]}, LeverUnconfirmed (not acted on) "
         f"{p5['lever_unconfirmed']} time(s); {len(p5['losses'])} loss(es) of a monitored message detected "
         f"{[(n, f'{ms:.1f} ms without a valid frame') for n, _, ms in p5['losses']]}, "
-        f"{p5['unexplained_fault_frames']} TCU_FaultActive without one; SpeedImplausible (not acted on) "
-        f"{sum(p5.get('speed_refused', {}).values())} time(s) {p5.get('speed_refused', {})}, each after a frame off "
-        f"its neighbours' speeds",
+        f"{p5['unexplained_fault_frames']} TCU_FaultActive without one; SpeedImplausible or TorqueImplausible (not "
+        f"acted on) {sum(p5.get('speed_refused', {}).values())} time(s) {p5.get('speed_refused', {})}, each after a "
+        f"frame off its neighbours' values; {p5.get('torque_held', 0)} more ENG_Status held for their torque until "
+        f"the next confirmed it",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
         + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"
         + (f", longest {max(p5['stalls_ms']):.1f} ms" if p5["stalls_ms"] else ""),

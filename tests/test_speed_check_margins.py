@@ -6,7 +6,8 @@ DBC's tolerances, and they are the figures the README gives.
 - an engaged shaft against the output's speed times its gear's overall ratio (vehicle/dct250.toml);
 - the vehicle speed against the output's over the tyre;
 - the engine's change between frames (the simple plant's start from 0 to idle in one step is
-  the one jump beyond, and it is confirmed by the next frame).
+  the one jump beyond, and it is confirmed by the next frame);
+- the engine's torque change between frames, whatever the time between them.
 
 Needs target/release/dct-sim, or $DCT_SIM."""
 from __future__ import annotations
@@ -43,9 +44,10 @@ def tolerances() -> dict[str, float]:
     shaft = re.search(r"more than (\d+) rpm \+ (\d+) %", dct)
     kmh = re.search(r"more than (\d+) km/h", dct)
     rate = re.search(r"than (\d+) rpm/s", eng)
-    assert shaft and kmh and rate, "the DBC's comments state the speed checks"
+    torque = re.search(r"ENG_Torque more than (\d+) Nm", eng)
+    assert shaft and kmh and rate and torque, "the DBC's comments state the speed checks"
     return {"shaft_rpm": float(shaft[1]), "shaft_share": float(shaft[2]) / 100, "vehicle_kmh": float(kmh[1]),
-            "engine_rpm_per_s": float(rate[1])}
+            "engine_rpm_per_s": float(rate[1]), "engine_torque_nm": float(torque[1])}
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +70,7 @@ def logs(tmp_path_factory) -> dict[tuple[str, str], list]:
 
 def deviations(frames: list) -> dict:
     ratios = overall_ratios()
-    worst = {"shaft_rpm": 0.0, "shaft_excess": -math.inf, "vehicle_kmh": 0.0, "engine_jumps": []}
+    worst = {"shaft_rpm": 0.0, "shaft_excess": -math.inf, "vehicle_kmh": 0.0, "engine_jumps": [], "torque_jump": 0.0}
     tol = tolerances()
     prev = None
     for f in frames:
@@ -76,7 +78,8 @@ def deviations(frames: list) -> dict:
         if f.arbitration_id == ENG.frame_id:
             if prev is not None:
                 worst["engine_jumps"].append((f.timestamp, abs(s["ENG_Speed"] - prev[1]), f.timestamp - prev[0]))
-            prev = (f.timestamp, s["ENG_Speed"])
+                worst["torque_jump"] = max(worst["torque_jump"], abs(s["ENG_Torque"] - prev[2]))
+            prev = (f.timestamp, s["ENG_Speed"], s["ENG_Torque"])
             continue
         out = s["DCT_OutputSpeed"]
         for gear, speed in (("DCT_OddGearEngaged", "DCT_InputSpeed1"), ("DCT_EvenGearEngaged", "DCT_InputSpeed2")):
@@ -99,6 +102,9 @@ def test_the_plants_own_speeds_pass_the_checks_and_match_the_readme(logs):
     paper_jump = max(j for (m, _), d in per.items() if m == "paper" for _, j, _ in d["engine_jumps"])
     assert all(d["shaft_excess"] < 0 for d in per.values()), "an engaged shaft beyond the tolerance"
     assert vehicle < tol["vehicle_kmh"]
+    torque = max(d["torque_jump"] for d in per.values())
+    paper_torque = max(d["torque_jump"] for (m, _), d in per.items() if m == "paper")
+    assert torque < tol["engine_torque_nm"], "a genuine torque change the TCU would hold"
     # Beyond the engine's reach over the time since the frame before: only the simple
     # plant's first frames (0 to idle in one step), which the next frame confirms.
     beyond = [(k, round(t, 3), j) for k, d in per.items() for t, j, dt in d["engine_jumps"]
@@ -108,9 +114,13 @@ def test_the_plants_own_speeds_pass_the_checks_and_match_the_readme(logs):
     said = re.search(r"overall ratio \(25 rpm\s+\+ 2 %; ([\d.]+) rpm at most", readme)
     said_v = re.search(r"over the tyre \(10 km/h; ([\d.]+) at most\)", readme)
     said_e = re.search(r"\((\d+) rpm between frames at most in the paper plant", readme)
-    assert said and said_v and said_e, "the README states the margins"
+    said_t = re.search(r"torque by (\d+) Nm at most between frames \(the paper plant's (\d+)\)", readme)
+    assert said and said_v and said_e and said_t, "the README states the margins"
     print(f"largest: engaged shaft {shaft:.2f} rpm off, vehicle {vehicle:.2f} km/h off, paper engine "
-          f"{paper_jump:.1f} rpm between frames; beyond the engine's reach: {beyond}")
+          f"{paper_jump:.1f} rpm between frames, torque {torque:.1f} Nm (paper {paper_torque:.1f}); beyond the "
+          f"engine's reach: {beyond}")
     assert float(said[1]) == pytest.approx(shaft, abs=0.05)
     assert float(said_v[1]) == pytest.approx(vehicle, abs=0.05)
     assert float(said_e[1]) == pytest.approx(paper_jump, abs=0.5)
+    assert float(said_t[1]) == pytest.approx(torque, abs=0.5)
+    assert float(said_t[2]) == pytest.approx(paper_torque, abs=0.5)

@@ -54,6 +54,9 @@ pub enum EventKind {
         message: &'static str,
         detail: String,
     },
+    /// An `ENG_Status` frame passed the end-to-end check with a torque too far from the
+    /// frames around it for the engine (`detail` says how much) and was not acted on.
+    TorqueImplausible { detail: String },
     /// A protected frame failed its end-to-end check and was dropped.
     E2eDropped {
         message: &'static str,
@@ -85,6 +88,7 @@ impl EventKind {
             EventKind::ShiftRefused { .. } => "ShiftRefused",
             EventKind::LeverUnconfirmed { .. } => "LeverUnconfirmed",
             EventKind::SpeedImplausible { .. } => "SpeedImplausible",
+            EventKind::TorqueImplausible { .. } => "TorqueImplausible",
             EventKind::E2eDropped { .. } => "E2eDropped",
             EventKind::EncodeFailed { .. } => "EncodeFailed",
             EventKind::Overflow { .. } => "Overflow",
@@ -101,6 +105,7 @@ impl EventKind {
                 | EventKind::E2eDropped { .. }
                 | EventKind::LeverUnconfirmed { .. }
                 | EventKind::SpeedImplausible { .. }
+                | EventKind::TorqueImplausible { .. }
                 | EventKind::EncodeFailed { .. }
                 | EventKind::Overflow { .. }
         )

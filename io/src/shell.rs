@@ -89,6 +89,9 @@ pub fn log_event(name: &str, e: &Event) {
         EventKind::SpeedImplausible { message, detail } => {
             tracing::warn!(t, "{message} not acted on: {detail}")
         }
+        EventKind::TorqueImplausible { detail } => {
+            tracing::warn!(t, "ENG_Status not acted on: {detail}")
+        }
         EventKind::E2eDropped { message, verdict } => {
             tracing::debug!(t, "{message} dropped by the E2E check: {verdict}")
         }
@@ -156,6 +159,10 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
         EventKind::LeverUnconfirmed { position } => put("position", (*position).into()),
         EventKind::SpeedImplausible { message, detail } => {
             put("message", (*message).into());
+            put("detail", detail.as_str().into());
+        }
+        EventKind::TorqueImplausible { detail } => {
+            put("message", "ENG_Status".into());
             put("detail", detail.as_str().into());
         }
         EventKind::E2eDropped { message, verdict } => {

@@ -3,7 +3,11 @@
 //! (`dct_tcu::speed_check`), one `DCT_Status` with the plant's own gears but both shafts
 //! at 8000 rpm, or one `ENG_Status` saying 200 rpm, in the 2 -> 3 upshift's torque phase
 //! made the TCU end the shift wrongly: 0.3 s later the on-coming clutch was open where it
-//! held 2227 N, and the engine 1822 rpm off.
+//! held 2227 N, and the engine 1822 rpm off. Before it checked the engine's torque, one
+//! `ENG_Status` with the engine's speed but 400 Nm (or -300 Nm) in that torque phase
+//! changed the off-going clutch's release (269 N where it held 242; open where it held
+//! 662 N). A forged torque within 150 Nm of the engine's is acted on: the check's reach
+//! (`dct_tcu::speed_check::ENGINE_TORQUE_REACH_NM`).
 //!
 //! The forged frames are copies of the plant's next frame with other speeds and the
 //! counter its next genuine frame will carry (the one a receiver accepts), in steady 2nd
@@ -33,6 +37,16 @@ fn engine_at(rpm: f32) -> impl Fn(&[u8]) -> Option<Frame> {
     }
 }
 
+fn engine_torque(nm: f32) -> impl Fn(&[u8]) -> Option<Frame> {
+    move |d| {
+        let mut m = EngStatus::try_from(d).ok()?;
+        m.set_eng_torque(nm).ok()?;
+        let c = next_counter(m.eng_status_alive_counter());
+        e2e::protect(&mut m, c);
+        Some(Frame::from_frame(&m))
+    }
+}
+
 /// A copy of the plant's DCT_Status with `change` made and the next counter.
 fn status_with(d: &[u8], change: impl FnOnce(&mut DctStatus) -> Option<()>) -> Option<Frame> {
     let mut m = DctStatus::try_from(d).ok()?;
@@ -56,7 +70,8 @@ fn vehicle_racing(d: &[u8]) -> Option<Frame> {
 }
 
 /// The paper's upshift drive at 60 % pedal for `end`, with the forgery of `id` at `at`;
-/// and the TCU's SpeedImplausible events (message).
+/// and the TCU's SpeedImplausible events (message) and TorqueImplausible ones
+/// ("ENG_Torque").
 fn drive<F: Fn(&[u8]) -> Option<Frame>>(
     at: Timestamp,
     id: u32,
@@ -78,8 +93,10 @@ fn drive<F: Fn(&[u8]) -> Option<Frame>>(
         plant.take(now);
         trace.push(sample(&plant.inner));
         while let Some(e) = tcu.poll_event() {
-            if let EventKind::SpeedImplausible { message, .. } = e.kind {
-                implausible.push(message);
+            match e.kind {
+                EventKind::SpeedImplausible { message, .. } => implausible.push(message),
+                EventKind::TorqueImplausible { .. } => implausible.push("ENG_Torque"),
+                _ => {}
             }
         }
     }
@@ -98,9 +115,11 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
     );
     let eng = u32::from(EngStatus::RAW_ID);
     let dct = u32::from(DctStatus::RAW_ID);
-    let forgeries: [(&str, u32, Forgery); 4] = [
+    let forgeries: [(&str, u32, Forgery); 6] = [
         ("ENG_Speed 200 rpm", eng, Box::new(engine_at(200.0))),
         ("ENG_Speed 7600 rpm", eng, Box::new(engine_at(7600.0))),
+        ("ENG_Torque 400 Nm", eng, Box::new(engine_torque(400.0))),
+        ("ENG_Torque -300 Nm", eng, Box::new(engine_torque(-300.0))),
         (
             "both input shafts at 8000 rpm",
             dct,
@@ -115,10 +134,10 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
             if let Some(how) = moved(&clean, &forged, at) {
                 failures.push(format!("{what} at {at} ms: {how}"));
             }
-            let message = if *id == eng {
-                "ENG_Status"
-            } else {
-                "DCT_Status"
+            let message = match (*id == eng, what.contains("Torque")) {
+                (true, true) => "ENG_Torque",
+                (true, false) => "ENG_Status",
+                _ => "DCT_Status",
             };
             if implausible != [message] {
                 failures.push(format!(

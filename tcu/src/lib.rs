@@ -27,7 +27,7 @@ use dct_dbc::*;
 use diag::{Diagnostics, Live};
 use dtc::{Change, Dtc, DtcMemory, Snapshot, Test};
 use plausibility::{GearCheck, Verdict};
-use speed_check::{EngineSpeed, StatusSpeeds};
+use speed_check::{Beyond, EngineReading, EngineStatus, StatusSpeeds};
 use std::collections::VecDeque;
 use strategy::{Calibration, ClutchCmd, Inputs, Selector, ShiftRequest, Strategy, NEUTRAL};
 
@@ -97,8 +97,8 @@ pub struct Tcu {
     /// E2E accepted: a new position is acted on when two frames in a row carry it.
     lever_acted: u8,
     lever_seen: Option<u8>,
-    /// The engine speeds acted on and last seen (speed_check).
-    engine_speed: EngineSpeed,
+    /// The engine's speed and torque acted on and last seen (speed_check).
+    engine_status: EngineStatus,
     /// Which clutch a tester controlled (0x2F) at the last control step, and which
     /// are being handed back: their shafts stay in neutral and the clutch open until
     /// the plant reports it open, so no gear goes in under a pressed clutch.
@@ -148,7 +148,7 @@ impl Tcu {
             lever_sna: false,
             lever_acted: u8::from(DrvInputsDrvSelector::P),
             lever_seen: None,
-            engine_speed: EngineSpeed::default(),
+            engine_status: EngineStatus::default(),
             io_last: [false; 2],
             io_hand_back: [false; 2],
             clutch_sent: [ClutchCmd::Open; 2],
@@ -429,7 +429,7 @@ impl Tcu {
                     self.gears.forget();
                 }
                 if k == ENG {
-                    self.engine_speed.forget();
+                    self.engine_status.forget();
                 }
             }
             // The sender may have restarted: its sequence starts over.
@@ -494,8 +494,8 @@ impl Tcu {
             .push(now, EventKind::LeverUnconfirmed { position });
     }
 
-    /// Whether a plant status frame's speeds may be the plant's (speed_check); the
-    /// ones that cannot are reported and not acted on.
+    /// Whether a plant status frame's speeds (and the engine's torque) may be the
+    /// plant's (speed_check); the ones that cannot are reported and not acted on.
     fn speeds_plausible(&mut self, now: Timestamp, msg: &Messages) -> bool {
         let (message, detail) = match msg {
             Messages::DctStatus(m) => {
@@ -528,19 +528,24 @@ impl Tcu {
                 ("DCT_Status", why)
             }
             Messages::EngStatus(m) => {
-                let a = self
-                    .engine_speed
-                    .admit(now, f64::from(m.eng_speed()), EngStatus::CYCLE);
-                if let Some(v) = a.unconfirmed {
-                    self.events.push(
-                        now,
-                        EventKind::SpeedImplausible {
-                            message: "ENG_Status",
-                            detail: format!(
-                                "ENG_Speed {v:.0} rpm in one frame only (the next did not confirm the jump)"
-                            ),
-                        },
-                    );
+                let reading = EngineReading {
+                    rpm: f64::from(m.eng_speed()),
+                    torque_nm: f64::from(m.eng_torque()),
+                };
+                let a = self.engine_status.admit(now, reading, EngStatus::CYCLE);
+                const ONCE: &str = "in one frame only (the next did not confirm the jump)";
+                let kind = match a.unconfirmed {
+                    Some((v, Beyond::Speed)) => Some(EventKind::SpeedImplausible {
+                        message: "ENG_Status",
+                        detail: format!("ENG_Speed {:.0} rpm {ONCE}", v.rpm),
+                    }),
+                    Some((v, Beyond::Torque)) => Some(EventKind::TorqueImplausible {
+                        detail: format!("ENG_Torque {:.0} Nm {ONCE}", v.torque_nm),
+                    }),
+                    None => None,
+                };
+                if let Some(kind) = kind {
+                    self.events.push(now, kind);
                 }
                 return a.act;
             }

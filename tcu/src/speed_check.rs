@@ -1,17 +1,21 @@
-//! Plausibility of the speeds the plant reports (`DCT_Status`, `ENG_Status`), for the
-//! frames E2E profile 1 lets through by chance: about one random frame in 1920 on an
-//! ID passes its 8-bit CRC and counter window. One such frame in the middle of an
-//! upshift, with the plant's own gears but other shaft speeds (or an engine speed of
-//! 200 rpm), made the TCU end the shift wrongly: 0.3 s later the on-coming clutch was
-//! open where it held 2227 N, and the engine 1822 rpm off (`sim/tests/forged_status.rs`).
+//! Plausibility of what the plant reports in `DCT_Status` and `ENG_Status` (speeds, and
+//! the engine's torque), for the frames E2E profile 1 lets through by chance: about one
+//! random frame in 1920 on an ID passes its 8-bit CRC and counter window. One such frame
+//! in the middle of an upshift, with the plant's own gears but other shaft speeds (or an
+//! engine speed of 200 rpm), made the TCU end the shift wrongly: 0.3 s later the on-coming
+//! clutch was open where it held 2227 N, and the engine 1822 rpm off
+//! (`sim/tests/forged_status.rs`).
 //!
 //! Two checks, from physics that no genuine frame breaks:
 //! - within one `DCT_Status`: a shaft with a gear engaged turns at the final drive's
 //!   output speed times that gear's overall ratio, and the vehicle at the output's speed
 //!   over the tyre (the half shafts' twist apart);
 //! - between `ENG_Status` frames: the crank cannot change speed faster than
-//!   [`ENGINE_RATE_RPM_PER_S`]; a frame that jumps further is acted on only when the next
-//!   frame confirms it.
+//!   [`ENGINE_RATE_RPM_PER_S`], nor (in the models) the torque by more than
+//!   [`ENGINE_TORQUE_REACH_NM`]; a frame that jumps further is acted on only when the next
+//!   frame confirms it. One `ENG_Status` with the engine's speed but 400 Nm (or -300 Nm)
+//!   in the torque phase of the 2 -> 3 upshift changed the off-going clutch's release: it
+//!   held 269 N where it held 242, or was open where it held 662 N.
 use dct_core::Timestamp;
 use std::time::Duration;
 
@@ -34,6 +38,16 @@ pub const VEHICLE_TOL_KMH: f64 = 10.0;
 /// when the next frame confirms it. A frame's change is compared with this over the
 /// time since the frame it is compared with, at least one `ENG_Status` cycle.
 pub const ENGINE_RATE_RPM_PER_S: f64 = 50_000.0;
+/// Largest change of engine torque between two frames the check lets through without
+/// confirmation [Nm]: 60 % of the engine's 250 Nm full load. The models change it by 117 Nm
+/// at most between frames (the simple plant's, when the TCU's torque limit cuts in; the
+/// paper plant's 107) over the scenario files and launches at 10..100 % pedal
+/// (`tests/test_speed_check_margins.py`). Unlike a speed, a torque is no integral: after a
+/// gap it may be anywhere in its range, so the reach does not grow with the time between
+/// the frames. A frame beyond it (a real engine's fuel cut, or the first frame after a gap
+/// in which the torque moved further) is acted on one frame later, when the next frame
+/// confirms it.
+pub const ENGINE_TORQUE_REACH_NM: f64 = 150.0;
 
 /// What a `DCT_Status` frame says, as the checks need it.
 #[derive(Debug, Clone, Copy)]
@@ -84,38 +98,60 @@ pub fn inconsistency(
     None
 }
 
-/// The engine-speed check: a frame is acted on when its speed is within reach of the
-/// one acted on last, or of the frame before it (two frames in a row agree).
-#[derive(Debug, Clone, Default)]
-pub struct EngineSpeed {
-    acted: Option<(Timestamp, f64)>,
-    seen: Option<(Timestamp, f64)>,
+/// What an `ENG_Status` frame says, as the check needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EngineReading {
+    pub rpm: f64,
+    pub torque_nm: f64,
 }
 
-/// What [`EngineSpeed::admit`] decided.
+/// Which of an `ENG_Status` frame's values is beyond the engine's reach.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Beyond {
+    Speed,
+    Torque,
+}
+
+/// The engine check: a frame is acted on when its speed and torque are within reach of
+/// the frame acted on last, or of the frame before it (two frames in a row agree).
+#[derive(Debug, Clone, Default)]
+pub struct EngineStatus {
+    acted: Option<(Timestamp, EngineReading)>,
+    seen: Option<(Timestamp, EngineReading)>,
+}
+
+/// What [`EngineStatus::admit`] decided.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Admitted {
     /// The frame is acted on.
     pub act: bool,
-    /// The speed of a frame held before that this one did not confirm (a forged or
-    /// corrupted frame, never acted on).
-    pub unconfirmed: Option<f64>,
+    /// A frame held before that this one did not confirm (a forged or corrupted frame,
+    /// never acted on), and which of its values was beyond reach.
+    pub unconfirmed: Option<(EngineReading, Beyond)>,
 }
 
-impl EngineSpeed {
-    /// One `ENG_Status` frame that E2E let through, at `now`, with `rpm`.
-    pub fn admit(&mut self, now: Timestamp, rpm: f64, cycle: Duration) -> Admitted {
-        let reach = |(t, v): (Timestamp, f64)| {
+impl EngineStatus {
+    /// One `ENG_Status` frame that E2E let through, at `now`.
+    pub fn admit(&mut self, now: Timestamp, r: EngineReading, cycle: Duration) -> Admitted {
+        // Which value of `r` is beyond reach of the frame `(t, v)`, if any.
+        let beyond = |(t, v): (Timestamp, EngineReading)| {
             let dt = now.saturating_sub(t).max(cycle).as_secs_f64();
-            (rpm - v).abs() <= ENGINE_RATE_RPM_PER_S * dt
+            if (r.rpm - v.rpm).abs() > ENGINE_RATE_RPM_PER_S * dt {
+                Some(Beyond::Speed)
+            } else if (r.torque_nm - v.torque_nm).abs() > ENGINE_TORQUE_REACH_NM {
+                Some(Beyond::Torque)
+            } else {
+                None
+            }
         };
-        let seen = self.seen.replace((now, rpm));
-        let act = self.acted.is_none_or(reach) || seen.is_some_and(reach);
+        let seen = self.seen.replace((now, r));
+        let act = self.acted.is_none_or(|a| beyond(a).is_none())
+            || seen.is_some_and(|s| beyond(s).is_none());
         let unconfirmed = seen
-            .filter(|s| Some(*s) != self.acted && !reach(*s))
-            .map(|(_, v)| v);
+            .filter(|s| Some(*s) != self.acted)
+            .and_then(|s| beyond(s).map(|b| (s.1, b)));
         if act {
-            self.acted = Some((now, rpm));
+            self.acted = Some((now, r));
         }
         Admitted { act, unconfirmed }
     }
@@ -123,7 +159,7 @@ impl EngineSpeed {
     /// Forgets both (the engine's status was lost: a restarted plant's engine may be at
     /// any speed).
     pub fn forget(&mut self) {
-        *self = EngineSpeed::default();
+        *self = EngineStatus::default();
     }
 }
 
@@ -180,40 +216,83 @@ mod tests {
         assert_eq!(inconsistency(&top, &ratios(), 0.312), None);
     }
 
+    fn at(rpm: f64, torque_nm: f64) -> EngineReading {
+        EngineReading { rpm, torque_nm }
+    }
+
     #[test]
     fn an_engine_speed_jump_needs_the_next_frame() {
-        let mut e = EngineSpeed::default();
+        let mut e = EngineStatus::default();
         let act = |a: Admitted| a.act;
         assert!(
-            act(e.admit(Duration::ZERO, 3000.0, CYCLE)),
+            act(e.admit(Duration::ZERO, at(3000.0, 100.0), CYCLE)),
             "the first frame"
         );
         assert!(
-            act(e.admit(10 * MS, 3400.0, CYCLE)),
+            act(e.admit(10 * MS, at(3400.0, 100.0), CYCLE)),
             "400 rpm in 10 ms: in reach"
         );
         // 200 rpm in one frame: held; the next, back at 3400, is acted on and reports it.
-        assert!(!act(e.admit(20 * MS, 200.0, CYCLE)));
+        assert!(!act(e.admit(20 * MS, at(200.0, 100.0), CYCLE)));
         assert_eq!(
-            e.admit(30 * MS, 3420.0, CYCLE),
+            e.admit(30 * MS, at(3420.0, 100.0), CYCLE),
             Admitted {
                 act: true,
-                unconfirmed: Some(200.0)
+                unconfirmed: Some((at(200.0, 100.0), Beyond::Speed))
             }
         );
         // A jump the next frame confirms: acted on at that frame, nothing reported.
-        assert!(!act(e.admit(40 * MS, 1000.0, CYCLE)));
+        assert!(!act(e.admit(40 * MS, at(1000.0, 100.0), CYCLE)));
         assert_eq!(
-            e.admit(50 * MS, 1010.0, CYCLE),
+            e.admit(50 * MS, at(1010.0, 100.0), CYCLE),
             Admitted {
                 act: true,
                 unconfirmed: None
             }
         );
         // The reach grows with the time since: 1500 rpm after 40 ms without a frame.
-        assert!(act(e.admit(90 * MS, 2510.0, CYCLE)));
+        assert!(act(e.admit(90 * MS, at(2510.0, 100.0), CYCLE)));
         // After a loss anything goes.
         e.forget();
-        assert!(act(e.admit(500 * MS, 800.0, CYCLE)));
+        assert!(act(e.admit(500 * MS, at(800.0, 100.0), CYCLE)));
+    }
+
+    #[test]
+    fn an_engine_torque_jump_needs_the_next_frame() {
+        let mut e = EngineStatus::default();
+        let act = |a: Admitted| a.act;
+        assert!(act(e.admit(Duration::ZERO, at(2000.0, 150.0), CYCLE)));
+        // 149 Nm in one cycle: in reach (the models' largest is 117).
+        assert!(act(e.admit(10 * MS, at(2000.0, 1.0), CYCLE)));
+        assert!(act(e.admit(20 * MS, at(2000.0, 150.0), CYCLE)));
+        // 400 Nm at the engine's speed: held, and reported when the next frame is back.
+        assert!(!act(e.admit(30 * MS, at(2000.0, 400.0), CYCLE)));
+        assert_eq!(
+            e.admit(40 * MS, at(2005.0, 148.0), CYCLE),
+            Admitted {
+                act: true,
+                unconfirmed: Some((at(2000.0, 400.0), Beyond::Torque))
+            }
+        );
+        // A fuel cut, 150 to -20 Nm, confirmed by the next frame: acted on one cycle late.
+        assert!(!act(e.admit(50 * MS, at(2000.0, -20.0), CYCLE)));
+        assert_eq!(
+            e.admit(60 * MS, at(1995.0, -21.0), CYCLE),
+            Admitted {
+                act: true,
+                unconfirmed: None
+            }
+        );
+        // The reach does not grow with the time since: 200 Nm after 30 ms without a
+        // frame waits for the next (a forged frame's counter makes the genuine frames
+        // after it repeated, so the next one accepted may be 30 ms later).
+        assert!(!act(e.admit(90 * MS, at(1995.0, 180.0), CYCLE)));
+        assert_eq!(
+            e.admit(120 * MS, at(1995.0, -20.0), CYCLE),
+            Admitted {
+                act: true,
+                unconfirmed: Some((at(1995.0, 180.0), Beyond::Torque))
+            }
+        );
     }
 }
