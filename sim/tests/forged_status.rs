@@ -7,7 +7,10 @@
 //! `ENG_Status` with the engine's speed but 400 Nm (or -300 Nm) in that torque phase
 //! changed the off-going clutch's release (269 N where it held 242; open where it held
 //! 662 N). A forged torque within 150 Nm of the engine's is acted on: the check's reach
-//! (`dct_tcu::speed_check::ENGINE_TORQUE_REACH_NM`).
+//! (`dct_tcu::speed_check::ENGINE_TORQUE_REACH_NM`). And before a gear out without a
+//! command needed two reports in a row (`dct_tcu::plausibility`), one `DCT_Status` with
+//! both gears out in steady 2nd made the TCU open the clutch holding 2nd for a cycle
+//! (2801 N where it held 3000 N).
 //!
 //! The forged frames are copies of the plant's next frame with other speeds and the
 //! counter its next genuine frame will carry (the one a receiver accepts), in steady 2nd
@@ -26,6 +29,9 @@ use forged::{instants, moved, next_counter, sample, Forger, Trace, END};
 
 /// A copy of a genuine frame with other speeds and the next counter, protected again.
 type Forgery = Box<dyn Fn(&[u8]) -> Option<Frame>>;
+
+/// DTC GearImplausible (C40200), as the TCU raises it.
+const GEAR_IMPLAUSIBLE: u16 = 0xC402;
 
 fn engine_at(rpm: f32) -> impl Fn(&[u8]) -> Option<Frame> {
     move |d| {
@@ -64,14 +70,23 @@ fn shafts_racing(d: &[u8]) -> Option<Frame> {
     })
 }
 
+/// Both shafts in neutral, the speeds kept (a gear out without a command).
+fn gears_out(d: &[u8]) -> Option<Frame> {
+    status_with(d, |m| {
+        m.set_dct_odd_gear_engaged_raw_val(0);
+        m.set_dct_even_gear_engaged_raw_val(0);
+        Some(())
+    })
+}
+
 /// The vehicle at 250 km/h, the rest kept.
 fn vehicle_racing(d: &[u8]) -> Option<Frame> {
     status_with(d, |m| m.set_dct_vehicle_speed(250.0).ok())
 }
 
 /// The paper's upshift drive at 60 % pedal for `end`, with the forgery of `id` at `at`;
-/// and the TCU's SpeedImplausible events (message) and TorqueImplausible ones
-/// ("ENG_Torque").
+/// and the TCU's SpeedImplausible events (message), TorqueImplausible ones
+/// ("ENG_Torque") and GearImplausible DTCs raised.
 fn drive<F: Fn(&[u8]) -> Option<Frame>>(
     at: Timestamp,
     id: u32,
@@ -96,6 +111,9 @@ fn drive<F: Fn(&[u8]) -> Option<Frame>>(
             match e.kind {
                 EventKind::SpeedImplausible { message, .. } => implausible.push(message),
                 EventKind::TorqueImplausible { .. } => implausible.push("ENG_Torque"),
+                EventKind::DtcRaised { code, .. } if code == GEAR_IMPLAUSIBLE => {
+                    implausible.push("GearImplausible")
+                }
                 _ => {}
             }
         }
@@ -115,7 +133,7 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
     );
     let eng = u32::from(EngStatus::RAW_ID);
     let dct = u32::from(DctStatus::RAW_ID);
-    let forgeries: [(&str, u32, Forgery); 6] = [
+    let forgeries: [(&str, u32, Forgery); 7] = [
         ("ENG_Speed 200 rpm", eng, Box::new(engine_at(200.0))),
         ("ENG_Speed 7600 rpm", eng, Box::new(engine_at(7600.0))),
         ("ENG_Torque 400 Nm", eng, Box::new(engine_torque(400.0))),
@@ -126,6 +144,7 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
             Box::new(shafts_racing),
         ),
         ("the vehicle at 250 km/h", dct, Box::new(vehicle_racing)),
+        ("both gears out", dct, Box::new(gears_out)),
     ];
     let mut failures = Vec::new();
     for at in instants(&clean) {
@@ -137,6 +156,7 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
             let message = match (*id == eng, what.contains("Torque")) {
                 (true, true) => "ENG_Torque",
                 (true, false) => "ENG_Status",
+                _ if what.contains("gears") => "GearImplausible",
                 _ => "DCT_Status",
             };
             if implausible != [message] {

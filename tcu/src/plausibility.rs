@@ -3,9 +3,15 @@
 //!
 //! A synchroniser only ever engages the gear its shaft was last commanded to, so a
 //! reported gear is explained by one of: no change (the gear already accepted), a
-//! synchroniser leaving its gear (none), or a gear the TCU sent in `TCU_GearCmd`
-//! shortly before. Anything else is not a synchroniser move but a wrong report, and
-//! the TCU keeps its own view of the shaft instead of following it.
+//! synchroniser leaving its gear (none) for another gear or neutral the TCU commanded,
+//! or a gear the TCU sent in `TCU_GearCmd` shortly before. Anything else is not a
+//! synchroniser move but a wrong report, and the TCU keeps its own view of the shaft
+//! instead of following it.
+//!
+//! A gear that leaves without a command (it jumps out) is possible, but it stays out: a
+//! neutral no command explains is taken when the next report repeats it. One forged
+//! `DCT_Status` that passed E2E with the engaged gear out made the TCU open the clutch
+//! holding 2nd for a cycle (2801 N where it held 3000 N, `sim/tests/forged_status.rs`).
 use crate::strategy::Gear;
 use dct_core::Timestamp;
 use std::time::Duration;
@@ -45,6 +51,8 @@ pub struct GearCheck {
     accepted: [Option<Gear>; 2],
     /// When the TCU last sent each gear (index: the gear, 0..=7) per shaft.
     sent_at: [[Option<Timestamp>; 8]; 2],
+    /// The shaft's last report was a neutral no command explained (not taken yet).
+    neutral_pending: [bool; 2],
 }
 
 impl GearCheck {
@@ -60,6 +68,15 @@ impl GearCheck {
     /// Forgets the accepted gears (the plant's status was lost).
     pub fn forget(&mut self) {
         self.accepted = [None; 2];
+        self.neutral_pending = [false; 2];
+    }
+
+    /// Whether the TCU sent shaft `k` anything but `held` (another gear, or neutral)
+    /// within [`COMMAND_WINDOW`] before `now`: a reason for the synchroniser to leave.
+    fn left_on_command(&self, k: usize, held: Gear, now: Timestamp) -> bool {
+        self.sent_at[k].iter().enumerate().any(|(g, t)| {
+            g != usize::from(held) && t.is_some_and(|t| now.saturating_sub(t) <= COMMAND_WINDOW)
+        })
     }
 
     /// Judges one report of both shafts and updates the accepted gears.
@@ -72,8 +89,15 @@ impl GearCheck {
                 .copied()
                 .flatten()
                 .is_some_and(|t| now.saturating_sub(t) <= COMMAND_WINDOW);
+            let pending = std::mem::take(&mut self.neutral_pending[k]);
             out[k] = match self.accepted[k] {
                 Some(held) if r != held && r != 0 && !recently_sent => {
+                    Verdict::Implausible { reported: r, held }
+                }
+                Some(held)
+                    if r == 0 && held != 0 && !pending && !self.left_on_command(k, held, now) =>
+                {
+                    self.neutral_pending[k] = true;
                     Verdict::Implausible { reported: r, held }
                 }
                 _ => {
@@ -165,10 +189,41 @@ mod tests {
     }
 
     #[test]
-    fn neutral_is_always_plausible_and_a_loss_forgets() {
-        let mut c = started([3, 4]);
+    fn neutral_is_plausible_on_command_or_twice_in_a_row_and_a_loss_forgets() {
+        let mut c = started([1, 2]);
+        // 1 and 2 sent at 0 ms; neutral on both at 20 ms: the synchronisers leave.
+        c.sent(20 * MS, [0, 0]);
         assert_eq!(c.check(30 * MS, [0, 0]), [Verdict::Plausible(0); 2]);
-        c.check(40 * MS, [3, 4]);
+        c.sent(40 * MS, [1, 2]);
+        assert_eq!(
+            c.check(50 * MS, [1, 2]),
+            [Verdict::Plausible(1), Verdict::Plausible(2)]
+        );
+        // 300 ms on, still commanded 1 and 2 (the neutral command is beyond the window):
+        // one report of the even shaft in neutral is held, a second one is taken.
+        c.sent(300 * MS, [1, 2]);
+        let v = c.check(310 * MS, [1, 0]);
+        assert_eq!(v[0], Verdict::Plausible(1));
+        assert_eq!(
+            v[1],
+            Verdict::Implausible {
+                reported: 0,
+                held: 2
+            }
+        );
+        assert_eq!(
+            c.check(320 * MS, [1, 2])[1],
+            Verdict::Plausible(2),
+            "one frame only"
+        );
+        assert_eq!(c.check(330 * MS, [1, 0])[1].gear(), 2);
+        assert_eq!(
+            c.check(340 * MS, [1, 0])[1],
+            Verdict::Plausible(0),
+            "it jumped out"
+        );
+        assert_eq!(c.check(350 * MS, [1, 0])[1], Verdict::Plausible(0));
+        c.check(360 * MS, [1, 2]);
         c.forget();
         // A restarted plant: whatever it reports first.
         assert_eq!(
