@@ -54,7 +54,9 @@ ROW_RULES: dict[str, str] = {
                                     "GearImplausible after a forged frame E2E let through; each lever position E2E let "
                                     "through in one frame answered by LeverUnconfirmed within 50 ms, none without one; "
                                     "each SpeedImplausible or TorqueImplausible after a frame off its neighbours' "
-                                    "values, none outside the flood; no gear change but the TCU's own shifts",
+                                    "values, each ForceImplausible after a frame clamping short of any kiss point and "
+                                    "one after each such frame, none outside the flood; no gear change but the TCU's "
+                                    "own shifts",
     "DRV_Inputs with a": "E2eDropped + exactly the frames injected (within the log replay's resyncs)",
     "all injected frames": "the total within the log replay's resyncs; TCU_FaultActive only after a monitored "
                            "message had no valid frame for 25 ms (less 6 ms); gears only by the schedule",

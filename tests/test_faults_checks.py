@@ -79,3 +79,40 @@ def test_a_genuine_torque_after_a_gap_waits_for_the_next_frame():
     assert T.torque_holds(msgs, acc) == {msgs[7].t}
     # The TCU's reach is the DBC's.
     assert T.ENGINE_TORQUE_REACH_NM == 150.0
+
+
+ACT1 = T.DB.get_message_by_name("ACT1_Status")
+
+
+def actuator_frames(forged_at: int | None) -> list:
+    """ACT1_Status every 10 ms, clutch 1 open at its stop; frame ``forged_at`` says it
+    clamps 8000 N there."""
+    out = []
+    for k in range(20):
+        sig = {"ACT1_MotorAngle": 0.0, "ACT1_MotorCurrent": 0.0, "ACT1_MotorSpeed": 0.0, "ACT1_NormalForce": 0.0}
+        if k == forged_at:
+            sig["ACT1_NormalForce"] = 8000.0
+        out.append(T.Msg(100.0 + 0.01 * k, ACT1.name, e2e.encode_protected(T.DB, ACT1.name, sig, k % 15), {}))
+    return out
+
+
+def force_events(walls: list[float]):
+    return SimpleNamespace(tcu_events=[{"event": "ForceImplausible", "message": ACT1.name, "wall": w, "node": "tcu"}
+                                       for w in walls])
+
+
+def test_a_clamp_force_at_the_open_stop_is_refused_and_must_be_reported():
+    msgs = actuator_frames(forged_at=8)
+    acc = [m.t for m in msgs]
+    refused, wrong, missed = T.force_rejections(force_events([msgs[8].t + 0.002]), ACT1.name, msgs, acc, 99.0, 101.0)
+    assert (refused, wrong, missed) == ({msgs[8].t}, [], [])
+    # Without the event the forged frame was acted on: the check says where.
+    refused, wrong, missed = T.force_rejections(force_events([]), ACT1.name, msgs, acc, 99.0, 101.0)
+    assert (refused, wrong, missed) == (set(), [], [round(msgs[8].t - 99.0, 3)])
+    # An event with no such frame before it: the TCU refused a genuine one.
+    genuine = actuator_frames(forged_at=None)
+    refused, wrong, missed = T.force_rejections(force_events([genuine[5].t + 0.001]), ACT1.name, genuine,
+                                                [m.t for m in genuine], 99.0, 101.0)
+    assert (refused, wrong, missed) == (set(), [round(genuine[5].t + 0.001 - 99.0, 3)], [])
+    # The rule is the DBC's.
+    assert (T.FORCE_MIN_N, T.LOWEST_KISS_RAD) == (200.0, 6.0)

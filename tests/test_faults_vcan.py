@@ -351,6 +351,45 @@ assert _reach, "the DBC states the TCU's torque check"
 ENGINE_TORQUE_REACH_NM = float(_reach[1])
 
 
+# The TCU's clamp-force check on ACT1/ACT2_Status, as the DBC states it: a force above
+# FORCE_MIN_N with the motor short of LOWEST_KISS_RAD, and how close to that bound a frame
+# may go either way (the signal's resolution is 0.002 rad).
+_force = re.search(r"NormalForce above (\d+) N while \w+ is below (\d+) rad",
+                   DB.get_message_by_name("ACT1_Status").comment or "")
+assert _force, "the DBC states the TCU's force check"
+FORCE_MIN_N, LOWEST_KISS_RAD = float(_force[1]), float(_force[2])
+FORCE_EDGE_RAD = 0.01
+
+
+def force_rejections(c: Campaign, name: str, raw: list[Msg], accepted: list[float], t0: float,
+                     t1: float) -> tuple[set, list, list]:
+    """The frames of ACT1/ACT2_Status ``name`` (instants among ``accepted``) the TCU reported
+    not acting on for a clamp force without the plates touching (ForceImplausible, within 90
+    ms after the frame, as speed_rejections), the events with no such frame before them, and
+    the frames that break the check beyond doubt with no event after them."""
+    msg = DB.get_message_by_name(name)
+    k = name[3]
+    by_t = {m.t: m for m in raw}
+    sure, edge = [], []
+    for t in accepted:
+        s = DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False)
+        short = LOWEST_KISS_RAD - s[f"ACT{k}_MotorAngle"]
+        if s[f"ACT{k}_NormalForce"] > FORCE_MIN_N and short > -FORCE_EDGE_RAD:
+            (sure if short > FORCE_EDGE_RAD else edge).append(t)
+    events = [e["wall"] for e in node_events.select(c.tcu_events, "ForceImplausible", message=name)
+              if t0 <= e["wall"] < t1 + 0.1]
+    refused, unexplained = set(), []
+    for w in events:
+        near = [t for t in sure + edge if w - 0.09 <= t <= w + 0.002]
+        if near:
+            refused.add(max(near))
+        else:
+            unexplained.append(round(w - t0, 3))
+    missed = [round(t - t0, 3) for t in sure
+              if t0 <= t < t1 and not any(w - 0.09 <= t <= w + 0.002 for w in events)]
+    return refused, unexplained, missed
+
+
 def torque_holds(raw: list[Msg], accepted: list[float]) -> set:
     """The ENG_Status frames (instants among ``accepted``) the TCU holds for their torque:
     one more than ENGINE_TORQUE_REACH_NM from the frame acted on last and from the frame
@@ -759,6 +798,14 @@ def analyse(c: Campaign) -> dict:
                 p5["torque_held"] = len(held)
                 refused |= held
             acc = [a for a in acc if a not in refused]
+        if n.startswith("ACT"):
+            # ... nor do clamp forces without the plates touching.
+            refused, wrong, missed = force_rejections(c, n, raw_n, acc, t0, t1)
+            p5.setdefault("force_refused", {})[n] = len(refused)
+            if wrong or missed:
+                fail(f"flood: {n}: ForceImplausible without a frame clamping short of any kiss point at {wrong}; "
+                     f"such frames without one at {missed}")
+            acc = [a for a in acc if a not in refused]
         for tl in (t for t in lost_at if t0 <= t < t1):
             before = [a for a in acc if a < tl]
             gap = tl - before[-1] if before else float("inf")
@@ -772,10 +819,12 @@ def analyse(c: Campaign) -> dict:
     if wrongly:
         fail(f"flood: SpeedImplausible or TorqueImplausible without a frame off its neighbours' values at {wrongly}")
     outside = [(e["message"], round(e["wall"] - t0, 3))
-               for k in ("SpeedImplausible", "TorqueImplausible") for e in node_events.select(c.tcu_events, k)
+               for k in ("SpeedImplausible", "TorqueImplausible", "ForceImplausible")
+               for e in node_events.select(c.tcu_events, k)
                if not t_fs <= e["wall"] < t_fe + 0.1]
     if outside:
-        fail(f"flood: Speed- or TorqueImplausible outside the flood, where every frame is the plant's: {outside}")
+        fail(f"flood: Speed-, Torque- or ForceImplausible outside the flood, where every frame is the plant's: "
+             f"{outside}")
     if unexplained:
         fail(f"flood: the TCU lost {unexplained} with E2E-valid frames less than 25 ms before")
     # ... or, with GearImplausible as its DTC, an impostor (above) within 0.5 s before it: the
@@ -1063,7 +1112,8 @@ def table(r: dict) -> str:
         f"{p5['unexplained_fault_frames']} TCU_FaultActive without one; SpeedImplausible or TorqueImplausible (not "
         f"acted on) {sum(p5.get('speed_refused', {}).values())} time(s) {p5.get('speed_refused', {})}, each after a "
         f"frame off its neighbours' values; {p5.get('torque_held', 0)} more ENG_Status held for their torque until "
-        f"the next confirmed it",
+        f"the next confirmed it; ForceImplausible (not acted on) {sum(p5.get('force_refused', {}).values())} time(s) "
+        f"{p5.get('force_refused', {})}, each after a frame clamping with the motor short of any kiss point",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
         + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"
         + (f", longest {max(p5['stalls_ms']):.1f} ms" if p5["stalls_ms"] else ""),

@@ -7,7 +7,8 @@ DBC's tolerances, and they are the figures the README gives.
 - the vehicle speed against the output's over the tyre;
 - the engine's change between frames (the simple plant's start from 0 to idle in one step is
   the one jump beyond, and it is confirmed by the next frame);
-- the engine's torque change between frames, whatever the time between them.
+- the engine's torque change between frames, whatever the time between them;
+- the actuators' motor angle wherever they report a clamp force (the plates touch).
 
 Needs target/release/dct-sim, or $DCT_SIM."""
 from __future__ import annotations
@@ -29,6 +30,8 @@ SCENARIOS = sorted((REPO / "tools" / "scenarios").glob("*.yaml"))
 DB = load_db()
 ENG = DB.get_message_by_name("ENG_Status")
 DCT = DB.get_message_by_name("DCT_Status")
+# ACT1_Status, ACT2_Status by frame ID: the signals' prefix.
+ACT = {DB.get_message_by_name(f"ACT{k}_Status").frame_id: f"ACT{k}_" for k in (1, 2)}
 # The tyre's rolling radius the TCU's calibration uses [m] (tcu/src/strategy/calibration.rs).
 TYRE_M = 0.312
 
@@ -45,9 +48,13 @@ def tolerances() -> dict[str, float]:
     kmh = re.search(r"more than (\d+) km/h", dct)
     rate = re.search(r"than (\d+) rpm/s", eng)
     torque = re.search(r"ENG_Torque more than (\d+) Nm", eng)
-    assert shaft and kmh and rate and torque, "the DBC's comments state the speed checks"
+    force = re.search(r"NormalForce above (\d+) N while \w+ is below (\d+) rad",
+                      DB.get_message_by_name("ACT1_Status").comment)
+    assert shaft and kmh and rate and torque and force, "the DBC's comments state the speed checks"
     return {"shaft_rpm": float(shaft[1]), "shaft_share": float(shaft[2]) / 100, "vehicle_kmh": float(kmh[1]),
-            "engine_rpm_per_s": float(rate[1]), "engine_torque_nm": float(torque[1])}
+            "engine_rpm_per_s": float(rate[1]), "engine_torque_nm": float(torque[1]),
+            "force_min_n": float(force[1]), "lowest_kiss_rad": float(force[2])}
+
 
 
 @pytest.fixture(scope="module")
@@ -64,17 +71,24 @@ def logs(tmp_path_factory) -> dict[tuple[str, str], list]:
             log = out / f"{model}-{name}.log"
             subprocess.run([str(SIM), "--model", model, *args, "--out", str(log)], check=True, capture_output=True,
                            timeout=120)
-            runs[(model, name)] = [f for f in candump.iter_log(log) if f.arbitration_id in (ENG.frame_id, DCT.frame_id)]
+            runs[(model, name)] = [f for f in candump.iter_log(log)
+                                   if f.arbitration_id in (ENG.frame_id, DCT.frame_id, *ACT)]
     return runs
 
 
 def deviations(frames: list) -> dict:
     ratios = overall_ratios()
-    worst = {"shaft_rpm": 0.0, "shaft_excess": -math.inf, "vehicle_kmh": 0.0, "engine_jumps": [], "torque_jump": 0.0}
+    worst = {"shaft_rpm": 0.0, "shaft_excess": -math.inf, "vehicle_kmh": 0.0, "engine_jumps": [], "torque_jump": 0.0,
+             "clamping_angle": math.inf}
     tol = tolerances()
     prev = None
     for f in frames:
         s = DB.decode_message(f.arbitration_id, f.data, decode_choices=False)
+        if f.arbitration_id in ACT:
+            p = ACT[f.arbitration_id]
+            if s[p + "NormalForce"] > tol["force_min_n"]:
+                worst["clamping_angle"] = min(worst["clamping_angle"], s[p + "MotorAngle"])
+            continue
         if f.arbitration_id == ENG.frame_id:
             if prev is not None:
                 worst["engine_jumps"].append((f.timestamp, abs(s["ENG_Speed"] - prev[1]), f.timestamp - prev[0]))
@@ -105,6 +119,9 @@ def test_the_plants_own_speeds_pass_the_checks_and_match_the_readme(logs):
     torque = max(d["torque_jump"] for d in per.values())
     paper_torque = max(d["torque_jump"] for (m, _), d in per.items() if m == "paper")
     assert torque < tol["engine_torque_nm"], "a genuine torque change the TCU would hold"
+    # The smallest motor angle with a clamp force above the check's.
+    clamping = {m: min(d["clamping_angle"] for (mm, _), d in per.items() if mm == m) for m in ("paper", "simple")}
+    assert min(clamping.values()) >= tol["lowest_kiss_rad"], clamping
     # Beyond the engine's reach over the time since the frame before: only the simple
     # plant's first frames (0 to idle in one step), which the next frame confirms.
     beyond = [(k, round(t, 3), j) for k, d in per.items() for t, j, dt in d["engine_jumps"]
@@ -115,12 +132,17 @@ def test_the_plants_own_speeds_pass_the_checks_and_match_the_readme(logs):
     said_v = re.search(r"over the tyre \(10 km/h; ([\d.]+) at most\)", readme)
     said_e = re.search(r"\((\d+) rpm between frames at most in the paper plant", readme)
     said_t = re.search(r"torque by (\d+) Nm at most between frames \(the paper plant's (\d+)\)", readme)
-    assert said and said_v and said_e and said_t, "the README states the margins"
+    said_f = re.search(r"above 200 N comes at ([\d.]+) rad at the earliest in the paper plant, ([\d.]+) in the\s+simple "
+                       r"one", readme)
+    assert said and said_v and said_e and said_t and said_f, "the README states the margins"
     print(f"largest: engaged shaft {shaft:.2f} rpm off, vehicle {vehicle:.2f} km/h off, paper engine "
-          f"{paper_jump:.1f} rpm between frames, torque {torque:.1f} Nm (paper {paper_torque:.1f}); beyond the "
+          f"{paper_jump:.1f} rpm between frames, torque {torque:.1f} Nm (paper {paper_torque:.1f}), clamp force "
+          f"from {clamping} rad on; beyond the "
           f"engine's reach: {beyond}")
     assert float(said[1]) == pytest.approx(shaft, abs=0.05)
     assert float(said_v[1]) == pytest.approx(vehicle, abs=0.05)
     assert float(said_e[1]) == pytest.approx(paper_jump, abs=0.5)
     assert float(said_t[1]) == pytest.approx(torque, abs=0.5)
     assert float(said_t[2]) == pytest.approx(paper_torque, abs=0.5)
+    assert float(said_f[1]) == pytest.approx(clamping["paper"], abs=0.005)
+    assert float(said_f[2]) == pytest.approx(clamping["simple"], abs=0.005)

@@ -54,6 +54,13 @@ pub enum EventKind {
         message: &'static str,
         detail: String,
     },
+    /// An actuator status frame passed the end-to-end check with a clamp force its
+    /// motor angle cannot give (the plates not touching; `detail` says how) and was not
+    /// acted on.
+    ForceImplausible {
+        message: &'static str,
+        detail: String,
+    },
     /// An `ENG_Status` frame passed the end-to-end check with a torque too far from the
     /// frames around it for the engine (`detail` says how much) and was not acted on.
     TorqueImplausible { detail: String },
@@ -89,6 +96,7 @@ impl EventKind {
             EventKind::LeverUnconfirmed { .. } => "LeverUnconfirmed",
             EventKind::SpeedImplausible { .. } => "SpeedImplausible",
             EventKind::TorqueImplausible { .. } => "TorqueImplausible",
+            EventKind::ForceImplausible { .. } => "ForceImplausible",
             EventKind::E2eDropped { .. } => "E2eDropped",
             EventKind::EncodeFailed { .. } => "EncodeFailed",
             EventKind::Overflow { .. } => "Overflow",
@@ -106,6 +114,7 @@ impl EventKind {
                 | EventKind::LeverUnconfirmed { .. }
                 | EventKind::SpeedImplausible { .. }
                 | EventKind::TorqueImplausible { .. }
+                | EventKind::ForceImplausible { .. }
                 | EventKind::EncodeFailed { .. }
                 | EventKind::Overflow { .. }
         )

@@ -86,7 +86,8 @@ pub fn log_event(name: &str, e: &Event) {
             t,
             "DRV_Selector {position} in one frame only (the next did not repeat it): not acted on"
         ),
-        EventKind::SpeedImplausible { message, detail } => {
+        EventKind::SpeedImplausible { message, detail }
+        | EventKind::ForceImplausible { message, detail } => {
             tracing::warn!(t, "{message} not acted on: {detail}")
         }
         EventKind::TorqueImplausible { detail } => {
@@ -157,7 +158,8 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
         }
         EventKind::ShiftRefused { reason } => put("reason", (*reason).into()),
         EventKind::LeverUnconfirmed { position } => put("position", (*position).into()),
-        EventKind::SpeedImplausible { message, detail } => {
+        EventKind::SpeedImplausible { message, detail }
+        | EventKind::ForceImplausible { message, detail } => {
             put("message", (*message).into());
             put("detail", detail.as_str().into());
         }

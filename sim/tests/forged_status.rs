@@ -10,7 +10,9 @@
 //! (`dct_tcu::speed_check::ENGINE_TORQUE_REACH_NM`). And before a gear out without a
 //! command needed two reports in a row (`dct_tcu::plausibility`), one `DCT_Status` with
 //! both gears out in steady 2nd made the TCU open the clutch holding 2nd for a cycle
-//! (2801 N where it held 3000 N).
+//! (2801 N where it held 3000 N). So did one `ACT1_Status` with the open clutch 1 at
+//! its stop clamping 8000 N, through the interlock, before the TCU checked the clamp
+//! force against the motor angle (`dct_tcu::force_check`).
 //!
 //! The forged frames are copies of the plant's next frame with other speeds and the
 //! counter its next genuine frame will carry (the one a receiver accepts), in steady 2nd
@@ -18,7 +20,7 @@
 //! and the engaged gears are those of the same drive without the forged frame.
 use dct_actuator::Variant;
 use dct_core::{EventKind, Frame, Node, Timestamp};
-use dct_dbc::{e2e, DctStatus, EngStatus};
+use dct_dbc::{e2e, Act1Status, DctStatus, EngStatus};
 use dct_io::run::Lockstep;
 use dct_plant::force_aided::paper_plant;
 use dct_sim::paper::paper_calibration;
@@ -79,6 +81,16 @@ fn gears_out(d: &[u8]) -> Option<Frame> {
     })
 }
 
+/// Clutch 1's actuator at its open stop but clamping 8000 N.
+fn clutch1_clamping_open(d: &[u8]) -> Option<Frame> {
+    let mut m = Act1Status::try_from(d).ok()?;
+    m.set_act1_motor_angle(0.0).ok()?;
+    m.set_act1_normal_force(8000.0).ok()?;
+    let c = next_counter(m.act1_status_alive_counter());
+    e2e::protect(&mut m, c);
+    Some(Frame::from_frame(&m))
+}
+
 /// The vehicle at 250 km/h, the rest kept.
 fn vehicle_racing(d: &[u8]) -> Option<Frame> {
     status_with(d, |m| m.set_dct_vehicle_speed(250.0).ok())
@@ -111,6 +123,7 @@ fn drive<F: Fn(&[u8]) -> Option<Frame>>(
             match e.kind {
                 EventKind::SpeedImplausible { message, .. } => implausible.push(message),
                 EventKind::TorqueImplausible { .. } => implausible.push("ENG_Torque"),
+                EventKind::ForceImplausible { message, .. } => implausible.push(message),
                 EventKind::DtcRaised { code, .. } if code == GEAR_IMPLAUSIBLE => {
                     implausible.push("GearImplausible")
                 }
@@ -133,7 +146,8 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
     );
     let eng = u32::from(EngStatus::RAW_ID);
     let dct = u32::from(DctStatus::RAW_ID);
-    let forgeries: [(&str, u32, Forgery); 7] = [
+    let act1 = u32::from(Act1Status::RAW_ID);
+    let forgeries: [(&str, u32, Forgery); 8] = [
         ("ENG_Speed 200 rpm", eng, Box::new(engine_at(200.0))),
         ("ENG_Speed 7600 rpm", eng, Box::new(engine_at(7600.0))),
         ("ENG_Torque 400 Nm", eng, Box::new(engine_torque(400.0))),
@@ -145,6 +159,11 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
         ),
         ("the vehicle at 250 km/h", dct, Box::new(vehicle_racing)),
         ("both gears out", dct, Box::new(gears_out)),
+        (
+            "clutch 1 clamping 8000 N at its open stop",
+            act1,
+            Box::new(clutch1_clamping_open),
+        ),
     ];
     let mut failures = Vec::new();
     for at in instants(&clean) {
@@ -156,6 +175,7 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
             let message = match (*id == eng, what.contains("Torque")) {
                 (true, true) => "ENG_Torque",
                 (true, false) => "ENG_Status",
+                _ if *id == act1 => "ACT1_Status",
                 _ if what.contains("gears") => "GearImplausible",
                 _ => "DCT_Status",
             };

@@ -15,6 +15,11 @@ use dct_core::Timestamp;
 use dct_uds::RoutineState;
 use std::time::Duration;
 
+/// The lowest kiss point the TCU accepts [rad]: KissPointAngle's write_range starts
+/// there (uds/diagnostics.toml), 2.3 rad short of the force-aided actuator's 8.29 for
+/// wear and tolerance. No clutch the TCU drives presses its plates before it.
+pub const LOWEST_KISS_RAD: f64 = 6.0;
+
 /// The procedure's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LearnParams {
@@ -55,7 +60,7 @@ impl Default for LearnParams {
     fn default() -> Self {
         LearnParams {
             start_below_rad: 2.0,
-            lowest_start_rad: 6.0,
+            lowest_start_rad: LOWEST_KISS_RAD,
             rate_rad_s: 1.0,
             detect_rpm: 20.0,
             rest_rpm: 4.0,

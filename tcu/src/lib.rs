@@ -10,6 +10,7 @@
 
 pub mod diag;
 pub mod dtc;
+pub mod force_check;
 pub mod kiss_learn;
 pub mod nvm;
 pub mod plausibility;
@@ -494,8 +495,9 @@ impl Tcu {
             .push(now, EventKind::LeverUnconfirmed { position });
     }
 
-    /// Whether a plant status frame's speeds (and the engine's torque) may be the
-    /// plant's (speed_check); the ones that cannot are reported and not acted on.
+    /// Whether a plant status frame's speeds (and the engine's torque, and the clamp
+    /// forces) may be the plant's (speed_check, force_check); the ones that cannot are
+    /// reported and not acted on.
     fn speeds_plausible(&mut self, now: Timestamp, msg: &Messages) -> bool {
         let (message, detail) = match msg {
             Messages::DctStatus(m) => {
@@ -527,6 +529,22 @@ impl Tcu {
                 };
                 ("DCT_Status", why)
             }
+            Messages::Act1Status(m) => {
+                let force = f64::from(m.act1_normal_force());
+                let angle = f64::from(m.act1_motor_angle());
+                let Some(why) = force_check::inconsistency(force, angle) else {
+                    return true;
+                };
+                return self.force_implausible(now, "ACT1_Status", why);
+            }
+            Messages::Act2Status(m) => {
+                let force = f64::from(m.act2_normal_force());
+                let angle = f64::from(m.act2_motor_angle());
+                let Some(why) = force_check::inconsistency(force, angle) else {
+                    return true;
+                };
+                return self.force_implausible(now, "ACT2_Status", why);
+            }
             Messages::EngStatus(m) => {
                 let reading = EngineReading {
                     rpm: f64::from(m.eng_speed()),
@@ -553,6 +571,14 @@ impl Tcu {
         };
         self.events
             .push(now, EventKind::SpeedImplausible { message, detail });
+        false
+    }
+
+    /// Reports an actuator status frame whose force its motor angle cannot give
+    /// (force_check); it is not acted on. Returns false.
+    fn force_implausible(&mut self, now: Timestamp, message: &'static str, detail: String) -> bool {
+        self.events
+            .push(now, EventKind::ForceImplausible { message, detail });
         false
     }
 
@@ -584,9 +610,9 @@ impl Tcu {
             self.e2e_dropped(now, k, outcome);
             return;
         }
-        // Nor do speeds no gearbox or engine can have: a persistent mismatch (a TCU
-        // calibrated for another gearbox) ends in the loss's safe state, not in acting
-        // on stale speeds.
+        // Nor do speeds no gearbox or engine can have, nor clamp forces without the
+        // plates touching: a persistent mismatch (a TCU calibrated for another gearbox)
+        // ends in the loss's safe state, not in acting on stale values.
         if !self.speeds_plausible(now, &msg) {
             return;
         }

@@ -1,0 +1,60 @@
+//! Plausibility of the clamp force the actuators report (`ACT1_Status`, `ACT2_Status`)
+//! against their motor angle, for the frames E2E profile 1 lets through by chance. The
+//! plates carry no force before they touch: the diaphragm presses them only once the
+//! piston has closed the clearance, which no clutch the TCU can be calibrated for does
+//! short of [`LOWEST_KISS_RAD`]. One forged `ACT1_Status` saying the open clutch 1 clamps
+//! 8000 N at its stop in steady 2nd tripped the interlock (a clutch closes only once the
+//! other has let go), and the TCU opened the clutch holding 2nd for a cycle: 2801 N where
+//! it held 3000 N (`sim/tests/forged_status.rs`).
+//!
+//! The bound is not the kiss point in use: after a clutch change that may be the worn
+//! one's (12 rad, say) where the new clutch presses from 8.3 rad, and its frames must
+//! still be taken, to drive and to learn the new kiss point. Lining wear only moves the
+//! contact to a larger angle. A force reported past the bound is not judged: any force up
+//! to the diaphragm's may be genuine there.
+use crate::kiss_learn::LOWEST_KISS_RAD;
+
+/// A clamp force above this [N] needs the plates touching: four times the interlock's
+/// 50 N, which a released clutch at its kiss point stays far below.
+pub const FORCE_MIN_N: f64 = 200.0;
+
+/// Why a clamp force cannot be the clutch's at that motor angle, or `None` when it can.
+pub fn inconsistency(force_n: f64, motor_angle_rad: f64) -> Option<String> {
+    (force_n > FORCE_MIN_N && motor_angle_rad < LOWEST_KISS_RAD).then(|| {
+        format!(
+            "{force_n:.0} N of clamp force at motor angle {motor_angle_rad:.2} rad, short of \
+             {LOWEST_KISS_RAD} rad, where no clutch's plates touch yet"
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_clamp_force_needs_the_plates_touching() {
+        // Open at the stop, or touching: anything the actuator can be.
+        assert_eq!(inconsistency(0.0, 0.0), None);
+        assert_eq!(inconsistency(3000.0, 9.5), None);
+        // A new clutch pressing from 8.3 rad, whatever kiss point is in use.
+        assert_eq!(inconsistency(250.0, 8.3), None);
+        // Up to 200 N at any angle (a sensor's offset, a plate dragging).
+        assert_eq!(inconsistency(200.0, 0.0), None);
+        let forged = inconsistency(8000.0, 0.0);
+        assert!(forged.is_some_and(|w| w.contains("8000 N")));
+        // The edge: 6 rad.
+        assert!(inconsistency(500.0, 5.99).is_some());
+        assert_eq!(inconsistency(500.0, 6.0), None);
+    }
+
+    #[test]
+    fn the_bound_is_the_lowest_kiss_point_a_tester_may_write() {
+        let d = dct_uds::Description::tcu();
+        let range = d
+            .did_named("KissPointAngle")
+            .and_then(|did| did.write_range)
+            .expect("KissPointAngle is written within a range");
+        assert_eq!(range[0], LOWEST_KISS_RAD);
+    }
+}
