@@ -35,24 +35,21 @@ type Forgery = Box<dyn Fn(&[u8]) -> Option<Frame>>;
 /// DTC GearImplausible (C40200), as the TCU raises it.
 const GEAR_IMPLAUSIBLE: u16 = 0xC402;
 
+/// A copy of the plant's ENG_Status with `change` made and the next counter.
+fn engine_with(d: &[u8], change: impl FnOnce(&mut EngStatus) -> Option<()>) -> Option<Frame> {
+    let mut m = EngStatus::try_from(d).ok()?;
+    change(&mut m)?;
+    let c = next_counter(m.eng_status_alive_counter());
+    e2e::protect(&mut m, c);
+    Some(Frame::from_frame(&m))
+}
+
 fn engine_at(rpm: f32) -> impl Fn(&[u8]) -> Option<Frame> {
-    move |d| {
-        let mut m = EngStatus::try_from(d).ok()?;
-        m.set_eng_speed(rpm).ok()?;
-        let c = next_counter(m.eng_status_alive_counter());
-        e2e::protect(&mut m, c);
-        Some(Frame::from_frame(&m))
-    }
+    move |d| engine_with(d, |m| m.set_eng_speed(rpm).ok())
 }
 
 fn engine_torque(nm: f32) -> impl Fn(&[u8]) -> Option<Frame> {
-    move |d| {
-        let mut m = EngStatus::try_from(d).ok()?;
-        m.set_eng_torque(nm).ok()?;
-        let c = next_counter(m.eng_status_alive_counter());
-        e2e::protect(&mut m, c);
-        Some(Frame::from_frame(&m))
-    }
+    move |d| engine_with(d, |m| m.set_eng_torque(nm).ok())
 }
 
 /// A copy of the plant's DCT_Status with `change` made and the next counter.

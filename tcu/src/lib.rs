@@ -530,20 +530,12 @@ impl Tcu {
                 ("DCT_Status", why)
             }
             Messages::Act1Status(m) => {
-                let force = f64::from(m.act1_normal_force());
-                let angle = f64::from(m.act1_motor_angle());
-                let Some(why) = force_check::inconsistency(force, angle) else {
-                    return true;
-                };
-                return self.force_implausible(now, "ACT1_Status", why);
+                let (force, angle) = (m.act1_normal_force(), m.act1_motor_angle());
+                return self.force_plausible(now, "ACT1_Status", force, angle);
             }
             Messages::Act2Status(m) => {
-                let force = f64::from(m.act2_normal_force());
-                let angle = f64::from(m.act2_motor_angle());
-                let Some(why) = force_check::inconsistency(force, angle) else {
-                    return true;
-                };
-                return self.force_implausible(now, "ACT2_Status", why);
+                let (force, angle) = (m.act2_normal_force(), m.act2_motor_angle());
+                return self.force_plausible(now, "ACT2_Status", force, angle);
             }
             Messages::EngStatus(m) => {
                 let reading = EngineReading {
@@ -574,9 +566,19 @@ impl Tcu {
         false
     }
 
-    /// Reports an actuator status frame whose force its motor angle cannot give
-    /// (force_check); it is not acted on. Returns false.
-    fn force_implausible(&mut self, now: Timestamp, message: &'static str, detail: String) -> bool {
+    /// Whether an actuator status frame's clamp force may be its clutch's at its motor
+    /// angle (force_check); one that cannot is reported and not acted on.
+    fn force_plausible(
+        &mut self,
+        now: Timestamp,
+        message: &'static str,
+        force_n: f32,
+        angle_rad: f32,
+    ) -> bool {
+        let Some(detail) = force_check::inconsistency(f64::from(force_n), f64::from(angle_rad))
+        else {
+            return true;
+        };
         self.events
             .push(now, EventKind::ForceImplausible { message, detail });
         false
