@@ -351,6 +351,14 @@ assert _reach, "the DBC states the TCU's torque check"
 ENGINE_TORQUE_REACH_NM = float(_reach[1])
 
 
+def decoded(name: str, raw: list[Msg], accepted: list[float]) -> list[dict]:
+    """The signals (raw values) of the frames of ``name`` at the instants ``accepted``,
+    among ``raw``, every frame of the ID."""
+    msg = DB.get_message_by_name(name)
+    by_t = {m.t: m for m in raw}
+    return [DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False) for t in accepted]
+
+
 # The TCU's clamp-force check on ACT1/ACT2_Status, as the DBC states it: a force above
 # FORCE_MIN_N with the motor short of LOWEST_KISS_RAD, and how close to that bound a frame
 # may go either way (the signal's resolution is 0.002 rad).
@@ -367,12 +375,9 @@ def force_rejections(c: Campaign, name: str, raw: list[Msg], accepted: list[floa
     not acting on for a clamp force without the plates touching (ForceImplausible, within 90
     ms after the frame, as speed_rejections), the events with no such frame before them, and
     the frames that break the check beyond doubt with no event after them."""
-    msg = DB.get_message_by_name(name)
     k = name[3]
-    by_t = {m.t: m for m in raw}
     sure, edge = [], []
-    for t in accepted:
-        s = DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False)
+    for t, s in zip(accepted, decoded(name, raw, accepted)):
         short = LOWEST_KISS_RAD - s[f"ACT{k}_MotorAngle"]
         if s[f"ACT{k}_NormalForce"] > FORCE_MIN_N and short > -FORCE_EDGE_RAD:
             (sure if short > FORCE_EDGE_RAD else edge).append(t)
@@ -395,11 +400,9 @@ def torque_holds(raw: list[Msg], accepted: list[float]) -> set:
     one more than ENGINE_TORQUE_REACH_NM from the frame acted on last and from the frame
     before it waits for the next to confirm it (DBC), and keeps no link alive until then.
     A genuine frame after a gap in which the torque moved further is one of them."""
-    msg = DB.get_message_by_name("ENG_Status")
-    by_t = {m.t: m for m in raw}
     held, acted, seen = set(), None, None
-    for t in accepted:
-        v = DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False)["ENG_Torque"]
+    for t, sig in zip(accepted, decoded("ENG_Status", raw, accepted)):
+        v = sig["ENG_Torque"]
         near = [x for x in (acted, seen) if x is not None]
         seen = v
         if acted is None or any(abs(v - x) <= ENGINE_TORQUE_REACH_NM for x in near):
@@ -423,9 +426,7 @@ def speed_rejections(c: Campaign, name: str, raw: list[Msg], accepted: list[floa
     kinds = ("SpeedImplausible", "TorqueImplausible") if name == "ENG_Status" else ("SpeedImplausible",)
     events = [e["wall"] for k in kinds for e in node_events.select(c.tcu_events, k, message=name)
               if t0 <= e["wall"] < t1 + 0.1]
-    msg = DB.get_message_by_name(name)
-    by_t = {m.t: m for m in raw}
-    values = [DB.decode_message(msg.frame_id, by_t[t].data, decode_choices=False) for t in accepted]
+    values = decoded(name, raw, accepted)
     def off(k: int) -> float:
         """How far frame k sits from its neighbours' midpoint, in SPEED_OUTLIER's limits
         (over 1: an outlier; a frame beside one is off by about half as much)."""

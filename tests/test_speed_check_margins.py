@@ -56,7 +56,6 @@ def tolerances() -> dict[str, float]:
             "force_min_n": float(force[1]), "lowest_kiss_rad": float(force[2])}
 
 
-
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory) -> dict[tuple[str, str], list]:
     if not SIM.exists():

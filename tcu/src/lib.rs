@@ -498,7 +498,7 @@ impl Tcu {
     /// Whether a plant status frame's speeds (and the engine's torque, and the clamp
     /// forces) may be the plant's (speed_check, force_check); the ones that cannot are
     /// reported and not acted on.
-    fn speeds_plausible(&mut self, now: Timestamp, msg: &Messages) -> bool {
+    fn status_plausible(&mut self, now: Timestamp, msg: &Messages) -> bool {
         let (message, detail) = match msg {
             Messages::DctStatus(m) => {
                 let s = StatusSpeeds {
@@ -544,17 +544,16 @@ impl Tcu {
                 };
                 let a = self.engine_status.admit(now, reading, EngStatus::CYCLE);
                 const ONCE: &str = "in one frame only (the next did not confirm the jump)";
-                let kind = match a.unconfirmed {
-                    Some((v, Beyond::Speed)) => Some(EventKind::SpeedImplausible {
-                        message: "ENG_Status",
-                        detail: format!("ENG_Speed {:.0} rpm {ONCE}", v.rpm),
-                    }),
-                    Some((v, Beyond::Torque)) => Some(EventKind::TorqueImplausible {
-                        detail: format!("ENG_Torque {:.0} Nm {ONCE}", v.torque_nm),
-                    }),
-                    None => None,
-                };
-                if let Some(kind) = kind {
+                if let Some((v, beyond)) = a.unconfirmed {
+                    let kind = match beyond {
+                        Beyond::Speed => EventKind::SpeedImplausible {
+                            message: "ENG_Status",
+                            detail: format!("ENG_Speed {:.0} rpm {ONCE}", v.rpm),
+                        },
+                        Beyond::Torque => EventKind::TorqueImplausible {
+                            detail: format!("ENG_Torque {:.0} Nm {ONCE}", v.torque_nm),
+                        },
+                    };
                     self.events.push(now, kind);
                 }
                 return a.act;
@@ -615,7 +614,7 @@ impl Tcu {
         // Nor do speeds no gearbox or engine can have, nor clamp forces without the
         // plates touching: a persistent mismatch (a TCU calibrated for another gearbox)
         // ends in the loss's safe state, not in acting on stale values.
-        if !self.speeds_plausible(now, &msg) {
+        if !self.status_plausible(now, &msg) {
             return;
         }
         self.frame_ok(now, k);
