@@ -127,13 +127,22 @@ def test_the_plants_own_speeds_pass_the_checks_and_match_the_readme(logs):
               if j > tol["engine_rpm_per_s"] * max(dt, 0.01)]
     assert all(k[0] == "simple" and t <= 0.011 for k, t, _ in beyond), beyond
     readme = (REPO / "README.md").read_text()
-    said = re.search(r"overall ratio \(25 rpm\s+\+ 2 %; ([\d.]+) rpm at most", readme)
-    said_v = re.search(r"over the tyre \(10 km/h; ([\d.]+) at most\)", readme)
+    said = re.search(rf"overall ratio \({tol['shaft_rpm']:.0f} rpm\s+\+ {100 * tol['shaft_share']:.0f} %; ([\d.]+) rpm "
+                     r"at most", readme)
+    said_v = re.search(rf"over the tyre \({tol['vehicle_kmh']:.0f} km/h; ([\d.]+) at most\)", readme)
     said_e = re.search(r"\((\d+) rpm between frames at most in the paper plant", readme)
     said_t = re.search(r"torque by (\d+) Nm at most between frames \(the paper plant's (\d+)\)", readme)
     said_f = re.search(r"above 200 N comes at ([\d.]+) rad at the earliest in the paper plant, ([\d.]+) in the\s+simple "
                        r"one", readme)
     assert said and said_v and said_e and said_t and said_f, "the README states the margins"
+    # The limits themselves, as the DBC's comments (which the TCU's constants follow) state them.
+    said_rate = re.search(r"changes speed by no more\s+than ([\d ]+) rpm/s", readme)
+    said_reach = re.search(r"may change by no more than (\d+) Nm from", readme)
+    said_bound = re.search(r"more\s+than (\d+) N while the motor is short of (\d+) rad", readme)
+    assert said_rate and said_reach and said_bound, "the README states the checks' limits"
+    assert float(said_rate[1].replace(" ", "")) == tol["engine_rpm_per_s"]
+    assert float(said_reach[1]) == tol["engine_torque_nm"]
+    assert (float(said_bound[1]), float(said_bound[2])) == (tol["force_min_n"], tol["lowest_kiss_rad"])
     print(f"largest: engaged shaft {shaft:.2f} rpm off, vehicle {vehicle:.2f} km/h off, paper engine "
           f"{paper_jump:.1f} rpm between frames, torque {torque:.1f} Nm (paper {paper_torque:.1f}), clamp force "
           f"from {clamping} rad on; beyond the "

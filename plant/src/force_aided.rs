@@ -292,6 +292,45 @@ mod tests {
         sum / n
     }
 
+    /// The seized ball screw holds against everything the motor can push, and the
+    /// README says by how much: `friction 20 kN, 30 times what the motor's 8 A can push`.
+    #[test]
+    fn a_seized_screw_outpushes_the_motor_as_the_readme_says() {
+        let p = ActuatorParams::default();
+        // Current limit x torque constant through the screw (lead / 2 pi per radian) [N].
+        let push_n = p.supply.current_limit_a * p.motor.torque_constant_nm_per_a
+            / (p.screw.lead_m / (2.0 * std::f64::consts::PI));
+        let times = SEIZED_SLIDER_N / push_n;
+        assert!(
+            times > 10.0,
+            "the seized screw must stall the motor: {times:.1}x"
+        );
+        let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+            .expect("README.md");
+        let said = readme
+            .split_once("--seized-actuator N")
+            .and_then(|(_, rest)| rest.split_once("friction "))
+            .and_then(|(_, rest)| rest.split_once(" A can push"))
+            .map(|(s, _)| {
+                s.split(|c: char| !c.is_ascii_digit())
+                    .filter(|w| !w.is_empty())
+            })
+            .map(|words| {
+                words
+                    .filter_map(|w| w.parse::<f64>().ok())
+                    .collect::<Vec<_>>()
+            })
+            .expect("the README states the seized screw's friction");
+        assert_eq!(said.len(), 3, "kN, times, A: {said:?}");
+        assert_eq!(said[0] * 1000.0, SEIZED_SLIDER_N);
+        assert!(
+            (said[1] - times).abs() / times < 0.1,
+            "README {}x, {times:.1}x",
+            said[1]
+        );
+        assert_eq!(said[2], p.supply.current_limit_a);
+    }
+
     #[test]
     fn wear_moves_the_kiss_point_later_and_the_force_lookup_with_it() {
         let mut a = ForceAidedActuator::new(

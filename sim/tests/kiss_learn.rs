@@ -175,8 +175,10 @@ fn readme_kiss_table_is_a_fresh_run() {
     let mut table = String::from(
         "| lining wear [mm] | clutch | plates touch [rad] | learned [rad] | error [rad] | answered after [s] |\n|---|---|---|---|---|---|\n",
     );
+    let mut touch = Vec::new();
     for wear in [0.0, 0.02, 0.04, 0.08, 0.15] {
         let (truth, learned, done) = learn([wear, wear]);
+        touch.push((wear, truth[0]));
         for k in 0..2 {
             let error = learned[k] - truth[k];
             assert!(
@@ -199,6 +201,20 @@ fn readme_kiss_table_is_a_fresh_run() {
         TABLE_END,
         &table,
         "DCT_UPDATE_README=1 cargo test --release -p dct-sim --test kiss_learn readme",
+    );
+    // The README's summary of the table: how much later wear makes the plates touch.
+    let (first, last) = (touch[0], touch[touch.len() - 1]);
+    let per_mm = (last.1 - first.1) / (last.0 - first.0);
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+        .expect("README.md");
+    let said = readme
+        .split_once("each kiss point later by about ")
+        .and_then(|(_, rest)| rest.split_once(" rad/mm"))
+        .and_then(|(n, _)| n.parse::<f64>().ok())
+        .expect("the README says how far wear moves the kiss point");
+    assert!(
+        (said - per_mm).abs() <= 0.5,
+        "README: about {said} rad/mm; this run: {per_mm:.2} rad/mm"
     );
 }
 
