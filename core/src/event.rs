@@ -61,6 +61,11 @@ pub enum EventKind {
         message: &'static str,
         detail: String,
     },
+    /// An actuator status frame said a clutch the TCU holds open clamps `force_n` [N]
+    /// where the frame before had it released, and was not acted on: the clamp is taken
+    /// when the next frame repeats it (a forged frame that passed the end-to-end check
+    /// would trip the interlock).
+    ClampUnconfirmed { message: &'static str, force_n: f64 },
     /// An `ENG_Status` frame passed the end-to-end check with a torque too far from the
     /// frames around it for the engine (`detail` says how much) and was not acted on.
     TorqueImplausible { detail: String },
@@ -97,6 +102,7 @@ impl EventKind {
             EventKind::SpeedImplausible { .. } => "SpeedImplausible",
             EventKind::TorqueImplausible { .. } => "TorqueImplausible",
             EventKind::ForceImplausible { .. } => "ForceImplausible",
+            EventKind::ClampUnconfirmed { .. } => "ClampUnconfirmed",
             EventKind::E2eDropped { .. } => "E2eDropped",
             EventKind::EncodeFailed { .. } => "EncodeFailed",
             EventKind::Overflow { .. } => "Overflow",
@@ -115,6 +121,7 @@ impl EventKind {
                 | EventKind::SpeedImplausible { .. }
                 | EventKind::TorqueImplausible { .. }
                 | EventKind::ForceImplausible { .. }
+                | EventKind::ClampUnconfirmed { .. }
                 | EventKind::EncodeFailed { .. }
                 | EventKind::Overflow { .. }
         )

@@ -93,6 +93,10 @@ pub fn log_event(name: &str, e: &Event) {
         EventKind::TorqueImplausible { detail } => {
             tracing::warn!(t, "ENG_Status not acted on: {detail}")
         }
+        EventKind::ClampUnconfirmed { message, force_n } => tracing::warn!(
+            t,
+            "{message} clamping {force_n:.0} N on a clutch held open, in one frame so far: not acted on"
+        ),
         EventKind::E2eDropped { message, verdict } => {
             tracing::debug!(t, "{message} dropped by the E2E check: {verdict}")
         }
@@ -166,6 +170,10 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
         EventKind::TorqueImplausible { detail } => {
             put("message", "ENG_Status".into());
             put("detail", detail.as_str().into());
+        }
+        EventKind::ClampUnconfirmed { message, force_n } => {
+            put("message", (*message).into());
+            put("force_n", (*force_n).into());
         }
         EventKind::E2eDropped { message, verdict } => {
             put("message", (*message).into());

@@ -12,7 +12,9 @@
 //! both gears out in steady 2nd made the TCU open the clutch holding 2nd for a cycle
 //! (2801 N where it held 3000 N). So did one `ACT1_Status` with the open clutch 1 at
 //! its stop clamping 8000 N, through the interlock, before the TCU checked the clamp
-//! force against the motor angle (`dct_tcu::force_check`).
+//! force against the motor angle (`dct_tcu::force_check`), and one with it at 12 rad and
+//! 3000 N (9 rad and 500 N), which that check allows, before a clamp on a clutch the TCU
+//! holds open needed the next frame to repeat it (`force_check::clamp_unconfirmed`).
 //!
 //! The forged frames are copies of the plant's next frame with other speeds and the
 //! counter its next genuine frame will carry (the one a receiver accepts), in steady 2nd
@@ -78,14 +80,16 @@ fn gears_out(d: &[u8]) -> Option<Frame> {
     })
 }
 
-/// Clutch 1's actuator at its open stop but clamping 8000 N.
-fn clutch1_clamping_open(d: &[u8]) -> Option<Frame> {
-    let mut m = Act1Status::try_from(d).ok()?;
-    m.set_act1_motor_angle(0.0).ok()?;
-    m.set_act1_normal_force(8000.0).ok()?;
-    let c = next_counter(m.act1_status_alive_counter());
-    e2e::protect(&mut m, c);
-    Some(Frame::from_frame(&m))
+/// Clutch 1's actuator at `angle` [rad] clamping `force` [N], the rest kept.
+fn clutch1_clamping(angle: f32, force: f32) -> impl Fn(&[u8]) -> Option<Frame> {
+    move |d| {
+        let mut m = Act1Status::try_from(d).ok()?;
+        m.set_act1_motor_angle(angle).ok()?;
+        m.set_act1_normal_force(force).ok()?;
+        let c = next_counter(m.act1_status_alive_counter());
+        e2e::protect(&mut m, c);
+        Some(Frame::from_frame(&m))
+    }
 }
 
 /// The vehicle at 250 km/h, the rest kept.
@@ -94,8 +98,8 @@ fn vehicle_racing(d: &[u8]) -> Option<Frame> {
 }
 
 /// The paper's upshift drive at 60 % pedal for `end`, with the forgery of `id` at `at`;
-/// and the TCU's SpeedImplausible events (message), TorqueImplausible ones
-/// ("ENG_Torque") and GearImplausible DTCs raised.
+/// and the TCU's SpeedImplausible and ForceImplausible events (message), TorqueImplausible
+/// ones ("ENG_Torque"), ClampUnconfirmed ones and GearImplausible DTCs raised.
 fn drive<F: Fn(&[u8]) -> Option<Frame>>(
     at: Timestamp,
     id: u32,
@@ -121,6 +125,7 @@ fn drive<F: Fn(&[u8]) -> Option<Frame>>(
                 EventKind::SpeedImplausible { message, .. } => implausible.push(message),
                 EventKind::TorqueImplausible { .. } => implausible.push("ENG_Torque"),
                 EventKind::ForceImplausible { message, .. } => implausible.push(message),
+                EventKind::ClampUnconfirmed { .. } => implausible.push("ClampUnconfirmed"),
                 EventKind::DtcRaised { code, .. } if code == GEAR_IMPLAUSIBLE => {
                     implausible.push("GearImplausible")
                 }
@@ -159,7 +164,7 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
         (
             "clutch 1 clamping 8000 N at its open stop",
             act1,
-            Box::new(clutch1_clamping_open),
+            Box::new(clutch1_clamping(0.0, 8000.0)),
         ),
     ];
     let mut failures = Vec::new();
@@ -180,6 +185,38 @@ fn a_forged_speed_in_one_status_frame_does_not_move_the_car() {
                 failures.push(format!(
                     "{what} at {at} ms: SpeedImplausible {implausible:?}"
                 ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// A clamp force the motor angle allows (12 rad: the plates press from 8.3 rad) on the
+/// clutch the TCU holds open, in one frame: it is not acted on until the next frame
+/// repeats it, so the interlock does not open the clutch holding the gear. In the torque
+/// phase clutch 1 is the on-coming one, commanded closed: its frame is acted on, and the
+/// shift goes on as without it.
+#[test]
+fn a_forged_clamp_on_the_open_clutch_does_not_trip_the_interlock() {
+    let (clean, _) = drive(Duration::MAX, 0, engine_at(0.0), END);
+    let act1 = u32::from(Act1Status::RAW_ID);
+    let mut failures = Vec::new();
+    for (at, expected) in instants(&clean)
+        .into_iter()
+        .zip([&["ClampUnconfirmed"][..], &[]])
+    {
+        for (angle, force) in [(12.0, 3000.0), (9.0, 500.0)] {
+            let (forged, events) = drive(
+                Duration::from_millis(at as u64),
+                act1,
+                clutch1_clamping(angle, force),
+                END,
+            );
+            if let Some(how) = moved(&clean, &forged, at) {
+                failures.push(format!("{force} N at {angle} rad at {at} ms: {how}"));
+            }
+            if events != expected {
+                failures.push(format!("{force} N at {angle} rad at {at} ms: {events:?}"));
             }
         }
     }

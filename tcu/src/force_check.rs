@@ -28,6 +28,24 @@ pub fn inconsistency(force_n: f64, motor_angle_rad: f64) -> Option<String> {
     })
 }
 
+/// Whether a frame's clamp force on a clutch the TCU holds open waits for the next frame
+/// to repeat it: the clutch was released (at most `interlock_n` in the last frame acted
+/// on, with its frames arriving: `link_ok`) and this frame says it clamps. Such a clamp
+/// trips the interlock, which opens the other clutch; one forged `ACT1_Status` with the
+/// open clutch 1 at 12 rad and 3000 N (past [`LOWEST_KISS_RAD`], so plausible by itself)
+/// in steady 2nd made the TCU open the clutch holding 2nd for a cycle. A real clamp on an
+/// open clutch (a runaway actuator) repeats in every frame and trips it 10 ms later. The
+/// first frame after start or a loss is taken as it is (nothing to compare it with).
+pub fn clamp_unconfirmed(
+    commanded_open: bool,
+    link_ok: bool,
+    last_acted_n: f64,
+    force_n: f64,
+    interlock_n: f64,
+) -> bool {
+    commanded_open && link_ok && last_acted_n <= interlock_n && force_n > interlock_n
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -46,6 +64,20 @@ mod tests {
         // The edge: 6 rad.
         assert!(inconsistency(500.0, 5.99).is_some());
         assert_eq!(inconsistency(500.0, 6.0), None);
+    }
+
+    #[test]
+    fn a_clamp_appearing_on_an_open_clutch_waits_for_the_next_frame() {
+        // Released, then clamping: wait.
+        assert!(clamp_unconfirmed(true, true, 0.0, 3000.0, 50.0));
+        assert!(clamp_unconfirmed(true, true, 50.0, 50.1, 50.0));
+        // Commanded closed (a fill, a clamp): a rising force is what was asked for.
+        assert!(!clamp_unconfirmed(false, true, 0.0, 3000.0, 50.0));
+        // Still releasing (falling), or no clamp: nothing to wait for.
+        assert!(!clamp_unconfirmed(true, true, 2000.0, 1500.0, 50.0));
+        assert!(!clamp_unconfirmed(true, true, 0.0, 50.0, 50.0));
+        // The first frame after start or a loss: taken as it is.
+        assert!(!clamp_unconfirmed(true, false, 0.0, 3000.0, 50.0));
     }
 
     #[test]

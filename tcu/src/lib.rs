@@ -47,6 +47,8 @@ const MONITORED: [&str; 5] = [
 const DRV: usize = 0;
 const ENG: usize = 1;
 const DCT: usize = 2;
+/// ACT1_Status; ACT2_Status follows it.
+const ACT1: usize = 3;
 
 /// The TCU's cyclic work, each at its message's DBC cycle time, handled in this order
 /// when due at the same instant.
@@ -107,6 +109,9 @@ pub struct Tcu {
     io_hand_back: [bool; 2],
     /// The clutch commands of the last TCU_ClutchCmd.
     clutch_sent: [ClutchCmd; 2],
+    /// Per actuator: its last frame said a clutch the TCU holds open clamps, and was
+    /// not acted on until the next frame repeats it (force_check::clamp_unconfirmed).
+    clamp_pending: [bool; 2],
     /// The diagnostic port's generation (what it persists) the strategy last took
     /// its written and learned values from.
     calibration_taken: u64,
@@ -153,6 +158,7 @@ impl Tcu {
             io_last: [false; 2],
             io_hand_back: [false; 2],
             clutch_sent: [ClutchCmd::Open; 2],
+            clamp_pending: [false; 2],
             calibration_taken: 0,
         }
     }
@@ -531,11 +537,11 @@ impl Tcu {
             }
             Messages::Act1Status(m) => {
                 let (force, angle) = (m.act1_normal_force(), m.act1_motor_angle());
-                return self.force_plausible(now, "ACT1_Status", force, angle);
+                return self.force_plausible(now, 0, force, angle);
             }
             Messages::Act2Status(m) => {
                 let (force, angle) = (m.act2_normal_force(), m.act2_motor_angle());
-                return self.force_plausible(now, "ACT2_Status", force, angle);
+                return self.force_plausible(now, 1, force, angle);
             }
             Messages::EngStatus(m) => {
                 let reading = EngineReading {
@@ -565,22 +571,33 @@ impl Tcu {
         false
     }
 
-    /// Whether an actuator status frame's clamp force may be its clutch's at its motor
-    /// angle (force_check); one that cannot is reported and not acted on.
-    fn force_plausible(
-        &mut self,
-        now: Timestamp,
-        message: &'static str,
-        force_n: f32,
-        angle_rad: f32,
-    ) -> bool {
-        let Some(detail) = force_check::inconsistency(f64::from(force_n), f64::from(angle_rad))
-        else {
-            return true;
-        };
-        self.events
-            .push(now, EventKind::ForceImplausible { message, detail });
-        false
+    /// Whether actuator `k`'s status frame's clamp force may be its clutch's at its
+    /// motor angle (force_check), and, on a clutch the TCU holds open, whether a clamp
+    /// that was not there is repeated by the next frame; a frame that fails either is
+    /// reported and not acted on.
+    fn force_plausible(&mut self, now: Timestamp, k: usize, force_n: f32, angle_rad: f32) -> bool {
+        let message = MONITORED[ACT1 + k];
+        let force_n = f64::from(force_n);
+        let pending = std::mem::take(&mut self.clamp_pending[k]);
+        if let Some(detail) = force_check::inconsistency(force_n, f64::from(angle_rad)) {
+            self.events
+                .push(now, EventKind::ForceImplausible { message, detail });
+            return false;
+        }
+        let rising = force_check::clamp_unconfirmed(
+            self.clutch_sent[k] == ClutchCmd::Open,
+            self.monitors[ACT1 + k].is_ok(),
+            self.inputs.normal_force_n[k],
+            force_n,
+            self.strategy.calibration().interlock_force_n,
+        );
+        if rising && !pending {
+            self.clamp_pending[k] = true;
+            self.events
+                .push(now, EventKind::ClampUnconfirmed { message, force_n });
+            return false;
+        }
+        true
     }
 
     fn read(&mut self, now: Timestamp, msg: Messages) {
