@@ -55,7 +55,8 @@ ROW_RULES: dict[str, str] = {
                                     "through in one frame answered by LeverUnconfirmed within 50 ms, none without one; "
                                     "each SpeedImplausible or TorqueImplausible after a frame off its neighbours' "
                                     "values, each ForceImplausible after a frame clamping short of any kiss point and "
-                                    "one after each such frame, none outside the flood; no gear change but the TCU's "
+                                    "one after each such frame, each ClampUnconfirmed after a frame of its force, none "
+                                    "outside the flood; no gear change but the TCU's "
                                     "own shifts",
     "DRV_Inputs with a": "E2eDropped + exactly the frames injected (within the log replay's resyncs)",
     "all injected frames": "the total within the log replay's resyncs; TCU_FaultActive only after a monitored "

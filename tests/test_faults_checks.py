@@ -116,3 +116,22 @@ def test_a_clamp_force_at_the_open_stop_is_refused_and_must_be_reported():
     assert (refused, wrong, missed) == (set(), [round(genuine[5].t + 0.001 - 99.0, 3)], [])
     # The rule is the DBC's.
     assert (T.FORCE_MIN_N, T.LOWEST_KISS_RAD) == (200.0, 6.0)
+
+
+def clamp_events(events: list[tuple[float, float]]):
+    return SimpleNamespace(tcu_events=[{"event": "ClampUnconfirmed", "message": ACT1.name, "wall": w, "force_n": f,
+                                        "node": "tcu"} for w, f in events])
+
+
+def test_a_clamp_held_for_the_next_frame_is_found_and_must_have_its_frame():
+    msgs = actuator_frames(forged_at=8)
+    acc = [m.t for m in msgs]
+    held, wrong = T.clamp_holds(clamp_events([(msgs[8].t + 0.002, 8000.0)]), ACT1.name, msgs, acc, 99.0, 101.0)
+    assert (held, wrong) == ({msgs[8].t}, [])
+    # An event whose force no frame before it carried: reported.
+    held, wrong = T.clamp_holds(clamp_events([(msgs[8].t + 0.002, 3000.0)]), ACT1.name, msgs, acc, 99.0, 101.0)
+    assert (held, wrong) == (set(), [round(msgs[8].t + 0.002 - 99.0, 3)])
+    # Outside the window the campaign judges: not judged here.
+    held, wrong = T.clamp_holds(clamp_events([(98.0, 8000.0)]), ACT1.name, msgs, acc, 99.0, 101.0)
+    assert (held, wrong) == (set(), [])
+    assert T.INTERLOCK_N == 50.0

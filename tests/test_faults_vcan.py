@@ -395,6 +395,35 @@ def force_rejections(c: Campaign, name: str, raw: list[Msg], accepted: list[floa
     return refused, unexplained, missed
 
 
+# The interlock's force [N] (tcu/src/strategy/calibration.rs), as the DBC states the TCU's
+# confirmation of a clamp on a clutch it holds open.
+_interlock = re.search(r"NormalForce above the interlock's (\d+) N", DB.get_message_by_name("ACT1_Status").comment or "")
+assert _interlock, "the DBC states the TCU's clamp confirmation"
+INTERLOCK_N = float(_interlock[1])
+
+
+def clamp_holds(c: Campaign, name: str, raw: list[Msg], accepted: list[float], t0: float,
+                t1: float) -> tuple[set, list]:
+    """The frames of ACT1/ACT2_Status ``name`` (instants among ``accepted``) the TCU held as
+    a clamp on a clutch it holds open, in one frame so far (ClampUnconfirmed, with the
+    frame's force, within 90 ms after it, as force_rejections), and the events with no
+    frame of that force above the interlock's before them."""
+    k = name[3]
+    forces = [(t, s[f"ACT{k}_NormalForce"]) for t, s in zip(accepted, decoded(name, raw, accepted))]
+    held, unexplained = set(), []
+    for e in node_events.select(c.tcu_events, "ClampUnconfirmed", message=name):
+        w = e["wall"]
+        if not t0 <= w < t1 + 0.1:
+            continue
+        near = [t for t, f in forces if w - 0.09 <= t <= w + 0.002 and f > INTERLOCK_N
+                and abs(f - e["force_n"]) < 0.5]
+        if near:
+            held.add(max(near))
+        else:
+            unexplained.append(round(w - t0, 3))
+    return held, unexplained
+
+
 def torque_holds(raw: list[Msg], accepted: list[float]) -> set:
     """The ENG_Status frames (instants among ``accepted``) the TCU holds for their torque:
     one more than ENGINE_TORQUE_REACH_NM from the frame acted on last and from the frame
@@ -807,6 +836,12 @@ def analyse(c: Campaign) -> dict:
                 fail(f"flood: {n}: ForceImplausible without a frame clamping short of any kiss point at {wrong}; "
                      f"such frames without one at {missed}")
             acc = [a for a in acc if a not in refused]
+            # ... nor does a clamp on a clutch held open until the next frame repeats it.
+            held, wrong = clamp_holds(c, n, raw_n, acc, t0, t1)
+            p5.setdefault("clamp_held", {})[n] = len(held)
+            if wrong:
+                fail(f"flood: {n}: ClampUnconfirmed without a frame of its force before it at {wrong}")
+            acc = [a for a in acc if a not in held]
         for tl in (t for t in lost_at if t0 <= t < t1):
             before = [a for a in acc if a < tl]
             gap = tl - before[-1] if before else float("inf")
@@ -820,11 +855,12 @@ def analyse(c: Campaign) -> dict:
     if wrongly:
         fail(f"flood: SpeedImplausible or TorqueImplausible without a frame off its neighbours' values at {wrongly}")
     outside = [(e["message"], round(e["wall"] - t0, 3))
-               for k in ("SpeedImplausible", "TorqueImplausible", "ForceImplausible")
+               for k in ("SpeedImplausible", "TorqueImplausible", "ForceImplausible", "ClampUnconfirmed")
                for e in node_events.select(c.tcu_events, k)
                if not t_fs <= e["wall"] < t_fe + 0.1]
     if outside:
-        fail(f"flood: Speed-, Torque- or ForceImplausible outside the flood, where every frame is the plant's: "
+        fail(f"flood: Speed-, Torque-, ForceImplausible or ClampUnconfirmed outside the flood, where every frame is "
+             f"the plant's: "
              f"{outside}")
     if unexplained:
         fail(f"flood: the TCU lost {unexplained} with E2E-valid frames less than 25 ms before")
@@ -1114,7 +1150,9 @@ def table(r: dict) -> str:
         f"acted on) {sum(p5.get('speed_refused', {}).values())} time(s) {p5.get('speed_refused', {})}, each after a "
         f"frame off its neighbours' values; {p5.get('torque_held', 0)} more ENG_Status held for their torque until "
         f"the next confirmed it; ForceImplausible (not acted on) {sum(p5.get('force_refused', {}).values())} time(s) "
-        f"{p5.get('force_refused', {})}, each after a frame clamping with the motor short of any kiss point",
+        f"{p5.get('force_refused', {})}, each after a frame clamping with the motor short of any kiss point; "
+        f"ClampUnconfirmed (held for the next frame) {sum(p5.get('clamp_held', {}).values())} time(s) "
+        f"{p5.get('clamp_held', {})}, each after a frame of its force",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
         + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"
         + (f", longest {max(p5['stalls_ms']):.1f} ms" if p5["stalls_ms"] else ""),

@@ -81,6 +81,22 @@ mod tests {
     }
 
     #[test]
+    fn the_dbc_states_the_interlock_force_the_tcu_confirms_against() {
+        let dbc = include_str!("../../dbc/dct.dbc");
+        let cal = crate::strategy::Calibration::default();
+        for k in 1..=2 {
+            let said = format!(
+                "ACT{k}_NormalForce above the interlock's {} N",
+                cal.interlock_force_n
+            );
+            assert!(
+                dbc.contains(&said),
+                "the DBC's ACT{k}_Status comment: {said}"
+            );
+        }
+    }
+
+    #[test]
     fn the_bound_is_the_lowest_kiss_point_a_tester_may_write() {
         let d = dct_uds::Description::tcu();
         let range = d
