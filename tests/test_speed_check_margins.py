@@ -78,13 +78,15 @@ def logs(tmp_path_factory) -> dict[tuple[str, str], list]:
 def deviations(frames: list) -> dict:
     ratios = overall_ratios()
     worst = {"shaft_rpm": 0.0, "shaft_excess": -math.inf, "vehicle_kmh": 0.0, "engine_jumps": [], "torque_jump": 0.0,
-             "clamping_angle": math.inf}
+             "clamping_angle": math.inf, "current_a": [math.inf, -math.inf], "speed_rad_s": [math.inf, -math.inf]}
     tol = tolerances()
     prev = None
     for f in frames:
         s = DB.decode_message(f.arbitration_id, f.data, decode_choices=False)
         if f.arbitration_id in ACT:
             p = ACT[f.arbitration_id]
+            for key, sig in (("current_a", "MotorCurrent"), ("speed_rad_s", "MotorSpeed")):
+                worst[key] = [min(worst[key][0], s[p + sig]), max(worst[key][1], s[p + sig])]
             if s[p + "NormalForce"] > tol["force_min_n"]:
                 worst["clamping_angle"] = min(worst["clamping_angle"], s[p + "MotorAngle"])
             continue
@@ -154,3 +156,25 @@ def test_the_plants_own_speeds_pass_the_checks_and_match_the_readme(logs):
     assert float(said_t[2]) == pytest.approx(paper_torque, abs=0.5)
     assert float(said_f[1]) == pytest.approx(clamping["paper"], abs=0.005)
     assert float(said_f[2]) == pytest.approx(clamping["simple"], abs=0.005)
+    # The simple plant's engine start, the one jump beyond the engine's reach.
+    said_start = re.search(r"engine starts from 0 to (\d+) rpm in one", readme)
+    assert said_start and beyond, "the README gives the simple plant's engine start"
+    assert float(said_start[1]) == pytest.approx(max(j for _, _, j in beyond), abs=0.5)
+
+
+def test_the_actuator_signals_layout_holds_what_the_paper_models_reach(logs):
+    """The README's reasons for ACT1/ACT2_Status' narrowed current and speed signals: what the
+    paper models reach, within the signals' ranges."""
+    per = [deviations(v) for (m, _), v in logs.items() if m == "paper"]
+    current = [min(d["current_a"][0] for d in per), max(d["current_a"][1] for d in per)]
+    speed = [min(d["speed_rad_s"][0] for d in per), max(d["speed_rad_s"][1] for d in per)]
+    print(f"paper models: motor current {current[0]:.2f}..{current[1]:.2f} A, speed {speed[0]:.2f}..{speed[1]:.2f} rad/s")
+    for name, (lo, hi) in (("MotorCurrent", current), ("MotorSpeed", speed)):
+        sig = DB.get_message_by_name("ACT1_Status").get_signal_by_name(f"ACT1_{name}")
+        assert sig.minimum < lo and hi < sig.maximum, f"{name} {lo}..{hi} beyond {sig.minimum}..{sig.maximum}"
+    readme = (REPO / "README.md").read_text()
+    said_i = re.search(r"the paper models reach (-?[\d.]+)\.\.(-?[\d.]+) A", readme)
+    said_w = re.search(r"reached\s+(-?\d+)\.\.(-?\d+) rad/s", readme)
+    assert said_i and said_w, "the README states what the paper models reach"
+    assert [float(said_i[1]), float(said_i[2])] == pytest.approx(current, abs=0.01)
+    assert [float(said_w[1]), float(said_w[2])] == pytest.approx(speed, abs=0.51)

@@ -422,8 +422,12 @@ def replay(sc: Scenario, db: Any, tx_bus: Any, rx_bus: Any, channel: str, sender
         rec.stop()
         progress.done()
     res = Result(stats, sender, recorder_error=rec.error, stopped_by=stop.signame)
-    res.evaluated, t0 = evaluation_window(db, rec.frames, start_wall)
-    res.frames = [f for f in rec.frames if t0 is None or f.timestamp >= t0]
+    # In time order, as candump writes a log: on python-can's virtual bus a frame is stamped
+    # in its sender's thread before it is queued, so two senders' frames can arrive a thread
+    # switch (5 ms, more on a loaded machine) out of order. Kernel timestamps are in order.
+    frames = sorted(rec.frames, key=lambda f: f.timestamp)
+    res.evaluated, t0 = evaluation_window(db, frames, start_wall)
+    res.frames = [f for f in frames if t0 is None or f.timestamp >= t0]
     res.drv = drv_check(db, res.frames)
     if sender == "bcm":
         stats.sent = res.drv["frames"]

@@ -153,9 +153,12 @@ def test_main_on_virtual_bus_pass_and_fail(tmp_path, capsys, db, gear, status):
     drv = [f for f in frames if f.arbitration_id == db.get_message_by_name("DRV_Inputs").frame_id]
     # 1 s at 10 ms (+ the final frame); a loaded machine skips slots, but every frame sent is recorded.
     assert 30 <= len(drv) <= 101 and f"{len(drv)} DRV_Inputs frames sent" in out.out
-    assert all(e2e.check(db, "DRV_Inputs", f.data) for f in drv)
+    bad = [f for f in drv if not e2e.check(db, "DRV_Inputs", f.data)]
+    assert not bad, f"DRV_Inputs frames failing E2E: {bad[:3]}"
     assert any(f.arbitration_id == db.get_message_by_name("TCU_Status").frame_id for f in frames)  # the fake TCU's frames are recorded too
-    assert all(a.timestamp <= b.timestamp + 0.005 for a, b in zip(frames, frames[1:]))
+    # The log is in time order, as candump's (both senders' frames, each stamped in its own thread).
+    back = [(a.timestamp, b.timestamp) for a, b in zip(frames, frames[1:]) if b.timestamp < a.timestamp]
+    assert not back, f"the log goes back in time: {back[:3]}"
 
 
 def test_wait_tcu_lead_in_is_not_part_of_the_run(tmp_path, capsys, db):
