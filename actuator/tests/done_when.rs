@@ -228,6 +228,7 @@ fn convergence_halving_the_step_changes_response_time_and_peak_current_under_1_p
     let mut p2 = p1.clone();
     p2.integration.substeps_per_period *= 2;
     p2.integration.existing_lever_substeps *= 2;
+    let mut worst = [0.0f64; 2];
     for d in DIAS {
         for v in [Variant::ForceAided, Variant::NoSpring] {
             let a = ex::step_response(&p1, v, d);
@@ -236,6 +237,8 @@ fn convergence_halving_the_step_changes_response_time_and_peak_current_under_1_p
                 a.response_time_s.expect("settles"),
                 b.response_time_s.expect("settles"),
             );
+            worst[0] = worst[0].max(100.0 * (ta / tb - 1.0).abs());
+            worst[1] = worst[1].max(100.0 * (a.peak_current_a / b.peak_current_a - 1.0).abs());
             assert!(
                 (ta / tb - 1.0).abs() < 0.01,
                 "{v:?} {d:?}: {:.2} vs {:.2} ms",
@@ -250,6 +253,24 @@ fn convergence_halving_the_step_changes_response_time_and_peak_current_under_1_p
             );
         }
     }
+    // The README's figures are this run's largest changes, to their two decimals.
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+        .expect("README.md");
+    let readme = readme.split_whitespace().collect::<Vec<_>>().join(" ");
+    let said: Vec<f64> = readme
+        .split_once("halving it changes the response time by ")
+        .and_then(|(_, rest)| rest.split_once(" %."))
+        .map(|(s, _)| {
+            s.split(|c: char| !(c.is_ascii_digit() || c == '.'))
+                .filter_map(|w| w.parse().ok())
+                .collect()
+        })
+        .expect("the README states the convergence check's figures");
+    assert_eq!(said.len(), 2, "{said:?}");
+    assert!(
+        (said[0] - worst[0]).abs() < 0.0051 && (said[1] - worst[1]).abs() < 0.0051,
+        "README {said:?} %, this run {worst:.3?} %"
+    );
 }
 
 #[test]
