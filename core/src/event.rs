@@ -48,6 +48,9 @@ pub enum EventKind {
     /// A lever position came in one frame only (the next frame did not repeat it) and
     /// was not acted on: a forged or corrupted frame that passed the end-to-end check.
     LeverUnconfirmed { position: &'static str },
+    /// A paddle request came in one frame only (the next frame did not repeat it) and
+    /// was not acted on.
+    ShiftRequestUnconfirmed { request: &'static str },
     /// A plant status frame passed the end-to-end check with speeds the gearbox or the
     /// engine cannot have (`detail` says which) and was not acted on.
     SpeedImplausible {
@@ -99,6 +102,7 @@ impl EventKind {
             EventKind::PhaseChanged { .. } => "PhaseChanged",
             EventKind::ShiftRefused { .. } => "ShiftRefused",
             EventKind::LeverUnconfirmed { .. } => "LeverUnconfirmed",
+            EventKind::ShiftRequestUnconfirmed { .. } => "ShiftRequestUnconfirmed",
             EventKind::SpeedImplausible { .. } => "SpeedImplausible",
             EventKind::TorqueImplausible { .. } => "TorqueImplausible",
             EventKind::ForceImplausible { .. } => "ForceImplausible",
@@ -118,6 +122,7 @@ impl EventKind {
                 | EventKind::DtcRaised { .. }
                 | EventKind::E2eDropped { .. }
                 | EventKind::LeverUnconfirmed { .. }
+                | EventKind::ShiftRequestUnconfirmed { .. }
                 | EventKind::SpeedImplausible { .. }
                 | EventKind::TorqueImplausible { .. }
                 | EventKind::ForceImplausible { .. }

@@ -86,6 +86,10 @@ pub fn log_event(name: &str, e: &Event) {
             t,
             "DRV_Selector {position} in one frame only (the next did not repeat it): not acted on"
         ),
+        EventKind::ShiftRequestUnconfirmed { request } => tracing::warn!(
+            t,
+            "DRV_ShiftRequest {request} in one frame only (the next did not repeat it): not acted on"
+        ),
         EventKind::SpeedImplausible { message, detail }
         | EventKind::ForceImplausible { message, detail } => {
             tracing::warn!(t, "{message} not acted on: {detail}")
@@ -162,6 +166,7 @@ pub fn event_json(node: &str, e: &Event, wall: f64) -> String {
         }
         EventKind::ShiftRefused { reason } => put("reason", (*reason).into()),
         EventKind::LeverUnconfirmed { position } => put("position", (*position).into()),
+        EventKind::ShiftRequestUnconfirmed { request } => put("request", (*request).into()),
         EventKind::SpeedImplausible { message, detail }
         | EventKind::ForceImplausible { message, detail } => {
             put("message", (*message).into());

@@ -437,7 +437,20 @@ fn event(
             sc.selector.push((at, raw));
         } else {
             let hold = match get("hold") {
-                Some((_, _, h)) => ctx.number(h, &format!("{path}.hold"), Some(0.0), None, true)?,
+                Some((_, _, h)) => {
+                    let hold = ctx.number(h, &format!("{path}.hold"), Some(0.0), None, true)?;
+                    // The TCU acts on a request two frames in a row carry (DBC
+                    // DRV_ShiftRequest).
+                    if hold < 2.0 * sc.period_s - 1e-9 {
+                        let what = format!(
+                            "{} s is less than two cycles ({} ms): the TCU acts on a request two frames carry",
+                            g(hold),
+                            g(2.0 * sc.period_s * 1e3)
+                        );
+                        return Err(ctx.err(Some(h), &format!("{path}.hold"), &what));
+                    }
+                    hold
+                }
                 None => DEFAULT_HOLD,
             };
             let raw = ctx.choice(v, &sub, REQUEST, true)?;

@@ -3,7 +3,10 @@
 //! In CI's cangen flood such a frame most likely said N in 4th at speed: the TCU went to
 //! neutral and had 4th back 0.44 s later, a torque hole the driver never asked for. The frames here carry the counter the driver's next genuine frame will
 //! (the one a receiver accepts), every lever position other than the driver's D, and
-//! come in a steady gear and in the middle of an upshift.
+//! come in a steady gear and in the middle of an upshift. In M, one frame with a paddle
+//! request the driver never made shifted: in 4th at 60 % pedal a forged Down took the car
+//! to 3rd and a forged Up to 5th; in 3rd at 30 % an Up took it to 4th and a Down opened
+//! the clutch holding 3rd for the downshift to 2nd.
 //!
 //! Judged from the plant's physics: both clutches' clamp forces and the engaged gears
 //! must be those of the same drive without the forged frame.
@@ -17,6 +20,90 @@ use dct_sim::{DriverScript, ScriptedDriver};
 use std::time::Duration;
 mod forged;
 use forged::{instants, moved, next_counter, sample, Forger, Trace, END};
+
+/// A copy of the driver's frame with paddle request `request` (raw DRV_ShiftRequest) and
+/// the next counter, protected again.
+fn with_request(request: u8) -> impl Fn(&[u8]) -> Option<Frame> {
+    move |d| {
+        let mut m = DrvInputs::try_from(d).ok()?;
+        m.set_drv_shift_request_raw_val(request);
+        let next = next_counter(m.drv_inputs_alive_counter());
+        e2e::protect(&mut m, next);
+        Some(Frame::from_frame(&m))
+    }
+}
+
+/// M from 0.5 s, `throttle` % from 1 s, and Up at 3, 5 and 7 s (4th by 9 s), to 12 s,
+/// with a forged frame at `at` carrying `request` when given; and the TCU's
+/// ShiftRequestUnconfirmed events (request).
+fn drive_in_m(forge: Option<(Timestamp, u8)>, throttle: f64) -> (Trace, Vec<&'static str>) {
+    let (at, request) = forge.unwrap_or((Duration::MAX, 0));
+    let script = DriverScript {
+        steps: vec![
+            (Duration::ZERO, 0, 0.0, 0.0),
+            (Duration::from_millis(500), 4, 0.0, 0.0),
+            (Duration::from_millis(1000), 4, throttle, 0.0),
+        ],
+        paddles: [3000, 5000, 7000]
+            .map(|ms| (Duration::from_millis(ms), 1))
+            .to_vec(),
+    };
+    let mut driver = Forger::new(
+        ScriptedDriver::new(script),
+        at,
+        u32::from(DrvInputs::RAW_ID),
+        with_request(request),
+    );
+    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
+    let mut plant: PaperPlant = paper_plant(Variant::ForceAided);
+    let mut ls = Lockstep::new(3);
+    let (mut trace, mut unconfirmed) = (Trace::new(), Vec::new());
+    let mut now = Duration::ZERO;
+    while now < Duration::from_secs(12) {
+        now += Duration::from_millis(1);
+        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})
+            .expect("the in-process bus");
+        plant.handle_timeout(now);
+        trace.push(sample(&plant));
+        while let Some(e) = tcu.poll_event() {
+            if let EventKind::ShiftRequestUnconfirmed { request } = e.kind {
+                unconfirmed.push(request);
+            }
+        }
+    }
+    if forge.is_some() {
+        assert!(driver.sent(), "the forged frame went out");
+    }
+    (trace, unconfirmed)
+}
+
+#[test]
+fn a_forged_paddle_request_in_one_frame_does_not_shift() {
+    let mut failures = Vec::new();
+    for throttle in [30.0, 60.0] {
+        let (clean, none) = drive_in_m(None, throttle);
+        assert!(
+            none.is_empty(),
+            "the driver's own paddles are confirmed: {none:?}"
+        );
+        // Between the paddles, in 2nd or 3rd, and in the last gear.
+        for at in [4000usize, 9000] {
+            for (request, name) in [(1u8, "Up"), (2, "Down")] {
+                let (forged, unconfirmed) =
+                    drive_in_m(Some((Duration::from_millis(at as u64), request)), throttle);
+                if unconfirmed != [name] {
+                    failures.push(format!(
+                        "{name} at {at} ms, {throttle} %: ShiftRequestUnconfirmed {unconfirmed:?}"
+                    ));
+                }
+                if let Some(how) = moved(&clean, &forged, at) {
+                    failures.push(format!("{name} at {at} ms, {throttle} %: {how}"));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
 
 /// Raw DRV_Selector values the forged frames carry: P, R, N and SNA (not available).
 const FORGED: [u8; 4] = [0, 1, 2, 15];

@@ -19,6 +19,7 @@ pub mod schedule;
 pub mod self_test;
 pub mod speed_check;
 pub mod strategy;
+pub mod two_frames;
 
 use dct_core::supervision::{RxMonitor, Transition};
 use dct_core::timer::{Timer, TimerTable};
@@ -31,6 +32,7 @@ use plausibility::{GearCheck, Verdict};
 use speed_check::{Beyond, EngineReading, EngineStatus, StatusSpeeds};
 use std::collections::VecDeque;
 use strategy::{Calibration, ClutchCmd, Inputs, Selector, ShiftRequest, Strategy, NEUTRAL};
+use two_frames::TwoFrames;
 
 /// What this node counted of the frames it received.
 pub use dct_dbc::RxStats;
@@ -96,10 +98,10 @@ pub struct Tcu {
     gears_plausible: bool,
     /// The lever's last position was SNA (read as N).
     lever_sna: bool,
-    /// The raw lever position (DRV_Selector) acted on, and the one of the last frame
-    /// E2E accepted: a new position is acted on when two frames in a row carry it.
-    lever_acted: u8,
-    lever_seen: Option<u8>,
+    /// The raw lever position (DRV_Selector) and paddle request (DRV_ShiftRequest)
+    /// acted on: a new one is acted on when two frames in a row carry it (two_frames).
+    lever: TwoFrames,
+    request: TwoFrames,
     /// The engine's speed and torque acted on and last seen (speed_check).
     engine_status: EngineStatus,
     /// Which clutch a tester controlled (0x2F) at the last control step, and which
@@ -152,8 +154,8 @@ impl Tcu {
             rebooting_until: None,
             gears_plausible: true,
             lever_sna: false,
-            lever_acted: u8::from(DrvInputsDrvSelector::P),
-            lever_seen: None,
+            lever: TwoFrames::new(u8::from(DrvInputsDrvSelector::P)),
+            request: TwoFrames::new(u8::from(DrvInputsDrvShiftRequest::None)),
             engine_status: EngineStatus::default(),
             io_last: [false; 2],
             io_hand_back: [false; 2],
@@ -424,11 +426,15 @@ impl Tcu {
                 self.inputs.throttle_pct = 0.0;
                 self.inputs.shift_request = ShiftRequest::None;
                 self.inputs.driver_ok = false;
-                // The lever's next position is confirmed afresh; one waiting for its
-                // confirmation was in one frame only.
-                if let Some(p) = self.lever_seen.take().filter(|p| *p != self.lever_acted) {
+                // The lever's next position and the next request are confirmed
+                // afresh; one waiting for its confirmation was in one frame only.
+                if let Some(p) = self.lever.forget() {
                     self.lever_unconfirmed(now, p);
                 }
+                if let Some(r) = self.request.forget() {
+                    self.request_unconfirmed(now, r);
+                }
+                self.request.set(u8::from(DrvInputsDrvShiftRequest::None));
             } else {
                 self.inputs.plant_ok = false;
                 if k == DCT {
@@ -474,24 +480,33 @@ impl Tcu {
     }
 
     /// Whether a frame's lever position (raw DRV_Selector) may be acted on: the one
-    /// acted on, or a new one the frame before carried too.
-    ///
-    /// A new lever position is acted on when the next frame repeats it, 10 ms later. A
-    /// profile 1 check lets about one random frame in 256 × 15 / 2 through (8-bit CRC,
-    /// counter window); in a cangen flood one most likely said N in 4th at speed: the TCU
-    /// went to neutral and had 4th back 0.44 s later. A lever moved by hand stays in a position for many
-    /// frames; two forged frames in a row that agree are a 1 in 10^7 chance. Until then
-    /// nothing of the frame is acted on (its pedal values are a forgery's as well).
+    /// acted on, or a new one the frame before carried too (two_frames). In a cangen
+    /// flood one frame most likely said N in 4th at speed, and the TCU went to neutral.
+    /// Until the position is confirmed nothing of the frame is acted on (its pedal
+    /// values are a forgery's as well).
     fn lever_confirmed(&mut self, now: Timestamp, lever: u8) -> bool {
-        let seen = self.lever_seen.replace(lever);
-        if let Some(s) = seen.filter(|s| *s != lever && *s != self.lever_acted) {
+        let a = self.lever.admit(lever);
+        if let Some(s) = a.unconfirmed {
             self.lever_unconfirmed(now, s);
         }
-        if lever != self.lever_acted && seen != Some(lever) {
-            return false;
+        a.act
+    }
+
+    /// The paddle request (raw DRV_ShiftRequest) to act on: a new one once the next
+    /// frame repeats it (two_frames), so one forged frame does not shift in M.
+    fn request_confirmed(&mut self, now: Timestamp, request: u8) -> u8 {
+        let a = self.request.admit(request);
+        if let Some(r) = a.unconfirmed {
+            self.request_unconfirmed(now, r);
         }
-        self.lever_acted = lever;
-        true
+        self.request.acted()
+    }
+
+    /// Reports a paddle request (raw) that came in one frame only.
+    fn request_unconfirmed(&mut self, now: Timestamp, raw: u8) {
+        let request = value_name(DrvInputs::RAW_ID, "DRV_ShiftRequest", raw);
+        self.events
+            .push(now, EventKind::ShiftRequestUnconfirmed { request });
     }
 
     /// Reports a lever position (raw) that came in one frame only.
@@ -670,9 +685,10 @@ impl Tcu {
                 };
                 i.throttle_pct = f64::from(m.drv_throttle_pedal());
                 i.brake_pct = f64::from(m.drv_brake_pedal());
-                i.shift_request = match m.drv_shift_request() {
-                    DrvInputsDrvShiftRequest::Up => ShiftRequest::Up,
-                    DrvInputsDrvShiftRequest::Down => ShiftRequest::Down,
+                let request = self.request_confirmed(now, m.drv_shift_request_raw_val());
+                self.inputs.shift_request = match request {
+                    r if r == u8::from(DrvInputsDrvShiftRequest::Up) => ShiftRequest::Up,
+                    r if r == u8::from(DrvInputsDrvShiftRequest::Down) => ShiftRequest::Down,
                     // None, and values outside the table: no request.
                     _ => ShiftRequest::None,
                 };

@@ -17,7 +17,7 @@ The schema is documented in ``tools/scenarios/README.md``.  In short::
       - {at: 0.5, selector: D}
       - {at: 1.0, throttle: 25}                 # a step
       - {at: 4.0, throttle: {to: 100, over: 1}} # a linear ramp from the value then
-      - {at: 6.0, shift: Up}                    # DRV_ShiftRequest Up for `hold` (0.1 s), then None
+      - {at: 6.0, shift: Up}                    # DRV_ShiftRequest Up for `hold` (0.1 s; at least 2 cycles), then None
       - {at: 0.0, grade: 8}                     # road grade in %, DRV_RoadGrade
     expect:
       no_tcu_fault: true
@@ -340,6 +340,10 @@ def _scenario(ctx: _Ctx, root: yaml.Node, db: Any) -> Scenario:
                 sc.selector.append((at, ctx.choice(v, sub, selectors)))
             else:
                 hold = ctx.number(ev["hold"][1], f"{path}.hold", 0.0, None, lo_open=True) if "hold" in ev else DEFAULT_HOLD
+                # The TCU acts on a request two frames in a row carry (DBC DRV_ShiftRequest).
+                if hold < 2 * period - 1e-9:
+                    raise ctx.error(ev["hold"][1], f"{path}.hold", f"{hold:g} s is less than two cycles "
+                                    f"({2 * period * 1e3:g} ms): the TCU acts on a request two frames carry")
                 req = Request(at, ctx.choice(v, sub, requests), hold)
                 if sc.requests:
                     prev = sc.requests[-1]

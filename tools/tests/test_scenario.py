@@ -74,6 +74,7 @@ BASE = "name: t\nduration: 5\nevents:\n  - {at: 0.5, selector: D}\n"
     ("  - {at: 1, shift: Sideways}\n", "x.yaml:5: events[1].shift: expected one of Up Down, got 'Sideways'"),
     ("  - {at: 1, shift: Up}\n  - {at: 1.1, shift: Up}\n", "x.yaml:6: events[2].shift: starts at 1.1 s, less than one cycle"),
     ("  - {at: 1, hold: 0.2}\n", "x.yaml:5: events[1].hold: only goes with 'shift'"),
+    ("  - {at: 1, shift: Up, hold: 0.01}\n", "x.yaml:5: events[1].hold: 0.01 s is less than two cycles (20 ms)"),
     ("  - {at: 1}\n", "x.yaml:5: events[1]: no action"),
     ("expect:\n  gear_reached: {gear: 9, before: 3}\n", "x.yaml:6: expect.gear_reached.gear: expected a gear (0..7 or one of None Gear1"),
     ("expect:\n  gear_at: [{t: 1, gear: 1}, {t: x, gear: 1}]\n", "x.yaml:6: expect.gear_at[1].t: expected a number >= 0, got 'x'"),

@@ -171,6 +171,10 @@ fn errors_name_file_line_and_field() {
             "  - {at: 1, hold: 0.2}\n",
             "x.yaml:5: events[1].hold: only goes with 'shift'",
         ),
+        (
+            "  - {at: 1, shift: Up, hold: 0.01}\n",
+            "x.yaml:5: events[1].hold: 0.01 s is less than two cycles (20 ms)",
+        ),
         ("  - {at: 1}\n", "x.yaml:5: events[1]: no action"),
         (
             "  - {at: 1, throttle: 1e1}\n",
