@@ -135,3 +135,24 @@ def test_a_clamp_held_for_the_next_frame_is_found_and_must_have_its_frame():
     held, wrong = T.clamp_holds(clamp_events([(98.0, 8000.0)]), ACT1.name, msgs, acc, 99.0, 101.0)
     assert (held, wrong) == (set(), [])
     assert T.INTERLOCK_N == 50.0
+
+
+def diag(t: float, n: int, timeouts: int = 0) -> "T.Msg":
+    sig = {"TCU_Diag_E2eDropped": n, "TCU_Diag_Malformed": n, "TCU_Diag_Unknown": 10 * n,
+           "TCU_Diag_Timeouts": timeouts, "TCU_Diag_DtcStored": 0}
+    return T.Msg(t, "TCU_Diag", b"", sig)
+
+
+def test_the_diag_frames_are_the_senders_longest_sequence_not_the_first_that_fits():
+    # The TCU's frames every 100 ms, its counters growing; a flood frame at 0.35 s with
+    # larger counters that fit the frame before it.
+    genuine = [diag(0.1 * k, k) for k in range(10)]
+    impostor = diag(0.35, 500, timeouts=4)
+    chain = T.diag_chain("TCU_Diag", sorted(genuine + [impostor], key=lambda m: m.t))
+    assert chain == genuine
+    # A restarted sender (2 s without a frame) starts its counters again: both runs kept.
+    restarted = [diag(3.0 + 0.1 * k, k) for k in range(5)]
+    assert T.diag_chain("TCU_Diag", genuine + restarted) == genuine + restarted
+    # More timeouts at once than the TCU can count, or too many DTCs: not its frame.
+    assert T.diag_chain("TCU_Diag", [diag(0.0, 1), diag(0.1, 2, timeouts=50), diag(0.2, 3)]) == \
+        [diag(0.0, 1), diag(0.2, 3)]

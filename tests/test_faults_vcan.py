@@ -156,23 +156,56 @@ _MASKS: dict[str, int] = {}
 # The Diag messages use (almost) every bit, so a random flood frame on their ID has the
 # right length and no unused bit set 1 time in 9 (or 9 * 128). Their counters only grow
 # while the sender lives (saturating), the DTC count stays tiny and timeouts come a few
-# at a time: a random frame that passes all of that is a 1-in-10^4 event.
+# at a time; a random frame still fits one step of that now and then (once in a 10 s
+# flood, 2026-12-25), so the sender's frames are the longest sequence that fits (diag_chain).
 DIAG_COUNTERS = {
     "TCU_Diag": ("TCU_Diag_E2eDropped", "TCU_Diag_Malformed", "TCU_Diag_Unknown", "TCU_Diag_Timeouts"),
     "PLANT_Diag": ("PLANT_Diag_E2eDropped", "PLANT_Diag_Malformed", "PLANT_Diag_Unknown", "PLANT_Diag_Timeouts"),
 }
 
 
-def plausible_diag(name: str, accepted: list[Msg], t: float, sig: dict) -> bool:
-    if name == "TCU_Diag" and sig["TCU_Diag_DtcStored"] > N_DTC_CODES:
-        return False
-    if not accepted or t - accepted[-1].t > 0.3:
-        return True  # the first frame of a (re)started sender
-    prev = accepted[-1].sig
+def diag_step(name: str, a: Msg, b: Msg) -> bool:
+    """Whether the sender of Diag frame ``a`` could send ``b`` next: its counters only grow and
+    timeouts come a few at a time, or ``b`` is the first frame of a restarted sender (no frame
+    of it for 0.3 s)."""
+    if b.t - a.t > 0.3:
+        return True
     keys = DIAG_COUNTERS[name]
-    if any(sig[k] < prev[k] for k in keys):
-        return False
-    return sig[keys[3]] - prev[keys[3]] <= 10
+    return all(b.sig[k] >= a.sig[k] for k in keys) and b.sig[keys[3]] - a.sig[keys[3]] <= 10
+
+
+def diag_chain(name: str, cands: list[Msg]) -> list[Msg]:
+    """The sender's frames among ``cands`` (the Diag frames with the DBC length and no unused
+    bit set, in time order): the longest sequence diag_step allows. A flood frame that passes
+    every check of one step (in a campaign run on 2026-12-25 one with larger counters did, and taking frames
+    greedily then refused the TCU's next three, a 393 ms "gap") breaks the sequence of the
+    sender's frames around it, so the longest one leaves it out."""
+    if name == "TCU_Diag":
+        cands = [m for m in cands if m.sig["TCU_Diag_DtcStored"] <= N_DTC_CODES]
+    n = len(cands)
+    best, back = [1] * n, [-1] * n
+    # The best chain ending 0.3 s or more before frame i (a restart may follow it), and
+    # the first frame within 0.3 s of i.
+    far, p = -1, 0
+    for i in range(n):
+        ti = cands[i].t
+        while p < i and cands[p].t < ti - 0.3:
+            if far < 0 or best[p] > best[far]:
+                far = p
+            p += 1
+        if far >= 0:
+            best[i], back[i] = best[far] + 1, far
+        for j in range(p, i):
+            if best[j] + 1 > best[i] and diag_step(name, cands[j], cands[i]):
+                best[i], back[i] = best[j] + 1, j
+    if not n:
+        return []
+    i = max(range(n), key=lambda k: best[k])
+    chain = []
+    while i >= 0:
+        chain.append(cands[i])
+        i = back[i]
+    return chain[::-1]
 
 
 def _used_mask(msg) -> int:
@@ -204,9 +237,9 @@ def load(out: Path) -> Campaign:
         if name is None or f.is_extended or not genuine(db, name, f.data):
             continue
         sig = db.decode_message(f.arbitration_id, f.data, decode_choices=False)
-        if name in DIAG_COUNTERS and not plausible_diag(name, msgs[name], f.timestamp, sig):
-            continue
         msgs[name].append(Msg(f.timestamp, name, bytes(f.data), sig))
+    for name in DIAG_COUNTERS:
+        msgs[name] = diag_chain(name, msgs[name])
     events = []
     for line in (out / "events.txt").read_text().splitlines():
         parts = line.split()
@@ -405,9 +438,9 @@ INTERLOCK_N = float(_interlock[1])
 def clamp_holds(c: Campaign, name: str, raw: list[Msg], accepted: list[float], t0: float,
                 t1: float) -> tuple[set, list]:
     """The frames of ACT1/ACT2_Status ``name`` (instants among ``accepted``) the TCU held as
-    a clamp on a clutch it holds open, in one frame so far (ClampUnconfirmed, with the
-    frame's force, within 90 ms after it, as force_rejections), and the events with no
-    frame of that force above the interlock's before them."""
+    a clamp on a clutch it holds open that the next frame did not repeat (ClampUnconfirmed,
+    with the frame's force, within 90 ms after it, as force_rejections), and the events with
+    no frame of that force above the interlock's before them."""
     k = name[3]
     forces = [(t, s[f"ACT{k}_NormalForce"]) for t, s in zip(accepted, decoded(name, raw, accepted))]
     held, unexplained = set(), []
@@ -1151,7 +1184,7 @@ def table(r: dict) -> str:
         f"frame off its neighbours' values; {p5.get('torque_held', 0)} more ENG_Status held for their torque until "
         f"the next confirmed it; ForceImplausible (not acted on) {sum(p5.get('force_refused', {}).values())} time(s) "
         f"{p5.get('force_refused', {})}, each after a frame clamping with the motor short of any kiss point; "
-        f"ClampUnconfirmed (held for the next frame) {sum(p5.get('clamp_held', {}).values())} time(s) "
+        f"ClampUnconfirmed (in one frame only, not acted on) {sum(p5.get('clamp_held', {}).values())} time(s) "
         f"{p5.get('clamp_held', {})}, each after a frame of its force",
         "; ".join(f"{n} median {v[0]:.2f} ms, max gap {v[1]:.1f} ms" for n, v in per.items())
         + f"; bus-wide silences over 30 ms (VM stalls, every sender): {len(p5['stalls_ms'])}"

@@ -65,9 +65,9 @@ pub enum EventKind {
         detail: String,
     },
     /// An actuator status frame said a clutch the TCU holds open clamps `force_n` [N]
-    /// where the frame before had it released, and was not acted on: the clamp is taken
-    /// when the next frame repeats it (a forged frame that passed the end-to-end check
-    /// would trip the interlock).
+    /// where the frame before had it released, and the next frame did not repeat it: it
+    /// was not acted on (a forged frame that passed the end-to-end check would trip the
+    /// interlock; a real clamp is taken at its second frame).
     ClampUnconfirmed { message: &'static str, force_n: f64 },
     /// An `ENG_Status` frame passed the end-to-end check with a torque too far from the
     /// frames around it for the engine (`detail` says how much) and was not acted on.

@@ -99,7 +99,7 @@ pub fn log_event(name: &str, e: &Event) {
         }
         EventKind::ClampUnconfirmed { message, force_n } => tracing::warn!(
             t,
-            "{message} clamping {force_n:.0} N on a clutch held open, in one frame so far: not acted on"
+            "{message} clamping {force_n:.0} N on a clutch held open in one frame only (the next did not repeat it): not acted on"
         ),
         EventKind::E2eDropped { message, verdict } => {
             tracing::debug!(t, "{message} dropped by the E2E check: {verdict}")

@@ -111,9 +111,9 @@ pub struct Tcu {
     io_hand_back: [bool; 2],
     /// The clutch commands of the last TCU_ClutchCmd.
     clutch_sent: [ClutchCmd; 2],
-    /// Per actuator: its last frame said a clutch the TCU holds open clamps, and was
-    /// not acted on until the next frame repeats it (force_check::clamp_unconfirmed).
-    clamp_pending: [bool; 2],
+    /// Per actuator: the clamp force [N] its last frame said a clutch the TCU holds open
+    /// has, not acted on until the next frame repeats it (force_check::clamp_unconfirmed).
+    clamp_pending: [Option<f64>; 2],
     /// The diagnostic port's generation (what it persists) the strategy last took
     /// its written and learned values from.
     calibration_taken: u64,
@@ -160,7 +160,7 @@ impl Tcu {
             io_last: [false; 2],
             io_hand_back: [false; 2],
             clutch_sent: [ClutchCmd::Open; 2],
-            clamp_pending: [false; 2],
+            clamp_pending: [None; 2],
             calibration_taken: 0,
         }
     }
@@ -444,6 +444,15 @@ impl Tcu {
                 if k == ENG {
                     self.engine_status.forget();
                 }
+                if let Some(force_n) = k
+                    .checked_sub(ACT1)
+                    .and_then(|a| self.clamp_pending[a].take())
+                {
+                    // The clamp waiting for the next frame was in one frame only.
+                    let message = MONITORED[k];
+                    self.events
+                        .push(now, EventKind::ClampUnconfirmed { message, force_n });
+                }
             }
             // The sender may have restarted: its sequence starts over.
             self.e2e[k].resync();
@@ -593,23 +602,33 @@ impl Tcu {
     fn force_plausible(&mut self, now: Timestamp, k: usize, force_n: f32, angle_rad: f32) -> bool {
         let message = MONITORED[ACT1 + k];
         let force_n = f64::from(force_n);
-        let pending = std::mem::take(&mut self.clamp_pending[k]);
-        if let Some(detail) = force_check::inconsistency(force_n, f64::from(angle_rad)) {
+        let pending = self.clamp_pending[k].take();
+        let implausible = force_check::inconsistency(force_n, f64::from(angle_rad));
+        let rising = implausible.is_none()
+            && force_check::clamp_unconfirmed(
+                self.clutch_sent[k] == ClutchCmd::Open,
+                self.monitors[ACT1 + k].is_ok(),
+                self.inputs.normal_force_n[k],
+                force_n,
+                self.strategy.calibration().interlock_force_n,
+            );
+        if let (Some(pending_n), false) = (pending, rising) {
+            // The next frame did not repeat the clamp: it was in one frame only.
+            self.events.push(
+                now,
+                EventKind::ClampUnconfirmed {
+                    message,
+                    force_n: pending_n,
+                },
+            );
+        }
+        if let Some(detail) = implausible {
             self.events
                 .push(now, EventKind::ForceImplausible { message, detail });
             return false;
         }
-        let rising = force_check::clamp_unconfirmed(
-            self.clutch_sent[k] == ClutchCmd::Open,
-            self.monitors[ACT1 + k].is_ok(),
-            self.inputs.normal_force_n[k],
-            force_n,
-            self.strategy.calibration().interlock_force_n,
-        );
-        if rising && !pending {
-            self.clamp_pending[k] = true;
-            self.events
-                .push(now, EventKind::ClampUnconfirmed { message, force_n });
+        if rising && pending.is_none() {
+            self.clamp_pending[k] = Some(force_n);
             return false;
         }
         true
@@ -1234,6 +1253,8 @@ mod tests {
         speed_kmh: f64,
         /// Added to the odd shaft's speed it reports [rpm] (0: what a gearbox has).
         odd_rpm_error: f64,
+        /// Clutch 1's actuator: motor angle [rad] and clamp force [N] it reports.
+        act1: (f64, f64),
     }
 
     impl Rig {
@@ -1248,6 +1269,7 @@ mod tests {
                 engaged: [1, 2],
                 speed_kmh: 0.0,
                 odd_rpm_error: 0.0,
+                act1: (0.0, 0.0),
             }
         }
 
@@ -1320,6 +1342,8 @@ mod tests {
             e.set_eng_speed_nearest(1500.0).unwrap();
             e2e::protect(&mut e, c[0].next_value());
             let mut a1 = Act1Status::zeroed();
+            a1.set_act1_motor_angle_nearest(self.act1.0).unwrap();
+            a1.set_act1_normal_force_nearest(self.act1.1).unwrap();
             e2e::protect(&mut a1, c[2].next_value());
             let mut a2 = Act2Status::zeroed();
             e2e::protect(&mut a2, c[3].next_value());
@@ -1431,6 +1455,45 @@ mod tests {
             Selector::N,
             "a valid position is acted on again"
         );
+    }
+
+    #[test]
+    fn a_clamp_on_a_clutch_held_open_is_acted_on_at_its_second_frame_only() {
+        // In N both clutches are commanded open.
+        let mut r = Rig::new();
+        r.selector = u8::from(DrvInputsDrvSelector::N);
+        r.run(500 * MS, true, true);
+        let _ = events(&mut r.tcu);
+        let clamps = |r: &mut Rig| -> Vec<(Duration, f64)> {
+            events(&mut r.tcu)
+                .into_iter()
+                .filter_map(|e| match e.kind {
+                    EventKind::ClampUnconfirmed { force_n, .. } => Some((e.at, force_n)),
+                    _ => None,
+                })
+                .collect()
+        };
+        // One frame clamping 3000 N at 12 rad (a force that angle allows), then open
+        // again: never acted on, and reported at the frame that did not repeat it.
+        r.act1 = (12.0, 3000.0);
+        r.run(500 * MS, true, true);
+        assert_eq!(
+            r.tcu.inputs().normal_force_n[0],
+            0.0,
+            "a clamp in one frame"
+        );
+        r.act1 = (0.0, 0.0);
+        r.run(510 * MS, true, true);
+        // (A run feeds again at the instant the last one ended.)
+        assert_eq!(clamps(&mut r), [(500 * MS, 3000.0)]);
+        // Held (a runaway actuator): acted on at its second frame, not reported.
+        r.act1 = (12.0, 3000.0);
+        r.run(510 * MS, true, true);
+        assert_eq!(r.tcu.inputs().normal_force_n[0], 0.0, "the first frame");
+        r.run(520 * MS, true, true);
+        assert_eq!(r.tcu.inputs().normal_force_n[0], 3000.0, "the second");
+        r.run(600 * MS, true, true);
+        assert_eq!(clamps(&mut r), []);
     }
 
     #[test]
