@@ -826,10 +826,11 @@ def analyse(c: Campaign) -> dict:
     if p5["lever_impostors_acted_on"] or p5["lever_unconfirmed_unexplained"]:
         fail(f"flood: forged lever positions {p5['lever_impostors']} against LeverUnconfirmed events at "
              f"{[round(t - t0, 3) for t in unconfirmed]}")
-    outside_lever = [round(e["wall"] - t0, 3) for e in node_events.select(c.tcu_events, "LeverUnconfirmed")
-                     if not t_fs <= e["wall"] < t_fe + 0.1]
+    outside_lever = [(k, round(e["wall"] - t0, 3)) for k in ("LeverUnconfirmed", "ShiftRequestUnconfirmed")
+                     for e in node_events.select(c.tcu_events, k) if not t_fs <= e["wall"] < t_fe + 0.1]
     if outside_lever:
-        fail(f"flood: LeverUnconfirmed outside the flood, where the lever stays in D: {outside_lever}")
+        fail(f"flood: LeverUnconfirmed or ShiftRequestUnconfirmed outside the flood, where the driver's frames are "
+             f"its own: {outside_lever}")
     if foreign:
         fail(f"flood: the TCU's gear changed without a shift of its own: {p5['foreign_gear_changes']}")
     # The TCU cannot count more unknown or malformed frames than the bus carried.

@@ -26,3 +26,20 @@ pub fn check_generated_block(readme: &str, begin: &str, end: &str, fresh: &str, 
         "{readme}: the table between {begin:?} and {end:?} is not what a fresh run gives; regenerate it with {regenerate}"
     );
 }
+
+/// The number the README gives right after `anchor`, its line breaks and runs of spaces
+/// read as one space (a re-wrapped paragraph keeps its figures); panics when the README
+/// has no such number. For the prose figures a test compares with its fresh run.
+pub fn number_after(anchor: &str) -> f64 {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md");
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let text = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let anchor = anchor.split_whitespace().collect::<Vec<_>>().join(" ");
+    let (_, rest) = text
+        .split_once(anchor.as_str())
+        .unwrap_or_else(|| panic!("README: no {anchor:?}"));
+    let word = rest.trim_start().split(' ').next().unwrap_or_default();
+    word.trim_end_matches([',', ';', ')'])
+        .parse()
+        .unwrap_or_else(|_| panic!("README: {word:?} after {anchor:?} is no number"))
+}

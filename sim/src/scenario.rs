@@ -460,8 +460,8 @@ fn event(
     Ok(at)
 }
 
-/// Adds a shift request; the TCU acts on a rising edge, so two requests need one
-/// frame of None between them.
+/// Adds a shift request; the TCU acts on a rising edge of a value two frames in a row
+/// carry, so two requests need two frames of None between them.
 fn request(
     ctx: &Ctx<'_>,
     node: &MarkedYaml<'_>,
@@ -470,11 +470,11 @@ fn request(
     sc: &mut Scenario,
 ) -> Result<(), ScenarioError> {
     if let Some(prev) = sc.requests.last() {
-        if req.at < prev.at + prev.hold + sc.period_s - 1e-9 {
+        if req.at < prev.at + prev.hold + 2.0 * sc.period_s - 1e-9 {
             let what = format!(
-                "starts at {} s, less than one cycle ({} ms) after the previous request's hold ends ({} s)",
+                "starts at {} s, less than two cycles ({} ms) after the previous request's hold ends ({} s)",
                 g(req.at),
-                g(sc.period_s * 1e3),
+                g(2.0 * sc.period_s * 1e3),
                 g(prev.at + prev.hold)
             );
             return Err(ctx.err(Some(node), path, &what));

@@ -84,17 +84,8 @@ fn written_phase_times_set_the_upshift_handover_the_plant_sees() {
         "inertia phase {d:?} -> {w:?}"
     );
     // The README gives what this run measures, to the millisecond step of the samples.
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
-        .expect("README.md");
-    let number_before = |text: &str, tail: &str| -> f64 {
-        let (head, _) = text
-            .split_once(tail)
-            .expect("the README states the handover");
-        let word = head.rsplit(' ').next().unwrap_or_default();
-        word.parse().expect("a number")
-    };
-    let longer = number_before(&readme, " ms longer to carry the engine's");
-    let later = number_before(&readme, " ms later after the off-going one lets go");
+    let longer = dct_sim::readme::number_after("the on-coming clutch takes");
+    let later = dct_sim::readme::number_after("torque and locks");
     assert!(
         (longer - 1e3 * (w.0 - d.0)).abs() < 1.5 && (later - 1e3 * (w.1 - d.1)).abs() < 1.5,
         "README: {longer} ms longer, {later} ms later; this run {:.0} and {:.0} ms",

@@ -142,13 +142,7 @@ fn a_clutch_adjustment_in_n_frees_its_shaft_first_and_never_moves_the_car() {
     assert_eq!(held.1, 0, "the odd shaft in neutral: {held:?}");
     assert!((held.2 - 10.0).abs() < 0.1, "motor at {:.3} rad", held.2);
     assert!(held.3 > 100.0, "the plates pressed: {:.0} N", held.3);
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
-        .expect("README.md");
-    let said: f64 = readme
-        .split_once("the plates press with about ")
-        .and_then(|(_, rest)| rest.split_once(" N"))
-        .and_then(|(n, _)| n.parse().ok())
-        .expect("the README states the adjustment's clamp force");
+    let said = dct_sim::readme::number_after("the plates press with about");
     assert!(
         (held.3 - said).abs() < 0.1 * said,
         "README: about {said} N; this run {:.0} N",

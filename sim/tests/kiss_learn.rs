@@ -205,13 +205,7 @@ fn readme_kiss_table_is_a_fresh_run() {
     // The README's summary of the table: how much later wear makes the plates touch.
     let (first, last) = (touch[0], touch[touch.len() - 1]);
     let per_mm = (last.1 - first.1) / (last.0 - first.0);
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
-        .expect("README.md");
-    let said = readme
-        .split_once("each kiss point later by about ")
-        .and_then(|(_, rest)| rest.split_once(" rad/mm"))
-        .and_then(|(n, _)| n.parse::<f64>().ok())
-        .expect("the README says how far wear moves the kiss point");
+    let said = dct_sim::readme::number_after("each kiss point later by about");
     assert!(
         (said - per_mm).abs() <= 0.5,
         "README: about {said} rad/mm; this run: {per_mm:.2} rad/mm"

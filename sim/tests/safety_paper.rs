@@ -323,28 +323,13 @@ fn p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock() {
         }
     }
     assert!(worst.0 < JERK_BOUND, "{worst:?}");
-    let said = readme_number_after(
+    let said = dct_sim::readme::number_after(
         "`p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock`: ",
     );
     assert!(
         (said - worst.0).abs() < 0.051,
         "README {said} m/s^3, this run {worst:?}"
     );
-}
-
-/// The number the README gives right after `anchor` (its whitespace and line breaks as
-/// one space).
-fn readme_number_after(anchor: &str) -> f64 {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
-        .expect("README.md");
-    let text = text.split_whitespace().collect::<Vec<_>>().join(" ");
-    let (_, rest) = text
-        .split_once(anchor)
-        .unwrap_or_else(|| panic!("README: no {anchor:?}"));
-    let word = rest.split(' ').next().unwrap_or_default();
-    word.trim_end_matches(',')
-        .parse()
-        .unwrap_or_else(|_| panic!("README: {word:?} after {anchor:?}"))
 }
 
 /// Reverse at full throttle, held: no upshift can take the engine off its cut-off, so
@@ -373,8 +358,8 @@ fn reverse_at_full_throttle_settles_under_the_cut_off() {
     assert!(top < 7000.0, "engine at {top:.0} rpm");
     assert!(jerk < 15.0, "jerk {jerk:.1} m/s^3");
     assert!(watts < 50.0, "{watts:.1} W");
-    let said_rpm = readme_number_after("the engine settles at ");
-    let said_jerk = readme_number_after("rpm, asserted under 7000; jerk ");
+    let said_rpm = dct_sim::readme::number_after("the engine settles at ");
+    let said_jerk = dct_sim::readme::number_after("rpm, asserted under 7000; jerk ");
     assert!(
         (said_rpm - top).abs() < 0.51 && (said_jerk - jerk).abs() < 0.051,
         "README {said_rpm} rpm, {said_jerk} m/s^3; this run {top:.1} rpm, {jerk:.2} m/s^3"

@@ -28,6 +28,11 @@ pub fn inconsistency(force_n: f64, motor_angle_rad: f64) -> Option<String> {
     })
 }
 
+/// How long a clutch must have been commanded open before a clamp on it waits for the
+/// next frame [s]: a fill the TCU aborts goes on pressing for a few milliseconds (the
+/// motor turns at up to 400 rad/s), and the forged frames this stops come in a steady gear.
+pub const OPEN_SETTLED: std::time::Duration = std::time::Duration::from_millis(50);
+
 /// Whether a frame's clamp force on a clutch the TCU holds open waits for the next frame
 /// to repeat it: the clutch was released (at most `interlock_n` in the last frame acted
 /// on, with its frames arriving: `link_ok`) and this frame says it clamps. Such a clamp
@@ -35,7 +40,8 @@ pub fn inconsistency(force_n: f64, motor_angle_rad: f64) -> Option<String> {
 /// open clutch 1 at 12 rad and 3000 N (past [`LOWEST_KISS_RAD`], so plausible by itself)
 /// in steady 2nd made the TCU open the clutch holding 2nd for a cycle. A real clamp on an
 /// open clutch (a runaway actuator) repeats in every frame and trips it 10 ms later. The
-/// first frame after start or a loss is taken as it is (nothing to compare it with).
+/// frames after start or a loss are taken as they are until the link is back (three
+/// valid frames): there is nothing recent to compare them with.
 pub fn clamp_unconfirmed(
     commanded_open: bool,
     link_ok: bool,
@@ -76,7 +82,7 @@ mod tests {
         // Still releasing (falling), or no clamp: nothing to wait for.
         assert!(!clamp_unconfirmed(true, true, 2000.0, 1500.0, 50.0));
         assert!(!clamp_unconfirmed(true, true, 0.0, 50.0, 50.0));
-        // The first frame after start or a loss: taken as it is.
+        // The frames after start or a loss, until the link is back: taken as they are.
         assert!(!clamp_unconfirmed(true, false, 0.0, 3000.0, 50.0));
     }
 

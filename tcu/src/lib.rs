@@ -109,8 +109,10 @@ pub struct Tcu {
     /// the plant reports it open, so no gear goes in under a pressed clutch.
     io_last: [bool; 2],
     io_hand_back: [bool; 2],
-    /// The clutch commands of the last TCU_ClutchCmd.
+    /// The clutch commands of the last TCU_ClutchCmd, and since when each clutch has
+    /// been commanded open (None: it is not).
     clutch_sent: [ClutchCmd; 2],
+    open_since: [Option<Timestamp>; 2],
     /// Per actuator: the clamp force [N] its last frame said a clutch the TCU holds open
     /// has, not acted on until the next frame repeats it (force_check::clamp_unconfirmed).
     clamp_pending: [Option<f64>; 2],
@@ -160,6 +162,7 @@ impl Tcu {
             io_last: [false; 2],
             io_hand_back: [false; 2],
             clutch_sent: [ClutchCmd::Open; 2],
+            open_since: [Some(Timestamp::ZERO); 2],
             clamp_pending: [None; 2],
             calibration_taken: 0,
         }
@@ -604,15 +607,22 @@ impl Tcu {
         let force_n = f64::from(force_n);
         let pending = self.clamp_pending[k].take();
         let implausible = force_check::inconsistency(force_n, f64::from(angle_rad));
-        let rising = implausible.is_none()
+        let interlock_n = self.strategy.calibration().interlock_force_n;
+        // Held open long enough that the actuator has let go (a fill the TCU aborts may
+        // still cross the interlock's force for a frame or two).
+        let held_open = self.open_since[k]
+            .is_some_and(|since| now.saturating_sub(since) >= force_check::OPEN_SETTLED);
+        let waits = implausible.is_none()
             && force_check::clamp_unconfirmed(
-                self.clutch_sent[k] == ClutchCmd::Open,
+                held_open,
                 self.monitors[ACT1 + k].is_ok(),
                 self.inputs.normal_force_n[k],
                 force_n,
-                self.strategy.calibration().interlock_force_n,
+                interlock_n,
             );
-        if let (Some(pending_n), false) = (pending, rising) {
+        // A frame that repeats a waiting clamp confirms it, whatever the command now.
+        let repeats = pending.is_some() && implausible.is_none() && force_n > interlock_n;
+        if let (Some(pending_n), false) = (pending, repeats) {
             // The next frame did not repeat the clamp: it was in one frame only.
             self.events.push(
                 now,
@@ -627,7 +637,7 @@ impl Tcu {
                 .push(now, EventKind::ForceImplausible { message, detail });
             return false;
         }
-        if rising && pending.is_none() {
+        if waits && pending.is_none() {
             self.clamp_pending[k] = Some(force_n);
             return false;
         }
@@ -637,10 +647,10 @@ impl Tcu {
     fn read(&mut self, now: Timestamp, msg: Messages) {
         let outcome = match &msg {
             Messages::DrvInputs(m) => self.e2e[DRV].check(m),
-            Messages::EngStatus(m) => self.e2e[1].check(m),
+            Messages::EngStatus(m) => self.e2e[ENG].check(m),
             Messages::DctStatus(m) => self.e2e[DCT].check(m),
-            Messages::Act1Status(m) => self.e2e[3].check(m),
-            Messages::Act2Status(m) => self.e2e[4].check(m),
+            Messages::Act1Status(m) => self.e2e[ACT1].check(m),
+            Messages::Act2Status(m) => self.e2e[ACT1 + 1].check(m),
             _ => {
                 self.rx.ignored += 1;
                 return;
@@ -650,8 +660,8 @@ impl Tcu {
             Messages::DrvInputs(_) => DRV,
             Messages::EngStatus(_) => ENG,
             Messages::DctStatus(_) => DCT,
-            Messages::Act1Status(_) => 3,
-            _ => 4,
+            Messages::Act1Status(_) => ACT1,
+            _ => ACT1 + 1,
         };
         // Only frames E2E lets through feed the timeout supervision: a stuck or forged
         // sender must not keep the link alive.
@@ -684,6 +694,7 @@ impl Tcu {
                     return;
                 }
                 if !self.lever_confirmed(now, m.drv_selector_raw_val()) {
+                    self.request.skip();
                     return;
                 }
                 self.lever_sna = matches!(
@@ -691,17 +702,7 @@ impl Tcu {
                     DrvInputsDrvSelector::Sna | DrvInputsDrvSelector::_Other(_)
                 );
                 let i = &mut self.inputs;
-                i.selector = match m.drv_selector() {
-                    DrvInputsDrvSelector::P => Selector::P,
-                    DrvInputsDrvSelector::R => Selector::R,
-                    DrvInputsDrvSelector::N => Selector::N,
-                    DrvInputsDrvSelector::D => Selector::D,
-                    DrvInputsDrvSelector::M => Selector::M,
-                    // A lever position that is not available (SNA: the lever's sensor
-                    // failed) is treated as N, no drive and both clutches open, until a
-                    // valid position arrives. (Values outside the table never get here.)
-                    DrvInputsDrvSelector::Sna | DrvInputsDrvSelector::_Other(_) => Selector::N,
-                };
+                i.selector = selector_of(m.drv_selector());
                 i.throttle_pct = f64::from(m.drv_throttle_pedal());
                 i.brake_pct = f64::from(m.drv_brake_pedal());
                 let request = self.request_confirmed(now, m.drv_shift_request_raw_val());
@@ -891,6 +892,13 @@ impl Tcu {
                 clutch[k] = ClutchCmd::Open;
             }
         }
+        for (since, c) in self.open_since.iter_mut().zip(clutch) {
+            *since = match (c == ClutchCmd::Open, *since) {
+                (true, Some(t)) => Some(t),
+                (true, None) => Some(now),
+                (false, _) => None,
+            };
+        }
         self.clutch_sent = clutch;
         let mut cmd = TcuClutchCmd::zeroed();
         for (k, c) in clutch.iter().enumerate() {
@@ -1018,6 +1026,21 @@ impl Tcu {
 
 /// The DBC's name of a raw value of a signal with a value table ("?" for a value the
 /// table does not list).
+/// The lever position a `DRV_Selector` value stands for.
+fn selector_of(lever: DrvInputsDrvSelector) -> Selector {
+    match lever {
+        DrvInputsDrvSelector::P => Selector::P,
+        DrvInputsDrvSelector::R => Selector::R,
+        DrvInputsDrvSelector::N => Selector::N,
+        DrvInputsDrvSelector::D => Selector::D,
+        DrvInputsDrvSelector::M => Selector::M,
+        // A lever position that is not available (SNA: the lever's sensor failed) is
+        // treated as N, no drive and both clutches open, until a valid position arrives.
+        // (Values outside the table never get here.)
+        DrvInputsDrvSelector::Sna | DrvInputsDrvSelector::_Other(_) => Selector::N,
+    }
+}
+
 fn value_name(message_id: u16, signal: &str, raw: u8) -> &'static str {
     MessageSpec::by_id(message_id)
         .and_then(|m| m.signal(signal))

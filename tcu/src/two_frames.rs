@@ -53,6 +53,12 @@ impl TwoFrames {
         self.seen.take().filter(|s| *s != self.acted)
     }
 
+    /// A frame that is not acted on for another reason came between: a value waiting
+    /// for its confirmation is not confirmed by the frame after it.
+    pub fn skip(&mut self) {
+        self.seen = None;
+    }
+
     /// Acting on `v` from now on (a substitute value), with nothing waiting.
     pub fn set(&mut self, v: u8) {
         self.acted = v;
@@ -88,6 +94,11 @@ mod tests {
         c.admit(3);
         assert_eq!(c.forget(), Some(3));
         assert!(!c.admit(3).act, "confirmed afresh after the loss");
+        c.set(0);
+        // Two frames that are not in a row do not confirm a value.
+        c.admit(3);
+        c.skip();
+        assert!(!c.admit(3).act);
         c.set(0);
         assert_eq!(c.forget(), None);
         assert_eq!(c.acted(), 0);

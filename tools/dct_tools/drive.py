@@ -99,6 +99,15 @@ def _percent(text: str) -> float:
     return value
 
 
+def _paddle_hold(text: str) -> float:
+    value = _nonneg(text)
+    # The TCU acts on a request two DRV_Inputs frames in a row carry (DBC DRV_ShiftRequest).
+    if value < 0.02:
+        raise argparse.ArgumentTypeError(f"{value} s is less than two 10 ms cycles: the TCU acts on a request "
+                                         f"two frames carry")
+    return value
+
+
 def _nonneg(text: str) -> float:
     try:
         value = float(text)
@@ -134,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--paddle", type=_paddle, action="append", default=[], metavar="up@S|down@S",
         help="paddle request at S seconds from start (repeatable; the TCU honours it in M only)",
     )
-    p.add_argument("--paddle-hold", type=_nonneg, default=0.1, metavar="S", help="how long each paddle request is held (default: %(default)s)")
+    p.add_argument("--paddle-hold", type=_paddle_hold, default=0.1, metavar="S",
+                   help="how long each paddle request is held, at least two cycles, 0.02 s (default: %(default)s)")
     p.add_argument(
         "--late-ms", type=float, default=2.0, metavar="MS",
         help="a frame sent more than this after its deadline counts as late (default: %(default)s)",

@@ -339,17 +339,20 @@ def _scenario(ctx: _Ctx, root: yaml.Node, db: Any) -> Scenario:
             elif key == "selector":
                 sc.selector.append((at, ctx.choice(v, sub, selectors)))
             else:
-                hold = ctx.number(ev["hold"][1], f"{path}.hold", 0.0, None, lo_open=True) if "hold" in ev else DEFAULT_HOLD
-                # The TCU acts on a request two frames in a row carry (DBC DRV_ShiftRequest).
-                if hold < 2 * period - 1e-9:
-                    raise ctx.error(ev["hold"][1], f"{path}.hold", f"{hold:g} s is less than two cycles "
-                                    f"({2 * period * 1e3:g} ms): the TCU acts on a request two frames carry")
+                hold = DEFAULT_HOLD
+                if "hold" in ev:
+                    hold = ctx.number(ev["hold"][1], f"{path}.hold", 0.0, None, lo_open=True)
+                    # The TCU acts on a request two frames in a row carry (DBC DRV_ShiftRequest).
+                    if hold < 2 * period - 1e-9:
+                        raise ctx.error(ev["hold"][1], f"{path}.hold", f"{hold:g} s is less than two cycles "
+                                        f"({2 * period * 1e3:g} ms): the TCU acts on a request two frames carry")
                 req = Request(at, ctx.choice(v, sub, requests), hold)
                 if sc.requests:
                     prev = sc.requests[-1]
-                    # The TCU acts on a request's rising edge: two requests need a None frame between them.
-                    if at < prev.at + prev.hold + period - 1e-9:
-                        raise ctx.error(v, sub, f"starts at {at:g} s, less than one cycle ({period * 1e3:g} ms) after the "
+                    # The TCU acts on a request's rising edge, of a value two frames carry: two requests
+                    # need two None frames between them.
+                    if at < prev.at + prev.hold + 2 * period - 1e-9:
+                        raise ctx.error(v, sub, f"starts at {at:g} s, less than two cycles ({2 * period * 1e3:g} ms) after the "
                                                 f"previous request's hold ends ({prev.at + prev.hold:g} s)")
                 sc.requests.append(req)
     if "expect" in top:

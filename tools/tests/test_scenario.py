@@ -72,7 +72,7 @@ BASE = "name: t\nduration: 5\nevents:\n  - {at: 0.5, selector: D}\n"
     ("  - {at: 1, throttle: {to: 50}}\n", "x.yaml:5: events[1].throttle: missing field 'over'"),
     ("  - {at: 1, throttle: {to: 50, over: 0}}\n", "x.yaml:5: events[1].throttle.over: expected a number > 0, got 0"),
     ("  - {at: 1, shift: Sideways}\n", "x.yaml:5: events[1].shift: expected one of Up Down, got 'Sideways'"),
-    ("  - {at: 1, shift: Up}\n  - {at: 1.1, shift: Up}\n", "x.yaml:6: events[2].shift: starts at 1.1 s, less than one cycle"),
+    ("  - {at: 1, shift: Up}\n  - {at: 1.1, shift: Up}\n", "x.yaml:6: events[2].shift: starts at 1.1 s, less than two cycles"),
     ("  - {at: 1, hold: 0.2}\n", "x.yaml:5: events[1].hold: only goes with 'shift'"),
     ("  - {at: 1, shift: Up, hold: 0.01}\n", "x.yaml:5: events[1].hold: 0.01 s is less than two cycles (20 ms)"),
     ("  - {at: 1}\n", "x.yaml:5: events[1]: no action"),

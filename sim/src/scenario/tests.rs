@@ -165,7 +165,7 @@ fn errors_name_file_line_and_field() {
         ),
         (
             "  - {at: 1, shift: Up}\n  - {at: 1.1, shift: Up}\n",
-            "x.yaml:6: events[2].shift: starts at 1.1 s, less than one cycle",
+            "x.yaml:6: events[2].shift: starts at 1.1 s, less than two cycles",
         ),
         (
             "  - {at: 1, hold: 0.2}\n",
