@@ -21,23 +21,72 @@ use std::time::Duration;
 mod forged;
 use forged::{instants, moved, next_counter, sample, Forger, Trace, END};
 
-/// A copy of the driver's frame with paddle request `request` (raw DRV_ShiftRequest) and
-/// the next counter, protected again.
-fn with_request(request: u8) -> impl Fn(&[u8]) -> Option<Frame> {
+/// A copy of the driver's frame with `change` made and the next counter, protected again.
+fn driver_with(change: impl Fn(&mut DrvInputs)) -> impl Fn(&[u8]) -> Option<Frame> {
     move |d| {
         let mut m = DrvInputs::try_from(d).ok()?;
-        m.set_drv_shift_request_raw_val(request);
+        change(&mut m);
         let next = next_counter(m.drv_inputs_alive_counter());
         e2e::protect(&mut m, next);
         Some(Frame::from_frame(&m))
     }
 }
 
+/// The driver's frame with paddle request `request` (raw DRV_ShiftRequest).
+fn with_request(request: u8) -> impl Fn(&[u8]) -> Option<Frame> {
+    driver_with(move |m| m.set_drv_shift_request_raw_val(request))
+}
+
+/// The driver's frame with lever position `selector` (raw DRV_Selector).
+fn with_selector(selector: u8) -> impl Fn(&[u8]) -> Option<Frame> {
+    driver_with(move |m| m.set_drv_selector_raw_val(selector))
+}
+
+/// `script` to `end`, with the frame `forge` makes from the driver's at `at` when given;
+/// and what `report` takes from the TCU's events.
+fn drive<F: Fn(&[u8]) -> Option<Frame>>(
+    script: DriverScript,
+    forge: Option<(Timestamp, F)>,
+    end: Duration,
+    report: fn(EventKind) -> Option<&'static str>,
+) -> (Trace, Vec<&'static str>) {
+    let forged = forge.is_some();
+    let (at, forge) = match forge {
+        Some((at, f)) => (at, Some(f)),
+        None => (Duration::MAX, None),
+    };
+    let mut driver = Forger::new(
+        ScriptedDriver::new(script),
+        at,
+        u32::from(DrvInputs::RAW_ID),
+        move |d: &[u8]| forge.as_ref().and_then(|f| f(d)),
+    );
+    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
+    let mut plant: PaperPlant = paper_plant(Variant::ForceAided);
+    let mut ls = Lockstep::new(3);
+    let (mut trace, mut reported) = (Trace::new(), Vec::new());
+    let mut now = Duration::ZERO;
+    while now < end {
+        now += Duration::from_millis(1);
+        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})
+            .expect("the in-process bus");
+        // Bring the physics to `now` (the plant integrates lazily, at its events).
+        plant.handle_timeout(now);
+        trace.push(sample(&plant));
+        while let Some(e) = tcu.poll_event() {
+            reported.extend(report(e.kind));
+        }
+    }
+    if forged {
+        assert!(driver.sent(), "the forged frame went out");
+    }
+    (trace, reported)
+}
+
 /// M from 0.5 s, `throttle` % from 1 s, and Up at 3, 5 and 7 s (4th by 9 s), to 12 s,
 /// with a forged frame at `at` carrying `request` when given; and the TCU's
 /// ShiftRequestUnconfirmed events (request).
 fn drive_in_m(forge: Option<(Timestamp, u8)>, throttle: f64) -> (Trace, Vec<&'static str>) {
-    let (at, request) = forge.unwrap_or((Duration::MAX, 0));
     let script = DriverScript {
         steps: vec![
             (Duration::ZERO, 0, 0.0, 0.0),
@@ -48,33 +97,11 @@ fn drive_in_m(forge: Option<(Timestamp, u8)>, throttle: f64) -> (Trace, Vec<&'st
             .map(|ms| (Duration::from_millis(ms), 1))
             .to_vec(),
     };
-    let mut driver = Forger::new(
-        ScriptedDriver::new(script),
-        at,
-        u32::from(DrvInputs::RAW_ID),
-        with_request(request),
-    );
-    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
-    let mut plant: PaperPlant = paper_plant(Variant::ForceAided);
-    let mut ls = Lockstep::new(3);
-    let (mut trace, mut unconfirmed) = (Trace::new(), Vec::new());
-    let mut now = Duration::ZERO;
-    while now < Duration::from_secs(12) {
-        now += Duration::from_millis(1);
-        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})
-            .expect("the in-process bus");
-        plant.handle_timeout(now);
-        trace.push(sample(&plant));
-        while let Some(e) = tcu.poll_event() {
-            if let EventKind::ShiftRequestUnconfirmed { request } = e.kind {
-                unconfirmed.push(request);
-            }
-        }
-    }
-    if forge.is_some() {
-        assert!(driver.sent(), "the forged frame went out");
-    }
-    (trace, unconfirmed)
+    let forge = forge.map(|(at, request)| (at, with_request(request)));
+    drive(script, forge, Duration::from_secs(12), |k| match k {
+        EventKind::ShiftRequestUnconfirmed { request } => Some(request),
+        _ => None,
+    })
 }
 
 #[test]
@@ -108,55 +135,19 @@ fn a_forged_paddle_request_in_one_frame_does_not_shift() {
 /// Raw DRV_Selector values the forged frames carry: P, R, N and SNA (not available).
 const FORGED: [u8; 4] = [0, 1, 2, 15];
 
-/// A copy of the driver's frame with `selector` and the next counter, protected again.
-fn with_selector(selector: u8) -> impl Fn(&[u8]) -> Option<Frame> {
-    move |d| {
-        let mut m = DrvInputs::try_from(d).ok()?;
-        m.set_drv_selector_raw_val(selector);
-        let next = next_counter(m.drv_inputs_alive_counter());
-        e2e::protect(&mut m, next);
-        Some(Frame::from_frame(&m))
-    }
-}
-
 /// The paper's upshift drive at 60 % pedal to `end`, with a forged frame at `at`
 /// carrying `selector` when given; and the TCU's LeverUnconfirmed events (position).
-fn drive(forge: Option<(Timestamp, u8)>, end: Duration) -> (Trace, Vec<&'static str>) {
-    let (at, selector) = forge.unwrap_or((Duration::MAX, 0));
-    let mut driver = Forger::new(
-        ScriptedDriver::new(DriverScript::upshift(60.0)),
-        at,
-        u32::from(DrvInputs::RAW_ID),
-        with_selector(selector),
-    );
-    let mut tcu = dct_tcu::Tcu::new(paper_calibration(Variant::ForceAided));
-    let mut plant: PaperPlant = paper_plant(Variant::ForceAided);
-    let mut ls = Lockstep::new(3);
-    let mut trace = Trace::new();
-    let mut unconfirmed = Vec::new();
-    let mut now = Duration::ZERO;
-    while now < end {
-        now += Duration::from_millis(1);
-        ls.run_until(&mut [&mut driver, &mut tcu, &mut plant], now, |_, _| {})
-            .expect("the in-process bus");
-        // Bring the physics to `now` (the plant integrates lazily, at its events).
-        plant.handle_timeout(now);
-        trace.push(sample(&plant));
-        while let Some(e) = tcu.poll_event() {
-            if let EventKind::LeverUnconfirmed { position } = e.kind {
-                unconfirmed.push(position);
-            }
-        }
-    }
-    if forge.is_some() {
-        assert!(driver.sent(), "the forged frame went out");
-    }
-    (trace, unconfirmed)
+fn drive_in_d(forge: Option<(Timestamp, u8)>, end: Duration) -> (Trace, Vec<&'static str>) {
+    let forge = forge.map(|(at, selector)| (at, with_selector(selector)));
+    drive(DriverScript::upshift(60.0), forge, end, |k| match k {
+        EventKind::LeverUnconfirmed { position } => Some(position),
+        _ => None,
+    })
 }
 
 #[test]
 fn a_forged_lever_position_in_one_frame_does_not_move_the_car() {
-    let (clean, none) = drive(None, END);
+    let (clean, none) = drive_in_d(None, END);
     assert!(
         none.is_empty(),
         "the driver's own lever moves are confirmed: {none:?}"
@@ -165,7 +156,7 @@ fn a_forged_lever_position_in_one_frame_does_not_move_the_car() {
     for at in instants(&clean) {
         for selector in FORGED {
             let (forged, unconfirmed) =
-                drive(Some((Duration::from_millis(at as u64), selector)), END);
+                drive_in_d(Some((Duration::from_millis(at as u64), selector)), END);
             let name = MessageSpec::by_id(DrvInputs::RAW_ID)
                 .and_then(|m| m.signal("DRV_Selector"))
                 .and_then(|s| s.choice_name(i64::from(selector)));
