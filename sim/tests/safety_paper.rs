@@ -210,10 +210,15 @@ fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
 ///   (`PROPTEST_RNG_SEED=23 PROPTEST_CASES=1024`): the launch, its torque bounded to fall
 ///   to its locked value within half the slip, still locked with 40 Nm on the plates
 ///   (31.2); and P at full throttle, D, M with the foot off, then D (`PROPTEST_RNG_SEED=25`,
-///   52.7). The bound is a third of the slip now.
+///   52.7). The bound is a third of the slip now;
+/// - coast upshifts 1 -> 2 at 5100-5700 rpm, M with the foot off, then D
+///   (`PROPTEST_RNG_SEED=16` and `4`, 1024 timelines): released by position, the
+///   off-going clutch dropped the engine's drag in its last 30-40 ms (32.0), and once it let
+///   the drag fade instead, the on-coming plates, left at no force in the clearance,
+///   closed with a jump when the inertia phase first asked them for torque (30.1).
 #[test]
 fn timelines_found_by_other_seeds_stay_within_the_invariants() {
-    let found: [&[Segment]; 14] = [
+    let found: [&[Segment]; 16] = [
         &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[
@@ -286,6 +291,20 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
             (500, M, 0.0, 0.0),
             (200, D, 0.0, 0.0),
         ],
+        &[
+            (3614, D, 0.0, 0.0),
+            (355, D, 100.0, 0.0),
+            (3373, D, 100.0, 49.432236237374575),
+            (419, D, 100.0, 0.0),
+            (1000, M, 0.0, 0.0),
+            (200, D, 0.0, 0.0),
+        ],
+        &[
+            (1562, N, 100.0, 0.0),
+            (2469, D, 100.0, 0.0),
+            (880, M, 0.0, 0.0),
+            (200, D, 0.0, 0.0),
+        ],
     ];
     for segments in found {
         let (v, _) = drive(segments, &[]);
@@ -298,11 +317,15 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
 /// take the clutch's torque off before the engine, pulled down by it, meets the shaft.
 /// It did not (found by `PROPTEST_RNG_SEED=5`, 30.1 m/s^3): the plates locked at 16
 /// km/h on 80 Nm, the clutch torque swung from +105 to -90 Nm in 0.15 s, 34 to 56 m/s^3
-/// over this grid whether D came or not. Judged from P on, pedal changes included.
+/// over this grid whether D came or not. Then `PROPTEST_RNG_SEED=16` found a 1001 ms
+/// launch, 500 ms in P, over the bound (30.4 m/s^3: the plates locked on 49 Nm), and
+/// this grid's worst was 29.8: the release shed the force above the carrying force
+/// first, at the whole slipping torque, and left the shaft's rise out of its time.
+/// Judged from P on, pedal changes included.
 #[test]
 fn p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock() {
     let mut worst = (0.0f64, 0, 0);
-    for launch in (850u64..=1000).step_by(50) {
+    for launch in [850u64, 900, 950, 1000, 1001] {
         for p_ms in [450u64, 570, 650, 2500] {
             let segs: &[Segment] = &[
                 (launch, D, 100.0, 0.0),

@@ -88,6 +88,16 @@ pub(crate) struct NeutralRelease {
 /// torque is going: a lifted foot (the pedal reads in 0.1 % steps).
 const FOOT_OFF_PCT: f64 = 5.0;
 
+/// A slipping clutch let go with the foot off has its torque gone before this share of
+/// the slip has closed (the rest in hand for the actuator's lag behind its ramp and for
+/// the engine's own drag, which the time leaves out). At
+/// half, with the force above the carrying force shed first (at the whole slipping
+/// torque) and the shaft's rise left out, the plates still locked on 49 Nm after a
+/// 1001 ms launch (30.4 m/s^3, `PROPTEST_RNG_SEED=16`); a faster ramp is a jerk of its
+/// own: 36.1 m/s^3 at half the slip counted in full, 21.6 at three quarters, over the
+/// grid of `p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock`.
+const RELEASE_SLIP_SHARE: f64 = 0.75;
+
 impl Strategy {
     /// Starts releasing the clutches that the last step had closed. A release in
     /// progress takes on a clutch that has closed since (R, then D while reverse's
@@ -128,17 +138,24 @@ impl Strategy {
             if closed && !r.active[k] {
                 r.since[k] = now;
                 r.force0[k] = i.normal_force_n[k];
-                // A clutch that slips under a driving engine starts under the engine
-                // torque instead, so the engine, its torque limit falling with the
-                // clutch's force, never slows into a lock halfway (reverse at 35 km/h
-                // on full throttle, then D: the clutch locked as it was let go, 31 m/s^3).
                 let slipping = i.engine_rpm - i.input_rpm[k] > 3.0 * self.cal.sync_slip_rpm;
-                let carry = if slipping {
-                    self.cal.force_for(i.engine_torque_nm.abs()) * self.cal.slipping_release_margin
+                let foot_off_slip = slipping && i.throttle_pct < FOOT_OFF_PCT;
+                r.carry0[k] = if foot_off_slip {
+                    // The engine's torque is going: the slipping clutch's whole force is
+                    // torque the car feels, none of it a surplus to shed first.
+                    r.force0[k]
+                } else if slipping {
+                    // A clutch that slips under a driving engine starts under the engine
+                    // torque instead, so the engine, its torque limit falling with the
+                    // clutch's force, never slows into a lock halfway (reverse at 35
+                    // km/h on full throttle, then D: the clutch locked as it was let go,
+                    // 31 m/s^3).
+                    let under = self.cal.force_for(i.engine_torque_nm.abs())
+                        * self.cal.slipping_release_margin;
+                    r.force0[k].min(under)
                 } else {
-                    carry
+                    r.force0[k].min(carry)
                 };
-                r.carry0[k] = i.normal_force_n[k].min(carry);
                 // Small torques go faster: a creeping clutch (15 Nm) let go over the
                 // full second kept the next gear's clutch waiting (the interlock) for
                 // 1.3 s after R -> D.
@@ -148,17 +165,20 @@ impl Strategy {
                 let load = (r.carry0[k] / (hold * self.cal.full_release_share))
                     .clamp(self.cal.min_release_share, 1.0);
                 r.release_time[k] = self.cal.neutral_release_time.mul_f64(load);
-                if slipping && i.throttle_pct < FOOT_OFF_PCT {
+                if foot_off_slip {
                     // With the foot off the engine's torque goes, and the clutch's own
-                    // pulls the engine down onto the shaft. Falling linearly over t
-                    // from T, the clutch takes a further T t / (2 J) off the slip: it
-                    // must be gone within half of it, or the plates lock on an engine
-                    // still falling fast (P right after a full-throttle launch, 5500
-                    // rpm over 700 at the shaft: locked at 16 km/h on 80 Nm, 50 m/s^3).
-                    let slip = (i.engine_rpm - i.input_rpm[k]) * super::slip_plan::RAD_S_PER_RPM;
+                    // pulls the engine down onto the shaft, which the same torque speeds
+                    // up. Falling linearly over t from T, the clutch takes T t / (2 J)
+                    // off the slip at the engine and a_in t / 2 at the shaft: together
+                    // within RELEASE_SLIP_SHARE of it, or the plates lock on an engine
+                    // still falling fast (P right after a full-throttle launch, 5500 rpm
+                    // over 700 at the shaft: locked at 16 km/h on 80 Nm, 50 m/s^3).
+                    let rad = super::slip_plan::RAD_S_PER_RPM;
+                    let slip = (i.engine_rpm - i.input_rpm[k]) * rad;
                     let t = r.carry0[k] * self.cal.torque_per_newton;
-                    if t > 0.0 {
-                        let most = 2.0 * self.cal.engine_inertia * 0.5 * slip / t;
+                    let closing = t / self.cal.engine_inertia + self.input_rate[k].max(0.0) * rad;
+                    if closing > 0.0 {
+                        let most = 2.0 * RELEASE_SLIP_SHARE * slip / closing;
                         r.release_time[k] = r.release_time[k].min(Duration::from_secs_f64(most));
                     }
                 }
@@ -492,7 +512,7 @@ impl Strategy {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_util::rolling;
+    use super::super::test_util::{close, force, ms, rolling};
     use super::super::Selector;
     use super::*;
 
@@ -550,6 +570,36 @@ mod tests {
         s.start_engagement(&i, 1.0);
         assert_eq!(s.gear, 2);
         assert_eq!(s.engage.map(|e| e.stage), Some(Stage::Sync));
+    }
+
+    #[test]
+    fn a_slipping_clutch_let_go_with_the_foot_off_ramps_its_whole_torque_out_in_time() {
+        // P right after a full-throttle launch: 5300 rpm over 900 at the shaft, 3000 N
+        // on the slipping plates, the shaft rising 3000 rpm/s, the foot just lifted.
+        let (mut s, mut i) = at(8.0, 300.0, 0.0);
+        i.engaged = [1, 2];
+        i.engine_rpm = 5300.0;
+        i.input_rpm = [900.0, 560.0];
+        i.normal_force_n = [3000.0, 0.0];
+        i.engine_torque_nm = 150.0;
+        s.out.clutch = [ClutchCmd::Force(3000.0), ClutchCmd::Open];
+        s.input_rate = [3000.0, 1860.0];
+        s.start_release(ms(0), &i);
+        let r = s.release.expect("a release");
+        // No surplus to shed first: the ramp starts from the whole force.
+        assert_eq!((r.surplus_time[0], r.carry0[0]), (Duration::ZERO, 3000.0));
+        // Over before three quarters of the slip have closed: the clutch's torque
+        // pulls the engine down (T / J) and speeds the shaft up (a_in), each falling
+        // with the ramp.
+        // 4400 rpm is 460.8 rad/s; 234 Nm on 0.2 kg m^2 is 1170 rad/s^2 at the engine,
+        // 3000 rpm/s is 314.2 rad/s^2 at the shaft: 1.5 * 460.8 / 1484.2 = 0.466 s.
+        assert!((s.cal.torque_per_newton * 3000.0 - 234.0).abs() < 1e-9);
+        let got = r.release_time[0].as_secs_f64();
+        assert!((got - 0.4657).abs() < 0.0005, "{got} s");
+        // Linear in force from the start: half of it at half the time.
+        s.out.clutch = [ClutchCmd::Open; 2];
+        s.step_release(r.release_time[0] / 2, &i);
+        assert!(close(force(s.out.clutch[0]), 1500.0), "{:?}", s.out.clutch);
     }
 
     #[test]

@@ -11,6 +11,10 @@
 //! - **End**: the on-coming clutch is clamped to its holding force; the off-going
 //!   shaft is free to preselect the next gear.
 //!
+//! In a coast upshift (the engine dragging) the torque phase has no torque to hand over:
+//! the on-coming clutch, slipping behind the engine, cannot carry the drag, so the drag
+//! fades on the off-going clutch alone and the on-coming one waits touching.
+//!
 //! Downshifts run the same phases in the order the torque flow needs:
 //! - **power-on** (throttle pressed; kick-down): Fill, then **Inertia first** (the
 //!   off-going clutch slips and lets the engine speed up to the lower gear's speed

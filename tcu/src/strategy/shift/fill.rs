@@ -62,6 +62,11 @@ pub(crate) struct Release {
     pub(super) off: usize,
     /// Off-going motor angle at the start [rad].
     pub(super) angle0: f64,
+    /// The engine dragged when the shift started (a coast upshift): the off-going
+    /// clutch carries the wheels' torque back to the engine, which no on-coming clutch,
+    /// slipping behind the engine, can take over (see [`super::UpTorque`]). The fill
+    /// and the torque phase read it, whether the release is by position or by force.
+    pub(super) drag: bool,
 }
 
 impl Release {
@@ -115,7 +120,10 @@ impl UpFill {
     ) -> Shift {
         let Route { off, on, .. } = self.route;
         let t = now.saturating_sub(self.since);
-        let carry = carry_force(true, i, cal);
+        // What the off-going clutch carries: the engine's pull, or, in a coast upshift,
+        // its drag as a downshift's does (released by force, the fill would else shed the
+        // drag at its end).
+        let carry = carry_force(!self.release.drag, i, cal);
         // Off-going clutch: down to just above what the engine needs, so it can let
         // go; ramped over the fill, since a step from the holding force makes its
         // position loop overshoot into the clearance (a torque hole). The ramp is slow
@@ -134,6 +142,7 @@ impl UpFill {
                 since: now,
                 off_force0: i.normal_force_n[off].clamp(target, off_cmd.max(target)),
                 release: self.release,
+                drag_from: None,
             });
         }
         Shift::UpFill(self)
@@ -252,6 +261,7 @@ mod tests {
             off: 0,
             start: ms(0),
             angle0: 20.0,
+            drag: false,
         };
         assert_eq!(position(r.cmd(ms(150), &cal)), 14.0);
         assert_eq!(position(r.cmd(ms(300), &cal)), cal.kiss_angle_rad);
@@ -261,6 +271,7 @@ mod tests {
             off: 0,
             start: ms(0),
             angle0: 5.0,
+            drag: false,
         };
         assert_eq!(position(r.cmd(ms(100), &cal)), cal.kiss_angle_rad);
         // Force-aided: 1 rad short of its kiss point, over 240 ms.
@@ -268,6 +279,7 @@ mod tests {
             off: 0,
             start: ms(100),
             angle0: 20.0,
+            drag: false,
         };
         let fa = Calibration::force_aided();
         let p = position(r.cmd(ms(340), &fa));
@@ -294,6 +306,7 @@ mod tests {
                 off,
                 start: ms(0),
                 angle0: 20.0,
+                drag: false,
             };
             assert!(
                 (position(r.cmd(ms(240), &cal)) - end).abs() < 1e-12,
@@ -312,6 +325,7 @@ mod tests {
                 off: 0,
                 start: ms(0),
                 angle0: 20.0,
+                drag: false,
             },
         }
     }

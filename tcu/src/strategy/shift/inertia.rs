@@ -35,7 +35,17 @@ impl UpInertia {
             out.torque_limit_nm = Some((self.te0 - cut).max(0.0));
         }
         let torque = i.engine_torque_nm + inertia_torque + cal.slip_gain * (slip - slip_ref);
-        out.clutch[on] = ClutchCmd::Force(cal.force_for(torque.max(0.0)));
+        // With the engine dragging as the phase begins (a coast upshift, or the foot
+        // lifted in the torque phase), the plan asks for nothing at first: the engine
+        // falls faster than it by itself. The plates then wait touching, not at a force
+        // of nothing, where they drift back into the clearance and the first newtons
+        // close it with a jump (0 to 745 N in 20 ms, 30.1 m/s^3 after M -> D at 5700 rpm
+        // in 1st, `PROPTEST_RNG_SEED=4` with 1024 timelines; 14.5 touching).
+        out.clutch[on] = if self.te0 <= 0.0 && torque <= 0.0 {
+            ClutchCmd::Position(cal.kiss(on))
+        } else {
+            ClutchCmd::Force(cal.force_for(torque.max(0.0)))
+        };
         if inertia_over(slip.abs() < cal.sync_slip_rpm, &self.plan, t, cal) {
             return End::enter(self.route, now, true);
         }
@@ -165,6 +175,22 @@ mod tests {
         let mut out = Outputs::default();
         up_inertia(0.0).step(ms(300), &i, &cal, &mut out);
         assert_eq!(out.torque_limit_nm, None);
+    }
+
+    #[test]
+    fn a_coast_upshifts_on_coming_plates_wait_touching_until_the_plan_needs_them() {
+        let cal = Calibration::force_aided();
+        let mut i = steady(0.0);
+        i.engine_torque_nm = -35.0;
+        // At the plan's start it asks for no slowing down: the drag does more.
+        i.input_rpm[1] = 1600.0;
+        let mut out = Outputs::default();
+        up_inertia(-35.0).step(ms(0), &i, &cal, &mut out);
+        assert_eq!(out.clutch[1], ClutchCmd::Position(cal.kiss(1)));
+        // Halfway and behind the plan: a force.
+        i.input_rpm[1] = 1700.0;
+        up_inertia(-35.0).step(ms(300), &i, &cal, &mut out);
+        assert!(force(out.clutch[1]) > 100.0, "{out:?}");
     }
 
     #[test]

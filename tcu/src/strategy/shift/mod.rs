@@ -3,7 +3,9 @@
 //! returns the state of the next cycle, so no phase can read a value another phase has
 //! not measured yet, and the phase order is written in the transitions.
 //!
-//! - upshift: [`UpFill`] -> [`UpTorque`] -> [`UpInertia`] -> [`End`];
+//! - upshift: [`UpFill`] -> [`UpTorque`] -> [`UpInertia`] -> [`End`]; a coast upshift
+//!   (the engine dragging) the same, its torque phase letting the drag fade on the
+//!   off-going clutch, the on-coming one touching until its inertia phase asks for torque;
 //! - power-on downshift: [`DownFill`] -> [`PowerInertia`] -> [`DownTorque`] -> [`End`],
 //!   going on as a coast downshift ([`DownTorque`] -> [`CoastInertia`]) when the pedal
 //!   comes off, or the phase times out, before the engine is up;
@@ -66,6 +68,14 @@ fn down_plan(slip: f64, cal: &Calibration) -> SlipPlan {
     }
 }
 
+/// A torque phase whose off-going clutch has to let go before the next phase (a
+/// downshift's, a coast upshift's) is over once its ramp is done and the clutch has let
+/// go (its actuator lags its ramp), or at the timeout, `t` into its ramp.
+fn let_go(t: Duration, i: &Inputs, off: usize, cal: &Calibration) -> bool {
+    let released = i.normal_force_n[off] < cal.interlock_force_n;
+    t >= cal.torque_time && (released || t >= cal.torque_time * cal.down_torque_timeout_factor)
+}
+
 /// An inertia phase is over once synchronised (`synced`), or at its timeout (a factor
 /// of its plan): the same limit for every kind of shift.
 fn inertia_over(synced: bool, plan: &SlipPlan, t: Duration, cal: &Calibration) -> bool {
@@ -107,6 +117,7 @@ impl Shift {
                     off: route.off,
                     start: now,
                     angle0: i.motor_angle_rad[route.off],
+                    drag: i.engine_torque_nm < 0.0,
                 },
             })
         } else {
