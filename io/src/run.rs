@@ -6,7 +6,7 @@ use crate::{BusError, Frame, Node, Timestamp, Transport};
 use dct_core::Event;
 use std::collections::VecDeque;
 use std::future::Future;
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 /// What a real-time run did, for the log line at exit.
 #[derive(Debug, Default, Clone, Copy)]
@@ -43,14 +43,16 @@ pub enum Timer {
 /// interface that goes down, a full queue) are logged and counted, and the loop goes
 /// on, so a node survives `ip link set vcan0 down` and resumes when it comes back up.
 ///
-/// Every event of the node goes to `on_event` as soon as the call that raised it
-/// returns.
+/// Every event of the node goes to `on_event` with the wall clock read as the call that
+/// raised it returned, before the frames that call queued go out, so on the candump clock
+/// an event comes before the frames it caused; `on_event` itself runs after they went
+/// out, so writing the event holds no frame back.
 pub async fn realtime<N: Node, T: Transport>(
     node: &mut N,
     transport: &mut T,
     timer: Timer,
     shutdown: impl Future<Output = ()>,
-    on_event: &mut impl FnMut(Event),
+    on_event: &mut impl FnMut(Event, SystemTime),
 ) -> RunStats {
     realtime_with(node, transport, &mut NoSide, timer, shutdown, on_event).await
 }
@@ -87,7 +89,7 @@ pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
     side: &mut S,
     timer: Timer,
     shutdown: impl Future<Output = ()>,
-    on_event: &mut impl FnMut(Event),
+    on_event: &mut impl FnMut(Event, SystemTime),
 ) -> RunStats {
     let start = tokio::time::Instant::now();
     let mut wake = match timer {
@@ -164,15 +166,31 @@ pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
                 }
             },
         }
+        let (raised, wall) = take_events(node);
         while let Some(f) = node.poll_transmit() {
             send_counted(transport, &f, &mut stats, &mut last_error_log).await;
         }
+        for e in raised {
+            on_event(e, wall);
+        }
         side.flush(node);
         while let Some(e) = node.poll_event() {
-            on_event(e);
+            on_event(e, SystemTime::now());
         }
     }
     stats
+}
+
+/// The events `node` has raised, and the wall clock now: taken before the frames the same
+/// call queued are sent, so that an event's stamp is not later than those frames on the
+/// bus (a LossDetected event stamped after the TCU_Status that reported the fault made
+/// that frame look like a fault with no cause).
+fn take_events<N: Node>(node: &mut N) -> (Vec<Event>, SystemTime) {
+    let mut raised = Vec::new();
+    while let Some(e) = node.poll_event() {
+        raised.push(e);
+    }
+    (raised, SystemTime::now())
 }
 
 /// Who sent a frame, by the DBC's transmitter of its ID. The order is the canonical
@@ -420,7 +438,7 @@ pub async fn lockstep<N: Node, T: Transport>(
     transport: &mut T,
     proto: &LockstepProtocol,
     shutdown: impl Future<Output = ()>,
-    on_event: &mut impl FnMut(Event),
+    on_event: &mut impl FnMut(Event, SystemTime),
 ) -> RunStats {
     let mut stats = RunStats::default();
     let mut last_error_log: Option<tokio::time::Instant> = None;
@@ -458,6 +476,7 @@ pub async fn lockstep<N: Node, T: Transport>(
                     break;
                 }
             }
+            let (raised, wall) = take_events(node);
             let mut sent = 0u32;
             while let Some(out) = node.poll_transmit() {
                 // A frame that did not go out is not counted: the receivers would wait for it.
@@ -465,8 +484,8 @@ pub async fn lockstep<N: Node, T: Transport>(
                     sent = sent.saturating_add(1);
                 }
             }
-            while let Some(e) = node.poll_event() {
-                on_event(e);
+            for e in raised {
+                on_event(e, wall);
             }
             let ack = (proto.ack)(number, sent);
             send_counted(transport, &ack, &mut stats, &mut last_error_log).await;
@@ -783,7 +802,7 @@ mod tests {
         };
         let proto = crate::lockstep::protocol(who);
         let shutdown = tokio::time::sleep(Duration::from_secs(1));
-        lockstep(&mut node, &mut bus, &proto, shutdown, &mut |_| {}).await;
+        lockstep(&mut node, &mut bus, &proto, shutdown, &mut |_, _| {}).await;
         (node.seen, bus.sent)
     }
 
@@ -1041,7 +1060,7 @@ mod tests {
             &mut port,
             Timer::Tokio,
             tokio::time::sleep(Duration::from_millis(995)),
-            &mut |_| {},
+            &mut |_, _| {},
         )
         .await;
         let mut n = 0;
@@ -1093,7 +1112,7 @@ mod tests {
             &mut port,
             Timer::Tokio,
             tokio::time::sleep(Duration::from_millis(95)),
-            &mut |_| {},
+            &mut |_, _| {},
         )
         .await;
         assert!(
@@ -1101,6 +1120,70 @@ mod tests {
             "{stats:?}"
         );
         assert_eq!(stats.max_cycle_work_at, Duration::from_millis(50));
+    }
+
+    /// Raises an event with each frame it queues (as the TCU raises LossDetected with
+    /// the TCU_Status reporting the fault), every 10 ms.
+    struct Reporter(Ticker, usize);
+    impl Node for Reporter {
+        fn handle_frame(&mut self, now: Timestamp, f: &Frame) {
+            self.0.handle_frame(now, f)
+        }
+        fn handle_timeout(&mut self, now: Timestamp) {
+            let before = self.0.out.len();
+            self.0.handle_timeout(now);
+            self.1 += self.0.out.len() - before;
+        }
+        fn poll_transmit(&mut self) -> Option<Frame> {
+            self.0.poll_transmit()
+        }
+        fn poll_timeout(&self) -> Option<Timestamp> {
+            self.0.poll_timeout()
+        }
+        fn poll_event(&mut self) -> Option<Event> {
+            self.1 = self.1.checked_sub(1)?;
+            Some(Event {
+                at: Duration::ZERO,
+                kind: dct_core::EventKind::LinkEstablished { message: "X" },
+            })
+        }
+    }
+
+    /// Notes the wall clock as each frame goes out.
+    struct Stamps(Vec<SystemTime>);
+    impl Transport for Stamps {
+        async fn send(&mut self, _: &Frame) -> Result<(), BusError> {
+            self.0.push(SystemTime::now());
+            Ok(())
+        }
+        async fn recv(&mut self) -> Result<Frame, BusError> {
+            std::future::pending().await
+        }
+        fn name(&self) -> &str {
+            "stamps"
+        }
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn an_event_is_stamped_before_the_frames_it_came_with_go_out() {
+        let mut node = Reporter(ticker(7, 10), 0);
+        let mut bus = Stamps(vec![]);
+        let mut walls = vec![];
+        realtime(
+            &mut node,
+            &mut bus,
+            Timer::Tokio,
+            tokio::time::sleep(Duration::from_millis(45)),
+            &mut |_, wall| walls.push(wall),
+        )
+        .await;
+        // Frames at 0, 10, 20, 30 and 40 ms, one event with each.
+        assert_eq!((walls.len(), bus.0.len()), (5, 5));
+        for (wall, sent) in walls.iter().zip(&bus.0) {
+            // Stamped at the event's call, so not after its frame left: an event
+            // written after the send (the stamp taken there) would be later.
+            assert!(wall <= sent, "{wall:?} after {sent:?}");
+        }
     }
 
     /// A side path that fails once, 5 ms in (a socket reporting a stored error).
@@ -1129,7 +1212,7 @@ mod tests {
             &mut FailsOnce(false),
             Timer::Tokio,
             tokio::time::sleep(Duration::from_millis(95)),
-            &mut |_| {},
+            &mut |_, _| {},
         )
         .await;
         assert_eq!(stats.receive_errors, 1);

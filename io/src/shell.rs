@@ -225,10 +225,12 @@ impl EventSink {
         })
     }
 
-    pub fn emit(&mut self, e: Event) {
+    /// Logs `e` and writes it with `wall`, the instant the node raised it (see
+    /// [`crate::run::realtime`]).
+    pub fn emit(&mut self, e: Event, wall: std::time::SystemTime) {
         log_event(&self.node, &e);
         if let Some(f) = &mut self.file {
-            let wall = std::time::SystemTime::now()
+            let wall = wall
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0.0, |d| d.as_secs_f64());
             let line = event_json(&self.node, &e, wall) + "\n";
@@ -449,7 +451,7 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
                 side,
                 Timer::Precise,
                 shutdown_signal(),
-                &mut |e| events.emit(e),
+                &mut |e, wall| events.emit(e, wall),
             )
             .await
         }
@@ -459,7 +461,7 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
                 transport,
                 Timer::Precise,
                 shutdown_signal(),
-                &mut |e| events.emit(e),
+                &mut |e, wall| events.emit(e, wall),
             )
             .await
         }
@@ -469,8 +471,8 @@ async fn run_on<N: Node, T: crate::Transport, S: Side<N>>(
                 Err(e) => tracing::warn!("lockstep: cannot pin to one CPU ({e}): on vcan this node's frames may reach the others out of order, which the step's frame count catches but a log's order within a step may show"),
             }
             tracing::info!("{name} running on {on} in lockstep time (waiting for SIM_Step)");
-            lockstep(node, transport, p, shutdown_signal(), &mut |e| {
-                events.emit(e)
+            lockstep(node, transport, p, shutdown_signal(), &mut |e, wall| {
+                events.emit(e, wall)
             })
             .await
         }
