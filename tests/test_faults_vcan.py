@@ -902,15 +902,29 @@ def analyse(c: Campaign) -> dict:
     # TCU's right answer to a forged gear that E2E could not catch (in a CI run, 1 impostor
     # claiming gears (7, 1) gave GearImplausible in 2 TCU_Status, which this check called
     # unexplained while it only knew losses).
+    # Losses before the judged window count too: one in the flood's first 0.1 s (not
+    # judged) still has its fault frames after it.
+    any_lost = sorted(t for n in PLANT_STATUS + (DRV.name,) for t in c.tcu_loss_times(n))
+
     def explained(m) -> bool:
-        if any(0 <= m.t - tl <= 0.5 for tl in lost_t):
+        if any(0 <= m.t - tl <= 0.5 for tl in any_lost):
             return True
         return int(m.sig["TCU_ActiveDtc"]) == DTC_GEAR and any(0 <= m.t - ti <= 0.5 for ti in impostors)
 
-    p5["unexplained_fault_frames"] = sum(1 for m in fl_st if m.sig["TCU_FaultActive"] and not explained(m))
-    if p5["unexplained_fault_frames"]:
-        fail(f"flood: TCU_FaultActive in {p5['unexplained_fault_frames']} TCU_Status with no loss or impostor "
-             "before them")
+    odd_faults = [m for m in fl_st if m.sig["TCU_FaultActive"] and not explained(m)]
+    p5["unexplained_fault_frames"] = len(odd_faults)
+    if odd_faults:
+        # Say which frames, their DTCs and the nearest loss or impostor either side, so that
+        # one failing run tells a late clear or a late event stamp from a fault with no cause.
+        def nearest(m) -> str:
+            ts = any_lost + impostors
+            if not ts:
+                return "no loss or impostor at all"
+            t = min(ts, key=lambda t: abs(m.t - t))
+            return f"{(m.t - t) * 1e3:+.1f} ms after the nearest loss or impostor"
+        said = [(round(m.t - t0, 3), hex(int(m.sig["TCU_ActiveDtc"])), nearest(m)) for m in odd_faults[:5]]
+        fail(f"flood: TCU_FaultActive in {len(odd_faults)} TCU_Status with no loss or impostor "
+             f"within 0.5 s before them (flood time, DTC, cause): {said}")
     r["flood"] = p5
 
     # --- 6. injection
