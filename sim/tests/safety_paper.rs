@@ -215,10 +215,12 @@ fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
 ///   (`PROPTEST_RNG_SEED=16` and `4`, 1024 timelines): released by position, the
 ///   off-going clutch dropped the engine's drag in its last 30-40 ms (32.0), and once it let
 ///   the drag fade instead, the on-coming plates, left at no force in the clearance,
-///   closed with a jump when the inertia phase first asked them for torque (30.1).
+///   closed with a jump when the inertia phase first asked them for torque (30.1);
+/// - [`FLOORED_DURING_AN_ENGAGEMENT`] (`PROPTEST_RNG_SEED=29`, 36.5).
 #[test]
 fn timelines_found_by_other_seeds_stay_within_the_invariants() {
-    let found: [&[Segment]; 16] = [
+    let found: [&[Segment]; 17] = [
+        FLOORED_DURING_AN_ENGAGEMENT,
         &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[
@@ -310,6 +312,52 @@ fn timelines_found_by_other_seeds_stay_within_the_invariants() {
         let (v, _) = drive(segments, &[]);
         assert!(v.is_empty(), "{segments:?}: {v:?}");
     }
+}
+
+/// A full-throttle launch, the foot off, P at full throttle at 57 km/h (the engine revs
+/// to its cut-off), D with the foot off (a rolling engagement of 4th), the pedal floored
+/// 0.9 s later while 4th's clutch slips, then M and D (found by `PROPTEST_RNG_SEED=29`).
+const FLOORED_DURING_AN_ENGAGEMENT: &[Segment] = &[
+    (2974, D, 100.0, 0.0),
+    (1559, D, 0.0, 0.0),
+    (656, D, 0.0, 0.0),
+    (2455, P, 100.0, 0.0),
+    (897, D, 0.0, 0.0),
+    (2659, D, 100.0, 0.0),
+    (3269, M, 100.0, 0.0),
+    (200, D, 100.0, 0.0),
+];
+
+/// The pedal floored during a rolling engagement: the engine may drive the slipping
+/// clutch with no more than the clutch carries at its holding force (234 Nm) less what
+/// pulls it down to the shaft. It drove it with up to 244 Nm: 4th's clutch slipped 2500
+/// rpm at its full 234 Nm for 3.5 s, the engagement's plan ran late and started again
+/// from the touch force, dropping 234 Nm in 0.12 s (36.5 m/s^3), and the even clutch took
+/// 404.6 kJ in 7.9 s of slip from the move to D on. Judged from the plant: the energy the
+/// clutches turn into heat, torque times slip speed, and the jerk invariants.
+#[test]
+fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_burning_the_clutch()
+{
+    let (tr, s, _) = run(FLOORED_DURING_AN_ENGAGEMENT, &[]);
+    let (v, _) = violations(&tr, &s);
+    assert!(v.is_empty(), "{v:?}");
+    // From the move to D with the foot off (7.64 s) to the end.
+    let heat_kj = |k: usize| {
+        tr.samples
+            .iter()
+            .filter(|x| x.t >= 7.64)
+            .map(|x| (x.clutch_torque_nm[k] * (x.engine_rpm - x.input_rpm[k])).abs())
+            .sum::<f64>()
+            * std::f64::consts::PI
+            / 30.0
+            * 1e-3 // 1 ms samples
+            * 1e-3
+    };
+    let (odd, even) = (heat_kj(0), heat_kj(1));
+    println!("slip energy from the move to D: odd clutch {odd:.1} kJ, even clutch {even:.1} kJ");
+    // 75.5 kJ measured (the engine pulled from 7000 rpm to 4th's 2200 along the plan,
+    // then the kick-down to 3rd), against 404.6 before.
+    assert!(even < 100.0, "{even:.1} kJ");
 }
 
 /// P with the foot lifted right after a full-throttle launch, the launch clutch still

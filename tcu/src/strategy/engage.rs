@@ -413,9 +413,19 @@ impl Strategy {
                     // The clutch torque that moves the engine along the plan: J
                     // dw/dt = Te - sign * Tc, plus feedback on the slip.
                     let (slip_ref, speed_up) = plan.at(t, self.cal.engine_inertia);
-                    let tc = sign
-                        * (i.engine_torque_nm - speed_up
-                            + self.cal.engage_slip_gain * (slip - slip_ref));
+                    let feedback = self.cal.engage_slip_gain * (slip - slip_ref);
+                    if sign > 0.0 {
+                        // No more than the clutch carries at its holding force can pull
+                        // the engine down: an engine driving harder than that, less what
+                        // the plan takes off its speed, never meets the shaft (full
+                        // throttle during a rolling engagement of 4th at 53 km/h: 2500
+                        // rpm of slip at the clutch's 234 Nm for 3.5 s, 61 kW, until
+                        // the late plan let go of it at once, 36.5 m/s^3). The car
+                        // feels the slipping clutch's torque, not the engine's.
+                        let most = self.cal.hold_force_n * self.cal.torque_per_newton;
+                        self.cap_torque((most + speed_up - feedback).max(0.0));
+                    }
+                    let tc = sign * (i.engine_torque_nm - speed_up + feedback);
                     // Rising no faster than a launch's clutch torque, from what the
                     // clutch carries: the first command at 10 km/h with the engine at
                     // 5500 rpm took 39 Nm in one cycle through 1st (45 m/s^3).
@@ -600,6 +610,34 @@ mod tests {
         s.out.clutch = [ClutchCmd::Open; 2];
         s.step_release(r.release_time[0] / 2, &i);
         assert!(close(force(s.out.clutch[0]), 1500.0), "{:?}", s.out.clutch);
+    }
+
+    #[test]
+    fn a_rolling_engagement_slipping_at_full_load_cuts_the_engine_so_the_clutch_can_pull_it_down() {
+        // 4th engaging at 53 km/h, the pedal floored meanwhile: the engine at 4500 rpm
+        // and 244 Nm over a shaft at 2000, the clutch at its 3000 N (234 Nm). The plan
+        // (2500 rpm at 2000 rpm/s: 1.25 s) is 0.1 s old.
+        let (mut s, mut i) = at(53.0, 450.0, 100.0);
+        i.engine_rpm = 4500.0;
+        i.input_rpm = [2800.0, 2000.0];
+        i.normal_force_n = [0.0, 3000.0];
+        i.engine_torque_nm = 244.0;
+        let e = Engage {
+            gear: 4,
+            stage: s.slip_stage(ms(0), 2500.0, 234.0),
+        };
+        s.step_engage(ms(100), &i, 1.0, e);
+        assert!(matches!(
+            s.engage.map(|e| e.stage),
+            Some(Stage::Slip { .. })
+        ));
+        assert!(close(force(s.out.clutch[1]), 3000.0), "{:?}", s.out.clutch);
+        // At 0.1 s the plan is at 2460.7 rpm and takes 16.4 Nm off the engine (0.2 kg
+        // m^2); 0.1 Nm/rpm on the 39.3 rpm behind it is 3.9 Nm more: the engine may
+        // drive with 234 - 16.4 - 3.9 = 213.7 Nm, so the clutch's 234 Nm pulls it down
+        // along the plan. Without the cap the engine's 244 Nm held it at 4500 rpm.
+        let limit = s.out.torque_limit_nm.expect("a torque limit");
+        assert!((limit - 213.7).abs() < 0.05, "{limit} Nm");
     }
 
     #[test]
