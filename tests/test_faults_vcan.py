@@ -845,7 +845,7 @@ def analyse(c: Campaign) -> dict:
     # errors in the state machine's window of 4 made it INVALID, the TCU dropped the next
     # two genuine frames as its DBC says, and rightly raised DriverInputsLost for 3
     # TCU_Status, which this check called unexplained while it knew only plant losses.)
-    losses, unexplained, lost_t = [], [], []
+    losses, unexplained = [], []
     for n in PLANT_STATUS + (DRV.name,):
         msg = DB.get_message_by_name(n)
         lost_at = c.tcu_loss_times(n)
@@ -881,7 +881,6 @@ def analyse(c: Campaign) -> dict:
             gap = tl - before[-1] if before else float("inf")
             entry = (n, round(tl - t0, 3), round(gap * 1e3, 1))
             losses.append(entry)
-            lost_t.append(tl)
             if gap < 0.025 - TCU_LATE_S:
                 unexplained.append(entry)
     p5["losses"] = sorted(losses, key=lambda x: x[1])
@@ -902,9 +901,10 @@ def analyse(c: Campaign) -> dict:
     # TCU's right answer to a forged gear that E2E could not catch (in a CI run, 1 impostor
     # claiming gears (7, 1) gave GearImplausible in 2 TCU_Status, which this check called
     # unexplained while it only knew losses).
-    # Losses before the judged window count too: one in the flood's first 0.1 s (not
-    # judged) still has its fault frames after it.
-    any_lost = sorted(t for n in PLANT_STATUS + (DRV.name,) for t in c.tcu_loss_times(n))
+    # Losses up to 0.5 s before the judged window explain too: one in the flood's first 0.1 s
+    # still has its fault frames after it. They are not judged real above, because the
+    # refusals that check takes out of the accepted frames are counted in the window only.
+    any_lost = sorted(t for n in PLANT_STATUS + (DRV.name,) for t in c.tcu_loss_times(n) if t0 - 0.5 <= t < t1)
 
     def explained(m) -> bool:
         if any(0 <= m.t - tl <= 0.5 for tl in any_lost):
@@ -914,17 +914,19 @@ def analyse(c: Campaign) -> dict:
     odd_faults = [m for m in fl_st if m.sig["TCU_FaultActive"] and not explained(m)]
     p5["unexplained_fault_frames"] = len(odd_faults)
     if odd_faults:
-        # Say which frames, their DTCs and the nearest loss or impostor either side, so that
-        # one failing run tells a late clear or a late event stamp from a fault with no cause.
+        # Say which frames, their DTCs and the nearest loss (or impostor, for GearImplausible)
+        # either side, so that one failing run tells a late clear or a late event stamp from a
+        # fault with no cause.
         def nearest(m) -> str:
-            ts = any_lost + impostors
+            ts = any_lost + (impostors if int(m.sig["TCU_ActiveDtc"]) == DTC_GEAR else [])
             if not ts:
                 return "no loss or impostor at all"
             t = min(ts, key=lambda t: abs(m.t - t))
-            return f"{(m.t - t) * 1e3:+.1f} ms after the nearest loss or impostor"
+            d = (m.t - t) * 1e3
+            return f"{abs(d):.1f} ms {'after' if d >= 0 else 'before'} the nearest loss or impostor"
         said = [(round(m.t - t0, 3), hex(int(m.sig["TCU_ActiveDtc"])), nearest(m)) for m in odd_faults[:5]]
         fail(f"flood: TCU_FaultActive in {len(odd_faults)} TCU_Status with no loss or impostor "
-             f"within 0.5 s before them (flood time, DTC, cause): {said}")
+             f"within 0.5 s before them (s from the judged window's start, DTC, cause): {said}")
     r["flood"] = p5
 
     # --- 6. injection

@@ -174,6 +174,7 @@ pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
             on_event(e, wall);
         }
         side.flush(node);
+        // No side path raises events on a flush today; one that did would have them here.
         while let Some(e) = node.poll_event() {
             on_event(e, SystemTime::now());
         }

@@ -9,7 +9,7 @@
 //! - **jerk**: after a selector move, at any speed and pedal, once the drive has
 //!   settled, the car's jerk stays within a stated bound.
 use dct_actuator::Variant;
-use dct_sim::paper::{paper_calibration, run_script, Trace};
+use dct_sim::paper::{paper_calibration, run_script, Trace, SAMPLE_S};
 use dct_sim::DriverScript;
 mod paper_drives;
 use paper_drives::{script, segment, Segment, D, ENGINE_LIMIT_RPM, M, N, P, STALL_RPM};
@@ -350,7 +350,7 @@ fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_b
             .sum::<f64>()
             * std::f64::consts::PI
             / 30.0
-            * 1e-3 // 1 ms samples
+            * SAMPLE_S
             * 1e-3
     };
     let (odd, even) = (heat_kj(0), heat_kj(1));

@@ -13,7 +13,8 @@
 //!
 //! From the slip on, the engine torque limit rises at a steady rate from what the
 //! clutch carried, until it no longer limits: the drive comes back as a ramp, not a
-//! step. D again while the clutch is still being let go (N for half a second) takes
+//! step. While the clutch pulls the engine down, the limit is also no more than the
+//! clutch can carry at its holding force less what the plan takes off the engine. D again while the clutch is still being let go (N for half a second) takes
 //! that clutch over where it is.
 use super::shift::KissApproach;
 use super::slip_plan::{bounded_torque, ramp, SlipPlan};
