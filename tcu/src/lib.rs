@@ -755,11 +755,10 @@ impl Tcu {
         }
     }
 
-    /// Takes the reported engaged gears that the TCU's own commands explain; for the
-    /// others the TCU keeps its gear and raises `GearImplausible` (healed once both
-    /// shafts report plausibly again).
-    /// Checks the reported engaged gears against the TCU's commands; false (and DTC
-    /// GearImplausible) when a shaft reports a gear they do not explain.
+    /// Takes the reported engaged gears that the TCU's own commands explain; for a
+    /// shaft reporting a gear they do not, the TCU keeps its gear, raises
+    /// `GearImplausible` (healed once both shafts report plausibly again) and returns
+    /// false.
     fn engaged(&mut self, now: Timestamp, reported: [u8; 2]) -> bool {
         let verdicts = self.gears.check(now, reported);
         self.inputs.engaged = verdicts.map(Verdict::gear);
