@@ -108,6 +108,22 @@ def _paddle_hold(text: str) -> float:
     return value
 
 
+def paddle_spacing_error(paddles: Sequence[Paddle], hold: float, period: float) -> str | None:
+    """Why two of `paddles`, each held `hold` s, would not be two requests, or None. The TCU
+    acts on a rising edge of a value two DRV_Inputs frames in a row carry (every `period`
+    s), so two frames of None must come between two requests: the scenario files' rule.
+    Closer, the requests merge into one or the second is missed."""
+    ordered = sorted(paddles, key=lambda q: q.at)
+    for prev, nxt in zip(ordered, ordered[1:]):
+        released = prev.at + hold
+        if nxt.at < released + 2.0 * period - 1e-9:
+            return (f"--paddle {nxt.request.lower()}@{nxt.at:g} starts less than two cycles "
+                    f"({2.0 * period * 1e3:g} ms) after --paddle {prev.request.lower()}@{prev.at:g} is released "
+                    f"at {released:g} s (--paddle-hold {hold:g}): the TCU needs two frames of None between "
+                    f"two requests")
+    return None
+
+
 def _nonneg(text: str) -> float:
     try:
         value = float(text)
@@ -141,7 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--paddle", type=_paddle, action="append", default=[], metavar="up@S|down@S",
-        help="paddle request at S seconds from start (repeatable; the TCU honours it in M only)",
+        help="paddle request at S seconds from start (repeatable, each starting at least --paddle-hold plus "
+             "two cycles, 0.02 s, after the one before; the TCU honours it in M only)",
     )
     p.add_argument("--paddle-hold", type=_paddle_hold, default=0.1, metavar="S",
                    help="how long each paddle request is held, at least two cycles, 0.02 s (default: %(default)s)")
@@ -369,7 +386,8 @@ def stop_on_signals() -> Iterator[_Stop]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.e2e == "autosar-e2e":
         try:
             import e2e.p01  # noqa: F401
@@ -377,6 +395,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("dct-drive: --e2e autosar-e2e needs the autosar-e2e package: pip install autosar-e2e", file=sys.stderr)
             return 2
     db = load_db_or_exit(args.dbc, "dct-drive")
+    spacing = paddle_spacing_error(args.paddle, args.paddle_hold, db.get_message_by_name(MESSAGE).cycle_time / 1000.0)
+    if spacing is not None:
+        parser.error(spacing)
     plan = Plan(args.selector, args.throttle, args.brake, args.selector_delay, args.throttle_delay,
                 tuple(args.paddle), args.paddle_hold, args.grade)
     channel = args.channel or default_channel(args.interface)

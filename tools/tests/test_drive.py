@@ -97,6 +97,21 @@ def test_paddle_held_for_hold_time():
     assert plan.signals(2.10)["DRV_ShiftRequest"] == "None"
 
 
+def test_paddles_closer_than_two_cycles_of_none_are_refused_before_the_bus_opens(capsys):
+    """Up at 2.0 s held 0.1 s is released at 2.1 s; the TCU needs frames of None at 2.10
+    and 2.11, so a second request may start at 2.12 s and no earlier."""
+    assert drive.paddle_spacing_error((drive.Paddle("Up", 2.0), drive.Paddle("Up", 2.12)), 0.1, 0.01) is None
+    err = drive.paddle_spacing_error((drive.Paddle("Up", 2.11), drive.Paddle("Down", 2.0)), 0.1, 0.01)
+    assert err is not None and "--paddle up@2.11" in err and "down@2 is released at 2.1 s" in err
+    plan = drive.Plan(selector="M", paddles=(drive.Paddle("Up", 2.0), drive.Paddle("Up", 2.11)), paddle_hold=0.1)
+    # what the refused spacing would send: one frame of None, a request the TCU does not see
+    assert [plan.signals(t / 100)["DRV_ShiftRequest"] for t in (209, 210, 211)] == ["Up", "None", "Up"]
+    with pytest.raises(SystemExit) as exc:
+        drive.main(["--interface", "no-such-interface", "--selector", "M", "--paddle", "up@2", "--paddle", "up@2.11"])
+    assert exc.value.code == 2
+    assert "less than two cycles (20 ms) after --paddle up@2 is released at 2.1 s" in capsys.readouterr().err
+
+
 def test_unopenable_interface_is_one_line_error(capsys):
     assert drive.main(["--interface", "no-such-interface", "--duration", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
