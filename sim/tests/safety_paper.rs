@@ -338,7 +338,7 @@ const FLOORED_DURING_AN_ENGAGEMENT: &[Segment] = &[
 #[test]
 fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_burning_the_clutch()
 {
-    let (tr, s, _) = run(FLOORED_DURING_AN_ENGAGEMENT, &[]);
+    let (tr, s, end) = run(FLOORED_DURING_AN_ENGAGEMENT, &[]);
     let (v, _) = violations(&tr, &s);
     assert!(v.is_empty(), "{v:?}");
     // From the move to D with the foot off (7.64 s) to the end.
@@ -354,10 +354,17 @@ fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_b
             * 1e-3
     };
     let (odd, even) = (heat_kj(0), heat_kj(1));
-    println!("slip energy from the move to D: odd clutch {odd:.1} kJ, even clutch {even:.1} kJ");
+    let jerk = peak_jerk(&tr, &tr.jerk(), 7.64, end.as_secs_f64());
+    println!("from the move to D: slip energy odd clutch {odd:.1} kJ, even clutch {even:.1} kJ; jerk {jerk:.2} m/s^3");
     // 75.5 kJ measured (the engine pulled from 7000 rpm to 4th's 2200 along the plan,
     // then the kick-down to 3rd), against 404.6 before.
     assert!(even < 100.0, "{even:.1} kJ");
+    let said_jerk = dct_sim::readme::number_after("the engine comes down along the plan, ");
+    let said_kj = dct_sim::readme::number_after("m/s^3 at most and ");
+    assert!(
+        (said_jerk - jerk).abs() < 0.051 && (said_kj - even).abs() < 0.051,
+        "README {said_jerk} m/s^3, {said_kj} kJ; this run {jerk:.2} m/s^3, {even:.2} kJ"
+    );
 }
 
 /// P with the foot lifted right after a full-throttle launch, the launch clutch still
