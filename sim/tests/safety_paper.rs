@@ -216,11 +216,21 @@ fn d_after_n_or_p_with_the_pedal_held_launches_within_the_jerk_bound() {
 ///   off-going clutch dropped the engine's drag in its last 30-40 ms (32.0), and once it let
 ///   the drag fade instead, the on-coming plates, left at no force in the clearance,
 ///   closed with a jump when the inertia phase first asked them for torque (30.1);
-/// - [`FLOORED_DURING_AN_ENGAGEMENT`] (`PROPTEST_RNG_SEED=29`, 36.5).
+/// - [`FLOORED_DURING_AN_ENGAGEMENT`] (`PROPTEST_RNG_SEED=29`, 36.5);
+/// - [`FOOT_LIFTED_IN_A_REVVED_LAUNCH`] (`PROPTEST_RNG_SEED=30`, 31.2), and P at full
+///   throttle for 0.46 s, D at 68 % for 0.59 s, M with the foot off, then D
+///   (`PROPTEST_RNG_SEED=13`, 30.2): the same lock.
 #[test]
 fn timelines_found_by_other_seeds_stay_within_the_invariants() {
-    let found: [&[Segment]; 17] = [
+    let found: [&[Segment]; 19] = [
         FLOORED_DURING_AN_ENGAGEMENT,
+        FOOT_LIFTED_IN_A_REVVED_LAUNCH,
+        &[
+            (461, P, 100.0, 0.0),
+            (590, D, 68.29068065554434, 0.0),
+            (500, M, 0.0, 0.0),
+            (200, D, 0.0, 0.0),
+        ],
         &[(2550, D, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[(2881, M, 100.0, 0.0), (200, P, 100.0, 0.0)],
         &[
@@ -364,6 +374,52 @@ fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_b
     assert!(
         (said_jerk - jerk).abs() < 0.051 && (said_kj - even).abs() < 0.051,
         "README {said_jerk} m/s^3, {said_kj} kJ; this run {jerk:.2} m/s^3, {even:.2} kJ"
+    );
+}
+
+/// P at full throttle (the engine at its cut-off), D at full throttle for 0.77 s (a
+/// revved launch), M with the foot off while the launch clutch still slips, then D (found
+/// by `PROPTEST_RNG_SEED=30`).
+const FOOT_LIFTED_IN_A_REVVED_LAUNCH: &[Segment] = &[
+    (1061, P, 100.0, 0.0),
+    (770, D, 100.0, 0.0),
+    (611, M, 0.0, 0.0),
+    (200, D, 0.0, 0.0),
+];
+
+/// The foot lifted during a revved launch: the clutch's torque must be gone before the
+/// falling engine meets its shaft. It was not: the command, held up by the engine's
+/// torque as still reported (it lags the pedal), fell at the actuator's pace, the plates
+/// held 430 N when the engine crossed the shaft's speed, and the clutch torque swung from
+/// +60 to -24 Nm in 0.12 s (31.2 m/s^3 after the move to D). Judged from the plant: the
+/// plates' force as the engine crosses the shaft's speed, and the jerk from the move to D.
+#[test]
+fn the_foot_lifted_during_a_revved_launch_lets_the_clutch_go_before_the_engine_meets_the_shaft() {
+    let (tr, s, end) = run(FOOT_LIFTED_IN_A_REVVED_LAUNCH, &[]);
+    let (v, _) = violations(&tr, &s);
+    assert!(v.is_empty(), "{v:?}");
+    // The foot comes off at 2.331 s; the first sample after it with the engine at or
+    // under the odd shaft's speed.
+    let crossing = tr
+        .samples
+        .iter()
+        .find(|x| x.t > 2.331 && x.engine_rpm <= x.input_rpm[0])
+        .expect("the engine meets the shaft");
+    let jerk = peak_jerk(&tr, &tr.jerk(), 2.942, end.as_secs_f64());
+    println!(
+        "engine at the shaft's speed at {:.3} s ({:.0} rpm): {:.0} N on the plates; jerk from the move to D {jerk:.2} m/s^3",
+        crossing.t, crossing.engine_rpm, crossing.normal_force_n[0]
+    );
+    assert!(
+        crossing.normal_force_n[0] < 100.0,
+        "{:.0} N",
+        crossing.normal_force_n[0]
+    );
+    assert!(jerk < 15.0, "{jerk:.2} m/s^3");
+    let said = dct_sim::readme::number_after("and the jerk from the move to D is ");
+    assert!(
+        (said - jerk).abs() < 0.051,
+        "README {said} m/s^3, this run {jerk:.2}"
     );
 }
 

@@ -231,7 +231,18 @@ impl Strategy {
         let slip = i.engine_rpm - i.input_rpm[k];
         let torque = if slip > 0.0 {
             let j = self.cal.engine_inertia;
-            let locked = i.engine_torque_nm - j * self.input_rate[k] * RAD_S_PER_RPM;
+            // With the foot off, the locked value is taken from the engine's torque to
+            // come, its drag (under nothing), not the torque it still reports: that lags
+            // the pedal, and a command held up by it fell too late, at the actuator's pace
+            // (the revved launch, foot lifted in M: the plates locked with 30 Nm on them,
+            // the clutch torque from +60 to -24 Nm in 0.12 s, 31.2 m/s^3,
+            // `PROPTEST_RNG_SEED=30`).
+            let engine_nm = if pedal {
+                i.engine_torque_nm
+            } else {
+                i.engine_torque_nm.min(0.0)
+            };
+            let locked = engine_nm - j * self.input_rate[k] * RAD_S_PER_RPM;
             let sync = locked
                 + j * (slip / self.cal.sync_approach.as_secs_f64() + self.cal.sync_min_rate_rpm_s)
                     * RAD_S_PER_RPM;
@@ -314,6 +325,33 @@ mod tests {
         assert_eq!(limit(&mut s, &i, 6650.0, 30), Some(0.5 * full));
         s.gear = 5;
         assert_ne!(limit(&mut s, &i, 6650.0, 40), Some(0.5 * full));
+    }
+
+    #[test]
+    fn with_the_foot_off_a_revved_launch_sheds_its_torque_whatever_the_engine_still_reports() {
+        // A revved launch in 1st, the foot just lifted: the engine at 2500 rpm over the
+        // shaft's 1500, 1700 N (132.6 Nm) on the plates. The engine's torque lags the
+        // pedal: it may still report 85 Nm, or already its drag, -16 Nm.
+        let command = |engine_nm: f64| {
+            let mut s = Strategy {
+                gear: 1,
+                revved_launch: true,
+                ..Strategy::default()
+            };
+            let mut i = rolling(Selector::D, road_kmh(&s.cal, 1500.0, 1));
+            i.engaged = [1, 2];
+            i.engine_rpm = 2500.0;
+            i.input_rpm = [1500.0, 0.0];
+            i.normal_force_n = [1700.0, 0.0];
+            i.engine_torque_nm = engine_nm;
+            force(s.step(Duration::from_secs(3), &i).clutch[0])
+        };
+        // Either way the command falls as fast as it may, 12 Nm (600 Nm/s for 20 ms)
+        // under what the plates carry: 120.6 Nm. (Taken from the 85 Nm, the torque
+        // once locked would be 85 Nm and the command would rise to 144.6.)
+        let floor = (1700.0 * 0.078 - 12.0) / 0.078;
+        assert!((command(85.0) - floor).abs() < 1e-6, "{}", command(85.0));
+        assert!((command(-16.0) - floor).abs() < 1e-6, "{}", command(-16.0));
     }
 
     /// Standing in D with 1st and 2nd engaged, engine at 1000 rpm.
