@@ -36,6 +36,14 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _comm(pid: int) -> str | None:
+    """The command name of `pid` (/proc/PID/comm), None once it is gone."""
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip()
+    except FileNotFoundError:
+        return None
+
+
 def _survives_its_starter(cmd: list[str], tmp_path: Path) -> bool:
     pid_file = tmp_path / f"pid{len(list(tmp_path.iterdir()))}"  # one per call
     starter = subprocess.Popen([sys.executable, "-c", STARTER, str(pid_file), json.dumps(cmd)])
@@ -45,7 +53,11 @@ def _survives_its_starter(cmd: list[str], tmp_path: Path) -> bool:
             assert time.monotonic() < deadline, "the starter never started its child"
             time.sleep(0.05)
         pid = int(pid_file.read_text())
-        assert _alive(pid)
+        # Killed before the exec chain (setpriv, unshare, sh, chrt) has reached `sleep`,
+        # the starter could die before setpriv set the signal: wait for the end of it.
+        while _comm(pid) != "sleep":
+            assert time.monotonic() < deadline, f"the child never became sleep: {_comm(pid)!r}"
+            time.sleep(0.01)
     finally:
         starter.kill()
         starter.wait()

@@ -351,11 +351,12 @@ fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_b
     let (tr, s, end) = run(FLOORED_DURING_AN_ENGAGEMENT, &[]);
     let (v, _) = violations(&tr, &s);
     assert!(v.is_empty(), "{v:?}");
-    // From the move to D with the foot off (7.64 s) to the end.
+    // From the move to D with the foot off (8.144 s: the script starts with 0.5 s in P)
+    // to the end.
     let heat_kj = |k: usize| {
         tr.samples
             .iter()
-            .filter(|x| x.t >= 7.64)
+            .filter(|x| x.t >= 8.144)
             .map(|x| (x.clutch_torque_nm[k] * (x.engine_rpm - x.input_rpm[k])).abs())
             .sum::<f64>()
             * std::f64::consts::PI
@@ -364,7 +365,7 @@ fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_b
             * 1e-3
     };
     let (odd, even) = (heat_kj(0), heat_kj(1));
-    let jerk = peak_jerk(&tr, &tr.jerk(), 7.64, end.as_secs_f64());
+    let jerk = peak_jerk(&tr, &tr.jerk(), 8.144, end.as_secs_f64());
     println!("from the move to D: slip energy odd clutch {odd:.1} kJ, even clutch {even:.1} kJ; jerk {jerk:.2} m/s^3");
     // 75.5 kJ measured (the engine pulled from 7000 rpm to 4th's 2200 along the plan,
     // then the kick-down to 3rd), against 404.6 before.

@@ -20,6 +20,7 @@ On the end of --duration, SIGINT or SIGTERM a final frame with throttle 0 is sen
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -74,9 +75,12 @@ def _paddle(text: str) -> Paddle:
     if not sep or direction.lower() not in names:
         raise argparse.ArgumentTypeError(f"expected up@SECONDS or down@SECONDS, got {text!r}")
     try:
-        return Paddle(names[direction.lower()], float(at))
+        t = float(at)
     except ValueError:
         raise argparse.ArgumentTypeError(f"bad time in {text!r}") from None
+    if not math.isfinite(t) or t < 0:
+        raise argparse.ArgumentTypeError(f"time in {text!r} is not a number of seconds from the start, 0 or more")
+    return Paddle(names[direction.lower()], t)
 
 
 def _grade(text: str) -> float:

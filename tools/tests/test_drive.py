@@ -118,7 +118,8 @@ def test_unopenable_interface_is_one_line_error(capsys):
     assert len(err) == 1 and err[0].startswith("dct-drive: cannot open no-such-interface channel vcan0")
 
 
-@pytest.mark.parametrize("argv", [["--throttle", "120"], ["--selector", "X"], ["--paddle", "sideways@1"]])
+@pytest.mark.parametrize("argv", [["--throttle", "120"], ["--selector", "X"], ["--paddle", "sideways@1"],
+                                  ["--paddle", "up@-0.05"], ["--paddle", "up@nan"], ["--paddle", "down@inf"]])
 def test_bad_arguments(argv):
     with pytest.raises(SystemExit) as exc:
         drive.main(argv)

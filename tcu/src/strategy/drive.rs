@@ -233,10 +233,10 @@ impl Strategy {
             let j = self.cal.engine_inertia;
             // With the foot off, the locked value is taken from the engine's torque to
             // come, its drag (under nothing), not the torque it still reports: that lags
-            // the pedal, and a command held up by it fell too late, at the actuator's pace
-            // (the revved launch, foot lifted in M: the plates locked with 30 Nm on them,
-            // the clutch torque from +60 to -24 Nm in 0.12 s, 31.2 m/s^3,
-            // `PROPTEST_RNG_SEED=30`).
+            // the pedal, and a command held up by it fell too late, at the actuator's
+            // pace (the revved launch, foot lifted in M: the plates held 430 N as the
+            // engine met the shaft, the clutch torque from +60 to -24 Nm in 0.12 s, 31.2
+            // m/s^3, `PROPTEST_RNG_SEED=30`).
             let engine_nm = if pedal {
                 i.engine_torque_nm
             } else {
