@@ -19,20 +19,21 @@ import pytest
 NETNS_SETUP = "ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec \"$@\""
 
 
-def die_with_parent() -> list[str]:
+def die_with_parent_prefix() -> list[str]:
     """``setpriv --pdeathsig TERM`` (util-linux) where it is installed: the command it
     starts gets SIGTERM when the process that started it dies. A pytest killed mid-run
     (its fixtures never torn down) otherwise left the namespace's runner and its
     SCHED_FIFO ``tcu`` and ``plant`` running, and the next suite's real-time tests
     failed beside them. The signal survives the exec chain up to the node
-    (unshare, sh's exec, chrt), none of them set-user-ID."""
+    (unshare, sh's exec, chrt), none of them set-user-ID. (A child that a Python
+    process starts itself gets the same from ``preexec_fn=dct_tools.die_with_parent``.)"""
     return ["setpriv", "--pdeathsig", "TERM"] if shutil.which("setpriv") else []
 
 
 def in_private_netns(*cmd: str) -> list[str]:
     """CMD run in a fresh network namespace holding loopback and its multicast route;
-    it ends with the process that starts it (die_with_parent)."""
-    return [*die_with_parent(), "unshare", "--net", "sh", "-c", NETNS_SETUP, "sh", *cmd]
+    it ends with the process that starts it (die_with_parent_prefix)."""
+    return [*die_with_parent_prefix(), "unshare", "--net", "sh", "-c", NETNS_SETUP, "sh", *cmd]
 
 
 #: Where the real-time tests on the host run `tcu` and `plant`: SCHED_FIFO 60, the
@@ -47,12 +48,12 @@ NODE_RT_PRIORITY = 60
 
 
 def node_prefix() -> list[str]:
-    """What goes in front of a node's command line: die_with_parent, then
+    """What goes in front of a node's command line: die_with_parent_prefix, then
     ``chrt -f NODE_RT_PRIORITY`` where this process may set it (root)."""
     cmd = ["chrt", "-f", str(NODE_RT_PRIORITY)]
     if shutil.which("chrt") and subprocess.run([*cmd, "true"], capture_output=True).returncode == 0:
-        return [*die_with_parent(), *cmd]
-    return die_with_parent()
+        return [*die_with_parent_prefix(), *cmd]
+    return die_with_parent_prefix()
 
 
 def private_netns_possible() -> bool:

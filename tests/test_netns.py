@@ -72,7 +72,7 @@ def _survives_its_starter(cmd: list[str], tmp_path: Path) -> bool:
 
 
 def test_a_node_dies_with_the_process_that_started_it(tmp_path):
-    assert netns.die_with_parent(), "setpriv (util-linux) is not installed"
+    assert netns.die_with_parent_prefix(), "setpriv (util-linux) is not installed"
     assert not _survives_its_starter([*netns.node_prefix(), "sleep", "60"], tmp_path)
     # the check itself: without the prefix the same child outlives its starter
     assert _survives_its_starter(["sleep", "60"], tmp_path)

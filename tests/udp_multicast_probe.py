@@ -25,7 +25,7 @@ import can
 from can.interfaces.udp_multicast.bus import GeneralPurposeUdpMulticastBus
 from can.interfaces.udp_multicast.utils import pack_message
 
-from dct_tools import load_db
+from dct_tools import die_with_parent, load_db
 from dct_tools.drive import E2ESender, Plan, Stats
 
 PORT = 43113
@@ -104,15 +104,6 @@ def inject(raw: GeneralPurposeUdpMulticastBus, drv_id: int) -> None:
     raw.send(pack_message(can.Message(arbitration_id=0x4, is_error_frame=True, dlc=8, data=bytes(8))))
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when the probe dies, so that a probe killed
-    by the test's timeout leaves no node running in the namespace."""
-    import ctypes
-
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--bin-dir", type=Path, required=True)
@@ -139,9 +130,9 @@ def main() -> int:
     rt = json.loads(args.node_prefix)
     procs = {
         "plant": subprocess.Popen([*rt, str(args.bin_dir / "plant"), "--iface", iface],
-                                  stderr=logs["plant"].open("w"), preexec_fn=_die_with_parent),
+                                  stderr=logs["plant"].open("w"), preexec_fn=die_with_parent),
         "tcu": subprocess.Popen([*rt, str(args.bin_dir / "tcu"), "--iface", iface, "--events", str(events)],
-                                stderr=logs["tcu"].open("w"), preexec_fn=_die_with_parent),
+                                stderr=logs["tcu"].open("w"), preexec_fn=die_with_parent),
     }
     result: dict = {"python_can": can.__version__}
     try:

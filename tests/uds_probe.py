@@ -42,7 +42,7 @@ from udsoncan.client import Client
 from udsoncan.connections import IsoTPSocketConnection, PythonIsoTpConnection
 from udsoncan.exceptions import TimeoutException
 
-from dct_tools import load_db
+from dct_tools import die_with_parent, load_db
 from dct_tools.drive import E2ESender, Plan, Stats
 from dct_tools.simlink import LinkBus, SimIsoTpConnection, SimLink
 
@@ -212,12 +212,6 @@ class Tester:
         self.log.append({"name": name, "req": req.hex(), "resp": resp.hex() if resp else None,
                          "others": others, "t_req": t, "t_resp": self.clock.time()})
         return resp
-
-
-def _die_with_parent() -> None:
-    import ctypes
-
-    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def standing(t: Tester, desc: dict, out: dict) -> None:
@@ -527,7 +521,7 @@ def main() -> int:
     def start(name: str) -> None:
         extra = ["--clutch-wear", CLUTCH_WEAR] if name == "plant" else []
         procs[name] = subprocess.Popen([*rt, str(args.bin_dir / name), "--iface", iface, *extra],
-                                       stderr=logs[name].open("a"), preexec_fn=_die_with_parent)
+                                       stderr=logs[name].open("a"), preexec_fn=die_with_parent)
 
     def kill_plant() -> None:
         procs["plant"].kill()

@@ -166,32 +166,34 @@ pub async fn realtime_with<N: Node, T: Transport, S: Side<N>>(
                 }
             },
         }
-        let (raised, wall) = take_events(node);
+        let raised = take_events(node);
         while let Some(f) = node.poll_transmit() {
             send_counted(transport, &f, &mut stats, &mut last_error_log).await;
         }
-        for e in raised {
+        for (e, wall) in raised {
             on_event(e, wall);
         }
         side.flush(node);
         // No side path raises events on a flush today; one that did would have them here.
-        while let Some(e) = node.poll_event() {
-            on_event(e, SystemTime::now());
+        for (e, wall) in take_events(node) {
+            on_event(e, wall);
         }
     }
     stats
 }
 
-/// The events `node` has raised, and the wall clock now: taken before the frames the same
-/// call queued are sent, so that an event's stamp is not later than those frames on the
-/// bus (a LossDetected event stamped after the TCU_Status that reported the fault made
-/// that frame look like a fault with no cause).
-fn take_events<N: Node>(node: &mut N) -> (Vec<Event>, SystemTime) {
+/// The events `node` has raised, each with the wall clock as the first was taken: taken
+/// before the frames the same call queued are sent, so that an event's stamp is not
+/// later than those frames on the bus (a LossDetected event stamped after the
+/// TCU_Status that reported the fault made that frame look like a fault with no cause).
+/// A cycle without events reads no clock and allocates nothing.
+fn take_events<N: Node>(node: &mut N) -> Vec<(Event, SystemTime)> {
     let mut raised = Vec::new();
+    let mut wall = None;
     while let Some(e) = node.poll_event() {
-        raised.push(e);
+        raised.push((e, *wall.get_or_insert_with(SystemTime::now)));
     }
-    (raised, SystemTime::now())
+    raised
 }
 
 /// Who sent a frame, by the DBC's transmitter of its ID. The order is the canonical
@@ -477,7 +479,7 @@ pub async fn lockstep<N: Node, T: Transport>(
                     break;
                 }
             }
-            let (raised, wall) = take_events(node);
+            let raised = take_events(node);
             let mut sent = 0u32;
             while let Some(out) = node.poll_transmit() {
                 // A frame that did not go out is not counted: the receivers would wait for it.
@@ -485,7 +487,7 @@ pub async fn lockstep<N: Node, T: Transport>(
                     sent = sent.saturating_add(1);
                 }
             }
-            for e in raised {
+            for (e, wall) in raised {
                 on_event(e, wall);
             }
             let ack = (proto.ack)(number, sent);

@@ -43,3 +43,14 @@ pub fn number_after(anchor: &str) -> f64 {
         .parse()
         .unwrap_or_else(|_| panic!("README: {word:?} after {anchor:?} is no number"))
 }
+
+/// Fails the calling test unless the README's figure after `anchor` ([`number_after`])
+/// is within `tolerance` of `measured`, what the test's fresh run gives.
+#[track_caller]
+pub fn assert_figure(anchor: &str, measured: f64, tolerance: f64) {
+    let said = number_after(anchor);
+    assert!(
+        (said - measured).abs() < tolerance,
+        "README: {said} after {anchor:?}; this run {measured}"
+    );
+}

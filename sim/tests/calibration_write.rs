@@ -84,14 +84,8 @@ fn written_phase_times_set_the_upshift_handover_the_plant_sees() {
         "inertia phase {d:?} -> {w:?}"
     );
     // The README gives what this run measures, to the millisecond step of the samples.
-    let longer = dct_sim::readme::number_after("the on-coming clutch takes");
-    let later = dct_sim::readme::number_after("torque and locks");
-    assert!(
-        (longer - 1e3 * (w.0 - d.0)).abs() < 1.5 && (later - 1e3 * (w.1 - d.1)).abs() < 1.5,
-        "README: {longer} ms longer, {later} ms later; this run {:.0} and {:.0} ms",
-        1e3 * (w.0 - d.0),
-        1e3 * (w.1 - d.1)
-    );
+    dct_sim::readme::assert_figure("the on-coming clutch takes", 1e3 * (w.0 - d.0), 1.5);
+    dct_sim::readme::assert_figure("torque and locks", 1e3 * (w.1 - d.1), 1.5);
 }
 
 #[test]

@@ -10,6 +10,7 @@
 //!   settled, the car's jerk stays within a stated bound.
 use dct_actuator::Variant;
 use dct_sim::paper::{paper_calibration, run_script, Trace, SAMPLE_S};
+use dct_sim::readme;
 use dct_sim::DriverScript;
 mod paper_drives;
 use paper_drives::{script, segment, Segment, D, ENGINE_LIMIT_RPM, M, N, P, STALL_RPM};
@@ -370,12 +371,8 @@ fn the_pedal_floored_during_a_rolling_engagement_pulls_the_engine_down_without_b
     // 75.5 kJ measured (the engine pulled from 7000 rpm to 4th's 2200 along the plan,
     // then the kick-down to 3rd), against 404.6 before.
     assert!(even < 100.0, "{even:.1} kJ");
-    let said_jerk = dct_sim::readme::number_after("the engine comes down along the plan, ");
-    let said_kj = dct_sim::readme::number_after("m/s^3 at most and ");
-    assert!(
-        (said_jerk - jerk).abs() < 0.051 && (said_kj - even).abs() < 0.051,
-        "README {said_jerk} m/s^3, {said_kj} kJ; this run {jerk:.2} m/s^3, {even:.2} kJ"
-    );
+    readme::assert_figure("the engine comes down along the plan, ", jerk, 0.051);
+    readme::assert_figure("m/s^3 at most and ", even, 0.051);
 }
 
 /// P at full throttle (the engine at its cut-off), D at full throttle for 0.77 s (a
@@ -417,11 +414,7 @@ fn the_foot_lifted_during_a_revved_launch_lets_the_clutch_go_before_the_engine_m
         crossing.normal_force_n[0]
     );
     assert!(jerk < 15.0, "{jerk:.2} m/s^3");
-    let said = dct_sim::readme::number_after("and the jerk from the move to D is ");
-    assert!(
-        (said - jerk).abs() < 0.051,
-        "README {said} m/s^3, this run {jerk:.2}"
-    );
+    readme::assert_figure("and the jerk from the move to D is ", jerk, 0.051);
 }
 
 /// P with the foot lifted right after a full-throttle launch, the launch clutch still
@@ -458,12 +451,10 @@ fn p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock() {
         }
     }
     assert!(worst.0 < JERK_BOUND, "{worst:?}");
-    let said = dct_sim::readme::number_after(
+    readme::assert_figure(
         "`p_with_the_foot_lifted_during_a_launch_lets_the_clutch_go_without_a_lock`: ",
-    );
-    assert!(
-        (said - worst.0).abs() < 0.051,
-        "README {said} m/s^3, this run {worst:?}"
+        worst.0,
+        0.051,
     );
 }
 
@@ -493,10 +484,6 @@ fn reverse_at_full_throttle_settles_under_the_cut_off() {
     assert!(top < 7000.0, "engine at {top:.0} rpm");
     assert!(jerk < 15.0, "jerk {jerk:.1} m/s^3");
     assert!(watts < 50.0, "{watts:.1} W");
-    let said_rpm = dct_sim::readme::number_after("the engine settles at ");
-    let said_jerk = dct_sim::readme::number_after("rpm, asserted under 7000; jerk ");
-    assert!(
-        (said_rpm - top).abs() < 0.51 && (said_jerk - jerk).abs() < 0.051,
-        "README {said_rpm} rpm, {said_jerk} m/s^3; this run {top:.1} rpm, {jerk:.2} m/s^3"
-    );
+    readme::assert_figure("the engine settles at ", top, 0.51);
+    readme::assert_figure("rpm, asserted under 7000; jerk ", jerk, 0.051);
 }

@@ -58,3 +58,15 @@ def load_db_or_exit(override: str | os.PathLike[str] | None, prog: str):
     except (OSError, ValueError, cantools.errors.Error) as exc:
         print(f"{prog}: cannot load DBC {dbc_path(override)}: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+def die_with_parent() -> None:
+    """A ``preexec_fn`` for a node started with subprocess: in the child before exec, it
+    asks Linux for SIGTERM when the starting thread's process dies (PR_SET_PDEATHSIG),
+    so a starter killed with SIGKILL (a test's timeout, a killed pytest) leaves no node
+    running, or waiting for a lockstep step forever."""
+    import ctypes
+    import signal
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)

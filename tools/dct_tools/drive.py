@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
 from . import dbc_path, default_channel, e2e, load_db_or_exit
+from .scenario import request_follows
 
 MESSAGE = "DRV_Inputs"
 SELECTORS = ("P", "R", "N", "D", "M")
@@ -113,14 +114,13 @@ def _paddle_hold(text: str) -> float:
 
 
 def paddle_spacing_error(paddles: Sequence[Paddle], hold: float, period: float) -> str | None:
-    """Why two of `paddles`, each held `hold` s, would not be two requests, or None. The TCU
-    acts on a rising edge of a value two DRV_Inputs frames in a row carry (every `period`
-    s), so two frames of None must come between two requests: the scenario files' rule.
-    Closer, the requests merge into one or the second is missed."""
+    """Why two of `paddles`, each held `hold` s, would not be two requests, or None: the
+    scenario files' rule (`scenario.request_follows`). Closer, the requests merge into one
+    or the second is missed."""
     ordered = sorted(paddles, key=lambda q: q.at)
     for prev, nxt in zip(ordered, ordered[1:]):
         released = prev.at + hold
-        if nxt.at < released + 2.0 * period - 1e-9:
+        if not request_follows(prev.at, hold, nxt.at, period):
             return (f"--paddle {nxt.request.lower()}@{nxt.at:g} starts less than two cycles "
                     f"({2.0 * period * 1e3:g} ms) after --paddle {prev.request.lower()}@{prev.at:g} is released "
                     f"at {released:g} s (--paddle-hold {hold:g}): the TCU needs two frames of None between "

@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from . import candump, default_channel, load_db_or_exit, lockstep
+from . import candump, default_channel, die_with_parent, load_db_or_exit, lockstep
 from .drive import open_bus
 from .replay import final_values
 from .scenario import ScenarioError, load
@@ -47,21 +47,12 @@ def node_iface(interface: str, channel: str) -> str:
     return f"udp_multicast:{channel}" if interface == "udp_multicast" else channel
 
 
-def _die_with_parent() -> None:
-    """In the node before exec: SIGTERM when this process dies (Linux PR_SET_PDEATHSIG), so
-    a lockstep_many killed with SIGKILL leaves no node waiting for a step forever."""
-    import ctypes
-
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
 def _start(binary: Path, iface: str, err: Path) -> subprocess.Popen:
     env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "info"))
     with open(err, "w", encoding="utf-8") as fh:
         return subprocess.Popen([str(binary), "--iface", iface, "--clock", "lockstep"], stderr=fh,
                                 stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL, env=env,
-                                preexec_fn=_die_with_parent)
+                                preexec_fn=die_with_parent)
 
 
 def _ready(logs: Sequence[Path], procs: Sequence[subprocess.Popen]) -> str | None:

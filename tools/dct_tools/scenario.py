@@ -42,6 +42,16 @@ SELECTOR = "DRV_Selector"
 REQUEST = "DRV_ShiftRequest"
 #: How long a manual Up/Down request is held by default [s] (a paddle tap).
 DEFAULT_HOLD = 0.1
+
+
+def request_follows(prev_at: float, prev_hold: float, at: float, period: float) -> bool:
+    """A request starting at `at` s is a second one after a request at `prev_at` s held
+    `prev_hold` s, DRV_Inputs going out every `period` s. The TCU acts on a request's rising
+    edge, of a value two frames in a row carry (DBC DRV_ShiftRequest), and a lone None frame
+    is not acted on either: two frames of None must come between two requests."""
+    return at >= prev_at + prev_hold + 2 * period - 1e-9
+
+
 EVENT_FIELDS = ("at", *NUMERIC, "selector", "shift", "hold")
 EXPECTATIONS = ("no_tcu_fault", "gear_reached", "gear_at", "gear_sequence", "max_vehicle_kmh",
                 "min_vehicle_kmh_at", "shift_count", "engine_rpm_band", "upshift", "downshift", "peak_jerk",
@@ -349,9 +359,7 @@ def _scenario(ctx: _Ctx, root: yaml.Node, db: Any) -> Scenario:
                 req = Request(at, ctx.choice(v, sub, requests), hold)
                 if sc.requests:
                     prev = sc.requests[-1]
-                    # The TCU acts on a request's rising edge, of a value two frames carry: two requests
-                    # need two None frames between them.
-                    if at < prev.at + prev.hold + 2 * period - 1e-9:
+                    if not request_follows(prev.at, prev.hold, at, period):
                         raise ctx.error(v, sub, f"starts at {at:g} s, less than two cycles ({2 * period * 1e3:g} ms) after the "
                                                 f"previous request's hold ends ({prev.at + prev.hold:g} s)")
                 sc.requests.append(req)
